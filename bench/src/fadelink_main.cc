@@ -1,0 +1,17 @@
+// The `fadelink` command: codec tools, agents, the demo and the benchmark suites.
+#include <CLI/CLI.hpp>
+
+#include "bench_suites.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"FadeLink: foreground-aware sparse BEV feature sharing over DDS within a V2X budget"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "fadelink 0.1.0");
+
+  CLI::App* bench = app.add_subcommand("bench", "Run a benchmark suite and print its figures");
+  bench->require_subcommand(1);
+  fadelink::bench::AddCoreSuite(*bench);
+
+  CLI11_PARSE(app, argc, argv);
+  return 0;
+}

@@ -1,0 +1,15 @@
+# Warnings and per-configuration flags travel through an interface target instead of global flags.
+add_library(fadelink_options INTERFACE)
+add_library(fadelink::options ALIAS fadelink_options)
+target_compile_options(fadelink_options INTERFACE
+  $<BUILD_INTERFACE:-Wall -Wextra -Wpedantic -Wno-unused-parameter>)
+if(FADELINK_NATIVE)
+  target_compile_options(fadelink_options INTERFACE $<BUILD_INTERFACE:-march=native>)
+endif()
+if(FADELINK_SANITIZE)
+  target_compile_options(fadelink_options INTERFACE
+    $<BUILD_INTERFACE:-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined>)
+  target_link_options(fadelink_options INTERFACE
+    $<BUILD_INTERFACE:-fsanitize=address,undefined>)
+endif()
+install(TARGETS fadelink_options EXPORT fadelinkTargets)

@@ -1,0 +1,13 @@
+add_library(fadelink_core SHARED
+  src/status.cc
+  src/bev_grid.cc
+  src/half.cc
+)
+add_library(fadelink::core ALIAS fadelink_core)
+set_target_properties(fadelink_core PROPERTIES OUTPUT_NAME fadelink_core EXPORT_NAME core)
+target_include_directories(fadelink_core PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(fadelink_core
+  PUBLIC Eigen3::Eigen
+  PRIVATE fadelink::options nlohmann_json::nlohmann_json)

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Installs the built tree into a scratch prefix and builds examples/ against it with
+# find_package(fadelink), proving the exported package works for embedders.
+set -euo pipefail
+build_dir=${1:?usage: check-install.sh BUILD_DIR}
+prefix="$build_dir/install"
+cmake --install "$build_dir" --prefix "$prefix" >/dev/null
+cmake -S examples -B "$build_dir/examples" -G Ninja -DCMAKE_PREFIX_PATH="$(realpath "$prefix")" >/dev/null
+cmake --build "$build_dir/examples" -j"$(nproc)"
+LD_LIBRARY_PATH="$(realpath "$prefix")/lib" "$build_dir/examples/embed_codec"

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Installs what FadeLink needs, builds it (preset `ci`: optimised, ASan + UBSan), runs every
+# test through CTest, then installs the libraries and builds the example against the installed
+# package. Usage: scripts/run-tests.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+launcher=(); command -v ccache >/dev/null && launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
+cmake --preset ci "${launcher[@]}"
+cmake --build --preset ci -j"$(nproc)"
+# Fast DDS keeps some process-lifetime allocations; leak checks are for our own code (run locally).
+export ASAN_OPTIONS="detect_leaks=0:abort_on_error=1"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+ctest --preset ci -j"$(nproc)"
+bash scripts/check-install.sh build/ci

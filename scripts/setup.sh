@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Installs every Debian bookworm package FadeLink needs to build, test and benchmark.
+# Idempotent and non-interactive: runs `apt-get update` once, then installs only what is missing.
+# Usage: scripts/setup.sh [--with-torch]   (--with-torch adds python3-torch for golden files and the PyTorch peer)
+set -euo pipefail
+
+packages=(
+  build-essential cmake ninja-build pkg-config git
+  libfastrtps-dev libfastcdr-dev fastddsgen default-jre-headless
+  libeigen3-dev libzstd-dev libcli11-dev catch2 nlohmann-json3-dev libxxhash-dev
+  libpng-dev clang-14 libfuzzer-14-dev libclang-rt-14-dev
+  iproute2 openssl ccache
+)
+if [[ "${1:-}" == "--with-torch" ]]; then packages+=(python3-torch python3-numpy); fi
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]} == 0)); then echo "setup: all ${#packages[@]} packages present"; exit 0; fi
+
+SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
+export DEBIAN_FRONTEND=noninteractive
+echo "setup: installing ${missing[*]}"
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+echo "setup: done"

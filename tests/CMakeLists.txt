@@ -1,0 +1,12 @@
+find_package(Catch2 2 REQUIRED)
+include(Catch)
+
+# One test executable per layer; each test case is registered with CTest by catch_discover_tests.
+add_executable(fadelink_core_tests
+  core/status_test.cc
+  core/bev_grid_test.cc
+)
+target_link_libraries(fadelink_core_tests PRIVATE fadelink::core fadelink::options Catch2::Catch2WithMain)
+target_compile_definitions(fadelink_core_tests PRIVATE
+  FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
+catch_discover_tests(fadelink_core_tests TEST_PREFIX "core:" PROPERTIES LABELS core)
