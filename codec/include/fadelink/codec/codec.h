@@ -1,0 +1,207 @@
+// fadelink::codec: turns a BEV feature map into one self-contained message (wire_format.h) and
+// back. Selection policy -> optional channel compression C -> C' -> quantisation -> index coding
+// -> optional zstd -> checksum. No middleware dependency: bytes in, bytes out.
+//
+// Thread safety: an Encoder or Decoder is a reusable context for one thread at a time; distinct
+// objects are independent. After the first few messages of a given shape, Encode / Decode*
+// allocate nothing (the output buffers keep their capacity; tests/codec/alloc_test.cc proves it).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <span>
+#include <vector>
+
+#include "fadelink/codec/wire_format.h"
+#include "fadelink/core/status.h"
+#include "fadelink/core/tensor.h"
+
+namespace fadelink::core {
+class ChannelCompressor;
+}
+
+namespace fadelink::codec {
+
+// Borrowed inputs of one encode; the views must stay valid for the call only.
+struct EncodeInput {
+  core::ConstTensorView features;    // C x H x W
+  core::ConstTensorView confidence;  // 1 x H x W in [0, 1]; empty -> EncoderOptions::confidence_fn
+  core::ConstTensorView density;     // 1 x H x W points per cell; needed by fadelead and cbp
+  // The receiver's own maps, already warped into the sender's frame (request-aware policies).
+  core::ConstTensorView receiver_confidence;  // where2comm: score = (1 - this) * smoothed conf
+  core::ConstTensorView receiver_density;     // cosdh: demand = this < cosdh_demand_points
+};
+
+// CBP (the paper's Algorithm 1). r sets the anchor count k_a = floor(r * H * W) (the top
+// background cells by (1 - C) * D); tau the mined count k_tau = floor(tau * H * W). A pool cell's
+// similarity is its maximum cosine similarity (over all C feature channels) to any anchor.
+// With no anchors (r * H * W < 1) nothing is mined, which is how the curriculum ends.
+struct CbpOptions {
+  float r = 0.1f;
+  float tau = 0.01f;
+  // Beyond the paper: with a byte budget, spend whatever the foreground leaves on mined
+  // background (best similarity first) instead of stopping at k_tau.
+  bool budget_mode = false;
+};
+
+// The paper's curriculum: r(epoch) = r0 * gamma^floor(epoch / period); below `floor` it is 0
+// (background sharing eliminated). Defaults are the paper's: 0.1, 0.8, every 5 epochs.
+class CurriculumSchedule {
+ public:
+  CurriculumSchedule(float r0 = 0.1f, float gamma = 0.8f, int period_epochs = 5,
+                     float floor = 1e-3f);
+  float RatioAt(int epoch) const;  // epoch counts from 0
+  float r0() const { return r0_; }
+  float gamma() const { return gamma_; }
+  int period_epochs() const { return period_; }
+  float floor() const { return floor_; }
+
+ private:
+  float r0_, gamma_;
+  int period_;
+  float floor_;
+};
+
+struct EncoderOptions {
+  Policy policy = Policy::kFadeLead;
+  // Cap on the cells sent: k <= floor(ratio * H * W). Top-k policies send exactly that many.
+  float ratio = 0.01f;
+  // When set, score > threshold selects (still capped by ratio). kThreshold without a value uses
+  // 0.5; where2comm's public code uses 0.01.
+  std::optional<float> threshold;
+  Quant quant = Quant::kFp16;
+  int zstd_level = 0;  // 0: off; 1..22: try zstd, keep it only when the body shrinks
+  // > 0: rate control. k becomes the largest prefix of the policy's ranking whose whole message
+  // (header, index section, payload, checksum) is <= byte_budget bytes.
+  size_t byte_budget = 0;
+  // C -> C' on the sender; nullptr = identity (C' = C). Not owned; must outlive the encoder.
+  const core::ChannelCompressor* compressor = nullptr;
+  // Where2comm / CoSDH smoothing (core::GaussianSmooth).
+  int smooth_kernel = 5;
+  float smooth_sigma = 1.0f;
+  float cosdh_demand_points = 4.0f;
+  CbpOptions cbp;
+  // Computes the 1 x H x W confidence from the features when EncodeInput::confidence is empty
+  // (e.g. wrapping core's confidence head). Unset and no confidence -> kInvalidArgument.
+  std::function<Status(core::ConstTensorView features, core::Tensor* confidence)> confidence_fn;
+};
+
+struct EncodeStats {
+  int64_t k = 0;           // cells sent
+  int64_t candidates = 0;  // cells the policy selected before the byte budget
+  double ratio = 0.0;      // k / (H * W), the achieved ratio
+  IndexCoding index_coding = IndexCoding::kAll;
+  size_t index_bytes = 0, payload_bytes = 0, body_bytes = 0, total_bytes = 0;
+  bool zstd = false;            // the body went out zstd-compressed
+  bool budget_limited = false;  // the byte budget cut the selection
+};
+
+// The policy's cells, best first. `ranking` may extend past `selected` (cells the policy would
+// add next: rate control and CBP budget mode draw on it).
+struct Selection {
+  std::vector<int32_t> ranking;
+  int64_t selected = 0;
+};
+
+// Rate control on its own: the largest prefix of `ranking` (at most max_k cells) whose message
+// without zstd is <= budget bytes, header, index coding and checksum included. Binary search
+// over k (the exact size is monotone in k); `scratch` is reused to sort prefixes.
+struct RatePlan {
+  int64_t k = 0;
+  size_t bytes = 0;
+  double ratio = 0.0;  // k / (H * W)
+  IndexCoding index_coding = IndexCoding::kAll;
+};
+// kResourceExhausted when even k = 0 does not fit; kInvalidArgument on an empty grid.
+StatusOr<RatePlan> PlanRate(std::span<const int32_t> ranking, int64_t max_k, int height,
+                            int width, int coded_channels, Quant quant, size_t budget,
+                            std::vector<int32_t>* scratch);
+
+class Encoder {
+ public:
+  // kInvalidArgument when an option is out of its domain (ratio outside [0, 1], threshold or
+  // sigma not finite, zstd level > 22, compressor with C' < 1).
+  static StatusOr<std::unique_ptr<Encoder>> Create(const EncoderOptions& options);
+  ~Encoder();
+  Encoder(const Encoder&) = delete;
+  Encoder& operator=(const Encoder&) = delete;
+
+  const EncoderOptions& options() const;
+  // Same checks as Create; takes effect for the next message.
+  Status SetOptions(const EncoderOptions& options);
+
+  // Encodes one message into *out (resized to the message; capacity reused). Errors:
+  // kInvalidArgument (empty grid, confidence/density missing for the policy, non-finite
+  // confidence/density, a non-finite feature in a selected cell, pose last row not 0 0 0 1),
+  // kShapeMismatch (maps disagree on H x W, grid != W x H, compressor input != C),
+  // kOutOfRange (dimension > 65535), kResourceExhausted (byte_budget below the empty message).
+  // Encoding the same input twice gives identical bytes.
+  Status Encode(const EncodeInput& input, const MessageMeta& meta, std::vector<uint8_t>* out,
+                EncodeStats* stats = nullptr);
+
+  // Runs only the selection policy (same errors as Encode).
+  Status Select(const EncodeInput& input, Selection* out);
+
+  // Exact size of the message that sending `cells` (any order) would produce without zstd.
+  size_t EncodedSize(std::span<const int32_t> cells, int height, int width, int coded_channels) const;
+
+ private:
+  struct Impl;
+  explicit Encoder(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// A message decoded onto the dense grid.
+struct DenseMessage {
+  MessageHeader header;
+  core::Tensor features;  // C x H x W (C' x H x W when decoded without expanding channels); 0 off-mask
+  core::Tensor mask;      // 1 x H x W, 1 where a cell was sent
+};
+
+// A message decoded as cells only, never materialising the grid.
+struct SparseMessage {
+  MessageHeader header;
+  std::vector<int32_t> cells;  // k flat indices y * W + x, increasing
+  std::vector<float> values;   // [k, channels] row-major
+  int channels = 0;            // C' or, when expanded, C
+  core::ConstMatrixMap matrix() const {
+    return core::ConstMatrixMap(values.data(), static_cast<int64_t>(cells.size()), channels);
+  }
+};
+
+struct DecoderOptions {
+  // C' -> C on the receiver; must be the decompressor matching the sender's compressor. Needed
+  // only when expanding a message with C' < C. Not owned.
+  const core::ChannelCompressor* compressor = nullptr;
+};
+
+class Decoder {
+ public:
+  explicit Decoder(const DecoderOptions& options = {});
+  ~Decoder();
+  Decoder(const Decoder&) = delete;
+  Decoder& operator=(const Decoder&) = delete;
+
+  // Parses and validates the fixed header only (no checksum, no body): cheap, for routing.
+  // Errors: kTruncated, kBadMagic, kUnsupportedVersion, kCorrupt (reserved bits or an
+  // enumeration outside v1, empty grid, sizes inconsistent with the header), kOutOfRange
+  // (k > H*W, C' > C).
+  static StatusOr<MessageHeader> PeekHeader(std::span<const uint8_t> bytes);
+
+  // Full decode. Besides PeekHeader's errors: kTruncated / kCorrupt (message shorter / longer
+  // than its header says), kChecksumMismatch, kCorrupt (zstd frame invalid, index section
+  // malformed, unsorted or duplicated cells, popcount != k, non-canonical varint, non-finite
+  // values or int8 scales), kOutOfRange (a cell >= H*W), kFailedPrecondition (C' < C, expansion
+  // asked and no compressor given), kShapeMismatch (decompressor does not map C' -> C).
+  // `expand` = true decompresses to C channels.
+  Status DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, bool expand = true);
+  Status DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out, bool expand = false);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fadelink::codec
