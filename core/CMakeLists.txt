@@ -2,6 +2,7 @@ add_library(fadelink_core SHARED
   src/status.cc
   src/bev_grid.cc
   src/half.cc
+  src/ops.cc
 )
 add_library(fadelink::core ALIAS fadelink_core)
 set_target_properties(fadelink_core PROPERTIES OUTPUT_NAME fadelink_core EXPORT_NAME core)

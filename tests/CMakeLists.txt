@@ -5,6 +5,7 @@ include(Catch)
 add_executable(fadelink_core_tests
   core/status_test.cc
   core/bev_grid_test.cc
+  core/ops_test.cc
 )
 target_link_libraries(fadelink_core_tests PRIVATE fadelink::core fadelink::options Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_core_tests PRIVATE

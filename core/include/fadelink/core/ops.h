@@ -1,7 +1,9 @@
 // Neural-network operators on C x H x W float maps, matching PyTorch (NCHW, N = 1) to fp32
 // rounding. Weights follow PyTorch layouts: conv weight [C_out, C_in, kH, kW], linear weight
 // [out, in]. Outputs are caller-owned and resized by the op (no allocation when capacity
-// suffices). Shape mismatches between arguments are programming errors (FADELINK_CHECK).
+// suffices; ops that need scratch keep a per-thread buffer that only grows). Outputs must not
+// alias inputs. Shape mismatches between arguments are programming errors (FADELINK_CHECK).
+// Thread safety: every op may run concurrently on different outputs.
 #pragma once
 
 #include <span>
@@ -31,10 +33,12 @@ ConvWeights FoldBatchNorm(const ConvWeights& conv, const BatchNormParams& bn);
 
 // 1x1 convolution as one GEMM: out[C_out, HW] = W[C_out, C_in] * in[C_in, HW] + b.
 void Conv1x1(ConstTensorView in, const ConvWeights& w, Tensor* out);
-// 1x1 convolution evaluated only at the listed cells (flat y * W + x); out is [C_out, n].
+// 1x1 convolution evaluated only at the listed cells (flat y * W + x); out is [C_out, n]
+// (column k belongs to cells[k]). Gathers the cells, then one GEMM.
 void Conv1x1AtCells(ConstTensorView in, std::span<const int32_t> cells, const ConvWeights& w,
                     RowMatrixXf* out);
 // 3x3 convolution, zero padding 1, stride 1 or 2 (output H = floor((H + 2 - 3) / s) + 1).
+// Nine GEMMs over strided views of a padded copy of the input (no im2col buffer).
 void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out);
 
 // LayerNorm over the channel dimension at every cell (as nn.LayerNorm(C) applied to the
@@ -64,7 +68,11 @@ void BilinearSample(ConstTensorView in, float x, float y, float* out_channels);
 // Warps a C x H x W map by the pairwise 4x4 transform `ego_to_neighbor` (row-major 16 floats)
 // the way OpenCOOD/HEAL do: normalised 2x3 affine built from rows/cols [0,1] and [0,1,3],
 // A[0,1] *= H/W, A[1,0] *= W/H, A[0,2] = tx / (cell_size * W) * 2, A[1,2] = ty / (cell_size * H) * 2,
-// then affine_grid(align_corners=False) + grid_sample(bilinear, zeros).
+// then affine_grid(align_corners=False) + grid_sample(bilinear, zeros). `ego_to_neighbor` is
+// OpenCOOD's pairwise_t_matrix[ego, j] (= T_world_j^-1 * T_world_ego, maps ego-frame points into
+// neighbour j's frame); `in` is neighbour j's map, the output is in the ego frame. cell_size is
+// voxel size * downsample (metres per cell). The sampling grid is computed once (in double) and
+// applied to every channel.
 void WarpAffine(ConstTensorView in, std::span<const float, 16> ego_to_neighbor, float cell_size,
                 Tensor* out);
 

@@ -1,0 +1,339 @@
+// GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics
+// (_mm512_undefined_ps) when Eigen's packet math is inlined here.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+#include "fadelink/core/ops.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <vector>
+
+namespace fadelink::core {
+namespace {
+
+using StridedConstMap =
+    Eigen::Map<const RowMatrixXf, Eigen::Unaligned, Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>>;
+
+// Per-thread scratch that grows and never shrinks, so steady-state calls allocate nothing.
+std::vector<float>& Scratch(int slot, size_t size) {
+  thread_local std::vector<float> buffers[2];
+  std::vector<float>& buffer = buffers[slot];
+  if (buffer.size() < size) buffer.resize(size);
+  return buffer;
+}
+
+void CheckConv(const ConvWeights& w, int kernel, int in_channels) {
+  FADELINK_CHECK(w.kernel == kernel, "conv kernel size does not match the op");
+  FADELINK_CHECK(w.weight.cols() == int64_t{in_channels} * kernel * kernel,
+                 "conv weight columns != C_in * k * k");
+  FADELINK_CHECK(w.bias.size() == 0 || w.bias.size() == w.weight.rows(),
+                 "conv bias size != C_out");
+}
+
+}  // namespace
+
+ConvWeights FoldBatchNorm(const ConvWeights& conv, const BatchNormParams& bn) {
+  const int64_t out = conv.weight.rows();
+  FADELINK_CHECK(bn.gamma.size() == out && bn.beta.size() == out && bn.mean.size() == out &&
+                     bn.var.size() == out,
+                 "batch-norm parameter size != conv C_out");
+  // Computed in double so the folded conv differs from conv-then-BN only by fp32 rounding.
+  ConvWeights folded;
+  folded.kernel = conv.kernel;
+  folded.weight.resize(out, conv.weight.cols());
+  folded.bias.resize(out);
+  for (int64_t o = 0; o < out; ++o) {
+    const double scale = double{bn.gamma[o]} / std::sqrt(double{bn.var[o]} + double{bn.eps});
+    folded.weight.row(o) = (conv.weight.row(o).cast<double>() * scale).cast<float>();
+    const double b = conv.bias.size() == 0 ? 0.0 : double{conv.bias[o]};
+    folded.bias[o] = static_cast<float>((b - bn.mean[o]) * scale + bn.beta[o]);
+  }
+  return folded;
+}
+
+void Conv1x1(ConstTensorView in, const ConvWeights& w, Tensor* out) {
+  CheckConv(w, 1, in.channels());
+  FADELINK_CHECK(out->data() != in.data() || out->size() == 0, "Conv1x1 cannot run in place");
+  out->Resize({w.out_channels(), in.height(), in.width()});
+  MatrixMap y = out->matrix();
+  y.noalias() = w.weight * in.matrix();
+  if (w.bias.size() != 0) y.colwise() += w.bias;
+}
+
+void Conv1x1AtCells(ConstTensorView in, std::span<const int32_t> cells, const ConvWeights& w,
+                    RowMatrixXf* out) {
+  CheckConv(w, 1, in.channels());
+  const int n = static_cast<int>(cells.size());
+  const int c_in = in.channels();
+  const int64_t hw = in.shape().cells();
+  // Gather the selected columns channel by channel (contiguous writes), then one GEMM.
+  std::vector<float>& gathered = Scratch(0, size_t(c_in) * n);
+  for (int c = 0; c < c_in; ++c) {
+    const float* src = in.channel_data(c);
+    float* dst = gathered.data() + int64_t{c} * n;
+    for (int k = 0; k < n; ++k) {
+      FADELINK_CHECK(cells[k] >= 0 && cells[k] < hw, "Conv1x1AtCells: cell index outside the map");
+      dst[k] = src[cells[k]];
+    }
+  }
+  out->resize(w.out_channels(), n);
+  out->noalias() = w.weight * ConstMatrixMap(gathered.data(), c_in, n);
+  if (w.bias.size() != 0) out->colwise() += w.bias;
+}
+
+// The input is zero-padded by 1 and split into stride x stride phase planes (for stride 1 just
+// the padded map). Tap (ky, kx) of the output then reads phase (ky % s, kx % s) at a constant
+// offset with unit stride, so each tap is one GEMM over a strided map of the phase buffer,
+// computed on the phase width Wq and cropped to W_out afterwards (no im2col buffer).
+void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out) {
+  CheckConv(w, 3, in.channels());
+  FADELINK_CHECK(stride == 1 || stride == 2, "Conv3x3 supports stride 1 and 2");
+  FADELINK_CHECK(out->data() != in.data() || out->size() == 0, "Conv3x3 cannot run in place");
+  const int c_in = in.channels(), h = in.height(), wd = in.width();
+  const int c_out = w.out_channels();
+  const int h_out = (h - 1) / stride + 1;
+  const int w_out = (wd - 1) / stride + 1;
+  out->Resize({c_out, h_out, w_out});
+  if (h == 0 || wd == 0) return;
+  const int reach = 2 / stride;  // largest tap offset in phase coordinates
+  const int wq = w_out + reach;
+  const int hq = h_out + reach + 1;  // one spare row: cropped columns read past the last row
+  const int64_t plane = int64_t{hq} * wq;
+  const int phases = stride * stride;
+
+  std::vector<float>& padded = Scratch(0, size_t(phases) * c_in * plane);
+  std::fill(padded.begin(), padded.begin() + int64_t{phases} * c_in * plane, 0.0f);
+  for (int py = 0; py < stride; ++py) {
+    for (int px = 0; px < stride; ++px) {
+      float* phase = padded.data() + int64_t{py * stride + px} * c_in * plane;
+      for (int c = 0; c < c_in; ++c) {
+        const float* src = in.channel_data(c);
+        float* dst = phase + c * plane;
+        // Padded row yp = yq * s + py holds input row yp - 1.
+        for (int yq = 0; yq < hq; ++yq) {
+          const int y = yq * stride + py - 1;
+          if (y < 0 || y >= h) continue;
+          const float* src_row = src + int64_t{y} * wd;
+          float* dst_row = dst + int64_t{yq} * wq;
+          for (int xq = 0; xq < wq; ++xq) {
+            const int x = xq * stride + px - 1;
+            if (x >= 0 && x < wd) dst_row[xq] = src_row[x];
+          }
+        }
+      }
+    }
+  }
+
+  const int64_t cols = int64_t{h_out} * wq;
+  std::vector<float>& acc_buffer = Scratch(1, size_t(c_out) * cols);
+  MatrixMap acc(acc_buffer.data(), c_out, cols);
+  for (int ky = 0; ky < 3; ++ky) {
+    for (int kx = 0; kx < 3; ++kx) {
+      const int tap = ky * 3 + kx;
+      const float* phase =
+          padded.data() + int64_t{(ky % stride) * stride + kx % stride} * c_in * plane;
+      const int64_t offset = int64_t{ky / stride} * wq + kx / stride;
+      Eigen::Map<const RowMatrixXf, Eigen::Unaligned, Eigen::OuterStride<>> x(
+          phase + offset, c_in, cols, Eigen::OuterStride<>(plane));
+      StridedConstMap w_tap(w.weight.data() + tap, c_out, c_in,
+                            Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(9 * c_in, 9));
+      if (tap == 0) {
+        acc.noalias() = w_tap * x;
+      } else {
+        acc.noalias() += w_tap * x;
+      }
+    }
+  }
+  for (int o = 0; o < c_out; ++o) {
+    const float b = w.bias.size() == 0 ? 0.0f : w.bias[o];
+    for (int y = 0; y < h_out; ++y) {
+      const float* src = acc_buffer.data() + o * cols + int64_t{y} * wq;
+      float* dst = out->channel_data(o) + int64_t{y} * w_out;
+      for (int x = 0; x < w_out; ++x) dst[x] = src[x] + b;
+    }
+  }
+}
+
+void LayerNormChannels(ConstTensorView in, const Eigen::VectorXf& gamma,
+                       const Eigen::VectorXf& beta, float eps, Tensor* out) {
+  const int c = in.channels();
+  FADELINK_CHECK(gamma.size() == c && beta.size() == c, "LayerNorm parameters != C");
+  out->Resize(in.shape());
+  const int64_t n = in.shape().cells();
+  if (n == 0 || c == 0) return;
+  // Two passes over the channel rows, vectorised across cells (biased variance, as PyTorch).
+  std::vector<float>& stats = Scratch(0, 2 * size_t(n));
+  Eigen::Map<Eigen::ArrayXf> mean(stats.data(), n);
+  Eigen::Map<Eigen::ArrayXf> inv_std(stats.data() + n, n);
+  const ConstMatrixMap x = in.matrix();
+  mean = x.colwise().sum().transpose().array() / float(c);
+  inv_std.setZero();
+  for (int i = 0; i < c; ++i) inv_std += (x.row(i).transpose().array() - mean).square();
+  inv_std = (inv_std / float(c) + eps).rsqrt();
+  MatrixMap y = out->matrix();
+  for (int i = 0; i < c; ++i) {
+    y.row(i).transpose().array() =
+        (x.row(i).transpose().array() - mean) * inv_std * gamma[i] + beta[i];
+  }
+}
+
+void Linear(const Eigen::Ref<const RowMatrixXf>& in, const RowMatrixXf& weight,
+            const Eigen::VectorXf& bias, RowMatrixXf* out) {
+  FADELINK_CHECK(in.cols() == weight.cols(), "Linear: input width != weight columns");
+  FADELINK_CHECK(bias.size() == 0 || bias.size() == weight.rows(), "Linear: bias size != out");
+  out->resize(in.rows(), weight.rows());
+  out->noalias() = in * weight.transpose();
+  if (bias.size() != 0) out->rowwise() += bias.transpose();
+}
+
+void ReluInPlace(float* x, int64_t n) {
+  Eigen::Map<Eigen::ArrayXf> a(x, n);
+  a = a.max(0.0f);
+}
+
+void SigmoidInPlace(float* x, int64_t n) {
+  Eigen::Map<Eigen::ArrayXf> a(x, n);
+  a = 1.0f / (1.0f + (-a).exp());
+}
+
+void GeluInPlace(float* x, int64_t n) {
+  constexpr float kInvSqrt2 = 0.70710678118654752440f;
+  for (int64_t i = 0; i < n; ++i) x[i] = 0.5f * x[i] * (1.0f + std::erf(x[i] * kInvSqrt2));
+}
+
+void SoftmaxRowsInPlace(float* x, int64_t rows, int64_t cols) {
+  for (int64_t r = 0; r < rows; ++r) {
+    Eigen::Map<Eigen::ArrayXf> a(x + r * cols, cols);
+    if (cols == 0) continue;
+    a = (a - a.maxCoeff()).exp();
+    a /= a.sum();
+  }
+}
+
+void GaussianSmooth(ConstTensorView plane, int kernel_size, float sigma, Tensor* out) {
+  FADELINK_CHECK(plane.channels() == 1, "GaussianSmooth takes an H x W plane (C = 1)");
+  FADELINK_CHECK(kernel_size > 0 && kernel_size % 2 == 1, "GaussianSmooth kernel must be odd");
+  FADELINK_CHECK(out->data() != plane.data() || out->size() == 0, "GaussianSmooth in place");
+  const int h = plane.height(), wd = plane.width();
+  const int r = kernel_size / 2;
+  // Where2Comm's kernel, rounded to fp32 as its Conv2d weights are.
+  std::vector<float> kernel(size_t(kernel_size) * kernel_size);
+  for (int dy = -r; dy <= r; ++dy) {
+    for (int dx = -r; dx <= r; ++dx) {
+      const double g = 1.0 / (2.0 * std::numbers::pi * sigma) *
+                       std::exp(-double(dx * dx + dy * dy) / (2.0 * double{sigma} * sigma));
+      kernel[(dy + r) * kernel_size + dx + r] = static_cast<float>(g);
+    }
+  }
+  out->Resize(plane.shape());
+  const float* src = plane.data();
+  float* dst = out->data();
+  for (int y = 0; y < h; ++y) {
+    const int ky0 = std::max(0, r - y), ky1 = std::min(kernel_size, h + r - y);
+    for (int x = 0; x < wd; ++x) {
+      const int kx0 = std::max(0, r - x), kx1 = std::min(kernel_size, wd + r - x);
+      float sum = 0.0f;
+      for (int ky = ky0; ky < ky1; ++ky) {
+        const float* row = src + int64_t{y + ky - r} * wd + (x - r);
+        const float* k = kernel.data() + ky * kernel_size;
+        for (int kx = kx0; kx < kx1; ++kx) sum += k[kx] * row[kx];
+      }
+      dst[int64_t{y} * wd + x] = sum;
+    }
+  }
+}
+
+namespace {
+
+// The four taps of grid_sample's bilinear step at pixel coordinates (x, y); taps outside the
+// map get weight 0 and index 0 (zero padding).
+struct BilinearTaps {
+  int32_t index[4];
+  float weight[4];
+};
+
+BilinearTaps ComputeTaps(double x, double y, int h, int wd) {
+  const double x0f = std::floor(x), y0f = std::floor(y);
+  const int x0 = static_cast<int>(x0f), y0 = static_cast<int>(y0f);
+  const float fx = static_cast<float>(x - x0f), fy = static_cast<float>(y - y0f);
+  const float wx[2] = {1.0f - fx, fx};
+  const float wy[2] = {1.0f - fy, fy};
+  BilinearTaps taps;
+  for (int dy = 0; dy < 2; ++dy) {
+    for (int dx = 0; dx < 2; ++dx) {
+      const int k = dy * 2 + dx;
+      const int xi = x0 + dx, yi = y0 + dy;
+      const bool inside = xi >= 0 && xi < wd && yi >= 0 && yi < h;
+      taps.index[k] = inside ? yi * wd + xi : 0;
+      taps.weight[k] = inside ? wx[dx] * wy[dy] : 0.0f;
+    }
+  }
+  return taps;
+}
+
+}  // namespace
+
+void BilinearSample(ConstTensorView in, float x, float y, float* out_channels) {
+  const int h = in.height(), wd = in.width();
+  // Far outside: avoid int overflow in floor; every tap is padding.
+  if (!(x > -2.0f && x < wd + 1.0f && y > -2.0f && y < h + 1.0f)) {
+    std::fill(out_channels, out_channels + in.channels(), 0.0f);
+    return;
+  }
+  const BilinearTaps t = ComputeTaps(x, y, h, wd);
+  const int64_t hw = in.shape().cells();
+  const float* src = in.data();
+  for (int c = 0; c < in.channels(); ++c, src += hw) {
+    out_channels[c] = t.weight[0] * src[t.index[0]] + t.weight[1] * src[t.index[1]] +
+                      t.weight[2] * src[t.index[2]] + t.weight[3] * src[t.index[3]];
+  }
+}
+
+void WarpAffine(ConstTensorView in, std::span<const float, 16> ego_to_neighbor, float cell_size,
+                Tensor* out) {
+  FADELINK_CHECK(cell_size > 0.0f, "WarpAffine: cell size must be positive");
+  FADELINK_CHECK(out->data() != in.data() || out->size() == 0, "WarpAffine cannot run in place");
+  const int c = in.channels(), h = in.height(), wd = in.width();
+  out->Resize(in.shape());
+  const int64_t hw = in.shape().cells();
+  if (hw == 0) return;
+  const auto& m = ego_to_neighbor;
+  // normalize_pairwise_tfm: rows/cols [0,1] and [0,1,3] of the 4x4, rescaled to [-1, 1] units.
+  const double a00 = m[0], a01 = double{m[1]} * h / wd, a02 = m[3] / (double{cell_size} * wd) * 2;
+  const double a10 = double{m[4]} * wd / h, a11 = m[5], a12 = m[7] / (double{cell_size} * h) * 2;
+
+  thread_local std::vector<BilinearTaps> grid;
+  if (grid.size() < static_cast<size_t>(hw)) grid.resize(hw);
+  BilinearTaps* taps = grid.data();
+  for (int i = 0; i < h; ++i) {
+    // affine_grid, align_corners=False: pixel centres at (2i + 1) / n - 1.
+    const double yn = (2.0 * i + 1.0) / h - 1.0;
+    for (int j = 0; j < wd; ++j) {
+      const double xn = (2.0 * j + 1.0) / wd - 1.0;
+      const double gx = a00 * xn + a01 * yn + a02;
+      const double gy = a10 * xn + a11 * yn + a12;
+      // grid_sample unnormalise, align_corners=False.
+      const double x = ((gx + 1.0) * wd - 1.0) / 2.0;
+      const double y = ((gy + 1.0) * h - 1.0) / 2.0;
+      BilinearTaps& t = taps[int64_t{i} * wd + j];
+      if (x > -2.0 && x < wd + 1.0 && y > -2.0 && y < h + 1.0) {
+        t = ComputeTaps(x, y, h, wd);
+      } else {
+        t = BilinearTaps{{0, 0, 0, 0}, {0.0f, 0.0f, 0.0f, 0.0f}};
+      }
+    }
+  }
+  // Same grid for every channel: one plane (fits L1/L2) at a time.
+  for (int ch = 0; ch < c; ++ch) {
+    const float* __restrict src = in.channel_data(ch);
+    float* __restrict dst = out->channel_data(ch);
+    for (int64_t k = 0; k < hw; ++k) {
+      const BilinearTaps& t = taps[k];
+      dst[k] = t.weight[0] * src[t.index[0]] + t.weight[1] * src[t.index[1]] +
+               t.weight[2] * src[t.index[2]] + t.weight[3] * src[t.index[3]];
+    }
+  }
+}
+
+}  // namespace fadelink::core

@@ -1,0 +1,212 @@
+#include "fadelink/core/ops.h"
+
+#include <array>
+#include <cmath>
+#include <numbers>
+#include <random>
+#include <vector>
+
+#include <catch2/catch.hpp>
+
+namespace fadelink::core {
+namespace {
+
+Tensor RandomTensor(Shape3 shape, std::mt19937& rng) {
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  Tensor t(shape);
+  for (int64_t i = 0; i < t.size(); ++i) t.data()[i] = normal(rng);
+  return t;
+}
+
+ConvWeights RandomConv(int c_out, int c_in, int k, bool bias, std::mt19937& rng) {
+  std::normal_distribution<float> normal(0.0f, 0.3f);
+  ConvWeights w;
+  w.kernel = k;
+  w.weight.resize(c_out, c_in * k * k);
+  for (int64_t i = 0; i < w.weight.size(); ++i) w.weight.data()[i] = normal(rng);
+  if (bias) {
+    w.bias.resize(c_out);
+    for (int i = 0; i < c_out; ++i) w.bias[i] = normal(rng);
+  }
+  return w;
+}
+
+// Naive k x k convolution, zero padding k / 2, explicit loops in double.
+Tensor ReferenceConv(const Tensor& in, const ConvWeights& w, int stride) {
+  const int k = w.kernel, pad = k / 2;
+  const int c_in = in.channels(), h = in.height(), wd = in.width();
+  const int h_out = (h + 2 * pad - k) / stride + 1, w_out = (wd + 2 * pad - k) / stride + 1;
+  Tensor out(w.out_channels(), h_out, w_out);
+  for (int o = 0; o < w.out_channels(); ++o) {
+    for (int y = 0; y < h_out; ++y) {
+      for (int x = 0; x < w_out; ++x) {
+        double sum = w.bias.size() ? w.bias[o] : 0.0;
+        for (int c = 0; c < c_in; ++c) {
+          for (int ky = 0; ky < k; ++ky) {
+            for (int kx = 0; kx < k; ++kx) {
+              const int yi = y * stride + ky - pad, xi = x * stride + kx - pad;
+              if (yi < 0 || yi >= h || xi < 0 || xi >= wd) continue;
+              sum += double{w.weight(o, (c * k + ky) * k + kx)} * in.at(c, yi, xi);
+            }
+          }
+        }
+        out.at(o, y, x) = static_cast<float>(sum);
+      }
+    }
+  }
+  return out;
+}
+
+// max |a - b| / max(|b|, 1): relative for large values, absolute near zero.
+double MaxError(const float* a, const float* b, int64_t n) {
+  double worst = 0.0;
+  for (int64_t i = 0; i < n; ++i) {
+    worst = std::max(worst, std::abs(double{a[i]} - b[i]) / std::max(1.0, std::abs(double{b[i]})));
+  }
+  return worst;
+}
+double MaxError(const Tensor& a, const Tensor& b) {
+  REQUIRE(a.shape() == b.shape());
+  return MaxError(a.data(), b.data(), a.size());
+}
+
+TEST_CASE("Conv1x1 equals the reference loop and reuses its output", "[core][ops]") {
+  std::mt19937 rng(1);
+  const Tensor in = RandomTensor({24, 5, 7}, rng);
+  for (const bool bias : {true, false}) {
+    const ConvWeights w = RandomConv(6, 24, 1, bias, rng);
+    Tensor out;
+    Conv1x1(in, w, &out);
+    REQUIRE(out.shape() == Shape3{6, 5, 7});
+    CHECK(MaxError(out, ReferenceConv(in, w, 1)) < 1e-5);
+    const float* storage = out.data();
+    Conv1x1(in, w, &out);
+    CHECK(out.data() == storage);
+  }
+}
+
+TEST_CASE("Conv1x1AtCells equals the dense conv at those cells", "[core][ops]") {
+  std::mt19937 rng(2);
+  const Tensor in = RandomTensor({16, 6, 9}, rng);
+  const ConvWeights w = RandomConv(5, 16, 1, true, rng);
+  Tensor dense;
+  Conv1x1(in, w, &dense);
+  const std::vector<int32_t> cells = {0, 53, 17, 8, 9, 40};
+  RowMatrixXf at_cells;
+  Conv1x1AtCells(in, cells, w, &at_cells);
+  REQUIRE(at_cells.rows() == 5);
+  REQUIRE(at_cells.cols() == 6);
+  for (int o = 0; o < 5; ++o) {
+    for (size_t k = 0; k < cells.size(); ++k) {
+      CHECK(at_cells(o, k) == Approx(dense.channel_data(o)[cells[k]]).margin(1e-5));
+    }
+  }
+  Conv1x1AtCells(in, {}, w, &at_cells);
+  CHECK(at_cells.cols() == 0);
+}
+
+TEST_CASE("FoldBatchNorm equals conv followed by batch norm", "[core][ops]") {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> uniform(0.2f, 2.0f);
+  const Tensor in = RandomTensor({8, 6, 5}, rng);
+  for (const int k : {1, 3}) {
+    const ConvWeights conv = RandomConv(4, 8, k, k == 3, rng);
+    BatchNormParams bn;
+    bn.eps = 1e-3f;
+    bn.gamma.resize(4), bn.beta.resize(4), bn.mean.resize(4), bn.var.resize(4);
+    for (int i = 0; i < 4; ++i) {
+      bn.gamma[i] = uniform(rng), bn.beta[i] = uniform(rng) - 1.0f;
+      bn.mean[i] = uniform(rng) - 1.0f, bn.var[i] = uniform(rng);
+    }
+    Tensor expected = ReferenceConv(in, conv, 1);
+    for (int o = 0; o < 4; ++o) {
+      for (int64_t i = 0; i < expected.shape().cells(); ++i) {
+        float& v = expected.channel_data(o)[i];
+        v = (v - bn.mean[o]) / std::sqrt(bn.var[o] + bn.eps) * bn.gamma[o] + bn.beta[o];
+      }
+    }
+    const ConvWeights folded = FoldBatchNorm(conv, bn);
+    Tensor out;
+    if (k == 1) {
+      Conv1x1(in, folded, &out);
+    } else {
+      Conv3x3(in, folded, 1, &out);
+    }
+    CHECK(MaxError(out, expected) < 1e-5);
+  }
+}
+
+TEST_CASE("Conv3x3 equals the reference loop at stride 1 and 2", "[core][ops]") {
+  std::mt19937 rng(4);
+  for (const Shape3 shape : {Shape3{7, 9, 13}, Shape3{3, 8, 10}, Shape3{5, 1, 1}, Shape3{4, 2, 5}}) {
+    const Tensor in = RandomTensor(shape, rng);
+    for (const int stride : {1, 2}) {
+      const ConvWeights w = RandomConv(6, shape.c, 3, stride == 1, rng);
+      Tensor out;
+      Conv3x3(in, w, stride, &out);
+      const Tensor expected = ReferenceConv(in, w, stride);
+      INFO("shape " << shape.c << "x" << shape.h << "x" << shape.w << " stride " << stride);
+      CHECK(MaxError(out, expected) < 1e-5);
+    }
+  }
+}
+
+TEST_CASE("Linear equals x W^T + b", "[core][ops]") {
+  std::mt19937 rng(5);
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  RowMatrixXf in(7, 10), weight(4, 10);
+  Eigen::VectorXf bias(4);
+  for (int64_t i = 0; i < in.size(); ++i) in.data()[i] = normal(rng);
+  for (int64_t i = 0; i < weight.size(); ++i) weight.data()[i] = normal(rng);
+  for (int i = 0; i < 4; ++i) bias[i] = normal(rng);
+  RowMatrixXf out;
+  Linear(in, weight, bias, &out);
+  REQUIRE(out.rows() == 7);
+  REQUIRE(out.cols() == 4);
+  for (int r = 0; r < 7; ++r) {
+    for (int o = 0; o < 4; ++o) {
+      double sum = bias[o];
+      for (int i = 0; i < 10; ++i) sum += double{in(r, i)} * weight(o, i);
+      CHECK(out(r, o) == Approx(sum).margin(1e-5));
+    }
+  }
+  // A block of rows is accepted without a copy by the caller.
+  Linear(in.middleRows(2, 3), weight, Eigen::VectorXf(), &out);
+  REQUIRE(out.rows() == 3);
+  CHECK(out(0, 1) == Approx(double((in.row(2) * weight.row(1).transpose()).value())).margin(1e-5));
+}
+
+TEST_CASE("Activations equal their formulas", "[core][ops]") {
+  std::vector<float> x = {-30.0f, -3.5f, -1.0f, -1e-4f, 0.0f, 0.25f, 1.0f, 2.5f, 30.0f, 88.0f};
+  const std::vector<float> original = x;
+  const int64_t n = static_cast<int64_t>(x.size());
+
+  ReluInPlace(x.data(), n);
+  for (int64_t i = 0; i < n; ++i) CHECK(x[i] == std::max(0.0f, original[i]));
+
+  x = original;
+  SigmoidInPlace(x.data(), n);
+  for (int64_t i = 0; i < n; ++i) {
+    CHECK(x[i] == Approx(1.0 / (1.0 + std::exp(-double{original[i]}))).epsilon(1e-6).margin(1e-12));
+  }
+
+  x = original;
+  GeluInPlace(x.data(), n);
+  for (int64_t i = 0; i < n; ++i) {
+    const double v = original[i];
+    CHECK(x[i] == Approx(0.5 * v * (1.0 + std::erf(v / std::sqrt(2.0)))).epsilon(1e-6).margin(1e-7));
+  }
+
+  std::vector<float> rows = {1.0f, 2.0f, 3.0f, 1000.0f, 1000.0f, -1000.0f};
+  SoftmaxRowsInPlace(rows.data(), 2, 3);
+  const double e = std::exp(1.0), e2 = std::exp(2.0), e3 = std::exp(3.0);
+  CHECK(rows[0] == Approx(e / (e + e2 + e3)));
+  CHECK(rows[1] == Approx(e2 / (e + e2 + e3)));
+  CHECK(rows[2] == Approx(e3 / (e + e2 + e3)));
+  CHECK(rows[3] == Approx(0.5));  // no overflow: max is subtracted first
+  CHECK(rows[4] == Approx(0.5));
+  CHECK(rows[5] == 0.0f);
+}
+
+}  // namespace
+}  // namespace fadelink::core
