@@ -33,7 +33,7 @@ include(FastddsgenGenerate)
 
 add_subdirectory(core)
 #add_subdirectory(codec)
-#add_subdirectory(idl)
+add_subdirectory(idl)
 #add_subdirectory(transport)
 #add_subdirectory(agents)
 if(FADELINK_BUILD_BENCH)
