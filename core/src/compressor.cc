@@ -1,0 +1,252 @@
+#include "fadelink/core/compressor.h"
+
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace fadelink::core {
+namespace {
+
+constexpr float kNaiveBatchNormEps = 1e-3f;  // naive_compress.py: BatchNorm2d(..., eps=1e-3)
+
+std::string ShapeString(std::span<const int64_t> shape) {
+  std::string s = "[";
+  for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
+  return s + "]";
+}
+
+Status ShapeError(std::string_view what, int64_t got, int64_t want) {
+  return Status(StatusCode::kShapeMismatch, std::string(what) + " has " + std::to_string(got) +
+                                                " entries, expected " + std::to_string(want));
+}
+
+// Checks the size of a bias that may be absent (empty).
+Status CheckBias(std::string_view what, const Eigen::VectorXf& bias, int64_t want) {
+  if (bias.size() != 0 && bias.size() != want) return ShapeError(what, bias.size(), want);
+  return OkStatus();
+}
+
+Status CheckBatchNorm(std::string_view what, const BatchNormParams& bn, int64_t want) {
+  for (const Eigen::VectorXf* v : {&bn.gamma, &bn.beta, &bn.mean, &bn.var}) {
+    if (v->size() != want) return ShapeError(what, v->size(), want);
+  }
+  return OkStatus();
+}
+
+// ReadFloat with a kNotFound that names the tensor when it is absent.
+Status ReadVector(const SafetensorsFile& file, const std::string& name,
+                  std::span<const int64_t> shape, std::vector<float>* out) {
+  if (file.Find(name) == nullptr) {
+    return Status(StatusCode::kNotFound, "tensor '" + name + "' is missing");
+  }
+  return file.ReadFloat(name, shape, out);
+}
+
+// Reads a conv weight [c_out, c_in, k, k] (c_out / c_in < 0: taken from the file) and its bias.
+StatusOr<ConvWeights> ReadConv(const SafetensorsFile& file, const std::string& prefix, int c_out,
+                               int c_in, int k) {
+  const std::string weight_name = prefix + "weight";
+  const TensorInfo* info = file.Find(weight_name);
+  if (info == nullptr) {
+    return Status(StatusCode::kNotFound, "tensor '" + weight_name + "' is missing");
+  }
+  const std::vector<int64_t>& shape = info->shape;
+  if (shape.size() != 4 || shape[2] != k || shape[3] != k || shape[0] <= 0 || shape[1] <= 0 ||
+      (c_out >= 0 && shape[0] != c_out) || (c_in >= 0 && shape[1] != c_in)) {
+    const std::string want = "[" + (c_out >= 0 ? std::to_string(c_out) : "C_out") + ", " +
+                             (c_in >= 0 ? std::to_string(c_in) : "C_in") + ", " +
+                             std::to_string(k) + ", " + std::to_string(k) + "]";
+    return Status(StatusCode::kShapeMismatch, "tensor '" + weight_name + "' has shape " +
+                                                  ShapeString(shape) + ", expected " + want);
+  }
+  ConvWeights conv;
+  conv.kernel = k;
+  std::vector<float> values;
+  FADELINK_RETURN_IF_ERROR(file.ReadFloat(weight_name, shape, &values));
+  conv.weight = ConstMatrixMap(values.data(), shape[0], shape[1] * k * k);
+  const std::vector<int64_t> bias_shape = {shape[0]};
+  FADELINK_RETURN_IF_ERROR(ReadVector(file, prefix + "bias", bias_shape, &values));
+  conv.bias = Eigen::Map<const Eigen::VectorXf>(values.data(), shape[0]);
+  return conv;
+}
+
+StatusOr<BatchNormParams> ReadBatchNorm(const SafetensorsFile& file, const std::string& prefix,
+                                        int channels) {
+  BatchNormParams bn;
+  bn.eps = kNaiveBatchNormEps;
+  const std::vector<int64_t> shape = {channels};
+  std::vector<float> values;
+  const std::pair<const char*, Eigen::VectorXf*> fields[] = {
+      {"weight", &bn.gamma}, {"bias", &bn.beta}, {"running_mean", &bn.mean},
+      {"running_var", &bn.var}};
+  for (const auto& [name, target] : fields) {
+    FADELINK_RETURN_IF_ERROR(ReadVector(file, prefix + name, shape, &values));
+    *target = Eigen::Map<const Eigen::VectorXf>(values.data(), channels);
+  }
+  return bn;
+}
+
+void ApplyRows(const Eigen::Ref<const RowMatrixXf>& in, const ConvWeights& w, RowMatrixXf* out) {
+  Linear(in, w.weight, w.bias, out);
+}
+
+void ConvRelu(ConstTensorView in, const ConvWeights& w, Tensor* out) {
+  Conv3x3(in, w, 1, out);
+  ReluInPlace(out->data(), out->size());
+}
+
+}  // namespace
+
+ChannelCompressor::~ChannelCompressor() = default;
+
+void ChannelCompressor::CompressCells(const Eigen::Ref<const RowMatrixXf>&, RowMatrixXf*) const {
+  FADELINK_CHECK(false, "CompressCells on a compressor that is not pointwise");
+}
+
+void ChannelCompressor::DecompressCells(const Eigen::Ref<const RowMatrixXf>&, RowMatrixXf*) const {
+  FADELINK_CHECK(false, "DecompressCells on a compressor that is not pointwise");
+}
+
+// ---- IdentityCompressor
+
+void IdentityCompressor::CompressCells(const Eigen::Ref<const RowMatrixXf>& in,
+                                       RowMatrixXf* out) const {
+  FADELINK_CHECK(in.cols() == channels_, "IdentityCompressor: input width != C");
+  *out = in;
+}
+
+void IdentityCompressor::DecompressCells(const Eigen::Ref<const RowMatrixXf>& in,
+                                         RowMatrixXf* out) const {
+  CompressCells(in, out);
+}
+
+void IdentityCompressor::CompressMap(ConstTensorView in, Tensor* out) const {
+  FADELINK_CHECK(in.channels() == channels_, "IdentityCompressor: input channels != C");
+  out->Resize(in.shape());
+  std::copy(in.data(), in.data() + in.size(), out->data());
+}
+
+void IdentityCompressor::DecompressMap(ConstTensorView in, Tensor* out) const {
+  CompressMap(in, out);
+}
+
+// ---- LinearCompressor
+
+StatusOr<std::unique_ptr<LinearCompressor>> LinearCompressor::FromWeights(RowMatrixXf enc_w,
+                                                                          Eigen::VectorXf enc_b,
+                                                                          RowMatrixXf dec_w,
+                                                                          Eigen::VectorXf dec_b) {
+  const int64_t c = enc_w.cols(), c_small = enc_w.rows();
+  if (c == 0 || c_small == 0) {
+    return Status(StatusCode::kShapeMismatch, "linear compressor: empty encoder weight");
+  }
+  if (dec_w.rows() != c || dec_w.cols() != c_small) {
+    return Status(StatusCode::kShapeMismatch,
+                  "linear compressor: decoder weight is [" + std::to_string(dec_w.rows()) + ", " +
+                      std::to_string(dec_w.cols()) + "], expected [" + std::to_string(c) + ", " +
+                      std::to_string(c_small) + "]");
+  }
+  FADELINK_RETURN_IF_ERROR(CheckBias("linear compressor: encoder bias", enc_b, c_small));
+  FADELINK_RETURN_IF_ERROR(CheckBias("linear compressor: decoder bias", dec_b, c));
+  ConvWeights encoder{std::move(enc_w), std::move(enc_b), 1};
+  ConvWeights decoder{std::move(dec_w), std::move(dec_b), 1};
+  return std::unique_ptr<LinearCompressor>(
+      new LinearCompressor(std::move(encoder), std::move(decoder)));
+}
+
+void LinearCompressor::CompressCells(const Eigen::Ref<const RowMatrixXf>& in,
+                                     RowMatrixXf* out) const {
+  ApplyRows(in, encoder_, out);
+}
+
+void LinearCompressor::DecompressCells(const Eigen::Ref<const RowMatrixXf>& in,
+                                       RowMatrixXf* out) const {
+  ApplyRows(in, decoder_, out);
+}
+
+void LinearCompressor::CompressMap(ConstTensorView in, Tensor* out) const {
+  Conv1x1(in, encoder_, out);
+}
+
+void LinearCompressor::DecompressMap(ConstTensorView in, Tensor* out) const {
+  Conv1x1(in, decoder_, out);
+}
+
+// ---- NaiveCompressor
+
+StatusOr<std::unique_ptr<NaiveCompressor>> NaiveCompressor::FromLayers(
+    const ConvWeights& encoder, const BatchNormParams& encoder_bn, const ConvWeights& decoder0,
+    const BatchNormParams& decoder0_bn, const ConvWeights& decoder1,
+    const BatchNormParams& decoder1_bn) {
+  const ConvWeights* convs[] = {&encoder, &decoder0, &decoder1};
+  const char* names[] = {"encoder", "decoder0", "decoder1"};
+  for (int i = 0; i < 3; ++i) {
+    if (convs[i]->kernel != 3 || convs[i]->weight.rows() == 0 ||
+        convs[i]->weight.cols() % 9 != 0 || convs[i]->weight.cols() == 0) {
+      return Status(StatusCode::kShapeMismatch,
+                    std::string("naive compressor: ") + names[i] + " is not a 3x3 conv");
+    }
+    FADELINK_RETURN_IF_ERROR(CheckBias(std::string("naive compressor: ") + names[i] + " bias",
+                                       convs[i]->bias, convs[i]->out_channels()));
+  }
+  const int c = encoder.in_channels(), c_small = encoder.out_channels();
+  if (decoder0.in_channels() != c_small || decoder0.out_channels() != c ||
+      decoder1.in_channels() != c || decoder1.out_channels() != c) {
+    return Status(StatusCode::kShapeMismatch,
+                  "naive compressor: layers do not chain C=" + std::to_string(c) + " -> C'=" +
+                      std::to_string(c_small) + " -> C -> C");
+  }
+  FADELINK_RETURN_IF_ERROR(CheckBatchNorm("naive compressor: encoder BN", encoder_bn, c_small));
+  FADELINK_RETURN_IF_ERROR(CheckBatchNorm("naive compressor: decoder0 BN", decoder0_bn, c));
+  FADELINK_RETURN_IF_ERROR(CheckBatchNorm("naive compressor: decoder1 BN", decoder1_bn, c));
+  return std::unique_ptr<NaiveCompressor>(new NaiveCompressor(FoldBatchNorm(encoder, encoder_bn),
+                                                              FoldBatchNorm(decoder0, decoder0_bn),
+                                                              FoldBatchNorm(decoder1, decoder1_bn)));
+}
+
+void NaiveCompressor::CompressMap(ConstTensorView in, Tensor* out) const {
+  ConvRelu(in, encoder_, out);
+}
+
+void NaiveCompressor::DecompressMap(ConstTensorView in, Tensor* out) const {
+  thread_local Tensor hidden;
+  ConvRelu(in, decoder0_, &hidden);
+  ConvRelu(hidden, decoder1_, out);
+}
+
+// ---- loading
+
+StatusOr<std::unique_ptr<ChannelCompressor>> LoadCompressor(const SafetensorsFile& file,
+                                                            std::string_view prefix) {
+  const std::string p(prefix);
+  if (file.Find(p + "encoder.weight") != nullptr) {
+    FADELINK_ASSIGN_OR_RETURN(ConvWeights encoder, ReadConv(file, p + "encoder.", -1, -1, 1));
+    FADELINK_ASSIGN_OR_RETURN(
+        ConvWeights decoder,
+        ReadConv(file, p + "decoder.", encoder.in_channels(), encoder.out_channels(), 1));
+    FADELINK_ASSIGN_OR_RETURN(
+        std::unique_ptr<LinearCompressor> linear,
+        LinearCompressor::FromWeights(std::move(encoder.weight), std::move(encoder.bias),
+                                      std::move(decoder.weight), std::move(decoder.bias)));
+    return std::unique_ptr<ChannelCompressor>(std::move(linear));
+  }
+  if (file.Find(p + "encoder.0.weight") != nullptr) {
+    FADELINK_ASSIGN_OR_RETURN(ConvWeights encoder, ReadConv(file, p + "encoder.0.", -1, -1, 3));
+    const int c = encoder.in_channels(), c_small = encoder.out_channels();
+    FADELINK_ASSIGN_OR_RETURN(BatchNormParams encoder_bn,
+                              ReadBatchNorm(file, p + "encoder.1.", c_small));
+    FADELINK_ASSIGN_OR_RETURN(ConvWeights decoder0, ReadConv(file, p + "decoder.0.", c, c_small, 3));
+    FADELINK_ASSIGN_OR_RETURN(BatchNormParams decoder0_bn, ReadBatchNorm(file, p + "decoder.1.", c));
+    FADELINK_ASSIGN_OR_RETURN(ConvWeights decoder1, ReadConv(file, p + "decoder.3.", c, c, 3));
+    FADELINK_ASSIGN_OR_RETURN(BatchNormParams decoder1_bn, ReadBatchNorm(file, p + "decoder.4.", c));
+    FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<NaiveCompressor> naive,
+                              NaiveCompressor::FromLayers(encoder, encoder_bn, decoder0,
+                                                          decoder0_bn, decoder1, decoder1_bn));
+    return std::unique_ptr<ChannelCompressor>(std::move(naive));
+  }
+  return Status(StatusCode::kNotFound, "no compressor at prefix '" + p + "': neither '" + p +
+                                           "encoder.weight' (linear) nor '" + p +
+                                           "encoder.0.weight' (naive) is present");
+}
+
+}  // namespace fadelink::core
