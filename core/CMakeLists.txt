@@ -2,6 +2,8 @@ add_library(fadelink_core SHARED
   src/status.cc
   src/bev_grid.cc
   src/half.cc
+  src/file_io.cc
+  src/safetensors.cc
   src/ops.cc
 )
 add_library(fadelink::core ALIAS fadelink_core)

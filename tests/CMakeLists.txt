@@ -5,9 +5,17 @@ include(Catch)
 add_executable(fadelink_core_tests
   core/status_test.cc
   core/bev_grid_test.cc
+  core/safetensors_test.cc
   core/ops_test.cc
 )
 target_link_libraries(fadelink_core_tests PRIVATE fadelink::core fadelink::options Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_core_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
 catch_discover_tests(fadelink_core_tests TEST_PREFIX "core:" PROPERTIES LABELS core)
+
+add_executable(fadelink_agents_tests
+  agents/scene_test.cc
+  agents/lidar_test.cc
+)
+target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options Catch2::Catch2WithMain)
+catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABELS agents)

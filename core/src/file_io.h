@@ -1,0 +1,40 @@
+// Internal to fadelink::core: read-only file mappings, whole-file writes and shape arithmetic
+// shared by the safetensors and npy readers/writers.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+
+#include "fadelink/core/status.h"
+
+namespace fadelink::core::internal {
+
+// A read-only, private memory mapping of a whole file. An empty file maps to an empty span.
+class MappedFile {
+ public:
+  // Errors: kNotFound (no such file), kIoError (open, stat, a directory, mmap).
+  static StatusOr<std::unique_ptr<MappedFile>> Open(const std::string& path);
+  ~MappedFile();
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+
+  std::span<const uint8_t> bytes() const { return {data_, size_}; }
+
+ private:
+  MappedFile() = default;
+  const uint8_t* data_ = nullptr;
+  size_t size_ = 0;
+};
+
+// Product of non-negative dims (1 for an empty shape); false when it overflows int64.
+bool ShapeElements(std::span<const int64_t> shape, int64_t* elements);
+// "[2, 3, 4]" for messages.
+std::string ShapeString(std::span<const int64_t> shape);
+
+// Writes `bytes` to `path`, replacing it; kIoError naming the path on any failure.
+Status WriteFileBytes(const std::string& path, std::span<const uint8_t> bytes);
+
+}  // namespace fadelink::core::internal
