@@ -290,6 +290,51 @@ void BilinearSample(ConstTensorView in, float x, float y, float* out_channels) {
   }
 }
 
+namespace {
+
+// One output cell of the warp: the four taps are base, base + 1, base + W, base + W + 1 (the
+// base is clamped into the map, and taps that fall in the zero padding get weight 0), so the
+// per-channel loop needs no index arithmetic and no bounds checks. Requires H, W >= 2.
+struct WarpTap {
+  int32_t base;
+  float w[4];
+};
+
+WarpTap MakeWarpTap(double x, double y, int h, int wd) {
+  WarpTap t{0, {0.0f, 0.0f, 0.0f, 0.0f}};
+  if (!(x > -1.0 && x < wd && y > -1.0 && y < h)) return t;  // every tap is padding
+  const BilinearTaps taps = ComputeTaps(x, y, h, wd);
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  const int bx = std::clamp(x0, 0, wd - 2), by = std::clamp(y0, 0, h - 2);
+  t.base = by * wd + bx;
+  for (int dy = 0; dy < 2; ++dy) {
+    for (int dx = 0; dx < 2; ++dx) {
+      const int k = dy * 2 + dx;
+      if (taps.weight[k] == 0.0f) continue;  // padding (or a zero weight: adds nothing)
+      t.w[(y0 + dy - by) * 2 + (x0 + dx - bx)] = taps.weight[k];
+    }
+  }
+  return t;
+}
+
+// Applies the grid to kBlock channels per pass over the cells: the tap is loaded once per
+// block, and kBlock planes stay in cache together. Reads happen in plain scalar form on purpose:
+// AVX-512 gathers measured ~4x slower than scalar loads on this machine kind.
+template <int kBlock>
+void ApplyWarpBlock(const float* __restrict src, float* __restrict dst, const WarpTap* taps,
+                    int64_t hw, int wd) {
+  for (int64_t k = 0; k < hw; ++k) {
+    const WarpTap t = taps[k];
+#pragma GCC unroll 8
+    for (int u = 0; u < kBlock; ++u) {
+      const float* p = src + u * hw + t.base;
+      dst[u * hw + k] = t.w[0] * p[0] + t.w[1] * p[1] + t.w[2] * p[wd] + t.w[3] * p[wd + 1];
+    }
+  }
+}
+
+}  // namespace
+
 void WarpAffine(ConstTensorView in, std::span<const float, 16> ego_to_neighbor, float cell_size,
                 Tensor* out) {
   FADELINK_CHECK(cell_size > 0.0f, "WarpAffine: cell size must be positive");
@@ -302,37 +347,45 @@ void WarpAffine(ConstTensorView in, std::span<const float, 16> ego_to_neighbor, 
   // normalize_pairwise_tfm: rows/cols [0,1] and [0,1,3] of the 4x4, rescaled to [-1, 1] units.
   const double a00 = m[0], a01 = double{m[1]} * h / wd, a02 = m[3] / (double{cell_size} * wd) * 2;
   const double a10 = double{m[4]} * wd / h, a11 = m[5], a12 = m[7] / (double{cell_size} * h) * 2;
-
-  thread_local std::vector<BilinearTaps> grid;
-  if (grid.size() < static_cast<size_t>(hw)) grid.resize(hw);
-  BilinearTaps* taps = grid.data();
-  for (int i = 0; i < h; ++i) {
-    // affine_grid, align_corners=False: pixel centres at (2i + 1) / n - 1.
+  // Sample position (pixel coordinates) of output cell (i, j): affine_grid with
+  // align_corners=False puts pixel centres at (2i + 1) / n - 1; grid_sample unnormalises with
+  // ((g + 1) * n - 1) / 2.
+  auto sample_point = [&](int i, int j, double* x, double* y) {
     const double yn = (2.0 * i + 1.0) / h - 1.0;
-    for (int j = 0; j < wd; ++j) {
-      const double xn = (2.0 * j + 1.0) / wd - 1.0;
-      const double gx = a00 * xn + a01 * yn + a02;
-      const double gy = a10 * xn + a11 * yn + a12;
-      // grid_sample unnormalise, align_corners=False.
-      const double x = ((gx + 1.0) * wd - 1.0) / 2.0;
-      const double y = ((gy + 1.0) * h - 1.0) / 2.0;
-      BilinearTaps& t = taps[int64_t{i} * wd + j];
-      if (x > -2.0 && x < wd + 1.0 && y > -2.0 && y < h + 1.0) {
-        t = ComputeTaps(x, y, h, wd);
-      } else {
-        t = BilinearTaps{{0, 0, 0, 0}, {0.0f, 0.0f, 0.0f, 0.0f}};
+    const double xn = (2.0 * j + 1.0) / wd - 1.0;
+    *x = ((a00 * xn + a01 * yn + a02 + 1.0) * wd - 1.0) / 2.0;
+    *y = ((a10 * xn + a11 * yn + a12 + 1.0) * h - 1.0) / 2.0;
+  };
+
+  if (h < 2 || wd < 2) {  // degenerate maps: no 2 x 2 base; sample cell by cell
+    std::vector<float> values(c);
+    for (int i = 0; i < h; ++i) {
+      for (int j = 0; j < wd; ++j) {
+        double x, y;
+        sample_point(i, j, &x, &y);
+        BilinearSample(in, static_cast<float>(x), static_cast<float>(y), values.data());
+        for (int ch = 0; ch < c; ++ch) out->at(ch, i, j) = values[ch];
       }
     }
+    return;
   }
-  // Same grid for every channel: one plane (fits L1/L2) at a time.
-  for (int ch = 0; ch < c; ++ch) {
-    const float* __restrict src = in.channel_data(ch);
-    float* __restrict dst = out->channel_data(ch);
-    for (int64_t k = 0; k < hw; ++k) {
-      const BilinearTaps& t = taps[k];
-      dst[k] = t.weight[0] * src[t.index[0]] + t.weight[1] * src[t.index[1]] +
-               t.weight[2] * src[t.index[2]] + t.weight[3] * src[t.index[3]];
+
+  thread_local std::vector<WarpTap> grid;
+  if (grid.size() < static_cast<size_t>(hw)) grid.resize(hw);
+  for (int i = 0; i < h; ++i) {
+    for (int j = 0; j < wd; ++j) {
+      double x, y;
+      sample_point(i, j, &x, &y);
+      grid[int64_t{i} * wd + j] = MakeWarpTap(x, y, h, wd);
     }
+  }
+  constexpr int kBlock = 8;
+  int ch = 0;
+  for (; ch + kBlock <= c; ch += kBlock) {
+    ApplyWarpBlock<kBlock>(in.channel_data(ch), out->channel_data(ch), grid.data(), hw, wd);
+  }
+  for (; ch < c; ++ch) {
+    ApplyWarpBlock<1>(in.channel_data(ch), out->channel_data(ch), grid.data(), hw, wd);
   }
 }
 

@@ -1,3 +1,6 @@
+// GCC 12 false positive inside its AVX-512 intrinsics when Eigen reductions are inlined.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
 #include "fadelink/core/ops.h"
 
 #include <array>
@@ -206,6 +209,159 @@ TEST_CASE("Activations equal their formulas", "[core][ops]") {
   CHECK(rows[3] == Approx(0.5));  // no overflow: max is subtracted first
   CHECK(rows[4] == Approx(0.5));
   CHECK(rows[5] == 0.0f);
+}
+
+TEST_CASE("LayerNormChannels equals nn.LayerNorm over channels", "[core][ops]") {
+  std::mt19937 rng(6);
+  Tensor in = RandomTensor({12, 4, 5}, rng);
+  for (int64_t i = 0; i < in.size(); ++i) in.data()[i] = in.data()[i] * 3.0f + 5.0f;  // offset mean
+  Eigen::VectorXf gamma(12), beta(12);
+  for (int i = 0; i < 12; ++i) gamma[i] = 0.5f + 0.1f * i, beta[i] = 0.2f * i - 1.0f;
+  Tensor out;
+  LayerNormChannels(in, gamma, beta, 1e-5f, &out);
+  REQUIRE(out.shape() == in.shape());
+  Tensor expected(in.shape());
+  for (int y = 0; y < 4; ++y) {
+    for (int x = 0; x < 5; ++x) {
+      double mean = 0.0, var = 0.0;
+      for (int c = 0; c < 12; ++c) mean += in.at(c, y, x);
+      mean /= 12;
+      for (int c = 0; c < 12; ++c) var += (in.at(c, y, x) - mean) * (in.at(c, y, x) - mean);
+      var /= 12;
+      for (int c = 0; c < 12; ++c) {
+        expected.at(c, y, x) =
+            static_cast<float>((in.at(c, y, x) - mean) / std::sqrt(var + 1e-5) * gamma[c] + beta[c]);
+      }
+    }
+  }
+  CHECK(MaxError(out, expected) < 1e-5);
+}
+
+TEST_CASE("GaussianSmooth equals Where2Comm's unnormalised 5x5 kernel with zero padding", "[core][ops]") {
+  std::mt19937 rng(7);
+  const Tensor plane = RandomTensor({1, 9, 11}, rng);
+  for (const int k : {5, 3}) {
+    const double sigma = k == 5 ? 1.0 : 0.7;
+    Tensor out;
+    GaussianSmooth(plane, k, static_cast<float>(sigma), &out);
+    REQUIRE(out.shape() == plane.shape());
+    const int r = k / 2;
+    Tensor expected(plane.shape());
+    for (int y = 0; y < 9; ++y) {
+      for (int x = 0; x < 11; ++x) {
+        double sum = 0.0;
+        for (int dy = -r; dy <= r; ++dy) {
+          for (int dx = -r; dx <= r; ++dx) {
+            if (y + dy < 0 || y + dy >= 9 || x + dx < 0 || x + dx >= 11) continue;
+            sum += 1.0 / (2.0 * std::numbers::pi * sigma) *
+                   std::exp(-(dx * dx + dy * dy) / (2.0 * sigma * sigma)) * plane.at(0, y + dy, x + dx);
+          }
+        }
+        expected.at(0, y, x) = static_cast<float>(sum);
+      }
+    }
+    CHECK(MaxError(out, expected) < 1e-5);
+  }
+  // The centre weight of the k = 5, sigma = 1 kernel is 1 / (2 pi): not normalised.
+  Tensor impulse(1, 7, 7), out;
+  impulse.at(0, 3, 3) = 1.0f;
+  GaussianSmooth(impulse, 5, 1.0f, &out);
+  CHECK(out.at(0, 3, 3) == Approx(1.0 / (2.0 * std::numbers::pi)));
+  CHECK(out.at(0, 3, 5) == Approx(std::exp(-2.0) / (2.0 * std::numbers::pi)));
+  CHECK(out.at(0, 0, 3) == 0.0f);
+}
+
+TEST_CASE("BilinearSample interpolates and pads with zeros", "[core][ops]") {
+  std::mt19937 rng(8);
+  const Tensor in = RandomTensor({3, 4, 5}, rng);
+  float v[3];
+  BilinearSample(in, 2.0f, 1.0f, v);
+  for (int c = 0; c < 3; ++c) CHECK(v[c] == in.at(c, 1, 2));
+  BilinearSample(in, 2.25f, 1.5f, v);
+  for (int c = 0; c < 3; ++c) {
+    const double top = 0.75 * in.at(c, 1, 2) + 0.25 * in.at(c, 1, 3);
+    const double bottom = 0.75 * in.at(c, 2, 2) + 0.25 * in.at(c, 2, 3);
+    CHECK(v[c] == Approx(0.5 * top + 0.5 * bottom).margin(1e-6));
+  }
+  BilinearSample(in, -0.5f, 0.0f, v);  // half of the first column, half padding
+  for (int c = 0; c < 3; ++c) CHECK(v[c] == Approx(0.5 * in.at(c, 0, 0)).margin(1e-6));
+  BilinearSample(in, 4.0f, 3.75f, v);  // bottom edge
+  for (int c = 0; c < 3; ++c) CHECK(v[c] == Approx(0.25 * in.at(c, 3, 4)).margin(1e-6));
+  for (const auto& [x, y] : {std::pair{-1.0f, 1.0f}, std::pair{5.0f, 1.0f}, std::pair{2.0f, 4.0f},
+                             std::pair{1e30f, -1e30f}, std::pair{NAN, 0.0f}}) {
+    BilinearSample(in, x, y, v);
+    for (int c = 0; c < 3; ++c) CHECK(v[c] == 0.0f);
+  }
+}
+
+std::array<float, 16> Transform(double yaw_deg, double tx, double ty) {
+  const double yaw = yaw_deg * std::numbers::pi / 180.0;
+  std::array<float, 16> m{};
+  m[0] = static_cast<float>(std::cos(yaw)), m[1] = static_cast<float>(-std::sin(yaw));
+  m[4] = static_cast<float>(std::sin(yaw)), m[5] = static_cast<float>(std::cos(yaw));
+  m[10] = m[15] = 1.0f;
+  m[3] = static_cast<float>(tx), m[7] = static_cast<float>(ty);
+  return m;
+}
+
+TEST_CASE("WarpAffine: identity, whole-cell translation, 90 degree rotation", "[core][ops]") {
+  std::mt19937 rng(9);
+  const int h = 6, w = 10;
+  const float cell = 0.8f;
+  const Tensor in = RandomTensor({4, h, w}, rng);
+  Tensor out;
+
+  WarpAffine(in, Transform(0, 0, 0), cell, &out);
+  REQUIRE(out.shape() == in.shape());
+  CHECK(MaxError(out, in) < 1e-6);
+
+  // Output cell (y, x) sees the neighbour's cell (y + 1, x + 2).
+  WarpAffine(in, Transform(0, 2 * cell, 1 * cell), cell, &out);
+  for (int c = 0; c < 4; ++c) {
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const float want = (y + 1 < h && x + 2 < w) ? in.at(c, y + 1, x + 2) : 0.0f;
+        CHECK(out.at(c, y, x) == Approx(want).margin(1e-6));
+      }
+    }
+  }
+
+  // Yaw 90: metric (x, y) -> (-y, x); with the grid centred between cells (even H, W) every
+  // output cell centre lands on an input cell centre.
+  WarpAffine(in, Transform(90, 0, 0), cell, &out);
+  int inside = 0;
+  for (int c = 0; c < 4; ++c) {
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const int xs = (h + w) / 2 - 1 - y, ys = x - w / 2 + h / 2;
+        const bool in_map = xs >= 0 && xs < w && ys >= 0 && ys < h;
+        inside += in_map;
+        CHECK(out.at(c, y, x) == Approx(in_map ? in.at(c, ys, xs) : 0.0f).margin(1e-5));
+      }
+    }
+  }
+  CHECK(inside == 4 * h * h);  // the rotated 10 x 6 map covers a 6 x 6 square of the output
+}
+
+TEST_CASE("WarpAffine equals BilinearSample at every cell for a general transform", "[core][ops]") {
+  std::mt19937 rng(10);
+  const int h = 12, w = 20;
+  const float cell = 0.4f;
+  const Tensor in = RandomTensor({3, h, w}, rng);
+  const std::array<float, 16> m = Transform(23.0, 1.3, -0.7);
+  Tensor out;
+  WarpAffine(in, m, cell, &out);
+  // Metric position of each output cell centre, transformed, back to pixel coordinates.
+  float v[3];
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const double px = (x + 0.5 - w / 2.0) * cell, py = (y + 0.5 - h / 2.0) * cell;
+      const double qx = m[0] * px + m[1] * py + m[3], qy = m[4] * px + m[5] * py + m[7];
+      BilinearSample(in, static_cast<float>(qx / cell + w / 2.0 - 0.5),
+                     static_cast<float>(qy / cell + h / 2.0 - 0.5), v);
+      for (int c = 0; c < 3; ++c) CHECK(out.at(c, y, x) == Approx(v[c]).margin(1e-5));
+    }
+  }
 }
 
 }  // namespace
