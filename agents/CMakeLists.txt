@@ -1,6 +1,7 @@
 add_library(fadelink_agents STATIC
   src/scene.cc
   src/lidar.cc
+  src/bev_encoder.cc
 )
 add_library(fadelink::agents ALIAS fadelink_agents)
 target_include_directories(fadelink_agents PUBLIC

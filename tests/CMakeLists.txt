@@ -6,7 +6,9 @@ add_executable(fadelink_core_tests
   core/status_test.cc
   core/bev_grid_test.cc
   core/safetensors_test.cc
+  core/npy_test.cc
   core/ops_test.cc
+  core/compressor_test.cc
 )
 target_link_libraries(fadelink_core_tests PRIVATE fadelink::core fadelink::options Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_core_tests PRIVATE
@@ -16,6 +18,7 @@ catch_discover_tests(fadelink_core_tests TEST_PREFIX "core:" PROPERTIES LABELS c
 add_executable(fadelink_agents_tests
   agents/scene_test.cc
   agents/lidar_test.cc
+  agents/bev_encoder_test.cc
 )
 target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options Catch2::Catch2WithMain)
 catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABELS agents)
