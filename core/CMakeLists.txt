@@ -5,6 +5,7 @@ add_library(fadelink_core SHARED
   src/file_io.cc
   src/safetensors.cc
   src/ops.cc
+  src/compressor.cc
 )
 add_library(fadelink::core ALIAS fadelink_core)
 set_target_properties(fadelink_core PROPERTIES OUTPUT_NAME fadelink_core EXPORT_NAME core)

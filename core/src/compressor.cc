@@ -4,16 +4,12 @@
 #include <utility>
 #include <vector>
 
+#include "file_io.h"
+
 namespace fadelink::core {
 namespace {
 
 constexpr float kNaiveBatchNormEps = 1e-3f;  // naive_compress.py: BatchNorm2d(..., eps=1e-3)
-
-std::string ShapeString(std::span<const int64_t> shape) {
-  std::string s = "[";
-  for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
-  return s + "]";
-}
 
 Status ShapeError(std::string_view what, int64_t got, int64_t want) {
   return Status(StatusCode::kShapeMismatch, std::string(what) + " has " + std::to_string(got) +
@@ -33,22 +29,13 @@ Status CheckBatchNorm(std::string_view what, const BatchNormParams& bn, int64_t 
   return OkStatus();
 }
 
-// ReadFloat with a kNotFound that names the tensor when it is absent.
-Status ReadVector(const SafetensorsFile& file, const std::string& name,
-                  std::span<const int64_t> shape, std::vector<float>* out) {
-  if (file.Find(name) == nullptr) {
-    return Status(StatusCode::kNotFound, "tensor '" + name + "' is missing");
-  }
-  return file.ReadFloat(name, shape, out);
-}
-
 // Reads a conv weight [c_out, c_in, k, k] (c_out / c_in < 0: taken from the file) and its bias.
 StatusOr<ConvWeights> ReadConv(const SafetensorsFile& file, const std::string& prefix, int c_out,
                                int c_in, int k) {
   const std::string weight_name = prefix + "weight";
   const TensorInfo* info = file.Find(weight_name);
   if (info == nullptr) {
-    return Status(StatusCode::kNotFound, "tensor '" + weight_name + "' is missing");
+    return Status(StatusCode::kNotFound, "tensor '" + weight_name + "': not in the file");
   }
   const std::vector<int64_t>& shape = info->shape;
   if (shape.size() != 4 || shape[2] != k || shape[3] != k || shape[0] <= 0 || shape[1] <= 0 ||
@@ -56,8 +43,8 @@ StatusOr<ConvWeights> ReadConv(const SafetensorsFile& file, const std::string& p
     const std::string want = "[" + (c_out >= 0 ? std::to_string(c_out) : "C_out") + ", " +
                              (c_in >= 0 ? std::to_string(c_in) : "C_in") + ", " +
                              std::to_string(k) + ", " + std::to_string(k) + "]";
-    return Status(StatusCode::kShapeMismatch, "tensor '" + weight_name + "' has shape " +
-                                                  ShapeString(shape) + ", expected " + want);
+    return Status(StatusCode::kShapeMismatch, "tensor '" + weight_name + "': shape " +
+                                                  internal::ShapeString(shape) + ", expected " + want);
   }
   ConvWeights conv;
   conv.kernel = k;
@@ -65,7 +52,7 @@ StatusOr<ConvWeights> ReadConv(const SafetensorsFile& file, const std::string& p
   FADELINK_RETURN_IF_ERROR(file.ReadFloat(weight_name, shape, &values));
   conv.weight = ConstMatrixMap(values.data(), shape[0], shape[1] * k * k);
   const std::vector<int64_t> bias_shape = {shape[0]};
-  FADELINK_RETURN_IF_ERROR(ReadVector(file, prefix + "bias", bias_shape, &values));
+  FADELINK_RETURN_IF_ERROR(file.ReadFloat(prefix + "bias", bias_shape, &values));
   conv.bias = Eigen::Map<const Eigen::VectorXf>(values.data(), shape[0]);
   return conv;
 }
@@ -80,7 +67,7 @@ StatusOr<BatchNormParams> ReadBatchNorm(const SafetensorsFile& file, const std::
       {"weight", &bn.gamma}, {"bias", &bn.beta}, {"running_mean", &bn.mean},
       {"running_var", &bn.var}};
   for (const auto& [name, target] : fields) {
-    FADELINK_RETURN_IF_ERROR(ReadVector(file, prefix + name, shape, &values));
+    FADELINK_RETURN_IF_ERROR(file.ReadFloat(prefix + name, shape, &values));
     *target = Eigen::Map<const Eigen::VectorXf>(values.data(), channels);
   }
   return bn;

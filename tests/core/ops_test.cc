@@ -11,67 +11,16 @@
 
 #include <catch2/catch.hpp>
 
+#include "reference_ops.h"
+
 namespace fadelink::core {
 namespace {
 
-Tensor RandomTensor(Shape3 shape, std::mt19937& rng) {
-  std::normal_distribution<float> normal(0.0f, 1.0f);
-  Tensor t(shape);
-  for (int64_t i = 0; i < t.size(); ++i) t.data()[i] = normal(rng);
-  return t;
-}
+using testing::MaxError;
+using testing::RandomConv;
+using testing::RandomTensor;
+using testing::ReferenceConv;
 
-ConvWeights RandomConv(int c_out, int c_in, int k, bool bias, std::mt19937& rng) {
-  std::normal_distribution<float> normal(0.0f, 0.3f);
-  ConvWeights w;
-  w.kernel = k;
-  w.weight.resize(c_out, c_in * k * k);
-  for (int64_t i = 0; i < w.weight.size(); ++i) w.weight.data()[i] = normal(rng);
-  if (bias) {
-    w.bias.resize(c_out);
-    for (int i = 0; i < c_out; ++i) w.bias[i] = normal(rng);
-  }
-  return w;
-}
-
-// Naive k x k convolution, zero padding k / 2, explicit loops in double.
-Tensor ReferenceConv(const Tensor& in, const ConvWeights& w, int stride) {
-  const int k = w.kernel, pad = k / 2;
-  const int c_in = in.channels(), h = in.height(), wd = in.width();
-  const int h_out = (h + 2 * pad - k) / stride + 1, w_out = (wd + 2 * pad - k) / stride + 1;
-  Tensor out(w.out_channels(), h_out, w_out);
-  for (int o = 0; o < w.out_channels(); ++o) {
-    for (int y = 0; y < h_out; ++y) {
-      for (int x = 0; x < w_out; ++x) {
-        double sum = w.bias.size() ? w.bias[o] : 0.0;
-        for (int c = 0; c < c_in; ++c) {
-          for (int ky = 0; ky < k; ++ky) {
-            for (int kx = 0; kx < k; ++kx) {
-              const int yi = y * stride + ky - pad, xi = x * stride + kx - pad;
-              if (yi < 0 || yi >= h || xi < 0 || xi >= wd) continue;
-              sum += double{w.weight(o, (c * k + ky) * k + kx)} * in.at(c, yi, xi);
-            }
-          }
-        }
-        out.at(o, y, x) = static_cast<float>(sum);
-      }
-    }
-  }
-  return out;
-}
-
-// max |a - b| / max(|b|, 1): relative for large values, absolute near zero.
-double MaxError(const float* a, const float* b, int64_t n) {
-  double worst = 0.0;
-  for (int64_t i = 0; i < n; ++i) {
-    worst = std::max(worst, std::abs(double{a[i]} - b[i]) / std::max(1.0, std::abs(double{b[i]})));
-  }
-  return worst;
-}
-double MaxError(const Tensor& a, const Tensor& b) {
-  REQUIRE(a.shape() == b.shape());
-  return MaxError(a.data(), b.data(), a.size());
-}
 
 TEST_CASE("Conv1x1 equals the reference loop and reuses its output", "[core][ops]") {
   std::mt19937 rng(1);
@@ -110,24 +59,12 @@ TEST_CASE("Conv1x1AtCells equals the dense conv at those cells", "[core][ops]") 
 
 TEST_CASE("FoldBatchNorm equals conv followed by batch norm", "[core][ops]") {
   std::mt19937 rng(3);
-  std::uniform_real_distribution<float> uniform(0.2f, 2.0f);
   const Tensor in = RandomTensor({8, 6, 5}, rng);
   for (const int k : {1, 3}) {
     const ConvWeights conv = RandomConv(4, 8, k, k == 3, rng);
-    BatchNormParams bn;
-    bn.eps = 1e-3f;
-    bn.gamma.resize(4), bn.beta.resize(4), bn.mean.resize(4), bn.var.resize(4);
-    for (int i = 0; i < 4; ++i) {
-      bn.gamma[i] = uniform(rng), bn.beta[i] = uniform(rng) - 1.0f;
-      bn.mean[i] = uniform(rng) - 1.0f, bn.var[i] = uniform(rng);
-    }
+    const BatchNormParams bn = testing::RandomBatchNorm(4, 1e-3f, rng);
     Tensor expected = ReferenceConv(in, conv, 1);
-    for (int o = 0; o < 4; ++o) {
-      for (int64_t i = 0; i < expected.shape().cells(); ++i) {
-        float& v = expected.channel_data(o)[i];
-        v = (v - bn.mean[o]) / std::sqrt(bn.var[o] + bn.eps) * bn.gamma[o] + bn.beta[o];
-      }
-    }
+    testing::ReferenceBatchNorm(bn, /*relu=*/false, &expected);
     const ConvWeights folded = FoldBatchNorm(conv, bn);
     Tensor out;
     if (k == 1) {
