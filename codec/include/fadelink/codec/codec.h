@@ -144,7 +144,8 @@ class Encoder {
   // Runs only the selection policy (same errors as Encode).
   Status Select(const EncodeInput& input, Selection* out);
 
-  // Exact size of the message that sending `cells` (any order) would produce without zstd.
+  // Exact size of the message that sending `cells` (any order) would produce without zstd, with
+  // this encoder's quantisation. Allocates (a sorted copy).
   size_t EncodedSize(std::span<const int32_t> cells, int height, int width, int coded_channels) const;
 
  private:
@@ -175,6 +176,9 @@ struct DecoderOptions {
   // C' -> C on the receiver; must be the decompressor matching the sender's compressor. Needed
   // only when expanding a message with C' < C. Not owned.
   const core::ChannelCompressor* compressor = nullptr;
+  // Refuse (kResourceExhausted) any message whose decoded output or decompressed body would
+  // exceed this many bytes: a 128-byte header can claim a 65535^3 map.
+  size_t max_output_bytes = size_t{1} << 30;
 };
 
 class Decoder {
@@ -194,7 +198,9 @@ class Decoder {
   // than its header says), kChecksumMismatch, kCorrupt (zstd frame invalid, index section
   // malformed, unsorted or duplicated cells, popcount != k, non-canonical varint, non-finite
   // values or int8 scales), kOutOfRange (a cell >= H*W), kFailedPrecondition (C' < C, expansion
-  // asked and no compressor given), kShapeMismatch (decompressor does not map C' -> C).
+  // asked and no compressor given), kShapeMismatch (decompressor does not map C' -> C),
+  // kResourceExhausted (output larger than max_output_bytes). On error *out is unspecified.
+  // C' == C is always decoded as identity (no decompressor needed).
   // `expand` = true decompresses to C channels.
   Status DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, bool expand = true);
   Status DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out, bool expand = false);

@@ -1,0 +1,196 @@
+#include <zstd.h>
+
+#include <algorithm>
+#include <bit>
+#include <string>
+
+#include "codec_internal.h"
+#include "fadelink/codec/codec.h"
+#include "fadelink/core/compressor.h"
+
+namespace fadelink::codec {
+
+struct Decoder::Impl {
+  DecoderOptions options;
+  std::vector<uint8_t> body;   // zstd output
+  std::vector<int32_t> cells;  // dense decode
+  std::vector<float> coded;    // [rows, C'], rows = k rounded up to a power of two
+  std::array<core::RowMatrixXf, 33> expanded;  // per power-of-two row count (see encoder.cc)
+  core::Tensor coded_map, expanded_map;        // non-pointwise decompressors
+  ZSTD_DCtx* zstd = nullptr;
+
+  ~Impl() { ZSTD_freeDCtx(zstd); }
+
+  // Header, size, checksum, body, index and dequantisation; fills *header, *cells and
+  // coded[0 .. k * C').
+  Status DecodeCells(std::span<const uint8_t> bytes, MessageHeader* header,
+                     std::vector<int32_t>* cells);
+  // The decompressor to apply for expansion, or nullptr for identity.
+  StatusOr<const core::ChannelCompressor*> Expander(const MessageHeader& h, bool expand) const;
+  // Expands coded rows to C channels (pointwise decompressors); returns the [rows, C] block.
+  const float* ExpandRows(const core::ChannelCompressor* comp, int64_t k, int coded_channels);
+};
+
+Decoder::Decoder(const DecoderOptions& options) : impl_(std::make_unique<Impl>()) {
+  impl_->options = options;
+}
+Decoder::~Decoder() = default;
+
+StatusOr<MessageHeader> Decoder::PeekHeader(std::span<const uint8_t> bytes) {
+  return internal::ParseHeader(bytes);
+}
+
+Status Decoder::Impl::DecodeCells(std::span<const uint8_t> bytes, MessageHeader* header,
+                                  std::vector<int32_t>* cells) {
+  FADELINK_ASSIGN_OR_RETURN(*header, internal::ParseHeader(bytes));
+  const MessageHeader& h = *header;
+  const size_t total = h.total_bytes();
+  if (bytes.size() < total)
+    return Status(StatusCode::kTruncated, "message has " + std::to_string(bytes.size()) +
+                                              " bytes, its header says " + std::to_string(total));
+  if (bytes.size() > total)
+    return Status(StatusCode::kCorrupt, "message has " + std::to_string(bytes.size() - total) +
+                                            " bytes after its checksum");
+  const size_t signed_bytes = kHeaderSize + h.body_bytes;
+  const uint64_t expected = internal::Get<uint64_t>(bytes.data() + signed_bytes);
+  if (internal::Checksum(bytes.data(), signed_bytes) != expected)
+    return Status(StatusCode::kChecksumMismatch, "XXH3-64 of the message does not match");
+  const size_t raw = size_t{h.index_bytes} + h.payload_bytes;
+  if (raw > options.max_output_bytes)
+    return Status(StatusCode::kResourceExhausted,
+                  "message body of " + std::to_string(raw) + " bytes exceeds the decoder limit");
+  const uint8_t* section = bytes.data() + kHeaderSize;
+  if (h.zstd) {
+    if (zstd == nullptr) zstd = ZSTD_createDCtx();
+    if (zstd == nullptr) return Status(StatusCode::kInternal, "ZSTD_createDCtx failed");
+    body.resize(raw);
+    const size_t n = ZSTD_decompressDCtx(zstd, body.data(), raw, section, h.body_bytes);
+    if (ZSTD_isError(n))
+      return Status(StatusCode::kCorrupt,
+                    std::string("zstd body does not decode: ") + ZSTD_getErrorName(n));
+    if (n != raw)
+      return Status(StatusCode::kCorrupt, "zstd body decodes to " + std::to_string(n) +
+                                              " bytes, the header says " + std::to_string(raw));
+    section = body.data();
+  }
+  FADELINK_RETURN_IF_ERROR(internal::ReadIndex(
+      h.index_coding, {section, h.index_bytes}, h.k, h.cells(), cells));
+  const int64_t rows = h.k == 0 ? 0 : static_cast<int64_t>(std::bit_ceil(static_cast<uint64_t>(h.k)));
+  coded.resize(static_cast<size_t>(rows) * h.coded_channels);
+  FADELINK_RETURN_IF_ERROR(internal::Dequantize(h.quant, {section + h.index_bytes, h.payload_bytes},
+                                                h.k, h.coded_channels, coded.data()));
+  std::fill(coded.begin() + h.k * h.coded_channels, coded.end(), 0.0f);
+  return OkStatus();
+}
+
+StatusOr<const core::ChannelCompressor*> Decoder::Impl::Expander(const MessageHeader& h,
+                                                                 bool expand) const {
+  if (!expand || h.coded_channels == h.channels) return nullptr;
+  const core::ChannelCompressor* comp = options.compressor;
+  if (comp == nullptr)
+    return Status(StatusCode::kFailedPrecondition,
+                  "message carries C' = " + std::to_string(h.coded_channels) + " of C = " +
+                      std::to_string(h.channels) + " channels and the decoder has no decompressor");
+  if (comp->in_channels() != h.channels || comp->out_channels() != h.coded_channels)
+    return Status(StatusCode::kShapeMismatch,
+                  "decompressor maps " + std::to_string(comp->out_channels()) + " -> " +
+                      std::to_string(comp->in_channels()) + " channels, message needs " +
+                      std::to_string(h.coded_channels) + " -> " + std::to_string(h.channels));
+  return comp;
+}
+
+const float* Decoder::Impl::ExpandRows(const core::ChannelCompressor* comp, int64_t k,
+                                       int coded_channels) {
+  const int64_t rows = static_cast<int64_t>(std::bit_ceil(static_cast<uint64_t>(k)));
+  core::RowMatrixXf& dst = expanded[std::countr_zero(static_cast<uint64_t>(rows))];
+  comp->DecompressCells(core::ConstMatrixMap(coded.data(), rows, coded_channels), &dst);
+  return dst.data();
+}
+
+namespace {
+
+Status CheckOutput(size_t floats, size_t limit) {
+  if (floats > limit / sizeof(float))
+    return Status(StatusCode::kResourceExhausted,
+                  "decoded output of " + std::to_string(floats) + " floats exceeds the decoder limit");
+  return OkStatus();
+}
+
+// [k, channels] rows into a channels x H x W map (cells outer in blocks keeps both sides cached).
+void Scatter(const float* rows, const std::vector<int32_t>& cells, int channels, int64_t num_cells,
+             float* map) {
+  const int64_t k = static_cast<int64_t>(cells.size());
+  constexpr int64_t kBlock = 64;
+  for (int64_t b = 0; b < k; b += kBlock) {
+    const int64_t e = std::min(k, b + kBlock);
+    for (int c = 0; c < channels; ++c) {
+      float* plane = map + c * num_cells;
+      for (int64_t i = b; i < e; ++i) plane[cells[i]] = rows[i * channels + c];
+    }
+  }
+}
+
+}  // namespace
+
+Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, bool expand) {
+  Impl& s = *impl_;
+  FADELINK_ASSIGN_OR_RETURN(MessageHeader h, internal::ParseHeader(bytes));
+  FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, expand));
+  const int out_channels = comp != nullptr ? h.channels : h.coded_channels;
+  FADELINK_RETURN_IF_ERROR(CheckOutput(
+      static_cast<size_t>(out_channels) * static_cast<size_t>(h.cells()), s.options.max_output_bytes));
+  FADELINK_RETURN_IF_ERROR(s.DecodeCells(bytes, &out->header, &s.cells));
+  const int64_t num_cells = h.cells();
+  out->mask.Resize({1, h.height, h.width});
+  out->mask.SetZero();
+  for (int32_t c : s.cells) out->mask.data()[c] = 1.0f;
+  out->features.Resize({out_channels, h.height, h.width});
+  if (comp != nullptr && !comp->is_pointwise()) {
+    // 3x3 decoders need the coded map, zero where nothing was sent, as OpenCOOD feeds them.
+    s.coded_map.Resize({h.coded_channels, h.height, h.width});
+    s.coded_map.SetZero();
+    Scatter(s.coded.data(), s.cells, h.coded_channels, num_cells, s.coded_map.data());
+    comp->DecompressMap(s.coded_map, &out->features);
+    return OkStatus();
+  }
+  const float* rows = s.coded.data();
+  if (comp != nullptr && h.k > 0) rows = s.ExpandRows(comp, h.k, h.coded_channels);
+  if (h.k < num_cells) out->features.SetZero();
+  Scatter(rows, s.cells, out_channels, num_cells, out->features.data());
+  return OkStatus();
+}
+
+Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out, bool expand) {
+  Impl& s = *impl_;
+  FADELINK_ASSIGN_OR_RETURN(MessageHeader h, internal::ParseHeader(bytes));
+  FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, expand));
+  const int out_channels = comp != nullptr ? h.channels : h.coded_channels;
+  FADELINK_RETURN_IF_ERROR(CheckOutput(
+      static_cast<size_t>(out_channels) * static_cast<size_t>(h.k), s.options.max_output_bytes));
+  FADELINK_RETURN_IF_ERROR(s.DecodeCells(bytes, &out->header, &out->cells));
+  out->channels = out_channels;
+  const size_t n = static_cast<size_t>(h.k) * out_channels;
+  out->values.resize(n);
+  if (comp == nullptr) {
+    std::copy(s.coded.begin(), s.coded.begin() + n, out->values.begin());
+  } else if (comp->is_pointwise()) {
+    if (h.k > 0) {
+      const float* rows = s.ExpandRows(comp, h.k, h.coded_channels);
+      std::copy(rows, rows + n, out->values.begin());
+    }
+  } else {
+    FADELINK_RETURN_IF_ERROR(CheckOutput(
+        static_cast<size_t>(h.channels + h.coded_channels) * h.cells(), s.options.max_output_bytes));
+    s.coded_map.Resize({h.coded_channels, h.height, h.width});
+    s.coded_map.SetZero();
+    Scatter(s.coded.data(), out->cells, h.coded_channels, h.cells(), s.coded_map.data());
+    comp->DecompressMap(s.coded_map, &s.expanded_map);
+    for (int c = 0; c < h.channels; ++c) {
+      const float* plane = s.expanded_map.channel_data(c);
+      for (int64_t i = 0; i < h.k; ++i) out->values[i * h.channels + c] = plane[out->cells[i]];
+    }
+  }
+  return OkStatus();
+}
+
+}  // namespace fadelink::codec

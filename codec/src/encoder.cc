@@ -1,0 +1,246 @@
+#include <zstd.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <string>
+
+#include "codec_internal.h"
+#include "fadelink/codec/codec.h"
+#include "fadelink/core/compressor.h"
+#include "selection.h"
+
+namespace fadelink::codec {
+namespace {
+
+Status ValidateOptions(const EncoderOptions& o) {
+  auto invalid = [](std::string m) { return Status(StatusCode::kInvalidArgument, std::move(m)); };
+  if (!(o.ratio >= 0.0f && o.ratio <= 1.0f))
+    return invalid("ratio " + std::to_string(o.ratio) + " outside [0, 1]");
+  if (o.threshold && !std::isfinite(*o.threshold)) return invalid("threshold is not finite");
+  if (static_cast<uint8_t>(o.quant) > static_cast<uint8_t>(Quant::kInt8))
+    return invalid("unknown quantisation");
+  if (static_cast<uint8_t>(o.policy) > static_cast<uint8_t>(Policy::kCbp))
+    return invalid("unknown policy");
+  if (o.zstd_level < 0 || o.zstd_level > ZSTD_maxCLevel())
+    return invalid("zstd level " + std::to_string(o.zstd_level) + " outside 0.." +
+                   std::to_string(ZSTD_maxCLevel()));
+  if (o.smooth_kernel < 1 || o.smooth_kernel % 2 == 0)
+    return invalid("smoothing kernel must be odd and positive");
+  if (!(o.smooth_sigma > 0.0f) || !std::isfinite(o.smooth_sigma))
+    return invalid("smoothing sigma must be positive and finite");
+  if (!std::isfinite(o.cosdh_demand_points)) return invalid("cosdh demand points not finite");
+  if (!(o.cbp.r >= 0.0f && o.cbp.r <= 1.0f) || !(o.cbp.tau >= 0.0f && o.cbp.tau <= 1.0f))
+    return invalid("cbp r and tau must lie in [0, 1]");
+  if (o.compressor != nullptr &&
+      (o.compressor->out_channels() < 1 ||
+       o.compressor->out_channels() > o.compressor->in_channels() ||
+       o.compressor->in_channels() > 65535))
+    return invalid("compressor must map C to 1 <= C' <= C <= 65535 channels");
+  return OkStatus();
+}
+
+Status ValidateMeta(const MessageMeta& meta, int height, int width) {
+  if (meta.pose[12] != 0.0f || meta.pose[13] != 0.0f || meta.pose[14] != 0.0f ||
+      meta.pose[15] != 1.0f)
+    return Status(StatusCode::kInvalidArgument, "pose last row must be 0 0 0 1");
+  for (float v : meta.pose)
+    if (!std::isfinite(v)) return Status(StatusCode::kInvalidArgument, "pose is not finite");
+  FADELINK_RETURN_IF_ERROR(meta.grid.Validate());
+  if (meta.grid.width() != width || meta.grid.height() != height)
+    return Status(StatusCode::kShapeMismatch,
+                  "grid is " + std::to_string(meta.grid.width()) + " x " +
+                      std::to_string(meta.grid.height()) + " cells, features are W x H = " +
+                      std::to_string(width) + " x " + std::to_string(height));
+  if (meta.grid.downsample > 65535)
+    return Status(StatusCode::kOutOfRange, "grid downsample exceeds 65535");
+  return OkStatus();
+}
+
+}  // namespace
+
+CurriculumSchedule::CurriculumSchedule(float r0, float gamma, int period_epochs, float floor)
+    : r0_(r0), gamma_(gamma), period_(std::max(period_epochs, 1)), floor_(floor) {}
+
+float CurriculumSchedule::RatioAt(int epoch) const {
+  const int stage = std::max(epoch, 0) / period_;
+  const float r = r0_ * std::pow(gamma_, static_cast<float>(stage));
+  return r < floor_ ? 0.0f : r;
+}
+
+struct Encoder::Impl {
+  EncoderOptions options;
+  internal::Selector selector;
+  Selection selection;
+  std::vector<int32_t> cells;         // sent cells, increasing
+  std::vector<int32_t> plan_scratch;  // rate control
+  std::vector<float> gathered;        // [rows, C], rows = k rounded up to a power of two
+  // Compressed rows per power-of-two row count, so a varying k never reallocates in steady
+  // state (Eigen matrices reallocate on every size change).
+  std::array<core::RowMatrixXf, 33> compressed;
+  core::Tensor compressed_map;  // non-pointwise compressors
+  std::vector<float> coded;     // [k, C'] from a non-pointwise compressor
+  std::vector<uint8_t> zstd_out;
+  ZSTD_CCtx* zstd = nullptr;
+
+  ~Impl() { ZSTD_freeCCtx(zstd); }
+};
+
+Encoder::Encoder(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Encoder::~Encoder() = default;
+
+StatusOr<std::unique_ptr<Encoder>> Encoder::Create(const EncoderOptions& options) {
+  FADELINK_RETURN_IF_ERROR(ValidateOptions(options));
+  auto impl = std::make_unique<Impl>();
+  impl->options = options;
+  return std::unique_ptr<Encoder>(new Encoder(std::move(impl)));
+}
+
+const EncoderOptions& Encoder::options() const { return impl_->options; }
+
+Status Encoder::SetOptions(const EncoderOptions& options) {
+  FADELINK_RETURN_IF_ERROR(ValidateOptions(options));
+  impl_->options = options;
+  return OkStatus();
+}
+
+Status Encoder::Select(const EncodeInput& input, Selection* out) {
+  return impl_->selector.Run(impl_->options, input, out);
+}
+
+size_t Encoder::EncodedSize(std::span<const int32_t> cells, int height, int width,
+                            int coded_channels) const {
+  std::vector<int32_t> sorted(cells.begin(), cells.end());
+  std::sort(sorted.begin(), sorted.end());
+  size_t index_bytes = 0;
+  internal::ChooseIndexCoding(sorted, int64_t{height} * width, &index_bytes);
+  return kHeaderSize + index_bytes +
+         PayloadBytes(impl_->options.quant, static_cast<int64_t>(cells.size()), coded_channels) +
+         kChecksumSize;
+}
+
+Status Encoder::Encode(const EncodeInput& input, const MessageMeta& meta,
+                       std::vector<uint8_t>* out, EncodeStats* stats) {
+  Impl& s = *impl_;
+  const EncoderOptions& o = s.options;
+  FADELINK_RETURN_IF_ERROR(s.selector.Run(o, input, &s.selection));
+  const core::ConstTensorView& f = input.features;
+  const int channels = f.channels(), h = f.height(), w = f.width();
+  const int64_t num_cells = int64_t{h} * w;
+  FADELINK_RETURN_IF_ERROR(ValidateMeta(meta, h, w));
+  const core::ChannelCompressor* comp = o.compressor;
+  if (comp != nullptr && comp->in_channels() != channels)
+    return Status(StatusCode::kShapeMismatch,
+                  "compressor takes " + std::to_string(comp->in_channels()) +
+                      " channels, features have " + std::to_string(channels));
+  const int coded_channels = comp != nullptr ? comp->out_channels() : channels;
+
+  // How many of the ranked cells go out.
+  int64_t k = s.selection.selected;
+  bool budget_limited = false;
+  if (o.byte_budget > 0) {
+    FADELINK_ASSIGN_OR_RETURN(RatePlan plan, PlanRate(s.selection.ranking, k, h, w, coded_channels,
+                                                      o.quant, o.byte_budget, &s.plan_scratch));
+    budget_limited = plan.k < k;
+    k = plan.k;
+  }
+  s.cells.assign(s.selection.ranking.begin(), s.selection.ranking.begin() + k);
+  std::sort(s.cells.begin(), s.cells.end());
+
+  // Gather [k, C] (rows padded to a power of two for the compressor), channel-outer so each
+  // plane is read in increasing address order.
+  const int64_t rows = k == 0 ? 0 : static_cast<int64_t>(std::bit_ceil(static_cast<uint64_t>(k)));
+  const float* coded = nullptr;
+  const bool pointwise = comp == nullptr || comp->is_pointwise();
+  if (pointwise) {
+    s.gathered.resize(static_cast<size_t>(rows) * channels);
+    for (int c = 0; c < channels; ++c) {
+      const float* plane = f.data() + c * num_cells;
+      float* dst = s.gathered.data() + c;
+      for (int64_t i = 0; i < k; ++i) dst[i * channels] = plane[s.cells[i]];
+    }
+    std::fill(s.gathered.begin() + k * channels, s.gathered.begin() + rows * channels, 0.0f);
+    // NaN / Inf: only the cells that go out are read; a non-finite one is refused.
+    for (int64_t i = 0; i < k * channels; ++i)
+      if (!std::isfinite(s.gathered[i]))
+        return Status(StatusCode::kInvalidArgument,
+                      "non-finite feature at cell " + std::to_string(s.cells[i / channels]) +
+                          ", channel " + std::to_string(i % channels));
+    coded = s.gathered.data();
+    if (comp != nullptr && k > 0) {
+      core::RowMatrixXf& dst = s.compressed[std::countr_zero(static_cast<uint64_t>(rows))];
+      comp->CompressCells(core::ConstMatrixMap(s.gathered.data(), rows, channels), &dst);
+      coded = dst.data();
+    }
+  } else {
+    comp->CompressMap(f, &s.compressed_map);
+    s.coded.resize(static_cast<size_t>(k) * coded_channels);
+    for (int c = 0; c < coded_channels; ++c) {
+      const float* plane = s.compressed_map.channel_data(c);
+      for (int64_t i = 0; i < k; ++i) s.coded[i * coded_channels + c] = plane[s.cells[i]];
+    }
+    for (int64_t i = 0; i < k * coded_channels; ++i)
+      if (!std::isfinite(s.coded[i]))
+        return Status(StatusCode::kInvalidArgument,
+                      "non-finite compressed feature at cell " +
+                          std::to_string(s.cells[i / coded_channels]));
+    coded = s.coded.data();
+  }
+
+  MessageHeader header;
+  header.quant = o.quant;
+  header.policy = o.policy;
+  header.height = h;
+  header.width = w;
+  header.channels = channels;
+  header.coded_channels = coded_channels;
+  header.k = k;
+  header.meta = meta;
+  size_t index_bytes = 0;
+  header.index_coding = internal::ChooseIndexCoding(s.cells, num_cells, &index_bytes);
+  const size_t payload_bytes = PayloadBytes(o.quant, k, coded_channels);
+  if (index_bytes + payload_bytes > 0xffffffffu)
+    return Status(StatusCode::kOutOfRange, "message body exceeds 4 GiB");
+  header.index_bytes = static_cast<uint32_t>(index_bytes);
+  header.payload_bytes = static_cast<uint32_t>(payload_bytes);
+  const size_t raw = index_bytes + payload_bytes;
+  out->resize(kHeaderSize + raw + kChecksumSize);
+  uint8_t* body = out->data() + kHeaderSize;
+  internal::WriteIndex(header.index_coding, s.cells, num_cells, body);
+  FADELINK_RETURN_IF_ERROR(
+      internal::Quantize(o.quant, coded, k, coded_channels, body + index_bytes));
+  size_t body_bytes = raw;
+  if (o.zstd_level > 0 && raw > 0) {
+    if (s.zstd == nullptr) s.zstd = ZSTD_createCCtx();
+    if (s.zstd == nullptr) return Status(StatusCode::kInternal, "ZSTD_createCCtx failed");
+    s.zstd_out.resize(ZSTD_compressBound(raw));
+    const size_t n =
+        ZSTD_compressCCtx(s.zstd, s.zstd_out.data(), s.zstd_out.size(), body, raw, o.zstd_level);
+    if (!ZSTD_isError(n) && n < raw) {  // kept only when it shrinks
+      std::memcpy(body, s.zstd_out.data(), n);
+      body_bytes = n;
+      header.zstd = true;
+      out->resize(kHeaderSize + n + kChecksumSize);
+    }
+  }
+  header.body_bytes = static_cast<uint32_t>(body_bytes);
+  internal::WriteHeader(header, out->data());
+  const size_t signed_bytes = kHeaderSize + body_bytes;
+  internal::Put<uint64_t>(out->data() + signed_bytes, internal::Checksum(out->data(), signed_bytes));
+
+  if (stats != nullptr) {
+    stats->k = k;
+    stats->candidates = s.selection.selected;
+    stats->ratio = static_cast<double>(k) / static_cast<double>(num_cells);
+    stats->index_coding = header.index_coding;
+    stats->index_bytes = index_bytes;
+    stats->payload_bytes = payload_bytes;
+    stats->body_bytes = body_bytes;
+    stats->total_bytes = out->size();
+    stats->zstd = header.zstd;
+    stats->budget_limited = budget_limited;
+  }
+  return OkStatus();
+}
+
+}  // namespace fadelink::codec

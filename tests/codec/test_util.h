@@ -1,0 +1,73 @@
+// Deterministic synthetic inputs for the codec tests: a small grid and feature / confidence /
+// density maps from a fixed LCG, so every run (and every golden regeneration) sees the same data.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "fadelink/codec/codec.h"
+#include "fadelink/core/bev_grid.h"
+#include "fadelink/core/tensor.h"
+
+namespace fadelink::codec::testing {
+
+// A sensor-centred grid of w x h cells of 1.6 m.
+inline core::BevGrid SmallGrid(int h, int w) {
+  core::BevGrid g;
+  g.x_min = -0.8f * w;
+  g.x_max = 0.8f * w;
+  g.y_min = -0.8f * h;
+  g.y_max = 0.8f * h;
+  return g;
+}
+
+class Lcg {
+ public:
+  explicit Lcg(uint64_t seed) : state_(seed * 6364136223846793005ull + 1442695040888963407ull) {}
+  uint32_t Next() {
+    state_ = state_ * 6364136223846793005ull + 1442695040888963407ull;
+    return static_cast<uint32_t>(state_ >> 33);
+  }
+  float Uniform() { return static_cast<float>(Next() >> 8) * (1.0f / 16777216.0f); }  // [0, 1)
+
+ private:
+  uint64_t state_;
+};
+
+struct Maps {
+  core::Tensor features, confidence, density, receiver_confidence, receiver_density;
+  EncodeInput input() const {
+    return {features, confidence, density, receiver_confidence, receiver_density};
+  }
+};
+
+// Features in [-2, 2), confidence in [0, 1), density integer points 0..19.
+inline Maps MakeMaps(int c, int h, int w, uint64_t seed = 1) {
+  Lcg rng(seed);
+  Maps m;
+  m.features = core::Tensor(c, h, w);
+  m.confidence = core::Tensor(1, h, w);
+  m.density = core::Tensor(1, h, w);
+  m.receiver_confidence = core::Tensor(1, h, w);
+  m.receiver_density = core::Tensor(1, h, w);
+  for (int64_t i = 0; i < m.features.size(); ++i) m.features.data()[i] = 4.0f * rng.Uniform() - 2.0f;
+  for (int64_t i = 0; i < int64_t{h} * w; ++i) {
+    m.confidence.data()[i] = rng.Uniform();
+    m.density.data()[i] = static_cast<float>(rng.Next() % 20);
+    m.receiver_confidence.data()[i] = rng.Uniform();
+    m.receiver_density.data()[i] = static_cast<float>(rng.Next() % 8);
+  }
+  return m;
+}
+
+inline MessageMeta MakeMeta(int h, int w) {
+  MessageMeta meta;
+  meta.sender_id = 7;
+  meta.frame_seq = 42;
+  meta.timestamp_ns = 1'700'000'000'123'456'789;
+  meta.pose = {0.f, -1.f, 0.f, 10.5f, 1.f, 0.f, 0.f, -3.25f, 0.f, 0.f, 1.f, 1.5f, 0.f, 0.f, 0.f, 1.f};
+  meta.grid = SmallGrid(h, w);
+  return meta;
+}
+
+}  // namespace fadelink::codec::testing
