@@ -32,7 +32,7 @@ find_package(PNG REQUIRED)
 include(FastddsgenGenerate)
 
 add_subdirectory(core)
-#add_subdirectory(codec)
+add_subdirectory(codec)
 add_subdirectory(idl)
 #add_subdirectory(transport)
 add_subdirectory(agents)

@@ -15,6 +15,16 @@ target_compile_definitions(fadelink_core_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
 catch_discover_tests(fadelink_core_tests TEST_PREFIX "core:" PROPERTIES LABELS core)
 
+# Codec tests include the codec's internal headers (index coding, quantisation) directly.
+add_executable(fadelink_codec_tests
+  codec/selection_test.cc
+)
+target_include_directories(fadelink_codec_tests PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
+target_link_libraries(fadelink_codec_tests PRIVATE fadelink::codec fadelink::options Catch2::Catch2WithMain)
+target_compile_definitions(fadelink_codec_tests PRIVATE
+  FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
+catch_discover_tests(fadelink_codec_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
+
 add_executable(fadelink_agents_tests
   agents/scene_test.cc
   agents/lidar_test.cc
