@@ -9,6 +9,7 @@ add_executable(fadelink_core_tests
   core/npy_test.cc
   core/ops_test.cc
   core/compressor_test.cc
+  core/ops_parity_test.cc
 )
 target_link_libraries(fadelink_core_tests PRIVATE fadelink::core fadelink::options Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_core_tests PRIVATE

@@ -1,0 +1,86 @@
+// PyTorch parity of the warp and the Gaussian smoothing against golden files written by
+// tests/python/make_golden_ops.py (affine_grid + grid_sample as OpenCOOD/HEAL call them;
+// Where2Comm's smoothing conv).
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <catch2/catch.hpp>
+
+#include "fadelink/core/ops.h"
+#include "fadelink/core/safetensors.h"
+#include "reference_ops.h"
+
+namespace fadelink::core {
+namespace {
+
+using testing::MaxError;
+
+std::unique_ptr<SafetensorsFile> OpenGolden(const std::string& leaf) {
+  auto file = SafetensorsFile::Open(std::string(FADELINK_TESTDATA_DIR) + "/ops/" + leaf);
+  INFO((file.ok() ? std::string() : file.status().ToString()));
+  REQUIRE(file.ok());
+  return std::move(file).value();
+}
+
+int CaseCount(const SafetensorsFile& file) {
+  const auto it = file.metadata().find("cases");
+  REQUIRE(it != file.metadata().end());
+  return std::stoi(it->second);
+}
+
+float Scalar(const SafetensorsFile& file, const std::string& name) {
+  std::vector<float> v;
+  const std::vector<int64_t> shape = {1};
+  REQUIRE(file.ReadFloat(name, shape, &v).ok());
+  return v[0];
+}
+
+struct GoldenCase {
+  Tensor input, expected;
+};
+
+GoldenCase ReadCase(const SafetensorsFile& file, const std::string& prefix) {
+  auto input = file.ReadTensor(prefix + "input");
+  auto expected = file.ReadTensor(prefix + "output");
+  REQUIRE(input.ok());
+  REQUIRE(expected.ok());
+  return {std::move(input).value(), std::move(expected).value()};
+}
+
+TEST_CASE("WarpAffine matches PyTorch affine_grid + grid_sample", "[core][ops][parity]") {
+  const auto file = OpenGolden("warp.safetensors");
+  const int cases = CaseCount(*file);
+  REQUIRE(cases >= 8);
+  for (int i = 0; i < cases; ++i) {
+    const std::string p = "case" + std::to_string(i) + ".";
+    const GoldenCase golden = ReadCase(*file, p);
+    std::vector<float> t;
+    const std::vector<int64_t> shape = {4, 4};
+    REQUIRE(file->ReadFloat(p + "transform", shape, &t).ok());
+    Tensor out;
+    WarpAffine(golden.input, std::span<const float, 16>(t.data(), 16), Scalar(*file, p + "cell_size"),
+               &out);
+    INFO("case " << i);
+    CHECK(MaxError(out, golden.expected) <= 1e-5);
+  }
+}
+
+TEST_CASE("GaussianSmooth matches Where2Comm's smoothing conv", "[core][ops][parity]") {
+  const auto file = OpenGolden("smooth.safetensors");
+  const int cases = CaseCount(*file);
+  REQUIRE(cases >= 2);
+  for (int i = 0; i < cases; ++i) {
+    const std::string p = "case" + std::to_string(i) + ".";
+    const GoldenCase golden = ReadCase(*file, p);
+    Tensor out;
+    GaussianSmooth(golden.input, static_cast<int>(Scalar(*file, p + "kernel_size")),
+                   Scalar(*file, p + "sigma"), &out);
+    INFO("case " << i);
+    CHECK(MaxError(out, golden.expected) <= 1e-5);
+  }
+}
+
+}  // namespace
+}  // namespace fadelink::core
