@@ -6,6 +6,12 @@ add_library(fadelink_core SHARED
   src/safetensors.cc
   src/ops.cc
   src/compressor.cc
+  src/weights.cc
+  src/confidence.cc
+  src/fca.cc
+  src/fusion.cc
+  src/detection.cc
+  src/evaluation.cc
 )
 add_library(fadelink::core ALIAS fadelink_core)
 set_target_properties(fadelink_core PROPERTIES OUTPUT_NAME fadelink_core EXPORT_NAME core)

@@ -8,6 +8,11 @@ add_executable(fadelink_core_tests
   core/safetensors_test.cc
   core/npy_test.cc
   core/ops_test.cc
+  core/confidence_test.cc
+  core/fca_test.cc
+  core/fusion_test.cc
+  core/detection_test.cc
+  core/evaluation_test.cc
   core/compressor_test.cc
   core/ops_parity_test.cc
 )

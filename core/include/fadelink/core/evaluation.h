@@ -1,0 +1,46 @@
+// Average precision of BEV detections, as OpenCOOD's opencood/utils/eval_utils.py computes it
+// (with HEAL's global score sort):
+//   per frame and IoU threshold t: detections in descending score order (stable); each takes
+//   the remaining ground-truth box of highest rotated BEV IoU (first on ties); IoU >= t makes it
+//   a true positive and removes that ground truth, otherwise it is a false positive.
+//   Over all frames: detections sorted by score (stable, frame order then per-frame order),
+//   cumulative TP / FP, recall = TP / #GT, precision = TP / (TP + FP), VOC all-point AP
+//   (precision made monotone from the right, sum of recall steps times precision).
+// AP is 0 when no ground truth was added (OpenCOOD divides by zero there).
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "fadelink/core/detection.h"
+#include "fadelink/core/status.h"
+
+namespace fadelink::core {
+
+class ApEvaluator {
+ public:
+  // The paper's thresholds by default.
+  explicit ApEvaluator(std::vector<double> iou_thresholds = {0.3, 0.5, 0.7});
+
+  // Matches one frame's detections (scores in Box3d::score) against its ground truth.
+  void AddFrame(std::span<const Box3d> detections, std::span<const Box3d> ground_truth);
+
+  const std::vector<double>& thresholds() const { return thresholds_; }
+  // AP at thresholds()[i] (REQUIRES: i < thresholds().size()), in [0, 1].
+  double AveragePrecision(size_t i) const;
+  // AP at a threshold given to the constructor; kNotFound for any other value.
+  StatusOr<double> AveragePrecisionAt(double iou_threshold) const;
+
+  int64_t ground_truth_count() const { return gt_count_; }
+  int64_t detection_count() const { return static_cast<int64_t>(scores_.size()); }
+  void Reset();
+
+ private:
+  std::vector<double> thresholds_;
+  std::vector<float> scores_;                   // every detection, in insertion order
+  std::vector<std::vector<uint8_t>> true_pos_;  // per threshold, parallel to scores_
+  int64_t gt_count_ = 0;
+};
+
+}  // namespace fadelink::core

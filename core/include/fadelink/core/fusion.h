@@ -1,0 +1,83 @@
+// Fusion of the ego BEV map with the maps received from collaborators (all already warped into
+// the ego frame, C x H x W each).
+//
+// MaxFusion (the paper's "w/o FAF" ablation and the parameter-free default): the element-wise
+// max over [F_ego, F_sh_1, ..., F_sh_N], exactly OpenCOOD/Where2Comm's MaxFusion
+// (torch.max over the stacked agents). Cells a collaborator did not send are zeros after the
+// scatter and take part in the max like any value, so there an ego value below zero becomes 0.
+//
+// Faf (Foreground Amplification Fusion, paper IV-D), with LN = LayerNorm over the channels at
+// every cell (eps 1e-5), Proj = 1x1 conv, Conv = 3x3 conv with zero padding 1:
+//   F_r     = proj_r(ln_r(max_j F_sh_j))                 M = max_j M_j
+//   F_merge = conv(proj_cat(ln_cat([F_ego, F_r])))        (concat: ego channels first)
+//   F_fused = F_ego + proj_out(F_merge * F_r * M)
+// state_dict names (tests/python/make_golden_model.py, class Faf): ln_r, proj_r, ln_cat,
+// proj_cat, conv, proj_out with ".weight" / ".bias" in PyTorch layouts.
+//
+// Sparse evaluation (Fuse): wherever M = 0 the gate zeroes the product, so F_fused = F_ego +
+// proj_out.bias there. Only the active cells A = {M != 0} need F_merge; F_merge at a cell needs
+// X = proj_cat(ln_cat([F_ego, F_r])) on its 3x3 neighbourhood, so X and F_r are computed on
+// D = A dilated by one cell (clipped to the map; the conv's zero padding is zero X, not X of an
+// empty cell). F_r at a cell of D is computed from the actual max of the shared maps; where
+// every shared map is exactly zero (nothing received) it is the constant proj_r(ln_r(0)) =
+// W_r beta_r + b_r, computed once. The result equals FuseDense within fp32 rounding for any
+// inputs (no assumption that F_sh_j vanishes outside M_j). Cost: |D| C (2C) + |A| (9C^2 + C^2)
+// multiply-adds plus one pass adding F_ego + bias, against H W (13 C^2) dense.
+// Without weights the fusion is MaxFusion.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string_view>
+#include <vector>
+
+#include "fadelink/core/safetensors.h"
+#include "fadelink/core/status.h"
+#include "fadelink/core/tensor.h"
+#include "fadelink/core/weights.h"
+
+namespace fadelink::core {
+
+// `out` = max(ego, shared...) element-wise (resized). kShapeMismatch when a shared map's shape
+// differs from the ego map's. With no shared maps out = ego.
+Status MaxFusion(ConstTensorView ego, std::span<const ConstTensorView> shared, Tensor* out);
+
+class Faf {
+ public:
+  // C from proj_r; every other tensor is checked against it. kNotFound / kShapeMismatch naming
+  // the tensor.
+  static StatusOr<Faf> Load(const SafetensorsFile& file, std::string_view prefix = "");
+
+  int channels() const { return proj_r_.out_channels(); }
+
+  // Sparse evaluation (see above). `shared[j]` is C x H x W, `masks[j]` 1 x H x W (one per
+  // shared map, the same H x W as ego). With no shared maps out = F_ego + proj_out.bias (M = 0
+  // everywhere). kShapeMismatch on any shape disagreement, kInvalidArgument when the counts of
+  // maps and masks differ. Keeps scratch: one Faf per thread; `out` must not alias an input.
+  Status Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
+              std::span<const ConstTensorView> masks, Tensor* out);
+  // The same formula evaluated on every cell with the dense ops (reference and benchmark).
+  Status FuseDense(ConstTensorView ego, std::span<const ConstTensorView> shared,
+                   std::span<const ConstTensorView> masks, Tensor* out);
+
+  // Cells evaluated by the last Fuse: |A| and |D|.
+  int64_t last_active_cells() const { return active_.size(); }
+  int64_t last_dependency_cells() const { return dep_.size(); }
+
+ private:
+  Status CheckInputs(ConstTensorView ego, std::span<const ConstTensorView> shared,
+                     std::span<const ConstTensorView> masks) const;
+
+  LayerNormWeights ln_r_, ln_cat_;
+  ConvWeights proj_r_, proj_cat_, conv_, proj_out_;
+  Eigen::VectorXf r_empty_;  // proj_r(ln_r(0)): F_r where nothing was received
+  // Sparse scratch.
+  Tensor mask_;
+  std::vector<int32_t> active_, dep_, dep_nonzero_, slot_;
+  RowMatrixXf gathered_, normed_, projected_, cat_, x_, im2col_, merge_, gate_, delta_;
+  Tensor lnbuf_;
+  // Dense scratch.
+  Tensor max_, ln_, fr_, cat_dense_, cat_ln_, cat_proj_, merge_dense_, gated_, out_proj_;
+};
+
+}  // namespace fadelink::core

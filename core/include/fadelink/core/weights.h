@@ -1,0 +1,41 @@
+// Reading PyTorch state_dict tensors from a safetensors file into the ops' weight structs.
+// Every loader checks rank and every dimension before copying and returns kNotFound /
+// kShapeMismatch naming the tensor, so a checkpoint that does not fit the module is an input
+// error, never an abort.
+#pragma once
+
+#include <string>
+#include <string_view>
+
+#include "fadelink/core/ops.h"
+#include "fadelink/core/safetensors.h"
+#include "fadelink/core/status.h"
+
+namespace fadelink::core {
+
+// Any dimension passed as kAnyDim is taken from the file.
+inline constexpr int kAnyDim = -1;
+
+// nn.Conv2d `name`.weight [out, in, k, k] and `name`.bias [out] (bias optional when
+// `bias_required` is false: an absent bias loads as empty).
+StatusOr<ConvWeights> LoadConv(const SafetensorsFile& file, std::string_view name, int kernel,
+                               int out_channels = kAnyDim, int in_channels = kAnyDim,
+                               bool bias_required = true);
+// nn.Linear `name`.weight [out, in] and `name`.bias [out], as a kernel-1 ConvWeights (the ops'
+// Linear takes its weight and bias).
+StatusOr<ConvWeights> LoadLinear(const SafetensorsFile& file, std::string_view name,
+                                 int out_features = kAnyDim, int in_features = kAnyDim);
+
+// nn.LayerNorm(C) `name`.weight and `name`.bias, both [C].
+struct LayerNormWeights {
+  Eigen::VectorXf gamma, beta;
+  float eps = 1e-5f;  // PyTorch's default; not stored in a state_dict
+};
+StatusOr<LayerNormWeights> LoadLayerNorm(const SafetensorsFile& file, std::string_view name,
+                                         int channels = kAnyDim);
+
+// True when the file holds `name`.weight (lets a module tell "not in this checkpoint" from a
+// malformed entry).
+bool HasModule(const SafetensorsFile& file, std::string_view name);
+
+}  // namespace fadelink::core

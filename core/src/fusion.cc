@@ -1,0 +1,242 @@
+// GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics when Eigen's
+// packet math is inlined (as in ops.cc).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+#include "fadelink/core/fusion.h"
+
+#include <algorithm>
+#include <string>
+
+#include "fadelink/core/ops.h"
+
+namespace fadelink::core {
+namespace {
+
+using ArrayMap = Eigen::Map<Eigen::ArrayXf>;
+using ConstArrayMap = Eigen::Map<const Eigen::ArrayXf>;
+
+std::string ShapeText(const Shape3& s) {
+  return std::to_string(s.c) + " x " + std::to_string(s.h) + " x " + std::to_string(s.w);
+}
+
+Status CheckShared(ConstTensorView ego, std::span<const ConstTensorView> shared) {
+  for (size_t j = 0; j < shared.size(); ++j) {
+    if (shared[j].shape() != ego.shape()) {
+      return Status(StatusCode::kShapeMismatch, "shared map " + std::to_string(j) + " is " +
+                                                    ShapeText(shared[j].shape()) +
+                                                    ", the ego map " + ShapeText(ego.shape()));
+    }
+  }
+  return OkStatus();
+}
+
+// mask = max_j masks[j] over one H x W plane (zeros when there are none).
+void MaxMask(std::span<const ConstTensorView> masks, Shape3 plane, Tensor* mask) {
+  mask->Resize(plane);
+  ArrayMap m(mask->data(), plane.cells());
+  if (masks.empty()) {
+    m.setZero();
+    return;
+  }
+  m = ConstArrayMap(masks[0].data(), plane.cells());
+  for (size_t j = 1; j < masks.size(); ++j) {
+    m = m.max(ConstArrayMap(masks[j].data(), plane.cells()));
+  }
+}
+
+}  // namespace
+
+Status MaxFusion(ConstTensorView ego, std::span<const ConstTensorView> shared, Tensor* out) {
+  FADELINK_RETURN_IF_ERROR(CheckShared(ego, shared));
+  out->Resize(ego.shape());
+  ArrayMap y(out->data(), ego.size());
+  y = ConstArrayMap(ego.data(), ego.size());
+  for (const ConstTensorView& s : shared) y = y.max(ConstArrayMap(s.data(), s.size()));
+  return OkStatus();
+}
+
+StatusOr<Faf> Faf::Load(const SafetensorsFile& file, std::string_view prefix) {
+  const std::string p(prefix);
+  Faf faf;
+  FADELINK_ASSIGN_OR_RETURN(faf.proj_r_, LoadConv(file, p + "proj_r", 1));
+  const int c = faf.proj_r_.out_channels();
+  if (faf.proj_r_.in_channels() != c) {
+    return Status(StatusCode::kShapeMismatch, "tensor '" + p + "proj_r.weight' is not C x C");
+  }
+  FADELINK_ASSIGN_OR_RETURN(faf.ln_r_, LoadLayerNorm(file, p + "ln_r", c));
+  FADELINK_ASSIGN_OR_RETURN(faf.ln_cat_, LoadLayerNorm(file, p + "ln_cat", 2 * c));
+  FADELINK_ASSIGN_OR_RETURN(faf.proj_cat_, LoadConv(file, p + "proj_cat", 1, c, 2 * c));
+  FADELINK_ASSIGN_OR_RETURN(faf.conv_, LoadConv(file, p + "conv", 3, c, c));
+  FADELINK_ASSIGN_OR_RETURN(faf.proj_out_, LoadConv(file, p + "proj_out", 1, c, c));
+  // LN of an all-zero vector is exactly beta, so F_r of an empty cell is a constant.
+  faf.r_empty_ = faf.proj_r_.weight * faf.ln_r_.beta + faf.proj_r_.bias;
+  return faf;
+}
+
+Status Faf::CheckInputs(ConstTensorView ego, std::span<const ConstTensorView> shared,
+                        std::span<const ConstTensorView> masks) const {
+  if (ego.channels() != channels()) {
+    return Status(StatusCode::kShapeMismatch, "FAF expects " + std::to_string(channels()) +
+                                                  " channels, the ego map has " +
+                                                  std::to_string(ego.channels()));
+  }
+  FADELINK_RETURN_IF_ERROR(CheckShared(ego, shared));
+  if (masks.size() != shared.size()) {
+    return Status(StatusCode::kInvalidArgument, std::to_string(shared.size()) +
+                                                    " shared maps but " +
+                                                    std::to_string(masks.size()) + " masks");
+  }
+  const Shape3 plane{1, ego.height(), ego.width()};
+  for (size_t j = 0; j < masks.size(); ++j) {
+    if (masks[j].shape() != plane) {
+      return Status(StatusCode::kShapeMismatch, "mask " + std::to_string(j) + " is " +
+                                                    ShapeText(masks[j].shape()) + ", expected " +
+                                                    ShapeText(plane));
+    }
+  }
+  return OkStatus();
+}
+
+Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
+                 std::span<const ConstTensorView> masks, Tensor* out) {
+  FADELINK_RETURN_IF_ERROR(CheckInputs(ego, shared, masks));
+  const int c = channels(), h = ego.height(), w = ego.width();
+  const int64_t hw = ego.shape().cells();
+
+  // Empty-cell value everywhere: F_ego + proj_out.bias.
+  out->Resize(ego.shape());
+  out->matrix() = ego.matrix();
+  out->matrix().colwise() += proj_out_.bias;
+
+  MaxMask(masks, {1, h, w}, &mask_);
+  active_.clear();
+  for (int64_t i = 0; i < hw; ++i) {
+    if (mask_.data()[i] != 0.0f) active_.push_back(static_cast<int32_t>(i));
+  }
+  dep_.clear();
+  if (active_.empty()) return OkStatus();
+
+  // D = A dilated by the 3x3 conv, listed in flat order; slot_ maps a cell to its column.
+  slot_.assign(hw, -1);
+  for (int32_t a : active_) {
+    const int y = a / w, x = a % w;
+    for (int yy = std::max(0, y - 1); yy <= std::min(h - 1, y + 1); ++yy) {
+      for (int xx = std::max(0, x - 1); xx <= std::min(w - 1, x + 1); ++xx) slot_[yy * w + xx] = 0;
+    }
+  }
+  for (int64_t i = 0; i < hw; ++i) {
+    if (slot_[i] == 0) {
+      slot_[i] = static_cast<int32_t>(dep_.size());
+      dep_.push_back(static_cast<int32_t>(i));
+    } else {
+      slot_[i] = -1;
+    }
+  }
+  const int nd = static_cast<int>(dep_.size());
+
+  // max_j F_sh_j on D; columns that are exactly zero (nothing received) take r_empty_.
+  gathered_.resize(c, nd);
+  for (int ch = 0; ch < c; ++ch) {
+    float* row = gathered_.row(ch).data();
+    const float* s0 = shared[0].channel_data(ch);
+    for (int k = 0; k < nd; ++k) row[k] = s0[dep_[k]];
+    for (size_t j = 1; j < shared.size(); ++j) {
+      const float* sj = shared[j].channel_data(ch);
+      for (int k = 0; k < nd; ++k) row[k] = std::max(row[k], sj[dep_[k]]);
+    }
+  }
+  dep_nonzero_.clear();
+  for (int k = 0; k < nd; ++k) {
+    if ((gathered_.col(k).array() != 0.0f).any()) dep_nonzero_.push_back(k);
+  }
+  const int nz = static_cast<int>(dep_nonzero_.size());
+
+  // cat_ = [F_ego; F_r] on D, one column per cell.
+  cat_.resize(2 * c, nd);
+  for (int ch = 0; ch < c; ++ch) {
+    const float* src = ego.channel_data(ch);
+    float* dst = cat_.row(ch).data();
+    for (int k = 0; k < nd; ++k) dst[k] = src[dep_[k]];
+  }
+  cat_.bottomRows(c).colwise() = r_empty_;
+  if (nz > 0) {
+    normed_.resize(c, nz);
+    for (int i = 0; i < nz; ++i) normed_.col(i) = gathered_.col(dep_nonzero_[i]);
+    LayerNormChannels(ConstTensorView(normed_.data(), {c, 1, nz}), ln_r_.gamma, ln_r_.beta,
+                      ln_r_.eps, &lnbuf_);
+    projected_.resize(c, nz);
+    projected_.noalias() = proj_r_.weight * lnbuf_.matrix();
+    projected_.colwise() += proj_r_.bias;
+    for (int i = 0; i < nz; ++i) cat_.bottomRows(c).col(dep_nonzero_[i]) = projected_.col(i);
+  }
+  LayerNormChannels(ConstTensorView(cat_.data(), {2 * c, 1, nd}), ln_cat_.gamma, ln_cat_.beta,
+                    ln_cat_.eps, &lnbuf_);
+  x_.resize(c, nd);
+  x_.noalias() = proj_cat_.weight * lnbuf_.matrix();
+  x_.colwise() += proj_cat_.bias;
+
+  // 3x3 conv at the active cells: im2col rows ordered (c_in, ky, kx) as PyTorch's weight.
+  const int na = static_cast<int>(active_.size());
+  im2col_.resize(9 * c, na);
+  for (int i = 0; i < na; ++i) {
+    const int y = active_[i] / w, x = active_[i] % w;
+    for (int t = 0; t < 9; ++t) {
+      const int yy = y + t / 3 - 1, xx = x + t % 3 - 1;
+      const bool inside = yy >= 0 && yy < h && xx >= 0 && xx < w;
+      if (!inside) {
+        for (int ch = 0; ch < c; ++ch) im2col_(ch * 9 + t, i) = 0.0f;
+        continue;
+      }
+      const int col = slot_[yy * w + xx];
+      for (int ch = 0; ch < c; ++ch) im2col_(ch * 9 + t, i) = x_(ch, col);
+    }
+  }
+  merge_.resize(c, na);
+  merge_.noalias() = conv_.weight * im2col_;
+  merge_.colwise() += conv_.bias;
+  gate_.resize(c, na);
+  for (int i = 0; i < na; ++i) {
+    gate_.col(i) = merge_.col(i).cwiseProduct(cat_.bottomRows(c).col(slot_[active_[i]])) *
+                   mask_.data()[active_[i]];
+  }
+  delta_.resize(c, na);
+  delta_.noalias() = proj_out_.weight * gate_;
+  for (int ch = 0; ch < c; ++ch) {
+    float* dst = out->channel_data(ch);
+    for (int i = 0; i < na; ++i) dst[active_[i]] += delta_(ch, i);
+  }
+  return OkStatus();
+}
+
+Status Faf::FuseDense(ConstTensorView ego, std::span<const ConstTensorView> shared,
+                      std::span<const ConstTensorView> masks, Tensor* out) {
+  FADELINK_RETURN_IF_ERROR(CheckInputs(ego, shared, masks));
+  const int c = channels(), h = ego.height(), w = ego.width();
+  const int64_t n = ego.size();
+  max_.Resize(ego.shape());
+  ArrayMap m(max_.data(), n);
+  if (shared.empty()) {
+    m.setZero();
+  } else {
+    m = ConstArrayMap(shared[0].data(), n);
+    for (size_t j = 1; j < shared.size(); ++j) m = m.max(ConstArrayMap(shared[j].data(), n));
+  }
+  LayerNormChannels(max_, ln_r_.gamma, ln_r_.beta, ln_r_.eps, &ln_);
+  Conv1x1(ln_, proj_r_, &fr_);
+  MaxMask(masks, {1, h, w}, &mask_);
+  cat_dense_.Resize({2 * c, h, w});
+  std::copy(ego.data(), ego.data() + n, cat_dense_.data());
+  std::copy(fr_.data(), fr_.data() + n, cat_dense_.data() + n);
+  LayerNormChannels(cat_dense_, ln_cat_.gamma, ln_cat_.beta, ln_cat_.eps, &cat_ln_);
+  Conv1x1(cat_ln_, proj_cat_, &cat_proj_);
+  Conv3x3(cat_proj_, conv_, 1, &merge_dense_);
+  gated_.Resize(ego.shape());
+  gated_.matrix() = merge_dense_.matrix().cwiseProduct(fr_.matrix());
+  gated_.matrix().array().rowwise() *= ConstArrayMap(mask_.data(), ego.shape().cells()).transpose();
+  Conv1x1(gated_, proj_out_, &out_proj_);
+  out->Resize(ego.shape());
+  out->matrix() = ego.matrix() + out_proj_.matrix();
+  return OkStatus();
+}
+
+}  // namespace fadelink::core

@@ -1,0 +1,97 @@
+// GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics when Eigen's
+// packet math is inlined (as in ops.cc).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+#include "fadelink/core/weights.h"
+
+#include <vector>
+
+namespace fadelink::core {
+namespace {
+
+std::string ShapeText(std::span<const int64_t> shape) {
+  std::string s = "[";
+  for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
+  return s + "]";
+}
+
+std::string DimText(int64_t dim) { return dim == kAnyDim ? "*" : std::to_string(dim); }
+
+// Finds `name` and checks its shape against `want` (kAnyDim entries match any positive size).
+StatusOr<std::vector<int64_t>> CheckedShape(const SafetensorsFile& file, const std::string& name,
+                                            std::span<const int64_t> want) {
+  const TensorInfo* info = file.Find(name);
+  if (info == nullptr) return Status(StatusCode::kNotFound, "tensor '" + name + "' is missing");
+  bool ok = info->shape.size() == want.size();
+  for (size_t i = 0; ok && i < want.size(); ++i) {
+    ok = info->shape[i] > 0 && (want[i] == kAnyDim || info->shape[i] == want[i]);
+  }
+  if (!ok) {
+    std::string expected = "[";
+    for (size_t i = 0; i < want.size(); ++i) expected += (i ? ", " : "") + DimText(want[i]);
+    return Status(StatusCode::kShapeMismatch, "tensor '" + name + "' has shape " +
+                                                  ShapeText(info->shape) + ", expected " +
+                                                  expected + "]");
+  }
+  return info->shape;
+}
+
+Status ReadVector(const SafetensorsFile& file, const std::string& name, int64_t size,
+                  Eigen::VectorXf* out) {
+  const int64_t want[] = {size};
+  FADELINK_RETURN_IF_ERROR(CheckedShape(file, name, want).status());
+  std::vector<float> values;
+  FADELINK_RETURN_IF_ERROR(file.ReadFloat(name, want, &values));
+  *out = Eigen::Map<const Eigen::VectorXf>(values.data(), size);
+  return OkStatus();
+}
+
+}  // namespace
+
+bool HasModule(const SafetensorsFile& file, std::string_view name) {
+  return file.Find(std::string(name) + ".weight") != nullptr;
+}
+
+StatusOr<ConvWeights> LoadConv(const SafetensorsFile& file, std::string_view name, int kernel,
+                               int out_channels, int in_channels, bool bias_required) {
+  const std::string weight = std::string(name) + ".weight";
+  const int64_t want[] = {out_channels, in_channels, kernel, kernel};
+  FADELINK_ASSIGN_OR_RETURN(std::vector<int64_t> shape, CheckedShape(file, weight, want));
+  std::vector<float> values;
+  FADELINK_RETURN_IF_ERROR(file.ReadFloat(weight, shape, &values));
+  ConvWeights conv;
+  conv.kernel = kernel;
+  conv.weight = ConstMatrixMap(values.data(), shape[0], shape[1] * kernel * kernel);
+  const std::string bias = std::string(name) + ".bias";
+  if (bias_required || file.Find(bias) != nullptr) {
+    FADELINK_RETURN_IF_ERROR(ReadVector(file, bias, shape[0], &conv.bias));
+  }
+  return conv;
+}
+
+StatusOr<ConvWeights> LoadLinear(const SafetensorsFile& file, std::string_view name,
+                                 int out_features, int in_features) {
+  const std::string weight = std::string(name) + ".weight";
+  const int64_t want[] = {out_features, in_features};
+  FADELINK_ASSIGN_OR_RETURN(std::vector<int64_t> shape, CheckedShape(file, weight, want));
+  std::vector<float> values;
+  FADELINK_RETURN_IF_ERROR(file.ReadFloat(weight, shape, &values));
+  ConvWeights linear;
+  linear.kernel = 1;
+  linear.weight = ConstMatrixMap(values.data(), shape[0], shape[1]);
+  FADELINK_RETURN_IF_ERROR(ReadVector(file, std::string(name) + ".bias", shape[0], &linear.bias));
+  return linear;
+}
+
+StatusOr<LayerNormWeights> LoadLayerNorm(const SafetensorsFile& file, std::string_view name,
+                                         int channels) {
+  const std::string weight = std::string(name) + ".weight";
+  const int64_t want[] = {channels};
+  FADELINK_ASSIGN_OR_RETURN(std::vector<int64_t> shape, CheckedShape(file, weight, want));
+  LayerNormWeights ln;
+  FADELINK_RETURN_IF_ERROR(ReadVector(file, weight, shape[0], &ln.gamma));
+  FADELINK_RETURN_IF_ERROR(ReadVector(file, std::string(name) + ".bias", shape[0], &ln.beta));
+  return ln;
+}
+
+}  // namespace fadelink::core

@@ -1,0 +1,89 @@
+#include "fadelink/core/evaluation.h"
+
+#include <catch2/catch.hpp>
+#include <string>
+
+#include "model_golden.h"
+
+namespace fadelink::core {
+namespace {
+
+std::vector<Box3d> Boxes(const std::vector<float>& rows, const std::vector<float>* scores) {
+  std::vector<Box3d> out(rows.size() / 7);
+  for (size_t i = 0; i < out.size(); ++i) {
+    const float* r = rows.data() + 7 * i;
+    out[i] = Box3d{r[0], r[1], r[2], r[3], r[4], r[5], r[6], scores ? (*scores)[i] : 0.0f};
+  }
+  return out;
+}
+
+TEST_CASE("AP evaluator reproduces the Python VOC AP exactly", "[core][model]") {
+  auto file = testing::OpenGolden("ap.safetensors");
+  const int frames = std::stoi(file->metadata().at("frames"));
+  ApEvaluator eval;
+  for (int f = 0; f < frames; ++f) {
+    const std::string p = "input.frame" + std::to_string(f) + ".";
+    const std::vector<float> scores = testing::ReadValues(*file, p + "score");
+    eval.AddFrame(Boxes(testing::ReadValues(*file, p + "det"), &scores),
+                  Boxes(testing::ReadValues(*file, p + "gt"), nullptr));
+  }
+  CHECK(eval.ground_truth_count() > 20);
+  // The reference's float64 values, printed with repr: equal to the last bit.
+  const double want[] = {std::stod(file->metadata().at("ap30")),
+                         std::stod(file->metadata().at("ap50")),
+                         std::stod(file->metadata().at("ap70"))};
+  for (size_t i = 0; i < 3; ++i) {
+    CAPTURE(i, eval.AveragePrecision(i), want[i]);
+    CHECK(eval.AveragePrecision(i) == want[i]);
+  }
+  CHECK(want[0] > want[2]);  // the data is not degenerate
+  CHECK(*eval.AveragePrecisionAt(0.5) == want[1]);
+  CHECK(eval.AveragePrecisionAt(0.6).status().code() == StatusCode::kNotFound);
+}
+
+TEST_CASE("AP evaluator on hand-made frames", "[core][model]") {
+  const Box3d car{0, 0, -1, 4, 2, 1.5f, 0, 0};
+  Box3d other = car;
+  other.x = 20;
+  ApEvaluator eval;
+  CHECK(eval.AveragePrecision(0) == 0.0);  // no ground truth at all
+  SECTION("perfect detections give AP 1") {
+    Box3d d1 = car, d2 = other;
+    d1.score = 0.9f;
+    d2.score = 0.8f;
+    const Box3d gt[] = {car, other};
+    const Box3d dets[] = {d1, d2};
+    eval.AddFrame(dets, gt);
+    for (size_t i = 0; i < 3; ++i) CHECK(eval.AveragePrecision(i) == 1.0);
+  }
+  SECTION("a duplicate is a false positive, a miss caps recall") {
+    Box3d d1 = car, dup = car;
+    d1.score = 0.9f;
+    dup.score = 0.8f;
+    dup.x = 0.1f;
+    const Box3d gt[] = {car, other};
+    const Box3d dets[] = {d1, dup};
+    eval.AddFrame(dets, gt);
+    // rec [0.5, 0.5], prec [1, 0.5]: AP = 0.5 * 1.
+    CHECK(eval.AveragePrecision(1) == 0.5);
+    CHECK(eval.detection_count() == 2);
+  }
+  SECTION("the global sort interleaves frames by score") {
+    Box3d fp = other;
+    fp.score = 0.95f;
+    Box3d tp = car;
+    tp.score = 0.5f;
+    const Box3d gt[] = {car};
+    const Box3d frame1[] = {fp};
+    const Box3d frame2[] = {tp};
+    eval.AddFrame(frame1, {});
+    eval.AddFrame(frame2, gt);
+    // Sorted: FP (0.95), TP (0.5): rec [0, 1], prec [0, 0.5] -> AP 0.5.
+    CHECK(eval.AveragePrecision(0) == 0.5);
+    eval.Reset();
+    CHECK(eval.ground_truth_count() == 0);
+  }
+}
+
+}  // namespace
+}  // namespace fadelink::core

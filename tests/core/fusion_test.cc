@@ -1,0 +1,204 @@
+#include "fadelink/core/fusion.h"
+
+#include <catch2/catch.hpp>
+#include <random>
+
+#include "model_golden.h"
+
+namespace fadelink::core {
+namespace {
+
+using testing::kGoldenTolerance;
+using testing::MaxRelativeError;
+using testing::OpenGolden;
+using testing::ReadGolden;
+
+// The golden FAF inputs: ego, the shared maps and their masks (views into the owned tensors).
+struct FafInputs {
+  Tensor ego;
+  std::vector<Tensor> shared;
+  Tensor masks;
+  std::vector<ConstTensorView> shared_views, mask_views;
+};
+
+FafInputs ReadFafInputs(const SafetensorsFile& file) {
+  FafInputs in;
+  in.ego = ReadGolden(file, "input.ego");
+  in.masks = ReadGolden(file, "input.masks");
+  const std::vector<float> shared = testing::ReadValues(file, "input.shared");
+  const Shape3 s = in.ego.shape();
+  const int n = in.masks.channels();
+  REQUIRE(shared.size() == static_cast<size_t>(n * s.size()));
+  for (int j = 0; j < n; ++j) {
+    Tensor t(s);
+    std::copy(shared.begin() + j * s.size(), shared.begin() + (j + 1) * s.size(), t.data());
+    in.shared.push_back(std::move(t));
+  }
+  for (int j = 0; j < n; ++j) {
+    in.shared_views.push_back(in.shared[j]);
+    in.mask_views.emplace_back(in.masks.channel_data(j), Shape3{1, s.h, s.w});
+  }
+  return in;
+}
+
+TEST_CASE("FAF sparse and dense evaluations match PyTorch", "[core][model]") {
+  auto file = OpenGolden("faf.safetensors");
+  auto faf = Faf::Load(*file);
+  REQUIRE(faf.ok());
+  CHECK(faf->channels() == 32);
+  const FafInputs in = ReadFafInputs(*file);
+  const Tensor want = ReadGolden(*file, "output.fused");
+  Tensor sparse, dense;
+  REQUIRE(faf->Fuse(in.ego, in.shared_views, in.mask_views, &sparse).ok());
+  CHECK(faf->last_active_cells() > 0);
+  CHECK(faf->last_dependency_cells() > faf->last_active_cells());
+  CHECK(faf->last_dependency_cells() < 240);
+  REQUIRE(faf->FuseDense(in.ego, in.shared_views, in.mask_views, &dense).ok());
+  const double err_sparse = MaxRelativeError(sparse, want);
+  const double err_dense = MaxRelativeError(dense, want);
+  CAPTURE(err_sparse, err_dense);
+  CHECK(err_sparse <= kGoldenTolerance);
+  CHECK(err_dense <= kGoldenTolerance);
+  CHECK(MaxRelativeError(sparse, dense) <= 2e-6);
+}
+
+TEST_CASE("FAF golden comparison detects a perturbed weight", "[core][model]") {
+  for (const char* name : {"conv.weight", "ln_r.bias", "proj_out.bias"}) {
+    const std::vector<uint8_t> bytes = testing::PerturbedCopy("faf.safetensors", name, 7, 1.1f);
+    auto file = SafetensorsFile::FromBuffer(bytes);
+    REQUIRE(file.ok());
+    auto faf = Faf::Load(**file);
+    REQUIRE(faf.ok());
+    const FafInputs in = ReadFafInputs(**file);
+    Tensor out;
+    REQUIRE(faf->Fuse(in.ego, in.shared_views, in.mask_views, &out).ok());
+    const double err = MaxRelativeError(out, ReadGolden(**file, "output.fused"));
+    CAPTURE(name, err);
+    CHECK(err > kGoldenTolerance);
+  }
+}
+
+// A FAF with random weights under `prefix`, via the writer (C channels).
+std::unique_ptr<SafetensorsFile> RandomFaf(int c, const std::string& prefix,
+                                           std::vector<uint8_t>* storage) {
+  std::mt19937 rng(11);
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  SafetensorsWriter writer;
+  auto add = [&](const std::string& name, std::vector<int64_t> shape, float scale, float mean) {
+    int64_t n = 1;
+    for (int64_t d : shape) n *= d;
+    std::vector<float> v(n);
+    for (float& x : v) x = mean + scale * normal(rng);
+    REQUIRE(writer.AddFloat(prefix + name, shape, v).ok());
+  };
+  const float s1 = 1.0f / std::sqrt(float(c)), s2 = 1.0f / std::sqrt(2.0f * c);
+  add("ln_r.weight", {c}, 0.2f, 1.0f);
+  add("ln_r.bias", {c}, 0.1f, 0.0f);
+  add("proj_r.weight", {c, c, 1, 1}, s1, 0.0f);
+  add("proj_r.bias", {c}, 0.1f, 0.0f);
+  add("ln_cat.weight", {2 * c}, 0.2f, 1.0f);
+  add("ln_cat.bias", {2 * c}, 0.1f, 0.0f);
+  add("proj_cat.weight", {c, 2 * c, 1, 1}, s2, 0.0f);
+  add("proj_cat.bias", {c}, 0.1f, 0.0f);
+  add("conv.weight", {c, c, 3, 3}, s1 / 3, 0.0f);
+  add("conv.bias", {c}, 0.1f, 0.0f);
+  add("proj_out.weight", {c, c, 1, 1}, s1, 0.0f);
+  add("proj_out.bias", {c}, 0.1f, 0.0f);
+  *storage = writer.Serialize();
+  auto file = SafetensorsFile::FromBuffer(*storage);
+  REQUIRE(file.ok());
+  return std::move(file).value();
+}
+
+TEST_CASE("FAF sparse evaluation equals dense on sparse masks at borders and corners",
+          "[core][model]") {
+  const int c = 16, h = 30, w = 41;
+  std::vector<uint8_t> storage;
+  auto file = RandomFaf(c, "fusion.", &storage);
+  auto faf = Faf::Load(*file, "fusion.");
+  REQUIRE(faf.ok());
+  std::mt19937 rng(5);
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  std::uniform_int_distribution<int> cell(0, h * w - 1);
+  Tensor ego(c, h, w);
+  for (int64_t i = 0; i < ego.size(); ++i) ego.data()[i] = normal(rng);
+  std::vector<Tensor> shared(4, Tensor(c, h, w)), masks(4, Tensor(1, h, w));
+  for (int j = 0; j < 4; ++j) {
+    for (int k = 0; k < 12; ++k) masks[j].data()[cell(rng)] = 1.0f;
+  }
+  masks[0].at(0, 0, 0) = 1.0f;          // corners and edges: the conv's zero padding
+  masks[1].at(0, h - 1, w - 1) = 0.25f;  // fractional, as after a bilinear warp
+  masks[2].at(0, 0, w / 2) = 1.0f;
+  masks[3].at(0, h / 2, 0) = 1.0f;
+  for (int j = 0; j < 4; ++j) {
+    for (int ch = 0; ch < c; ++ch) {
+      for (int64_t i = 0; i < h * w; ++i) {
+        // Received features on the mask, plus stray values next to it on map 2: the sparse
+        // path must not assume F_sh vanishes where M does.
+        const bool on = masks[j].data()[i] != 0.0f || (j == 2 && i % 37 == 0);
+        shared[j].channel_data(ch)[i] = on ? normal(rng) : 0.0f;
+      }
+    }
+  }
+  std::vector<ConstTensorView> sv(shared.begin(), shared.end()), mv(masks.begin(), masks.end());
+  Tensor sparse, dense;
+  REQUIRE(faf->Fuse(ego, sv, mv, &sparse).ok());
+  REQUIRE(faf->FuseDense(ego, sv, mv, &dense).ok());
+  CHECK(faf->last_dependency_cells() < h * w / 2);
+  const double err = MaxRelativeError(sparse, dense);
+  CAPTURE(err);
+  CHECK(err <= 2e-6);
+
+  // No collaborators: M = 0 everywhere, so the output is F_ego + proj_out.bias, both ways.
+  REQUIRE(faf->Fuse(ego, {}, {}, &sparse).ok());
+  REQUIRE(faf->FuseDense(ego, {}, {}, &dense).ok());
+  CHECK(MaxRelativeError(sparse, dense) <= 2e-6);
+  std::vector<float> bias;
+  REQUIRE(file->ReadFloat("fusion.proj_out.bias", {}, &bias).ok());
+  CHECK(sparse.at(3, 4, 5) == ego.at(3, 4, 5) + bias[3]);
+}
+
+TEST_CASE("FAF rejects mismatched inputs", "[core][model]") {
+  auto file = OpenGolden("faf.safetensors");
+  auto faf = Faf::Load(*file);
+  REQUIRE(faf.ok());
+  const FafInputs in = ReadFafInputs(*file);
+  Tensor out;
+  const std::vector<ConstTensorView> two_masks(in.mask_views.begin(), in.mask_views.begin() + 2);
+  CHECK(faf->Fuse(in.ego, in.shared_views, two_masks, &out).code() ==
+        StatusCode::kInvalidArgument);
+  Tensor small(32, 6, 20);
+  const std::vector<ConstTensorView> bad{in.shared_views[0], small, in.shared_views[2]};
+  CHECK(faf->Fuse(in.ego, bad, in.mask_views, &out).code() == StatusCode::kShapeMismatch);
+  Tensor narrow(16, 12, 20);
+  CHECK(faf->Fuse(narrow, {}, {}, &out).code() == StatusCode::kShapeMismatch);
+  auto missing = Faf::Load(*file, "faf.");
+  REQUIRE_FALSE(missing.ok());
+  CHECK(missing.status().code() == StatusCode::kNotFound);
+}
+
+TEST_CASE("Max fusion matches OpenCOOD's MaxFusion, zeros of unsent cells included",
+          "[core][model]") {
+  auto file = OpenGolden("faf.safetensors");
+  const FafInputs in = ReadFafInputs(*file);
+  Tensor out;
+  REQUIRE(MaxFusion(in.ego, in.shared_views, &out).ok());
+  CHECK(MaxRelativeError(out, ReadGolden(*file, "output.max_fused")) == 0.0);
+  // A negative ego value where nobody sent anything becomes 0 (the scattered zeros).
+  Tensor ego(1, 1, 2), shared(1, 1, 2);
+  ego.at(0, 0, 0) = -1.0f;
+  ego.at(0, 0, 1) = 2.0f;
+  shared.at(0, 0, 1) = 3.0f;
+  const ConstTensorView views[] = {shared};
+  REQUIRE(MaxFusion(ego, views, &out).ok());
+  CHECK(out.at(0, 0, 0) == 0.0f);
+  CHECK(out.at(0, 0, 1) == 3.0f);
+  REQUIRE(MaxFusion(ego, {}, &out).ok());
+  CHECK(out.at(0, 0, 0) == -1.0f);
+  Tensor wrong(1, 2, 2);
+  const ConstTensorView bad[] = {wrong};
+  CHECK(MaxFusion(ego, bad, &out).code() == StatusCode::kShapeMismatch);
+}
+
+}  // namespace
+}  // namespace fadelink::core
