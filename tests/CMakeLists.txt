@@ -24,6 +24,11 @@ catch_discover_tests(fadelink_core_tests TEST_PREFIX "core:" PROPERTIES LABELS c
 # Codec tests include the codec's internal headers (index coding, quantisation) directly.
 add_executable(fadelink_codec_tests
   codec/selection_test.cc
+  codec/index_coding_test.cc
+  codec/quantize_test.cc
+  codec/encoder_test.cc
+  codec/decoder_test.cc
+  codec/rate_control_test.cc
 )
 target_include_directories(fadelink_codec_tests PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
 target_link_libraries(fadelink_codec_tests PRIVATE fadelink::codec fadelink::options Catch2::Catch2WithMain)
