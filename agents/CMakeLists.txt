@@ -2,6 +2,8 @@ add_library(fadelink_agents STATIC
   src/scene.cc
   src/lidar.cc
   src/bev_encoder.cc
+  src/detector.cc
+  src/ground_truth.cc
 )
 add_library(fadelink::agents ALIAS fadelink_agents)
 target_include_directories(fadelink_agents PUBLIC

@@ -40,6 +40,7 @@ add_executable(fadelink_agents_tests
   agents/scene_test.cc
   agents/lidar_test.cc
   agents/bev_encoder_test.cc
+  agents/detector_test.cc
 )
 target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options Catch2::Catch2WithMain)
 catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABELS agents)
