@@ -7,6 +7,7 @@ add_executable(fadelink_core_tests
   core/bev_grid_test.cc
   core/safetensors_test.cc
   core/npy_test.cc
+  core/half_test.cc
   core/ops_test.cc
   core/confidence_test.cc
   core/fca_test.cc
@@ -35,6 +36,10 @@ target_link_libraries(fadelink_codec_tests PRIVATE fadelink::codec fadelink::opt
 target_compile_definitions(fadelink_codec_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
 catch_discover_tests(fadelink_codec_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
+# Replaces the global allocator to count allocations, so it runs in its own executable.
+add_executable(fadelink_codec_alloc_tests codec/alloc_test.cc)
+target_link_libraries(fadelink_codec_alloc_tests PRIVATE fadelink::codec fadelink::options Catch2::Catch2WithMain)
+catch_discover_tests(fadelink_codec_alloc_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
 
 add_executable(fadelink_agents_tests
   agents/scene_test.cc
@@ -44,3 +49,20 @@ add_executable(fadelink_agents_tests
 )
 target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options Catch2::Catch2WithMain)
 catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABELS agents)
+
+# Transport: unit tests plus multi-process tests that spawn fadelink_transport_peer.
+add_executable(fadelink_transport_peer transport/peer_main.cc)
+target_link_libraries(fadelink_transport_peer PRIVATE fadelink::transport fadelink::options
+  CLI11::CLI11 nlohmann_json::nlohmann_json)
+add_executable(fadelink_transport_tests
+  transport/link_model_test.cc
+  transport/budget_test.cc
+  transport/stats_test.cc
+  transport/participant_test.cc
+)
+target_link_libraries(fadelink_transport_tests PRIVATE fadelink::transport fadelink::options
+  nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
+target_compile_definitions(fadelink_transport_tests PRIVATE
+  FADELINK_TRANSPORT_PEER="$<TARGET_FILE:fadelink_transport_peer>")
+add_dependencies(fadelink_transport_tests fadelink_transport_peer)
+catch_discover_tests(fadelink_transport_tests TEST_PREFIX "transport:" PROPERTIES LABELS transport)

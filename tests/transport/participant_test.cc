@@ -1,0 +1,296 @@
+// Multi-process tests of the participant: real child processes (fadelink_transport_peer) on
+// loopback and in two network namespaces joined by a tbf-shaped veth pair. Each test uses its
+// own DDS domain so parallel test runs do not see each other.
+#include "fadelink/transport/participant.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <catch2/catch.hpp>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+extern char** environ;
+
+namespace {
+
+using nlohmann::json;
+
+int TestDomain(int salt) { return 100 + (static_cast<int>(getpid()) * 7 + salt * 13) % 120; }
+
+std::set<std::string> ShmFiles() {
+  std::set<std::string> out;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator("/dev/shm", ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("fastrtps_", 0) == 0 || name.rfind("fast_datasharing", 0) == 0) out.insert(name);
+  }
+  return out;
+}
+
+// Removes the Fast DDS shared-memory files that appeared while `this` lived (our children's).
+struct ShmCleanup {
+  std::set<std::string> before = ShmFiles();
+  ~ShmCleanup() {
+    for (const std::string& f : ShmFiles()) {
+      if (!before.count(f)) std::filesystem::remove("/dev/shm/" + f);
+    }
+  }
+};
+
+struct Child {
+  pid_t pid = -1;
+  std::string out_path;
+};
+
+Child Spawn(const std::vector<std::string>& argv, const std::string& tag) {
+  Child c;
+  c.out_path = (std::filesystem::temp_directory_path() /
+                ("fadelink_peer_" + std::to_string(getpid()) + "_" + tag + ".json")).string();
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, 1, c.out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  const int rc = posix_spawn(&c.pid, args[0], &fa, nullptr, args.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  if (rc != 0) c.pid = -1;
+  return c;
+}
+
+// Waits for every child (killing all at the deadline) and parses their JSON lines.
+std::vector<json> Collect(std::vector<Child>& children, int timeout_s) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(timeout_s);
+  std::vector<int> status(children.size(), -1);
+  std::vector<bool> done(children.size(), false);
+  size_t remaining = children.size();
+  while (remaining > 0) {
+    for (size_t i = 0; i < children.size(); ++i) {
+      if (done[i]) continue;
+      int st = 0;
+      if (children[i].pid < 0 || waitpid(children[i].pid, &st, WNOHANG) == children[i].pid) {
+        done[i] = true, status[i] = st, --remaining;
+      }
+    }
+    if (remaining == 0) break;
+    if (std::chrono::steady_clock::now() > deadline) {
+      for (size_t i = 0; i < children.size(); ++i) {
+        if (!done[i]) kill(children[i].pid, SIGKILL), waitpid(children[i].pid, nullptr, 0);
+      }
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::vector<json> out;
+  for (auto& c : children) {
+    std::ifstream in(c.out_path);
+    std::string line;
+    json j;
+    while (std::getline(in, line)) {
+      if (!line.empty() && line[0] == '{') j = json::parse(line, nullptr, false);
+    }
+    out.push_back(j);
+    std::filesystem::remove(c.out_path);
+  }
+  return out;
+}
+
+std::vector<std::string> PeerArgs(int id, int domain, int agents, int frames, double x,
+                                  const std::vector<std::string>& extra = {}) {
+  std::vector<std::string> a = {FADELINK_TRANSPORT_PEER, "--id", std::to_string(id), "--domain",
+                                std::to_string(domain), "--agents", std::to_string(agents),
+                                "--frames", std::to_string(frames), "--x", std::to_string(x)};
+  a.insert(a.end(), extra.begin(), extra.end());
+  return a;
+}
+
+uint64_t U(const json& j, const char* key) { return j.contains(key) ? j[key].get<uint64_t>() : 0; }
+
+// Every agent discovered the others, sent every frame within budget, and every message that the
+// link model let through arrived byte for byte.
+void CheckRun(const std::vector<json>& results, int agents, int frames, bool expect_no_link_loss) {
+  REQUIRE(results.size() == static_cast<size_t>(agents));
+  for (const json& r : results) {
+    INFO(r.dump());
+    REQUIRE(r.is_object());
+    CHECK(r["discovered"].get<bool>());
+    CHECK(U(r, "sent") == static_cast<uint64_t>(frames));
+    CHECK(U(r, "refused") == 0);
+    CHECK(U(r, "failed") == 0);
+    CHECK(U(r, "mismatches") == 0);
+    CHECK(U(r, "budget_violations") == 0);
+    CHECK(U(r, "malformed_rejected") == 0);
+    CHECK(U(r, "peak_frame_on_air_bytes") <= U(r, "capacity_bytes"));
+    CHECK(U(r, "max_codec_budget") > 0);
+    REQUIRE(r["links"].size() == static_cast<size_t>(agents - 1));
+    for (const json& l : r["links"]) {
+      const uint64_t sender = l["sender"].get<uint64_t>();
+      // No DDS loss on loopback; the link model decides the rest, deterministically.
+      CHECK(U(l, "received") == static_cast<uint64_t>(frames));
+      CHECK(U(l, "delivered") + U(l, "link_dropped") == static_cast<uint64_t>(frames));
+      if (expect_no_link_loss) CHECK(U(l, "link_dropped") == 0);
+      CHECK(r["intact"][std::to_string(sender)].get<uint64_t>() == U(l, "delivered"));
+    }
+  }
+}
+
+}  // namespace
+
+TEST_CASE("two agents on loopback exchange intact messages within budget", "[transport][multiprocess]") {
+  ShmCleanup shm;
+  const int domain = TestDomain(1), frames = 20;
+  std::vector<Child> kids;
+  for (int i = 0; i < 2; ++i) kids.push_back(Spawn(PeerArgs(i + 1, domain, 2, frames, 10.0 * i), "a" + std::to_string(i)));
+  CheckRun(Collect(kids, 40), 2, frames, /*expect_no_link_loss=*/false);
+}
+
+TEST_CASE("five agents on loopback share the channel within budget", "[transport][multiprocess]") {
+  ShmCleanup shm;
+  const int domain = TestDomain(2), frames = 20;
+  std::vector<Child> kids;
+  // 5 agents along 40 m, all within range of each other: share = capacity / 5 each.
+  for (int i = 0; i < 5; ++i) {
+    kids.push_back(Spawn(PeerArgs(i + 1, domain, 5, frames, 10.0 * i), "b" + std::to_string(i)));
+  }
+  const auto results = Collect(kids, 60);
+  CheckRun(results, 5, frames, false);
+  for (const json& r : results) {
+    // Share is a fifth of the frame capacity less the status reserve.
+    CHECK(U(r, "share_bytes") <= U(r, "capacity_bytes") / 5);
+    CHECK(U(r, "share_bytes") > U(r, "capacity_bytes") / 5 * 95 / 100);
+  }
+}
+
+TEST_CASE("garbage on the topic is rejected and counted while the receiver keeps working",
+          "[transport][multiprocess]") {
+  ShmCleanup shm;
+  const int domain = TestDomain(3), frames = 10, garbage = 8;
+  std::vector<Child> kids;
+  kids.push_back(Spawn(PeerArgs(1, domain, 2, frames, 0.0, {"--garbage", std::to_string(garbage)}), "g0"));
+  kids.push_back(Spawn(PeerArgs(2, domain, 2, frames, 5.0, {"--no-link-model"}), "g1"));
+  const auto results = Collect(kids, 40);
+  REQUIRE(results.size() == 2);
+  const json& rx = results[1];
+  INFO(rx.dump());
+  REQUIRE(rx.is_object());
+  CHECK(U(results[0], "garbage_sent") == 2 * garbage);
+  CHECK(U(rx, "malformed_rejected") == 2 * garbage);
+  REQUIRE(rx["links"].size() == 1);
+  CHECK(U(rx["links"][0], "delivered") == static_cast<uint64_t>(frames));
+  CHECK(rx["intact"]["1"].get<uint64_t>() == static_cast<uint64_t>(frames));
+  CHECK(U(rx, "mismatches") == 0);
+}
+
+namespace {
+
+int Sh(const std::string& cmd) {
+  const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+std::string ShOut(const std::string& cmd) {
+  std::string out;
+  if (FILE* f = popen(cmd.c_str(), "r")) {
+    char buf[4096];
+    size_t n;
+    while ((n = fread(buf, 1, sizeof buf, f)) > 0) out.append(buf, n);
+    pclose(f);
+  }
+  return out;
+}
+
+// Two namespaces joined by a veth pair with 10.77.0.1/24 and 10.77.0.2/24, each side shaped by
+// tbf to 28 Mbit/s. Everything is removed on destruction.
+struct NetnsPair {
+  std::string a, b;
+  bool ok = false;
+  std::string why;
+  NetnsPair() {
+    const std::string tag = std::to_string(getpid());
+    a = "fl_h4_" + tag + "_a", b = "fl_h4_" + tag + "_b";
+    if (geteuid() != 0) { why = "not root"; return; }
+    if (Sh("ip netns add " + a) != 0) { why = "ip netns add failed (no netns support?)"; return; }
+    if (Sh("ip netns add " + b) != 0) { why = "ip netns add failed"; return; }
+    const std::string va = "vfl" + tag + "a", vb = "vfl" + tag + "b";
+    const std::vector<std::string> steps = {
+        "ip link add " + va + " netns " + a + " type veth peer name " + vb + " netns " + b,
+        "ip -n " + a + " addr add 10.77.0.1/24 dev " + va, "ip -n " + b + " addr add 10.77.0.2/24 dev " + vb,
+        "ip -n " + a + " link set lo up", "ip -n " + b + " link set lo up",
+        "ip -n " + a + " link set " + va + " up", "ip -n " + b + " link set " + vb + " up",
+        // The queue holds a whole frame period at 28 Mbit/s: what the budget admits must pass.
+        "tc -n " + a + " qdisc add dev " + va + " root tbf rate 28mbit burst 16kb latency 100ms",
+        "tc -n " + b + " qdisc add dev " + vb + " root tbf rate 28mbit burst 16kb latency 100ms"};
+    for (const auto& s : steps) {
+      if (Sh(s) != 0) { why = "setup step failed: " + s; return; }
+    }
+    dev_a = va, dev_b = vb;
+    // Fast DDS filters out interfaces that are not up yet: wait for both ends.
+    for (int i = 0; i < 100; ++i) {
+      if (ShOut("ip -n " + a + " link show " + va).find("LOWER_UP") != std::string::npos &&
+          ShOut("ip -n " + b + " link show " + vb).find("LOWER_UP") != std::string::npos) {
+        ok = true;
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    if (!ok) why = "veth pair did not come up";
+  }
+  ~NetnsPair() {
+    Sh("ip netns del " + a);
+    Sh("ip netns del " + b);
+  }
+  uint64_t Dropped(const std::string& ns, const std::string& dev) const {
+    const std::string s = ShOut("tc -n " + ns + " -s qdisc show dev " + dev);
+    const auto pos = s.find("dropped ");
+    return pos == std::string::npos ? ~0ull : std::stoull(s.substr(pos + 8));
+  }
+  uint64_t SentBytes(const std::string& ns, const std::string& dev) const {
+    const std::string s = ShOut("tc -n " + ns + " -s qdisc show dev " + dev);
+    const auto pos = s.find("Sent ");
+    return pos == std::string::npos ? 0 : std::stoull(s.substr(pos + 5));
+  }
+  std::string dev_a, dev_b;
+};
+
+}  // namespace
+
+TEST_CASE("agents in two network namespaces over a tbf 28 Mbit/s veth", "[transport][multiprocess][netns]") {
+  NetnsPair net;
+  if (!net.ok) {
+    WARN("netns test skipped: " << net.why << " (needs root, ip netns, veth and tbf)");
+    return;
+  }
+  ShmCleanup shm;
+  const int domain = TestDomain(4), frames = 20;
+  std::vector<Child> kids;
+  kids.push_back(Spawn({"/usr/sbin/ip", "netns", "exec", net.a, FADELINK_TRANSPORT_PEER, "--id", "1", "--domain",
+                        std::to_string(domain), "--agents", "2", "--frames", std::to_string(frames), "--x", "0",
+                        "--interface", "10.77.0.1", "--peer", "10.77.0.2"},
+                       "n0"));
+  kids.push_back(Spawn({"/usr/sbin/ip", "netns", "exec", net.b, FADELINK_TRANSPORT_PEER, "--id", "2", "--domain",
+                        std::to_string(domain), "--agents", "2", "--frames", std::to_string(frames), "--x", "20",
+                        "--interface", "10.77.0.2", "--peer", "10.77.0.1"},
+                       "n1"));
+  const auto results = Collect(kids, 60);
+  CheckRun(results, 2, frames, false);
+  // The kernel-shaped link dropped nothing and carried at least the budgeted payloads.
+  CHECK(net.Dropped(net.a, net.dev_a) == 0);
+  CHECK(net.Dropped(net.b, net.dev_b) == 0);
+  for (size_t i = 0; i < results.size(); ++i) {
+    const uint64_t sent = net.SentBytes(i == 0 ? net.a : net.b, i == 0 ? net.dev_a : net.dev_b);
+    CHECK(sent >= U(results[i], "sent_payload_bytes"));
+  }
+}

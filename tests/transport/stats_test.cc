@@ -1,0 +1,50 @@
+#include "fadelink/transport/stats.h"
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+using namespace fadelink::transport;
+
+TEST_CASE("percentiles are nearest-rank", "[transport]") {
+  std::vector<int64_t> v;
+  for (int i = 100; i >= 1; --i) v.push_back(i);
+  CHECK(Percentile(v, 0.5) == 50);
+  CHECK(Percentile(v, 0.95) == 95);
+  CHECK(Percentile(v, 0.99) == 99);
+  CHECK(Percentile(v, 1.0) == 100);
+  std::vector<int64_t> empty;
+  CHECK(Percentile(empty, 0.5) == 0);
+  LatencyRecorder r;
+  for (int i = 1; i <= 1000; ++i) r.Add(i * 1'000'000LL);
+  const LatencySummary s = r.Summary();
+  CHECK(s.count == 1000);
+  CHECK(s.p50_ms == Approx(500));
+  CHECK(s.p99_ms == Approx(990));
+  CHECK(s.max_ms == Approx(1000));
+}
+
+TEST_CASE("late and too-late thresholds follow ros2-performance", "[transport]") {
+  CHECK(LateThresholdNs(10) == 5'000'000);       // min(20 ms, 5 ms)
+  CHECK(TooLateThresholdNs(10) == 50'000'000);   // min(100 ms, 50 ms)
+  CHECK(LateThresholdNs(100) == 2'000'000);      // 20 % of 10 ms
+  CHECK(TooLateThresholdNs(100) == 10'000'000);
+}
+
+TEST_CASE("agent stats serialise to JSON with per-link entries", "[transport]") {
+  AgentStats s;
+  s.agent = 3;
+  s.sent = 5;
+  LinkStats& l = s.links[7];
+  l.sender = 7;
+  l.delivered = 4;
+  l.lost = 1;
+  l.latency.Add(2'000'000);
+  const auto j = nlohmann::json::parse(AgentStatsJson(s));
+  CHECK(j["agent"] == 3);
+  CHECK(j["sent"] == 5);
+  REQUIRE(j["links"].size() == 1);
+  CHECK(j["links"][0]["sender"] == 7);
+  CHECK(j["links"][0]["lost"] == 1);
+  CHECK(j["links"][0]["latency"]["p50_ms"] == Approx(2.0));
+  CHECK(s.Total().delivered == 4);
+}

@@ -1,0 +1,133 @@
+// DDS-Security for FadeLink participants with the plugins built into Debian's Fast DDS 2.9:
+// builtin.PKI-DH (X.509 identities, ECDH key agreement), builtin.Access-Permissions (signed
+// governance and per-agent permissions), builtin.AES-GCM-GMAC (encryption and signing).
+//
+// An agent's identity is one directory made by scripts/make-security.sh (docs/security.md):
+//   identity_ca.pem  permissions_ca.pem  cert.pem  key.pem  governance.p7s  permissions.p7s
+// What is protected is decided by governance.p7s, not by code: the script's default encrypts
+// discovery, liveliness and every sample (AES-GCM, authenticated), and signs the submessage
+// headers (GMAC), so a tampered packet fails its tag and is dropped before any reader sees it.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "fadelink/core/status.h"
+
+namespace eprosima::fastdds::dds {
+class DomainParticipantQos;
+}  // namespace eprosima::fastdds::dds
+namespace eprosima::fastdds::rtps {
+struct TransportDescriptorInterface;
+}  // namespace eprosima::fastdds::rtps
+
+namespace fadelink::transport {
+
+// Where one agent's security files are. Paths are plain file system paths (absolute or
+// relative to the working directory); ApplySecurity turns them into the file: URIs Fast DDS
+// expects. With enabled == false every other field is ignored and nothing is configured.
+struct SecurityConfig {
+  bool enabled = false;
+  std::string identity_ca;     // PEM certificate of the CA that signs every agent's identity
+  std::string permissions_ca;  // PEM certificate of the CA that signs governance/permissions
+  std::string certificate;     // this agent's PEM certificate (signed by identity_ca)
+  std::string private_key;     // this agent's unencrypted PEM private key
+  std::string governance;      // S/MIME-signed governance document (governance.p7s)
+  std::string permissions;     // S/MIME-signed permissions of this agent (permissions.p7s)
+
+  // An enabled config naming the six files of an agent directory made by
+  // scripts/make-security.sh (OUT/<agent>/). Does not touch the file system.
+  static SecurityConfig FromAgentDir(std::string_view dir);
+};
+
+// Checks an enabled config before Fast DDS sees it, because Fast DDS only logs why a secure
+// participant could not be created. Returns kInvalidArgument for an empty path, kNotFound
+// naming the missing file, kIoError for an unreadable one and kParseError for a file that is
+// not the expected PEM or S/MIME document (e.g. a key given as the certificate). It does not
+// verify signatures or dates: an expired certificate passes here and fails authentication,
+// exactly as it would for a remote peer. OK for a disabled config.
+[[nodiscard]] Status ValidateSecurityConfig(const SecurityConfig& config);
+
+// Validates `config` and adds the DDS-Security properties to qos.properties():
+//   dds.sec.auth.plugin = builtin.PKI-DH        (+ identity_ca, identity_certificate, private_key)
+//   dds.sec.access.plugin = builtin.Access-Permissions (+ permissions_ca, governance, permissions)
+//   dds.sec.crypto.plugin = builtin.AES-GCM-GMAC
+// Call it on the participant QoS before create_participant; a disabled config leaves `qos`
+// unchanged. On error `qos` is unchanged too. Properties already present with the same name are
+// replaced, so applying twice is harmless.
+[[nodiscard]] Status ApplySecurity(const SecurityConfig& config,
+                                   eprosima::fastdds::dds::DomainParticipantQos& qos);
+
+// Bytes DDS-Security adds to every UDP datagram that carries a sample (DATA) or a fragment of
+// one (DATA_FRAG), with the governance of scripts/make-security.sh (data ENCRYPT, metadata
+// SIGN, rtps NONE) and AES-GCM-GMAC without origin authentication: Fast DDS 2.9 encrypts each
+// fragment's payload and wraps each submessage, so the overhead is per datagram, the number
+// of datagrams is unchanged, and it does not depend on the number of readers. Measured, not
+// derived: the test "DDS-Security adds SecurityOverhead::kBytesPerDatagram to every data
+// datagram" compares captured datagrams with and without security, and `fadelink bench
+// security` prints the figure. UDP/IP headers (28 B) are not included.
+struct SecurityOverhead {
+  static constexpr uint32_t kBytesPerDatagram = 140;
+};
+
+// UDP payload bytes of a sample with security on, given its unsecured bytes and datagrams.
+constexpr uint64_t SecuredWireBytes(uint64_t unsecured_bytes, uint64_t datagrams) {
+  return unsecured_bytes + datagrams * SecurityOverhead::kBytesPerDatagram;
+}
+
+// Sees every UDP datagram a participant receives, as it arrives from the socket and before the
+// RTPS stack (and so before DDS-Security) looks at it. It counts bytes per local port, which is
+// how the security overhead is measured, and can hold back one datagram so a test can alter it
+// and inject it again with a plain UDP socket. Thread-safe: Fast DDS calls it from its receive
+// threads while the owner reads it.
+class WireTap {
+ public:
+  struct PortCount {
+    uint64_t datagrams = 0;
+    uint64_t bytes = 0;  // UDP payload bytes (RTPS messages), without UDP/IP headers
+  };
+  struct Held {
+    std::vector<uint8_t> bytes;
+    uint16_t local_port = 0;  // the participant's port it was addressed to (on 127.0.0.1)
+  };
+
+  // The next user-data datagram (odd-offset port) of at least `min_bytes` is kept instead of
+  // delivered, and later ones of that size are dropped until Release(), so that nothing (a
+  // retransmission) repairs the held one before the test decides what arrives first.
+  void HoldNext(uint32_t min_bytes);
+  // The held datagram, once (empty until one arrived).
+  std::optional<Held> Take();
+  // Ends the hold: the next datagram equal to `first` is delivered and then everything is, or
+  // everything at once when `first` is empty.
+  void Release(std::vector<uint8_t> first);
+  std::map<uint16_t, PortCount> Counts() const;
+  uint64_t dropped() const;
+  void ResetCounts();
+
+  // Called by the transport: returns true when the datagram was held back (not delivered).
+  bool OnReceive(const uint8_t* data, uint32_t size, uint16_t local_port);
+
+ private:
+  mutable std::mutex mu_;
+  std::map<uint16_t, PortCount> counts_;
+  enum class Mode { kPass, kHoldNext, kDropUntilRelease, kWaitForFirst };
+  Mode mode_ = Mode::kPass;
+  uint32_t hold_min_bytes_ = 0;
+  std::optional<Held> held_;
+  std::vector<uint8_t> first_;
+  uint64_t dropped_ = 0;
+};
+
+// A UDPv4 transport (interfaces limited to `whitelist`, e.g. "127.0.0.1") whose received
+// datagrams pass through `tap` first. Put it in qos.transport().user_transports with
+// use_builtin_transports = false. `tap` must outlive the participant.
+std::shared_ptr<eprosima::fastdds::rtps::TransportDescriptorInterface> MakeTappedUdpTransport(
+    std::shared_ptr<WireTap> tap, const std::string& whitelist, uint32_t max_initial_peers_range);
+
+}  // namespace fadelink::transport

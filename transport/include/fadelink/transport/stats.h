@@ -1,0 +1,81 @@
+// Statistics per agent and per link (sender -> this agent): counts, bytes, on-air rate against
+// the share, end-to-end latency percentiles and the iRobot ros2-performance categories
+// (REFERENCE §3): late > min(20 % of the period, 5 ms), too late > min(period, 50 ms),
+// lost = sequence gaps.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace fadelink::transport {
+
+struct LatencySummary {
+  uint64_t count = 0;
+  double p50_ms = 0, p95_ms = 0, p99_ms = 0, max_ms = 0, mean_ms = 0;
+};
+
+// Keeps every sample (bounded: beyond max_samples, keeps a uniform stride) and summarises.
+class LatencyRecorder {
+ public:
+  explicit LatencyRecorder(size_t max_samples = 1 << 20) : max_samples_(max_samples) {}
+  void Add(int64_t latency_ns);
+  LatencySummary Summary() const;
+  void Merge(const LatencyRecorder& other);
+  size_t size() const { return samples_.size(); }
+
+ private:
+  size_t max_samples_;
+  uint64_t seen_ = 0;
+  std::vector<int64_t> samples_;
+};
+
+// Nearest-rank percentile of `values` (0 < q <= 1); 0 when empty. Reorders values.
+int64_t Percentile(std::vector<int64_t>& values, double q);
+
+// Late / too-late thresholds for a stream of `frame_rate_hz`.
+int64_t LateThresholdNs(double frame_rate_hz);
+int64_t TooLateThresholdNs(double frame_rate_hz);
+
+struct LinkStats {
+  uint32_t sender = 0;
+  uint64_t received = 0;          // delivered by DDS and valid
+  uint64_t delivered = 0;         // passed the link model to the application
+  uint64_t link_dropped = 0;      // dropped by the link model (range or fading)
+  uint64_t lost = 0;              // sequence gaps at DDS level (never arrived)
+  uint64_t reordered = 0;         // arrived with a sequence below the highest seen
+  uint64_t late = 0, too_late = 0;
+  uint64_t payload_bytes = 0;     // codec bytes delivered
+  uint64_t on_air_bytes = 0;      // on-air bytes of everything received from this sender
+  int64_t first_stamp_ns = 0, last_stamp_ns = 0;
+  uint32_t highest_sequence = 0;
+  bool any = false;
+  LatencyRecorder latency;        // stamp (encode start) -> receive callback done (decode done)
+  LatencyRecorder transport_latency;  // sent -> DDS delivery (publish to take)
+};
+
+struct AgentStats {
+  uint32_t agent = 0;
+  uint64_t sent = 0, sent_payload_bytes = 0, sent_on_air_bytes = 0, sent_wire_bytes = 0;
+  uint64_t publish_failures = 0;   // write() refused or timed out
+  uint64_t over_share_refused = 0; // Publish refused because the message exceeded the share
+  uint64_t status_sent = 0, status_received = 0;
+  uint64_t malformed_rejected = 0; // undeserialisable samples + validation failures
+  uint64_t budget_violations = 0;  // frames over capacity at this receiver
+  uint64_t peak_frame_on_air_bytes = 0;
+  uint64_t capacity_bytes = 0;     // per frame
+  uint64_t share_bytes = 0;        // current per-frame share
+  double share_mbps = 0;           // share * frame rate * 8
+  double sent_on_air_mbps = 0;     // over the sending interval
+  int64_t first_sent_ns = 0, last_sent_ns = 0;
+  std::map<uint32_t, LinkStats> links;
+
+  // Totals over every link.
+  LinkStats Total() const;
+};
+
+// One JSON object (no newline) with the agent's figures and one entry per link.
+std::string AgentStatsJson(const AgentStats& stats);
+
+}  // namespace fadelink::transport

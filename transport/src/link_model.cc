@@ -1,0 +1,123 @@
+#include "fadelink/transport/link_model.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "fadelink/core/check.h"
+
+namespace fadelink::transport {
+
+int64_t LinkParams::BitsPerSymbol() const {
+  const double bits = rate_bps * static_cast<double>(symbol_ns) * 1e-9;
+  return std::max<int64_t>(1, static_cast<int64_t>(std::floor(bits + 1e-9)));
+}
+
+int64_t FrameAirtimeNs(const LinkParams& params, uint32_t payload_bytes) {
+  FADELINK_CHECK(payload_bytes <= params.max_frame_payload, "radio frame payload over the limit");
+  const int64_t bits = 8 * (int64_t{payload_bytes} + params.frame_overhead_bytes);
+  const int64_t n_dbps = params.BitsPerSymbol();
+  const int64_t symbols = (bits + n_dbps - 1) / n_dbps;
+  return params.preamble_ns + params.signal_ns + symbols * params.symbol_ns;
+}
+
+AirCost CostOfDatagrams(const LinkParams& params, std::span<const uint32_t> datagram_bytes) {
+  AirCost cost;
+  const uint32_t max_payload = params.max_frame_payload;
+  // Every full frame costs the same; compute it once.
+  const int64_t full_frame_ns = FrameAirtimeNs(params, max_payload);
+  for (uint32_t bytes : datagram_bytes) {
+    cost.wire_bytes += bytes;
+    const uint32_t full = bytes / max_payload;
+    const uint32_t rest = bytes % max_payload;
+    cost.frames += full + (rest > 0 ? 1 : 0);
+    cost.airtime_ns += int64_t{full} * full_frame_ns + (rest > 0 ? FrameAirtimeNs(params, rest) : 0);
+  }
+  // Airtime as bytes at R, rounded up so budgets compare conservatively.
+  const double bytes = static_cast<double>(cost.airtime_ns) * params.rate_bps / 8e9;
+  cost.on_air_bytes = static_cast<uint64_t>(std::ceil(bytes - 1e-6));
+  return cost;
+}
+
+double RegularizedUpperGamma(double a, double x) {
+  FADELINK_CHECK(a > 0 && x >= 0, "incomplete gamma outside its domain");
+  if (x == 0) return 1.0;
+  const double log_prefix = -x + a * std::log(x) - std::lgamma(a);
+  if (x < a + 1) {
+    // Series for the lower function P, then Q = 1 - P.
+    double term = 1.0 / a, sum = term;
+    for (int n = 1; n < 1000; ++n) {
+      term *= x / (a + n);
+      sum += term;
+      if (std::fabs(term) < std::fabs(sum) * 1e-15) break;
+    }
+    return std::clamp(1.0 - sum * std::exp(log_prefix), 0.0, 1.0);
+  }
+  // Continued fraction for Q (modified Lentz).
+  constexpr double kTiny = 1e-300;
+  double b = x + 1 - a, c = 1 / kTiny, d = 1 / b, h = d;
+  for (int i = 1; i < 1000; ++i) {
+    const double an = -i * (i - a);
+    b += 2;
+    d = an * d + b;
+    if (std::fabs(d) < kTiny) d = kTiny;
+    c = b + an / c;
+    if (std::fabs(c) < kTiny) c = kTiny;
+    d = 1 / d;
+    const double delta = d * c;
+    h *= delta;
+    if (std::fabs(delta - 1) < 1e-15) break;
+  }
+  return std::clamp(std::exp(log_prefix) * h, 0.0, 1.0);
+}
+
+double FrameSuccessProbability(const LinkParams& params, double distance_m) {
+  if (!(distance_m <= params.range_m)) return 0.0;  // also rejects NaN
+  if (!params.fading) return 1.0;
+  const double m =
+      distance_m < params.nakagami_switch_m ? params.nakagami_m_near : params.nakagami_m_far;
+  const double rel = std::max(0.0, distance_m) / params.reference_distance_m;
+  return RegularizedUpperGamma(m, m * std::pow(rel, params.path_loss_exponent));
+}
+
+namespace {
+uint64_t Mix64(uint64_t key) {
+  uint64_t z = key + 0x9e3779b97f4a7c15ULL;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+}  // namespace
+
+double UniformFromKey(uint64_t key) { return static_cast<double>(Mix64(key) >> 11) * 0x1.0p-53; }
+
+LinkModel::LinkModel(const LinkParams& params, const Clock* clock) : params_(params), clock_(clock) {
+  FADELINK_CHECK(clock != nullptr, "LinkModel needs a clock");
+  FADELINK_CHECK(params.rate_bps > 0 && params.max_frame_payload > 0, "link rate and frame size > 0");
+}
+
+int64_t LinkModel::Transmit(int64_t sent_ns, const AirCost& cost) {
+  const int64_t start = std::max(sent_ns, busy_until_ns_);
+  busy_until_ns_ = start + cost.airtime_ns;
+  return busy_until_ns_;
+}
+
+LinkVerdict LinkModel::Receive(uint32_t sender, uint32_t receiver, uint32_t sequence,
+                               int64_t sent_ns, double distance_m, const AirCost& cost) {
+  LinkVerdict verdict;
+  verdict.cost = cost;
+  verdict.in_range = distance_m <= params_.range_m;
+  if (!verdict.in_range) return verdict;
+  const int64_t start = std::max(sent_ns, busy_until_ns_);
+  verdict.queueing_ns = start - sent_ns;
+  busy_until_ns_ = start + cost.airtime_ns;
+  verdict.arrival_ns = busy_until_ns_ + params_.processing_ns;
+  // All frames must arrive: p_message = p_frame ^ frames, drawn once per (sender, receiver, seq).
+  const double p_frame = FrameSuccessProbability(params_, distance_m);
+  verdict.success_probability = std::pow(p_frame, static_cast<double>(cost.frames));
+  const uint64_t key =
+      Mix64(Mix64(Mix64(params_.seed) ^ sender) ^ (uint64_t{receiver} << 32 | sequence));
+  verdict.delivered = UniformFromKey(key) < verdict.success_probability;
+  return verdict;
+}
+
+}  // namespace fadelink::transport

@@ -1,0 +1,820 @@
+#include "fadelink/transport/participant.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <queue>
+#include <set>
+#include <thread>
+
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/DataWriterListener.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+#include <fastdds/rtps/flowcontrol/FlowControllerDescriptor.hpp>
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+#include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
+#include <fastrtps/utils/IPLocator.h>
+
+#include "SparseBev.h"
+#include "SparseBevPubSubTypes.h"
+
+namespace fadelink::transport {
+
+namespace dds = eprosima::fastdds::dds;
+namespace rtps = eprosima::fastrtps::rtps;
+using eprosima::fastrtps::types::ReturnCode_t;
+
+double GroundDistance(const Pose& a, const Pose& b) { return std::hypot(a.x - b.x, a.y - b.y); }
+
+std::string DefaultQosFile() {
+  if (const char* env = std::getenv("FADELINK_QOS_FILE"); env != nullptr && *env != '\0') return env;
+  if (std::filesystem::exists(FADELINK_QOS_INSTALL_PATH)) return FADELINK_QOS_INSTALL_PATH;
+  return FADELINK_QOS_SOURCE_PATH;
+}
+
+namespace {
+
+// Flow controller descriptors keep a const char* name: it must outlive the participant.
+constexpr char kFlowControllerName[] = "fadelink_flow";
+
+// What the BEV topic's writer and reader exchange: the generated message, or raw CDR bytes a
+// test wants on the wire verbatim. Deserialisation failures are counted, not just dropped.
+struct BevSample {
+  fadelink::msg::SparseBev msg;
+  std::span<const uint8_t> raw;
+  bool use_raw = false;
+};
+
+class BevType final : public fadelink::msg::SparseBevPubSubType {
+ public:
+  explicit BevType(std::atomic<uint64_t>* failures) : failures_(failures) {}
+
+  bool serialize(void* data, rtps::SerializedPayload_t* payload) override {
+    auto* sample = static_cast<BevSample*>(data);
+    if (!sample->use_raw) return SparseBevPubSubType::serialize(&sample->msg, payload);
+    if (sample->raw.size() > payload->max_size) return false;
+    std::memcpy(payload->data, sample->raw.data(), sample->raw.size());
+    payload->length = static_cast<uint32_t>(sample->raw.size());
+    payload->encapsulation = CDR_LE;
+    return true;
+  }
+
+  bool deserialize(rtps::SerializedPayload_t* payload, void* data) override {
+    bool ok = false;
+    try {
+      ok = SparseBevPubSubType::deserialize(payload, &static_cast<BevSample*>(data)->msg);
+    } catch (...) {  // Fast CDR throws more than the one exception the generated code catches
+      ok = false;
+    }
+    if (!ok) failures_->fetch_add(1, std::memory_order_relaxed);
+    return ok;
+  }
+
+  std::function<uint32_t()> getSerializedSizeProvider(void* data) override {
+    auto* sample = static_cast<BevSample*>(data);
+    if (sample->use_raw) {
+      const auto n = static_cast<uint32_t>(sample->raw.size());
+      return [n] { return n; };
+    }
+    return SparseBevPubSubType::getSerializedSizeProvider(&sample->msg);
+  }
+
+  void* createData() override { return new BevSample(); }
+  void deleteData(void* data) override { delete static_cast<BevSample*>(data); }
+
+ private:
+  std::atomic<uint64_t>* failures_;
+};
+
+int64_t ToNs(const fadelink::msg::Time& t) { return int64_t{t.sec()} * 1'000'000'000 + t.nanosec(); }
+fadelink::msg::Time FromNs(int64_t ns) {
+  fadelink::msg::Time t;
+  int64_t sec = ns / 1'000'000'000, rem = ns % 1'000'000'000;
+  if (rem < 0) rem += 1'000'000'000, --sec;
+  t.sec(static_cast<int32_t>(sec));
+  t.nanosec(static_cast<uint32_t>(rem));
+  return t;
+}
+
+void ToIdl(const Pose& p, fadelink::msg::Pose3D* out) {
+  out->x(p.x), out->y(p.y), out->z(p.z), out->roll(p.roll), out->pitch(p.pitch), out->yaw(p.yaw);
+}
+Pose FromIdl(const fadelink::msg::Pose3D& p) {
+  return {p.x(), p.y(), p.z(), p.roll(), p.pitch(), p.yaw()};
+}
+
+void ToIdl(const BevHeader& h, fadelink::msg::SparseBev* m) {
+  m->header().stamp(FromNs(h.stamp_ns));
+  m->header().frame_id(h.frame_id);
+  m->sender(h.sender);
+  m->sequence_number(h.sequence);
+  m->sent_ns(h.sent_ns);
+  ToIdl(h.pose, &m->pose());
+  auto& g = m->grid();
+  g.x_min(h.grid.x_min), g.y_min(h.grid.y_min), g.z_min(h.grid.z_min);
+  g.x_max(h.grid.x_max), g.y_max(h.grid.y_max), g.z_max(h.grid.z_max);
+  g.voxel_size(h.grid.voxel_size);
+  g.downsample(static_cast<uint16_t>(h.grid.downsample));
+  const bool valid = h.grid.Validate().ok();
+  g.height(static_cast<uint16_t>(valid ? h.grid.height() : 0));
+  g.width(static_cast<uint16_t>(valid ? h.grid.width() : 0));
+  auto& c = m->codec();
+  c.format_version(h.codec.format_version), c.channels(h.codec.channels);
+  c.compressed_channels(h.codec.compressed_channels), c.dtype(h.codec.dtype);
+  c.policy(h.codec.policy), c.k(h.codec.k);
+}
+
+// Checks what the transport itself relies on; the codec's validator checks the payload.
+Status FromIdl(const fadelink::msg::SparseBev& m, BevHeader* h) {
+  if (m.payload().size() > kMaxPayloadBytes) {
+    return Status(StatusCode::kOutOfRange, "SparseBev payload of " + std::to_string(m.payload().size()) +
+                                               " B exceeds the bound " + std::to_string(kMaxPayloadBytes));
+  }
+  if (m.header().frame_id().size() > 256) {
+    return Status(StatusCode::kCorrupt, "SparseBev frame_id longer than 256 characters");
+  }
+  if (m.header().stamp().nanosec() >= 1'000'000'000u) {
+    return Status(StatusCode::kCorrupt, "SparseBev stamp nanosec >= 1e9");
+  }
+  const auto& p = m.pose();
+  for (double v : {p.x(), p.y(), p.z(), p.roll(), p.pitch(), p.yaw()}) {
+    if (!std::isfinite(v)) return Status(StatusCode::kCorrupt, "SparseBev pose is not finite");
+  }
+  h->stamp_ns = ToNs(m.header().stamp());
+  h->frame_id = m.header().frame_id();
+  h->sender = m.sender();
+  h->sequence = m.sequence_number();
+  h->sent_ns = m.sent_ns();
+  h->pose = FromIdl(m.pose());
+  const auto& g = m.grid();
+  h->grid.x_min = g.x_min(), h->grid.y_min = g.y_min(), h->grid.z_min = g.z_min();
+  h->grid.x_max = g.x_max(), h->grid.y_max = g.y_max(), h->grid.z_max = g.z_max();
+  h->grid.voxel_size = g.voxel_size();
+  h->grid.downsample = g.downsample();
+  const auto& c = m.codec();
+  h->codec = {c.format_version(), c.channels(), c.compressed_channels(), c.dtype(), c.policy(), c.k()};
+  return OkStatus();
+}
+
+rtps::Locator_t UdpLocator(const std::string& address) {
+  rtps::Locator_t loc;
+  loc.kind = LOCATOR_KIND_UDPv4;
+  rtps::IPLocator::setIPv4(loc, address);
+  loc.port = 0;  // Fast DDS fills the well-known ports of the domain
+  return loc;
+}
+
+bool IsIpv4(const std::string& s) {
+  rtps::Locator_t loc;
+  return rtps::IPLocator::setIPv4(loc, s);
+}
+
+std::once_flag g_xml_once;
+ReturnCode_t g_xml_result = ReturnCode_t::RETCODE_ERROR;
+std::string g_xml_path;
+
+}  // namespace
+
+struct Pending {
+  int64_t due_ns = 0;
+  int64_t dds_arrival_ns = 0;
+  BevHeader header;
+  std::vector<uint8_t> payload;
+  double distance_m = 0;
+  LinkVerdict verdict;
+  bool operator>(const Pending& o) const { return due_ns > o.due_ns; }
+};
+
+struct Participant::Impl : public dds::DataReaderListener, public dds::DataWriterListener {
+  ParticipantConfig config;
+  const Clock* clock = nullptr;
+  WireModel wire;
+  std::atomic<uint64_t> deserialize_failures{0};
+  dds::TypeSupport bev_type{new BevType(&deserialize_failures)};
+  dds::TypeSupport status_type{new fadelink::msg::AgentStatusPubSubType()};
+
+  dds::DomainParticipant* participant = nullptr;
+  dds::Publisher* publisher = nullptr;
+  dds::Subscriber* subscriber = nullptr;
+  dds::Topic* bev_topic = nullptr;
+  dds::Topic* status_topic = nullptr;
+  dds::DataWriter* bev_writer = nullptr;
+  dds::DataWriter* status_writer = nullptr;
+  dds::DataReader* bev_reader = nullptr;
+  dds::DataReader* status_reader = nullptr;
+  rtps::GuidPrefix_t own_prefix;
+
+  mutable std::mutex mu;  // state below
+  std::unique_ptr<LinkModel> link;
+  std::unique_ptr<BudgetAccountant> accountant;
+  AgentStats stats;
+  Pose pose;
+  struct Neighbour {
+    Pose pose;
+    uint32_t heard_count = 0;
+    int64_t last_heard_ns = 0;
+  };
+  std::map<uint32_t, Neighbour> neighbours;
+  std::set<rtps::GuidPrefix_t> bev_readers_matched, bev_writers_matched;
+  uint64_t fixed_sample_bytes = 0;  // CDR bytes around the payload for this frame id
+  uint32_t status_sequence = 0;
+  int64_t last_send_end_ns = 0;  // when the flow controller will have sent the last sample
+
+  std::mutex tx_mu;  // serialises writes (the outgoing sample is reused)
+  BevSample tx_sample;
+  BevSample rx_sample;  // listener thread only
+
+  mutable std::mutex queue_mu;
+  mutable std::condition_variable queue_cv;
+  std::priority_queue<Pending, std::vector<Pending>, std::greater<>> queue;
+  bool delivering = false;
+  bool stop = false;
+  std::thread delivery_thread;
+  std::thread status_thread;
+  std::mutex status_mu;
+  std::condition_variable status_cv;
+
+  ~Impl() override { Shutdown(); }
+
+  void Shutdown() {
+    // An asynchronous writer may still hold the last samples in its flow controller: give it
+    // the time the controller needs for them (Fast DDS has no flush for best-effort writers).
+    int64_t flush_until = 0;
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      if (config.flow_controller && stats.sent > 0) {
+        flush_until = last_send_end_ns + 20'000'000;
+      }
+    }
+    while (participant != nullptr && clock->NowNs() < flush_until) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    {
+      std::lock_guard<std::mutex> l1(queue_mu);
+      std::lock_guard<std::mutex> l2(status_mu);
+      stop = true;
+    }
+    queue_cv.notify_all();
+    status_cv.notify_all();
+    if (delivery_thread.joinable()) delivery_thread.join();
+    if (status_thread.joinable()) status_thread.join();
+    if (participant != nullptr) {
+      if (bev_reader) bev_reader->set_listener(nullptr);
+      if (bev_writer) bev_writer->set_listener(nullptr);
+      participant->delete_contained_entities();
+      dds::DomainParticipantFactory::get_instance()->delete_participant(participant);
+      participant = nullptr;
+    }
+  }
+
+  // ---- budget -------------------------------------------------------------------------------
+  uint64_t ShareLocked() const {
+    const int64_t now = clock->NowNs();
+    size_t in_range = 0;
+    std::vector<uint32_t> counts;
+    for (const auto& [id, n] : neighbours) {
+      if (now - n.last_heard_ns > config.neighbour_timeout_ns) continue;
+      if (GroundDistance(pose, n.pose) > config.link.range_m) continue;
+      ++in_range;
+      counts.push_back(n.heard_count);
+    }
+    return ShareBytes(config.link, config.budget, in_range, counts);
+  }
+
+  std::vector<uint32_t> HeardLocked() const {
+    const int64_t now = clock->NowNs();
+    std::vector<uint32_t> heard;
+    for (const auto& [id, n] : neighbours) {
+      if (now - n.last_heard_ns > config.neighbour_timeout_ns) continue;
+      if (GroundDistance(pose, n.pose) > config.link.range_m) continue;
+      if (heard.size() < kMaxNeighboursHeard) heard.push_back(id);
+    }
+    return heard;
+  }
+
+  // ---- receive path -------------------------------------------------------------------------
+  void on_data_available(dds::DataReader* reader) override {
+    if (reader == status_reader) return OnStatus();
+    dds::SampleInfo info;
+    for (int guard = 0; guard < 4096; ++guard) {
+      rx_sample.msg.payload().clear();
+      const ReturnCode_t rc = bev_reader->take_next_sample(&rx_sample, &info);
+      if (rc != ReturnCode_t::RETCODE_OK) break;
+      if (!info.valid_data) continue;
+      if (info.sample_identity.writer_guid().guidPrefix == own_prefix) continue;
+      OnBev(rx_sample.msg);
+    }
+  }
+
+  void OnBev(fadelink::msg::SparseBev& m) {
+    const int64_t now = clock->NowNs();
+    BevHeader header;
+    Status st = FromIdl(m, &header);
+    std::span<const uint8_t> payload(m.payload().data(), m.payload().size());
+    if (st.ok() && config.validator) st = config.validator(header, payload);
+    if (!st.ok()) {
+      std::lock_guard<std::mutex> lock(mu);
+      ++stats.malformed_rejected;
+      return;
+    }
+    const uint64_t sample_bytes = fadelink::msg::SparseBev::getCdrSerializedSize(m) + 4;
+    const AirCost cost = SampleAirCost(config.link, wire, sample_bytes);
+    Pending p;
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      auto& n = neighbours[header.sender];
+      n.pose = header.pose;  // the freshest pose we have of this sender
+      LinkStats& ls = stats.links[header.sender];
+      ls.sender = header.sender;
+      const double distance = GroundDistance(pose, header.pose);
+      const bool in_range = distance <= config.link.range_m;
+      ++ls.received;
+      ls.on_air_bytes += cost.on_air_bytes;
+      ls.transport_latency.Add(now - header.sent_ns);
+      if (!ls.any) {
+        ls.any = true;
+        ls.first_stamp_ns = header.stamp_ns;
+        ls.highest_sequence = header.sequence;
+      } else if (header.sequence > ls.highest_sequence) {
+        ls.lost += header.sequence - ls.highest_sequence - 1;
+        ls.highest_sequence = header.sequence;
+      } else {
+        ++ls.reordered;
+      }
+      ls.last_stamp_ns = header.stamp_ns;
+      if (in_range && accountant->Add(header.stamp_ns, cost.on_air_bytes)) ++stats.budget_violations;
+      LinkVerdict verdict;
+      if (config.apply_link_model) {
+        verdict = link->Receive(header.sender, config.agent_id, header.sequence, header.sent_ns,
+                                distance, cost);
+      } else {
+        verdict.in_range = true;
+        verdict.delivered = true;
+        verdict.arrival_ns = now;
+        verdict.cost = cost;
+        verdict.success_probability = 1.0;
+      }
+      if (!verdict.delivered) {
+        ++ls.link_dropped;
+        return;
+      }
+      p.due_ns = std::max(now, verdict.arrival_ns);
+      p.distance_m = distance;
+      p.verdict = verdict;
+    }
+    p.dds_arrival_ns = now;
+    p.header = std::move(header);
+    if (p.due_ns <= now) {
+      std::span<const uint8_t> view(m.payload().data(), m.payload().size());
+      Deliver(p, view);
+      return;
+    }
+    p.payload = std::move(m.payload());
+    {
+      std::lock_guard<std::mutex> lock(queue_mu);
+      queue.push(std::move(p));
+    }
+    queue_cv.notify_all();
+  }
+
+  void Deliver(const Pending& p, std::span<const uint8_t> payload) {
+    const int64_t delivered = clock->NowNs();
+    if (config.on_message) {
+      ReceivedBev r{p.header, payload, p.dds_arrival_ns, delivered, p.distance_m, p.verdict};
+      config.on_message(r);
+    }
+    const int64_t done = clock->NowNs();
+    const int64_t latency = done - p.header.stamp_ns;
+    std::lock_guard<std::mutex> lock(mu);
+    LinkStats& ls = stats.links[p.header.sender];
+    ++ls.delivered;
+    ls.payload_bytes += payload.size();
+    ls.latency.Add(latency);
+    if (latency > LateThresholdNs(config.budget.frame_rate_hz)) ++ls.late;
+    if (latency > TooLateThresholdNs(config.budget.frame_rate_hz)) ++ls.too_late;
+  }
+
+  void DeliveryLoop() {
+    std::unique_lock<std::mutex> lock(queue_mu);
+    while (!stop) {
+      if (queue.empty()) {
+        queue_cv.wait_for(lock, std::chrono::milliseconds(50));
+        continue;
+      }
+      const int64_t now = clock->NowNs();
+      const int64_t due = queue.top().due_ns;
+      if (due > now) {
+        // Bounded waits so a ManualClock advanced by a test is noticed too.
+        queue_cv.wait_for(lock, std::chrono::nanoseconds(std::min<int64_t>(due - now, 2'000'000)));
+        continue;
+      }
+      Pending p = std::move(const_cast<Pending&>(queue.top()));
+      queue.pop();
+      delivering = true;
+      lock.unlock();
+      Deliver(p, p.payload);
+      lock.lock();
+      delivering = false;
+      queue_cv.notify_all();
+    }
+  }
+
+  void OnStatus() {
+    fadelink::msg::AgentStatus s;
+    dds::SampleInfo info;
+    while (status_reader->take_next_sample(&s, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data || info.sample_identity.writer_guid().guidPrefix == own_prefix) continue;
+      bool finite = std::isfinite(s.pose().x()) && std::isfinite(s.pose().y());
+      std::lock_guard<std::mutex> lock(mu);
+      if (!finite || s.sender() == config.agent_id) {
+        ++stats.malformed_rejected;
+        continue;
+      }
+      ++stats.status_received;
+      auto& n = neighbours[s.sender()];
+      n.pose = FromIdl(s.pose());
+      n.heard_count = static_cast<uint32_t>(s.neighbours_heard().size());
+      n.last_heard_ns = clock->NowNs();
+    }
+  }
+
+  void StatusLoop() {
+    const auto period = std::chrono::nanoseconds(
+        static_cast<int64_t>(1e9 / std::max(0.01, config.status_rate_hz)));
+    std::unique_lock<std::mutex> lock(status_mu);
+    while (!stop) {
+      lock.unlock();
+      PublishStatus();
+      lock.lock();
+      status_cv.wait_for(lock, period, [this] { return stop; });
+    }
+  }
+
+  void PublishStatus() {
+    fadelink::msg::AgentStatus s;
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      s.header().stamp(FromNs(clock->NowNs()));
+      s.header().frame_id(config.frame_id);
+      s.sender(config.agent_id);
+      s.sequence_number(status_sequence++);
+      ToIdl(pose, &s.pose());
+      s.frame_rate_hz(static_cast<float>(config.budget.frame_rate_hz));
+      s.neighbours_heard(HeardLocked());
+    }
+    if (status_writer->write(&s)) {
+      std::lock_guard<std::mutex> lock(mu);
+      ++stats.status_sent;
+    }
+  }
+
+  // ---- matching -----------------------------------------------------------------------------
+  void on_subscription_matched(dds::DataReader*, const dds::SubscriptionMatchedStatus& s) override {
+    rtps::GUID_t guid;
+    rtps::iHandle2GUID(guid, s.last_publication_handle);
+    std::lock_guard<std::mutex> lock(mu);
+    if (guid.guidPrefix == own_prefix) return;
+    if (s.current_count_change > 0) bev_writers_matched.insert(guid.guidPrefix);
+    else bev_writers_matched.erase(guid.guidPrefix);
+  }
+  void on_publication_matched(dds::DataWriter*, const dds::PublicationMatchedStatus& s) override {
+    rtps::GUID_t guid;
+    rtps::iHandle2GUID(guid, s.last_subscription_handle);
+    std::lock_guard<std::mutex> lock(mu);
+    if (guid.guidPrefix == own_prefix) return;
+    if (s.current_count_change > 0) bev_readers_matched.insert(guid.guidPrefix);
+    else bev_readers_matched.erase(guid.guidPrefix);
+  }
+
+  Status Init();
+};
+
+Status Participant::Impl::Init() {
+  auto* factory = dds::DomainParticipantFactory::get_instance();
+  const std::string qos_file = config.qos_file.empty() ? DefaultQosFile() : config.qos_file;
+  if (!std::filesystem::exists(qos_file)) {
+    return Status(StatusCode::kNotFound, "QoS profile file " + qos_file + " does not exist");
+  }
+  // Profiles are process-global in Fast DDS: load the file once.
+  std::call_once(g_xml_once, [&] {
+    g_xml_path = qos_file;
+    g_xml_result = factory->load_XML_profiles_file(qos_file);
+  });
+  if (g_xml_result != ReturnCode_t::RETCODE_OK) {
+    return Status(StatusCode::kParseError, "Fast DDS refused the QoS profiles in " + g_xml_path);
+  }
+
+  dds::DomainParticipantQos pqos;
+  if (factory->get_participant_qos_from_profile("fadelink_participant", pqos) != ReturnCode_t::RETCODE_OK) {
+    return Status(StatusCode::kNotFound, "profile fadelink_participant missing in " + g_xml_path);
+  }
+  pqos.name("fadelink_agent_" + std::to_string(config.agent_id));
+  pqos.transport().use_builtin_transports = false;
+  auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
+  udp->sendBufferSize = config.network.socket_buffer_bytes;
+  udp->receiveBufferSize = config.network.socket_buffer_bytes;
+  udp->maxInitialPeersRange = config.network.max_initial_peers_range;
+  auto& builtin = pqos.wire_protocol().builtin;
+  builtin.metatrafficUnicastLocatorList.clear();
+  builtin.metatrafficMulticastLocatorList.clear();
+  builtin.initialPeersList.clear();
+  pqos.wire_protocol().default_unicast_locator_list.clear();
+  pqos.wire_protocol().default_multicast_locator_list.clear();
+  for (const std::string& a : config.network.interfaces) {
+    udp->interfaceWhiteList.push_back(a);
+    builtin.metatrafficUnicastLocatorList.push_back(UdpLocator(a));
+    pqos.wire_protocol().default_unicast_locator_list.push_back(UdpLocator(a));
+  }
+  for (const std::string& p : config.network.peers) builtin.initialPeersList.push_back(UdpLocator(p));
+  if (config.network.shared_memory) {
+    auto shm = std::make_shared<eprosima::fastdds::rtps::SharedMemTransportDescriptor>();
+    shm->segment_size(config.network.shm_segment_bytes);
+    pqos.transport().user_transports.push_back(shm);
+    // SHM locators for user data next to the UDP ones.
+    rtps::Locator_t shm_loc;
+    shm_loc.kind = LOCATOR_KIND_SHM;
+    pqos.wire_protocol().default_unicast_locator_list.push_back(shm_loc);
+  }
+  pqos.transport().user_transports.push_back(udp);
+  if (config.flow_controller) {
+    auto fc = std::make_shared<eprosima::fastdds::rtps::FlowControllerDescriptor>();
+    fc->name = kFlowControllerName;
+    fc->scheduler = eprosima::fastdds::rtps::FlowControllerSchedulerPolicy::FIFO;
+    const double limit = config.flow_limit_bps > 0 ? config.flow_limit_bps : config.link.rate_bps;
+    fc->period_ms = static_cast<uint64_t>(config.flow_period_ms);
+    fc->max_bytes_per_period = static_cast<int32_t>(limit / 8.0 * config.flow_period_ms / 1000.0);
+    pqos.flow_controllers().push_back(fc);
+  }
+
+  participant = factory->create_participant(config.domain_id, pqos);
+  if (participant == nullptr) {
+    return Status(StatusCode::kUnavailable, "Fast DDS could not create a participant on domain " +
+                                                std::to_string(config.domain_id));
+  }
+  own_prefix = participant->guid().guidPrefix;
+  if (bev_type.register_type(participant) != ReturnCode_t::RETCODE_OK ||
+      status_type.register_type(participant) != ReturnCode_t::RETCODE_OK) {
+    return Status(StatusCode::kInternal, "registering the FadeLink DDS types failed");
+  }
+  bev_topic = participant->create_topic(kBevTopic, bev_type.get_type_name(), dds::TOPIC_QOS_DEFAULT);
+  status_topic = participant->create_topic(kStatusTopic, status_type.get_type_name(), dds::TOPIC_QOS_DEFAULT);
+  publisher = participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+  subscriber = participant->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+  if (!bev_topic || !status_topic || !publisher || !subscriber) {
+    return Status(StatusCode::kUnavailable, "Fast DDS could not create topics or publisher/subscriber");
+  }
+  const std::string wprof = "fadelink_" + config.bev_profile + "_writer";
+  const std::string rprof = "fadelink_" + config.bev_profile + "_reader";
+  dds::DataWriterQos wqos;
+  dds::DataReaderQos rqos;
+  if (publisher->get_datawriter_qos_from_profile(wprof, wqos) != ReturnCode_t::RETCODE_OK ||
+      subscriber->get_datareader_qos_from_profile(rprof, rqos) != ReturnCode_t::RETCODE_OK) {
+    return Status(StatusCode::kNotFound, "QoS profiles " + wprof + " / " + rprof + " missing in " + g_xml_path);
+  }
+  if (config.flow_controller) {
+    wqos.publish_mode().kind = dds::ASYNCHRONOUS_PUBLISH_MODE;
+    wqos.publish_mode().flow_controller_name = kFlowControllerName;
+  }
+  dds::DataWriterQos swqos;
+  dds::DataReaderQos srqos;
+  if (publisher->get_datawriter_qos_from_profile("fadelink_status_writer", swqos) != ReturnCode_t::RETCODE_OK ||
+      subscriber->get_datareader_qos_from_profile("fadelink_status_reader", srqos) != ReturnCode_t::RETCODE_OK) {
+    return Status(StatusCode::kNotFound, "status QoS profiles missing in " + g_xml_path);
+  }
+  const dds::StatusMask mask = dds::StatusMask::data_available() << dds::StatusMask::subscription_matched()
+                               << dds::StatusMask::publication_matched();
+  bev_writer = publisher->create_datawriter(bev_topic, wqos, this, mask);
+  bev_reader = subscriber->create_datareader(bev_topic, rqos, this, mask);
+  status_writer = publisher->create_datawriter(status_topic, swqos, nullptr);
+  status_reader = subscriber->create_datareader(status_topic, srqos, this, dds::StatusMask::data_available());
+  if (!bev_writer || !bev_reader || !status_writer || !status_reader) {
+    return Status(StatusCode::kUnavailable, "Fast DDS could not create the data writers/readers");
+  }
+  delivery_thread = std::thread([this] { DeliveryLoop(); });
+  status_thread = std::thread([this] { StatusLoop(); });
+  return OkStatus();
+}
+
+StatusOr<std::unique_ptr<Participant>> Participant::Create(const ParticipantConfig& config) {
+  if (!(config.budget.frame_rate_hz > 0) || !(config.link.rate_bps > 0) || !(config.link.range_m >= 0)) {
+    return Status(StatusCode::kInvalidArgument, "participant config: frame rate, link rate and range must be positive");
+  }
+  if (config.bev_profile != "sensor" && config.bev_profile != "reliable") {
+    return Status(StatusCode::kInvalidArgument,
+                  "participant config: bev_profile '" + config.bev_profile + "' is not sensor or reliable");
+  }
+  if (config.domain_id < 0 || config.domain_id > 232) {
+    return Status(StatusCode::kInvalidArgument, "participant config: domain id outside 0..232");
+  }
+  if (config.flow_period_ms <= 0) {
+    return Status(StatusCode::kInvalidArgument, "participant config: flow_period_ms must be positive");
+  }
+  for (const auto& list : {config.network.interfaces, config.network.peers}) {
+    for (const std::string& a : list) {
+      if (!IsIpv4(a)) return Status(StatusCode::kInvalidArgument, "participant config: '" + a + "' is not an IPv4 address");
+    }
+  }
+  if (config.network.interfaces.empty()) {
+    return Status(StatusCode::kInvalidArgument, "participant config: no network interface given");
+  }
+  auto impl = std::make_unique<Impl>();
+  impl->config = config;
+  if (impl->config.frame_id.empty()) impl->config.frame_id = "agent_" + std::to_string(config.agent_id) + "/bev";
+  impl->clock = config.clock != nullptr ? config.clock : SystemClock::Instance();
+  impl->link = std::make_unique<LinkModel>(config.link, impl->clock);
+  {
+    // The largest status message bounds what each agent reserves for it per frame.
+    fadelink::msg::AgentStatus s;
+    s.header().frame_id(impl->config.frame_id);
+    s.neighbours_heard(std::vector<uint32_t>(kMaxNeighboursHeard, 0));
+    const uint64_t status_bytes = fadelink::msg::AgentStatus::getCdrSerializedSize(s) + 4;
+    if (impl->config.budget.status_reserve_bytes == 0) {
+      impl->config.budget.status_reserve_bytes =
+          SampleAirCost(config.link, impl->wire, status_bytes).on_air_bytes;
+    }
+    fadelink::msg::SparseBev m;
+    m.header().frame_id(impl->config.frame_id);
+    impl->fixed_sample_bytes = fadelink::msg::SparseBev::getCdrSerializedSize(m) + 4;
+  }
+  const uint64_t capacity = FrameCapacityBytes(config.link, config.budget);
+  impl->accountant = std::make_unique<BudgetAccountant>(capacity, config.budget.FramePeriodNs());
+  impl->stats.agent = config.agent_id;
+  impl->stats.capacity_bytes = capacity;
+  FADELINK_RETURN_IF_ERROR(impl->Init());
+  return std::unique_ptr<Participant>(new Participant(std::move(impl)));
+}
+
+Participant::Participant(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Participant::~Participant() = default;
+
+Status Participant::Publish(BevHeader header, std::span<const uint8_t> payload) {
+  Impl& d = *impl_;
+  if (payload.size() > kMaxPayloadBytes) {
+    return Status(StatusCode::kInvalidArgument, "Publish: payload of " + std::to_string(payload.size()) +
+                                                    " B exceeds the bound " + std::to_string(kMaxPayloadBytes));
+  }
+  std::lock_guard<std::mutex> tx(d.tx_mu);
+  header.sender = d.config.agent_id;
+  if (header.frame_id.empty()) header.frame_id = d.config.frame_id;
+  {
+    std::lock_guard<std::mutex> lock(d.mu);
+    header.pose = d.pose;
+  }
+  BevSample& s = d.tx_sample;
+  s.use_raw = false;
+  s.msg.payload().assign(payload.begin(), payload.end());
+  header.sent_ns = d.clock->NowNs();
+  ToIdl(header, &s.msg);
+  const uint64_t sample_bytes = fadelink::msg::SparseBev::getCdrSerializedSize(s.msg) + 4;
+  const AirCost cost = SampleAirCost(d.config.link, d.wire, sample_bytes);
+  {
+    std::lock_guard<std::mutex> lock(d.mu);
+    const uint64_t share = d.ShareLocked();
+    if (d.config.enforce_share && cost.on_air_bytes > share) {
+      ++d.stats.over_share_refused;
+      return Status(StatusCode::kResourceExhausted,
+                    "Publish: message costs " + std::to_string(cost.on_air_bytes) + " on-air bytes, share is " +
+                        std::to_string(share) + " per frame");
+    }
+  }
+  // Re-stamp right before the write so sent_ns excludes our own bookkeeping.
+  header.sent_ns = d.clock->NowNs();
+  s.msg.sent_ns(header.sent_ns);
+  const ReturnCode_t rc = d.bev_writer->write(&s, dds::HANDLE_NIL);
+  std::lock_guard<std::mutex> lock(d.mu);
+  if (rc != ReturnCode_t::RETCODE_OK) {
+    ++d.stats.publish_failures;
+    return Status(rc == ReturnCode_t::RETCODE_TIMEOUT ? StatusCode::kTimeout : StatusCode::kUnavailable,
+                  "Publish: DataWriter::write returned " + std::to_string(rc()));
+  }
+  if (d.accountant->Add(header.stamp_ns, cost.on_air_bytes)) ++d.stats.budget_violations;
+  d.link->Transmit(header.sent_ns, cost);
+  if (d.config.flow_controller) {
+    const double limit = d.config.flow_limit_bps > 0 ? d.config.flow_limit_bps : d.config.link.rate_bps;
+    const int64_t drain_ns = static_cast<int64_t>(static_cast<double>(cost.wire_bytes) * 8e9 / limit);
+    d.last_send_end_ns = std::max(d.last_send_end_ns, header.sent_ns) + drain_ns;
+  }
+  AgentStats& st = d.stats;
+  if (st.sent == 0) st.first_sent_ns = header.sent_ns;
+  st.last_sent_ns = header.sent_ns;
+  ++st.sent;
+  st.sent_payload_bytes += payload.size();
+  st.sent_on_air_bytes += cost.on_air_bytes;
+  st.sent_wire_bytes += cost.wire_bytes;
+  return OkStatus();
+}
+
+Status Participant::PublishRawSampleForTesting(std::span<const uint8_t> cdr) {
+  Impl& d = *impl_;
+  std::lock_guard<std::mutex> tx(d.tx_mu);
+  BevSample& s = d.tx_sample;
+  s.raw = cdr;
+  s.use_raw = true;
+  const ReturnCode_t rc = d.bev_writer->write(&s, dds::HANDLE_NIL);
+  s.use_raw = false;
+  s.raw = {};
+  if (rc != ReturnCode_t::RETCODE_OK) {
+    return Status(StatusCode::kUnavailable, "PublishRawSampleForTesting: write returned " + std::to_string(rc()));
+  }
+  return OkStatus();
+}
+
+void Participant::SetPose(const Pose& pose) {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  impl_->pose = pose;
+}
+
+Pose Participant::pose() const {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  return impl_->pose;
+}
+
+uint64_t Participant::ShareOnAirBytes() const {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  return impl_->ShareLocked();
+}
+
+uint64_t Participant::CodecByteBudget() const {
+  const uint64_t share = ShareOnAirBytes();
+  return CodecBudgetForShare(impl_->config.link, impl_->wire, impl_->fixed_sample_bytes, share, kMaxPayloadBytes);
+}
+
+AirCost Participant::CostOfPayload(uint64_t payload_bytes) const {
+  return SampleAirCost(impl_->config.link, impl_->wire, impl_->fixed_sample_bytes + payload_bytes);
+}
+
+std::vector<NeighbourInfo> Participant::Neighbours() const {
+  const Impl& d = *impl_;
+  std::lock_guard<std::mutex> lock(d.mu);
+  const int64_t now = d.clock->NowNs();
+  std::vector<NeighbourInfo> out;
+  for (const auto& [id, n] : d.neighbours) {
+    if (now - n.last_heard_ns > d.config.neighbour_timeout_ns) continue;
+    const double dist = GroundDistance(d.pose, n.pose);
+    out.push_back({id, n.pose, dist, dist <= d.config.link.range_m, n.heard_count, n.last_heard_ns});
+  }
+  return out;
+}
+
+bool Participant::WaitForNeighbours(size_t count, int64_t timeout_ns) const {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::nanoseconds(timeout_ns);
+  while (std::chrono::steady_clock::now() < deadline) {
+    size_t heard = 0;
+    for (const auto& n : Neighbours()) heard += n.heard_count + 1 > 0 ? 1 : 0;
+    size_t readers, writers;
+    {
+      std::lock_guard<std::mutex> lock(impl_->mu);
+      readers = impl_->bev_readers_matched.size();
+      writers = impl_->bev_writers_matched.size();
+    }
+    if (heard >= count && readers >= count && writers >= count) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return false;
+}
+
+bool Participant::Drain(int64_t timeout_ns) const {
+  std::unique_lock<std::mutex> lock(impl_->queue_mu);
+  return impl_->queue_cv.wait_for(lock, std::chrono::nanoseconds(timeout_ns),
+                                  [this] { return impl_->queue.empty() && !impl_->delivering; });
+}
+
+AgentStats Participant::Stats() const {
+  const Impl& d = *impl_;
+  std::lock_guard<std::mutex> lock(d.mu);
+  AgentStats s = d.stats;
+  s.malformed_rejected += d.deserialize_failures.load(std::memory_order_relaxed);
+  s.budget_violations = d.accountant->violation_count();
+  s.peak_frame_on_air_bytes = d.accountant->PeakFrameBytes();
+  s.share_bytes = d.ShareLocked();
+  s.share_mbps = static_cast<double>(s.share_bytes) * 8.0 * d.config.budget.frame_rate_hz * 1e-6;
+  if (s.sent > 1 && s.last_sent_ns > s.first_sent_ns) {
+    // Rate over whole frame periods: n messages span (n - 1) periods plus the last one's.
+    const double seconds = static_cast<double>(s.sent) / d.config.budget.frame_rate_hz;
+    s.sent_on_air_mbps = static_cast<double>(s.sent_on_air_bytes) * 8.0 / seconds * 1e-6;
+  }
+  return s;
+}
+
+std::vector<BudgetAccountant::Violation> Participant::BudgetViolations() const {
+  return impl_->accountant->Violations();
+}
+
+uint32_t Participant::agent_id() const { return impl_->config.agent_id; }
+const ParticipantConfig& Participant::config() const { return impl_->config; }
+
+}  // namespace fadelink::transport

@@ -1,0 +1,247 @@
+#include "fadelink/transport/security.h"
+
+#include <algorithm>
+#include <array>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <utility>
+
+#include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
+#include <fastdds/rtps/transport/ChainingTransport.h>
+#include <fastdds/rtps/transport/ChainingTransportDescriptor.h>
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+
+namespace fadelink::transport {
+namespace {
+
+// One file of the config, what it must look like, and its Fast DDS property.
+struct SecurityFile {
+  std::string_view what;      // for messages: "identity certificate"
+  const std::string* path;
+  std::string_view marker;    // text its first 4 KiB must contain
+  std::string_view property;  // full Fast DDS property name
+};
+
+std::array<SecurityFile, 6> Files(const SecurityConfig& config) {
+  return {{
+      {"identity CA", &config.identity_ca, "-----BEGIN CERTIFICATE-----",
+       "dds.sec.auth.builtin.PKI-DH.identity_ca"},
+      {"identity certificate", &config.certificate, "-----BEGIN CERTIFICATE-----",
+       "dds.sec.auth.builtin.PKI-DH.identity_certificate"},
+      {"private key", &config.private_key, "PRIVATE KEY-----",
+       "dds.sec.auth.builtin.PKI-DH.private_key"},
+      {"permissions CA", &config.permissions_ca, "-----BEGIN CERTIFICATE-----",
+       "dds.sec.access.builtin.Access-Permissions.permissions_ca"},
+      {"governance document", &config.governance, "application/x-pkcs7-signature",
+       "dds.sec.access.builtin.Access-Permissions.governance"},
+      {"permissions document", &config.permissions, "application/x-pkcs7-signature",
+       "dds.sec.access.builtin.Access-Permissions.permissions"},
+  }};
+}
+
+Status CheckFile(const SecurityFile& file) {
+  const std::string& path = *file.path;
+  if (path.empty()) {
+    return Status(StatusCode::kInvalidArgument,
+                  "security is enabled but no " + std::string(file.what) + " file is given");
+  }
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    return Status(StatusCode::kNotFound,
+                  std::string(file.what) + " file '" + path + "' does not exist");
+  }
+  std::ifstream in(path, std::ios::binary);
+  std::string head(4096, '\0');
+  in.read(head.data(), static_cast<std::streamsize>(head.size()));
+  if (in.bad() || (in.fail() && !in.eof())) {
+    return Status(StatusCode::kIoError,
+                  std::string(file.what) + " file '" + path + "' cannot be read");
+  }
+  head.resize(static_cast<size_t>(in.gcount()));
+  if (head.find(file.marker) == std::string::npos) {
+    return Status(StatusCode::kParseError,
+                  std::string(file.what) + " file '" + path + "' has no '" +
+                      std::string(file.marker) + "' in its first 4 KiB (wrong file?)");
+  }
+  return OkStatus();
+}
+
+std::string FileUri(const std::string& path) {
+  std::error_code ec;
+  std::filesystem::path absolute = std::filesystem::absolute(path, ec);
+  return "file://" + (ec ? path : absolute.lexically_normal().string());
+}
+
+void SetProperty(eprosima::fastrtps::rtps::PropertyPolicy& policy, std::string_view name,
+                 std::string value) {
+  for (auto& property : policy.properties()) {
+    if (property.name() == name) {
+      property.value() = std::move(value);
+      return;
+    }
+  }
+  policy.properties().emplace_back(std::string(name), std::move(value));
+}
+
+namespace frtps = eprosima::fastrtps::rtps;
+namespace rtps = eprosima::fastdds::rtps;
+
+class TappedDescriptor : public rtps::ChainingTransportDescriptor {
+ public:
+  TappedDescriptor(std::shared_ptr<rtps::TransportDescriptorInterface> low,
+                   std::shared_ptr<WireTap> tap)
+      : ChainingTransportDescriptor(std::move(low)), tap_(std::move(tap)) {}
+  rtps::TransportInterface* create_transport() const override;
+  const std::shared_ptr<WireTap>& tap() const { return tap_; }
+
+ private:
+  std::shared_ptr<WireTap> tap_;
+};
+
+class TappedTransport : public rtps::ChainingTransport {
+ public:
+  explicit TappedTransport(const TappedDescriptor& descriptor)
+      : ChainingTransport(descriptor), configuration_(descriptor), tap_(descriptor.tap()) {}
+
+  rtps::TransportDescriptorInterface* get_configuration() override { return &configuration_; }
+
+  bool send(frtps::SenderResource* low_sender_resource, const frtps::octet* send_buffer,
+            uint32_t send_buffer_size, frtps::LocatorsIterator* destination_locators_begin,
+            frtps::LocatorsIterator* destination_locators_end,
+            const std::chrono::steady_clock::time_point& timeout) override {
+    return low_sender_resource->send(send_buffer, send_buffer_size, destination_locators_begin,
+                                     destination_locators_end, timeout);
+  }
+
+  void receive(rtps::TransportReceiverInterface* next_receiver,
+               const frtps::octet* receive_buffer, uint32_t receive_buffer_size,
+               const frtps::Locator_t& local_locator,
+               const frtps::Locator_t& remote_locator) override {
+    if (tap_->OnReceive(receive_buffer, receive_buffer_size,
+                        static_cast<uint16_t>(local_locator.port))) {
+      return;
+    }
+    next_receiver->OnDataReceived(receive_buffer, receive_buffer_size, local_locator,
+                                  remote_locator);
+  }
+
+ private:
+  TappedDescriptor configuration_;
+  std::shared_ptr<WireTap> tap_;
+};
+
+rtps::TransportInterface* TappedDescriptor::create_transport() const {
+  return new TappedTransport(*this);
+}
+
+}  // namespace
+
+void WireTap::HoldNext(uint32_t min_bytes) {
+  std::lock_guard lock(mu_);
+  mode_ = Mode::kHoldNext;
+  hold_min_bytes_ = min_bytes;
+  held_.reset();
+}
+
+std::optional<WireTap::Held> WireTap::Take() {
+  std::lock_guard lock(mu_);
+  std::optional<Held> out = std::move(held_);
+  held_.reset();
+  return out;
+}
+
+void WireTap::Release(std::vector<uint8_t> first) {
+  std::lock_guard lock(mu_);
+  first_ = std::move(first);
+  mode_ = first_.empty() ? Mode::kPass : Mode::kWaitForFirst;
+}
+
+std::map<uint16_t, WireTap::PortCount> WireTap::Counts() const {
+  std::lock_guard lock(mu_);
+  return counts_;
+}
+
+uint64_t WireTap::dropped() const {
+  std::lock_guard lock(mu_);
+  return dropped_;
+}
+
+void WireTap::ResetCounts() {
+  std::lock_guard lock(mu_);
+  counts_.clear();
+  dropped_ = 0;
+}
+
+bool WireTap::OnReceive(const uint8_t* data, uint32_t size, uint16_t local_port) {
+  std::lock_guard lock(mu_);
+  PortCount& count = counts_[local_port];
+  ++count.datagrams;
+  count.bytes += size;
+  // RTPS well-known ports: metatraffic unicast is 7400 + 250 d + 10 + 2 p (even), user unicast
+  // 7400 + 250 d + 11 + 2 p (odd), so the parity tells data from discovery.
+  if (mode_ == Mode::kPass || local_port % 2 == 0 || size < hold_min_bytes_) return false;
+  switch (mode_) {
+    case Mode::kHoldNext:
+      held_ = Held{std::vector<uint8_t>(data, data + size), local_port};
+      mode_ = Mode::kDropUntilRelease;
+      return true;
+    case Mode::kWaitForFirst:
+      if (size == first_.size() && std::equal(first_.begin(), first_.end(), data)) {
+        mode_ = Mode::kPass;
+        return false;
+      }
+      [[fallthrough]];
+    default:
+      ++dropped_;
+      return true;
+  }
+}
+
+std::shared_ptr<rtps::TransportDescriptorInterface> MakeTappedUdpTransport(
+    std::shared_ptr<WireTap> tap, const std::string& whitelist,
+    uint32_t max_initial_peers_range) {
+  auto udp = std::make_shared<rtps::UDPv4TransportDescriptor>();
+  if (!whitelist.empty()) udp->interfaceWhiteList.push_back(whitelist);
+  udp->maxInitialPeersRange = max_initial_peers_range;
+  auto tapped = std::make_shared<TappedDescriptor>(udp, std::move(tap));
+  tapped->maxInitialPeersRange = max_initial_peers_range;
+  return tapped;
+}
+
+SecurityConfig SecurityConfig::FromAgentDir(std::string_view dir) {
+  const std::filesystem::path base(dir);
+  SecurityConfig config;
+  config.enabled = true;
+  config.identity_ca = (base / "identity_ca.pem").string();
+  config.permissions_ca = (base / "permissions_ca.pem").string();
+  config.certificate = (base / "cert.pem").string();
+  config.private_key = (base / "key.pem").string();
+  config.governance = (base / "governance.p7s").string();
+  config.permissions = (base / "permissions.p7s").string();
+  return config;
+}
+
+Status ValidateSecurityConfig(const SecurityConfig& config) {
+  if (!config.enabled) return OkStatus();
+  for (const SecurityFile& file : Files(config)) {
+    FADELINK_RETURN_IF_ERROR(CheckFile(file).WithContext("DDS-Security"));
+  }
+  return OkStatus();
+}
+
+Status ApplySecurity(const SecurityConfig& config,
+                     eprosima::fastdds::dds::DomainParticipantQos& qos) {
+  if (!config.enabled) return OkStatus();
+  FADELINK_RETURN_IF_ERROR(ValidateSecurityConfig(config));
+  auto& policy = qos.properties();
+  SetProperty(policy, "dds.sec.auth.plugin", "builtin.PKI-DH");
+  SetProperty(policy, "dds.sec.access.plugin", "builtin.Access-Permissions");
+  SetProperty(policy, "dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
+  for (const SecurityFile& file : Files(config)) {
+    SetProperty(policy, file.property, FileUri(*file.path));
+  }
+  return OkStatus();
+}
+
+}  // namespace fadelink::transport

@@ -1,0 +1,121 @@
+#include "fadelink/transport/stats.h"
+
+#include <algorithm>
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+namespace fadelink::transport {
+
+void LatencyRecorder::Add(int64_t latency_ns) {
+  ++seen_;
+  if (samples_.size() < max_samples_) {
+    samples_.push_back(latency_ns);
+  } else {
+    // Past the cap keep a uniform stride, replacing in a round-robin way.
+    samples_[seen_ % max_samples_] = latency_ns;
+  }
+}
+
+void LatencyRecorder::Merge(const LatencyRecorder& other) {
+  for (int64_t v : other.samples_) Add(v);
+}
+
+int64_t Percentile(std::vector<int64_t>& values, double q) {
+  if (values.empty()) return 0;
+  const double rank = std::ceil(q * static_cast<double>(values.size()));
+  const size_t idx = static_cast<size_t>(std::clamp(rank, 1.0, static_cast<double>(values.size()))) - 1;
+  std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(idx), values.end());
+  return values[idx];
+}
+
+LatencySummary LatencyRecorder::Summary() const {
+  LatencySummary s;
+  s.count = seen_;
+  if (samples_.empty()) return s;
+  std::vector<int64_t> v = samples_;
+  s.p50_ms = Percentile(v, 0.50) * 1e-6;
+  s.p95_ms = Percentile(v, 0.95) * 1e-6;
+  s.p99_ms = Percentile(v, 0.99) * 1e-6;
+  double sum = 0;
+  int64_t mx = v.front();
+  for (int64_t x : v) {
+    sum += static_cast<double>(x);
+    mx = std::max(mx, x);
+  }
+  s.max_ms = mx * 1e-6;
+  s.mean_ms = sum / static_cast<double>(v.size()) * 1e-6;
+  return s;
+}
+
+int64_t LateThresholdNs(double frame_rate_hz) {
+  const double period_ns = 1e9 / frame_rate_hz;
+  return static_cast<int64_t>(std::min(0.2 * period_ns, 5e6));
+}
+
+int64_t TooLateThresholdNs(double frame_rate_hz) {
+  const double period_ns = 1e9 / frame_rate_hz;
+  return static_cast<int64_t>(std::min(period_ns, 50e6));
+}
+
+LinkStats AgentStats::Total() const {
+  LinkStats t;
+  for (const auto& [sender, l] : links) {
+    t.received += l.received;
+    t.delivered += l.delivered;
+    t.link_dropped += l.link_dropped;
+    t.lost += l.lost;
+    t.reordered += l.reordered;
+    t.late += l.late;
+    t.too_late += l.too_late;
+    t.payload_bytes += l.payload_bytes;
+    t.on_air_bytes += l.on_air_bytes;
+    t.latency.Merge(l.latency);
+    t.transport_latency.Merge(l.transport_latency);
+  }
+  return t;
+}
+
+namespace {
+nlohmann::json LatencyJson(const LatencySummary& s) {
+  return {{"count", s.count}, {"p50_ms", s.p50_ms}, {"p95_ms", s.p95_ms},
+          {"p99_ms", s.p99_ms}, {"max_ms", s.max_ms}, {"mean_ms", s.mean_ms}};
+}
+}  // namespace
+
+std::string AgentStatsJson(const AgentStats& s) {
+  nlohmann::json links = nlohmann::json::array();
+  for (const auto& [sender, l] : s.links) {
+    links.push_back({{"sender", sender},
+                     {"received", l.received},
+                     {"delivered", l.delivered},
+                     {"link_dropped", l.link_dropped},
+                     {"lost", l.lost},
+                     {"reordered", l.reordered},
+                     {"late", l.late},
+                     {"too_late", l.too_late},
+                     {"payload_bytes", l.payload_bytes},
+                     {"on_air_bytes", l.on_air_bytes},
+                     {"latency", LatencyJson(l.latency.Summary())},
+                     {"transport_latency", LatencyJson(l.transport_latency.Summary())}});
+  }
+  nlohmann::json j = {{"agent", s.agent},
+                      {"sent", s.sent},
+                      {"sent_payload_bytes", s.sent_payload_bytes},
+                      {"sent_on_air_bytes", s.sent_on_air_bytes},
+                      {"sent_wire_bytes", s.sent_wire_bytes},
+                      {"publish_failures", s.publish_failures},
+                      {"over_share_refused", s.over_share_refused},
+                      {"status_sent", s.status_sent},
+                      {"status_received", s.status_received},
+                      {"malformed_rejected", s.malformed_rejected},
+                      {"budget_violations", s.budget_violations},
+                      {"peak_frame_on_air_bytes", s.peak_frame_on_air_bytes},
+                      {"capacity_bytes", s.capacity_bytes},
+                      {"share_bytes", s.share_bytes},
+                      {"share_mbps", s.share_mbps},
+                      {"sent_on_air_mbps", s.sent_on_air_mbps},
+                      {"links", links}};
+  return j.dump();
+}
+
+}  // namespace fadelink::transport
