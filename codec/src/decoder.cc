@@ -1,7 +1,6 @@
 #include <zstd.h>
 
 #include <algorithm>
-#include <bit>
 #include <string>
 
 #include "codec_internal.h"
@@ -9,13 +8,17 @@
 #include "fadelink/core/compressor.h"
 
 namespace fadelink::codec {
+namespace {
+constexpr int64_t kChunkRows = 64;
+}  // namespace
 
 struct Decoder::Impl {
   DecoderOptions options;
   std::vector<uint8_t> body;   // zstd output
   std::vector<int32_t> cells;  // dense decode
-  std::vector<float> coded;    // [rows, C'], rows = k rounded up to a power of two
-  std::array<core::RowMatrixXf, 33> expanded;  // per power-of-two row count (see encoder.cc)
+  std::vector<float> coded;    // [rows, C'], rows = k rounded up to kChunkRows
+  std::vector<float> expanded; // [k, C]
+  core::RowMatrixXf chunk;     // fixed-size decompressor output (see encoder.cc)
   core::Tensor coded_map, expanded_map;        // non-pointwise decompressors
   ZSTD_DCtx* zstd = nullptr;
 
@@ -75,7 +78,7 @@ Status Decoder::Impl::DecodeCells(std::span<const uint8_t> bytes, MessageHeader*
   }
   FADELINK_RETURN_IF_ERROR(internal::ReadIndex(
       h.index_coding, {section, h.index_bytes}, h.k, h.cells(), cells));
-  const int64_t rows = h.k == 0 ? 0 : static_cast<int64_t>(std::bit_ceil(static_cast<uint64_t>(h.k)));
+  const int64_t rows = (h.k + kChunkRows - 1) / kChunkRows * kChunkRows;
   coded.resize(static_cast<size_t>(rows) * h.coded_channels);
   FADELINK_RETURN_IF_ERROR(internal::Dequantize(h.quant, {section + h.index_bytes, h.payload_bytes},
                                                 h.k, h.coded_channels, coded.data()));
@@ -101,10 +104,15 @@ StatusOr<const core::ChannelCompressor*> Decoder::Impl::Expander(const MessageHe
 
 const float* Decoder::Impl::ExpandRows(const core::ChannelCompressor* comp, int64_t k,
                                        int coded_channels) {
-  const int64_t rows = static_cast<int64_t>(std::bit_ceil(static_cast<uint64_t>(k)));
-  core::RowMatrixXf& dst = expanded[std::countr_zero(static_cast<uint64_t>(rows))];
-  comp->DecompressCells(core::ConstMatrixMap(coded.data(), rows, coded_channels), &dst);
-  return dst.data();
+  const int channels = comp->in_channels();
+  expanded.resize(static_cast<size_t>(k) * channels);
+  for (int64_t r = 0; r < k; r += kChunkRows) {
+    comp->DecompressCells(
+        core::ConstMatrixMap(coded.data() + r * coded_channels, kChunkRows, coded_channels), &chunk);
+    const int64_t m = std::min(kChunkRows, k - r);
+    std::copy(chunk.data(), chunk.data() + m * channels, expanded.data() + r * channels);
+  }
+  return expanded.data();
 }
 
 namespace {

@@ -1,7 +1,6 @@
 #include <zstd.h>
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
 #include <string>
 
@@ -12,6 +11,8 @@
 
 namespace fadelink::codec {
 namespace {
+
+constexpr int64_t kChunkRows = 64;
 
 Status ValidateOptions(const EncoderOptions& o) {
   auto invalid = [](std::string m) { return Status(StatusCode::kInvalidArgument, std::move(m)); };
@@ -74,12 +75,12 @@ struct Encoder::Impl {
   Selection selection;
   std::vector<int32_t> cells;         // sent cells, increasing
   std::vector<int32_t> plan_scratch;  // rate control
-  std::vector<float> gathered;        // [rows, C], rows = k rounded up to a power of two
-  // Compressed rows per power-of-two row count, so a varying k never reallocates in steady
-  // state (Eigen matrices reallocate on every size change).
-  std::array<core::RowMatrixXf, 33> compressed;
+  std::vector<float> gathered;        // [rows, C], rows = k rounded up to kChunkRows
+  // The compressor runs on fixed kChunkRows-row blocks: Eigen matrices reallocate on every size
+  // change, and small blocks keep Eigen's GEMM workspace on the stack.
+  core::RowMatrixXf chunk;
   core::Tensor compressed_map;  // non-pointwise compressors
-  std::vector<float> coded;     // [k, C'] from a non-pointwise compressor
+  std::vector<float> coded;     // [k, C'] after compression
   std::vector<uint8_t> zstd_out;
   ZSTD_CCtx* zstd = nullptr;
 
@@ -147,9 +148,9 @@ Status Encoder::Encode(const EncodeInput& input, const MessageMeta& meta,
   s.cells.assign(s.selection.ranking.begin(), s.selection.ranking.begin() + k);
   std::sort(s.cells.begin(), s.cells.end());
 
-  // Gather [k, C] (rows padded to a power of two for the compressor), channel-outer so each
+  // Gather [k, C] (rows padded to whole chunks for the compressor), channel-outer so each
   // plane is read in increasing address order.
-  const int64_t rows = k == 0 ? 0 : static_cast<int64_t>(std::bit_ceil(static_cast<uint64_t>(k)));
+  const int64_t rows = (k + kChunkRows - 1) / kChunkRows * kChunkRows;
   const float* coded = nullptr;
   const bool pointwise = comp == nullptr || comp->is_pointwise();
   if (pointwise) {
@@ -168,9 +169,15 @@ Status Encoder::Encode(const EncodeInput& input, const MessageMeta& meta,
                           ", channel " + std::to_string(i % channels));
     coded = s.gathered.data();
     if (comp != nullptr && k > 0) {
-      core::RowMatrixXf& dst = s.compressed[std::countr_zero(static_cast<uint64_t>(rows))];
-      comp->CompressCells(core::ConstMatrixMap(s.gathered.data(), rows, channels), &dst);
-      coded = dst.data();
+      s.coded.resize(static_cast<size_t>(k) * coded_channels);
+      for (int64_t r = 0; r < k; r += kChunkRows) {
+        comp->CompressCells(
+            core::ConstMatrixMap(s.gathered.data() + r * channels, kChunkRows, channels), &s.chunk);
+        const int64_t m = std::min(kChunkRows, k - r);
+        std::copy(s.chunk.data(), s.chunk.data() + m * coded_channels,
+                  s.coded.data() + r * coded_channels);
+      }
+      coded = s.coded.data();
     }
   } else {
     comp->CompressMap(f, &s.compressed_map);

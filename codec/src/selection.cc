@@ -53,17 +53,19 @@ void KeepBest(std::vector<uint64_t>* keys, int64_t cap, std::vector<int32_t>* ra
   for (uint64_t key : *keys) ranking->push_back(static_cast<int32_t>(key & 0xffffffffu));
 }
 
-// Copies the C features of `cells` into rows of *out, each scaled to unit L2 norm (zero rows
-// stay zero, so their cosine to anything is 0).
-void GatherNormalised(core::ConstTensorView f, const int32_t* cells, int64_t n,
+// Copies the C features of `cells` into the first n rows of *out ([rows, C], rows >= n, the
+// rest zero), each scaled to unit L2 norm (zero rows stay zero: their cosine to anything is 0).
+// A fixed row count keeps Eigen from reallocating per message.
+void GatherNormalised(core::ConstTensorView f, const int32_t* cells, int64_t n, int64_t rows,
                       core::RowMatrixXf* out) {
   const int channels = f.channels();
   const int64_t hw = f.shape().cells();
-  out->resize(n, channels);
+  out->resize(rows, channels);
   for (int c = 0; c < channels; ++c) {
     const float* plane = f.data() + c * hw;
     for (int64_t i = 0; i < n; ++i) (*out)(i, c) = plane[cells[i]];
   }
+  out->bottomRows(rows - n).setZero();
   for (int64_t i = 0; i < n; ++i) {
     const float norm = out->row(i).norm();
     if (norm > 0.0f) out->row(i) /= norm;
@@ -198,13 +200,14 @@ void Selector::MineBackground(const EncoderOptions& options, const EncodeInput& 
     if (eligible_[i]) pool_.push_back(static_cast<int32_t>(i));
   if (anchors_.empty() || pool_.empty()) return;
   // Similarity of a pool cell = max cosine over the anchors, in blocks to bound scratch.
-  GatherNormalised(f, anchors_.data(), static_cast<int64_t>(anchors_.size()), &anchor_features_);
+  const int64_t n_anchors = static_cast<int64_t>(anchors_.size());
+  GatherNormalised(f, anchors_.data(), n_anchors, n_anchors, &anchor_features_);
   similarity_.resize(pool_.size());
   constexpr int64_t kBlock = 512;
   const int64_t n_pool = static_cast<int64_t>(pool_.size());
   for (int64_t b = 0; b < n_pool; b += kBlock) {
     const int64_t m = std::min(kBlock, n_pool - b);
-    GatherNormalised(f, pool_.data() + b, m, &pool_block_);
+    GatherNormalised(f, pool_.data() + b, m, kBlock, &pool_block_);
     cosine_.noalias() = pool_block_ * anchor_features_.transpose();
     for (int64_t i = 0; i < m; ++i) similarity_[b + i] = cosine_.row(i).maxCoeff();
   }
