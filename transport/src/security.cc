@@ -199,9 +199,11 @@ bool WireTap::OnReceive(const uint8_t* data, uint32_t size, uint16_t local_port)
 }
 
 std::shared_ptr<rtps::TransportDescriptorInterface> MakeTappedUdpTransport(
-    std::shared_ptr<WireTap> tap, const std::string& whitelist,
-    uint32_t max_initial_peers_range) {
+    std::shared_ptr<WireTap> tap, const std::string& whitelist, uint32_t max_initial_peers_range,
+    uint32_t socket_buffer_bytes) {
   auto udp = std::make_shared<rtps::UDPv4TransportDescriptor>();
+  udp->sendBufferSize = socket_buffer_bytes;
+  udp->receiveBufferSize = socket_buffer_bytes;
   if (!whitelist.empty()) udp->interfaceWhiteList.push_back(whitelist);
   udp->maxInitialPeersRange = max_initial_peers_range;
   auto tapped = std::make_shared<TappedDescriptor>(udp, std::move(tap));

@@ -124,10 +124,12 @@ class WireTap {
   uint64_t dropped_ = 0;
 };
 
-// A UDPv4 transport (interfaces limited to `whitelist`, e.g. "127.0.0.1") whose received
-// datagrams pass through `tap` first. Put it in qos.transport().user_transports with
-// use_builtin_transports = false. `tap` must outlive the participant.
+// A UDPv4 transport (interfaces limited to `whitelist`, e.g. "127.0.0.1"; socket buffers of
+// `socket_buffer_bytes`, 0 for the system default) whose received datagrams pass through `tap`
+// first. Put it in qos.transport().user_transports with use_builtin_transports = false. The
+// transport keeps `tap` alive.
 std::shared_ptr<eprosima::fastdds::rtps::TransportDescriptorInterface> MakeTappedUdpTransport(
-    std::shared_ptr<WireTap> tap, const std::string& whitelist, uint32_t max_initial_peers_range);
+    std::shared_ptr<WireTap> tap, const std::string& whitelist, uint32_t max_initial_peers_range,
+    uint32_t socket_buffer_bytes = 0);
 
 }  // namespace fadelink::transport
