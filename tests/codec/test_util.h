@@ -28,7 +28,8 @@ class Lcg {
     state_ = state_ * 6364136223846793005ull + 1442695040888963407ull;
     return static_cast<uint32_t>(state_ >> 33);
   }
-  float Uniform() { return static_cast<float>(Next() >> 8) * (1.0f / 16777216.0f); }  // [0, 1)
+  // Next() has 31 random bits; the top 24 make a float in [0, 1).
+  float Uniform() { return static_cast<float>(Next() >> 7) * (1.0f / 16777216.0f); }
 
  private:
   uint64_t state_;

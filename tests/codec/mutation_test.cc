@@ -1,0 +1,114 @@
+// Deterministic mutation test: the golden v1 messages flipped, overwritten, truncated, extended
+// and spliced thousands of times, half of them re-sealed with a fresh checksum so the checks
+// behind it are reached. The decoder must return OK or a specific error, never crash (this runs
+// under ASan + UBSan in CI), and anything it accepts must be well formed.
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <map>
+
+#include <catch2/catch.hpp>
+
+#include "codec_internal.h"
+#include "fadelink/codec/codec.h"
+#include "test_util.h"
+
+namespace fadelink::codec {
+namespace {
+
+std::vector<std::vector<uint8_t>> Corpus() {
+  std::vector<std::vector<uint8_t>> out;
+  const std::filesystem::path dir = std::filesystem::path(FADELINK_TESTDATA_DIR) / "codec";
+  std::vector<std::filesystem::path> files;
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    if (e.path().extension() == ".flnk") files.push_back(e.path());
+  std::sort(files.begin(), files.end());  // directory order is not deterministic
+  for (const auto& f : files) {
+    std::ifstream in(f, std::ios::binary);
+    out.emplace_back(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  return out;
+}
+
+void Mutate(testing::Lcg& rng, std::vector<uint8_t>* m) {
+  const int ops = 1 + static_cast<int>(rng.Next() % 3);
+  for (int op = 0; op < ops; ++op) {
+    const size_t n = m->size();
+    switch (rng.Next() % 7) {
+      case 0:  // flip one bit
+        if (n) (*m)[rng.Next() % n] ^= static_cast<uint8_t>(1u << (rng.Next() % 8));
+        break;
+      case 1:  // overwrite a byte, biased to the header
+        if (n) (*m)[rng.Next() % std::min<size_t>(n, rng.Next() % 2 ? kHeaderSize : n)] = rng.Next() & 0xff;
+        break;
+      case 2:  // truncate
+        m->resize(n ? rng.Next() % n : 0);
+        break;
+      case 3:  // insert bytes
+        m->insert(m->begin() + (n ? rng.Next() % (n + 1) : 0), 1 + rng.Next() % 4,
+                  static_cast<uint8_t>(rng.Next()));
+        break;
+      case 4:  // erase a byte
+        if (n) m->erase(m->begin() + rng.Next() % n);
+        break;
+      case 5:  // extreme values in a header field
+        if (n >= kHeaderSize) {
+          const size_t offsets[] = {10, 12, 14, 16, 18, 116, 120, 124};
+          const size_t off = offsets[rng.Next() % 8];
+          const uint32_t v = (rng.Next() % 2) ? 0xffffffffu : rng.Next() % 70000;
+          std::memcpy(m->data() + off, &v, off < 18 ? 2 : 4);
+        }
+        break;
+      case 6:  // duplicate a run of bytes in place (index / payload splices)
+        if (n > 8) {
+          const size_t a = rng.Next() % (n - 4), b = rng.Next() % (n - 4);
+          std::memmove(m->data() + a, m->data() + b, 4);
+        }
+        break;
+    }
+  }
+  if (m->size() >= kHeaderSize + kChecksumSize && rng.Next() % 2) {
+    const size_t signed_bytes = m->size() - kChecksumSize;
+    internal::Put<uint64_t>(m->data() + signed_bytes, internal::Checksum(m->data(), signed_bytes));
+  }
+}
+
+TEST_CASE("decoder survives thousands of mutated golden messages", "[codec]") {
+  const auto corpus = Corpus();
+  REQUIRE(corpus.size() >= 11);
+  DecoderOptions opt;
+  opt.max_output_bytes = 64 << 20;
+  Decoder dec(opt);
+  SparseMessage sparse;
+  DenseMessage dense;
+  testing::Lcg rng(2024);
+  std::map<StatusCode, int> codes;
+  const int kMutations = 6000;
+  for (int i = 0; i < kMutations; ++i) {
+    std::vector<uint8_t> m = corpus[i % corpus.size()];
+    Mutate(rng, &m);
+    const Status s = dec.DecodeSparse(m, &sparse);
+    const Status d = dec.DecodeDense(m, &dense, /*expand=*/false);
+    ++codes[s.code()];
+    if (s.ok()) {
+      const MessageHeader& h = sparse.header;
+      REQUIRE(static_cast<int64_t>(sparse.cells.size()) == h.k);
+      for (size_t j = 0; j < sparse.cells.size(); ++j) {
+        REQUIRE(sparse.cells[j] < h.cells());
+        if (j > 0) REQUIRE(sparse.cells[j] > sparse.cells[j - 1]);
+      }
+      for (float v : sparse.values) REQUIRE(std::isfinite(v));
+    } else {
+      CHECK_FALSE(s.message().empty());
+    }
+    // Dense may additionally refuse for size; otherwise both paths agree.
+    if (d.code() != StatusCode::kResourceExhausted) CHECK(d.code() == s.code());
+  }
+  // Mutations must reach well past the checksum: structural errors dominate among re-sealed ones.
+  CHECK(codes[StatusCode::kChecksumMismatch] < kMutations);
+  CHECK(codes[StatusCode::kCorrupt] + codes[StatusCode::kOutOfRange] + codes[StatusCode::kTruncated] > kMutations / 4);
+}
+
+}  // namespace
+}  // namespace fadelink::codec
