@@ -30,12 +30,20 @@ add_executable(fadelink_codec_tests
   codec/encoder_test.cc
   codec/decoder_test.cc
   codec/rate_control_test.cc
+  codec/golden_test.cc
+  codec/mutation_test.cc
 )
 target_include_directories(fadelink_codec_tests PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
-target_link_libraries(fadelink_codec_tests PRIVATE fadelink::codec fadelink::options Catch2::Catch2WithMain)
+target_link_libraries(fadelink_codec_tests PRIVATE fadelink::codec fadelink::options
+  nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_codec_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
 catch_discover_tests(fadelink_codec_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
+# Regenerates tests/testdata/codec (golden messages for a new format version); not a test.
+add_executable(fadelink_codec_make_golden codec/make_golden.cc)
+target_include_directories(fadelink_codec_make_golden PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
+target_link_libraries(fadelink_codec_make_golden PRIVATE fadelink::codec fadelink::options
+  nlohmann_json::nlohmann_json)
 # Replaces the global allocator to count allocations, so it runs in its own executable.
 add_executable(fadelink_codec_alloc_tests codec/alloc_test.cc)
 target_link_libraries(fadelink_codec_alloc_tests PRIVATE fadelink::codec fadelink::options Catch2::Catch2WithMain)
