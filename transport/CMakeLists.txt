@@ -6,6 +6,7 @@ add_library(fadelink_transport STATIC
   src/budget.cc
   src/stats.cc
   src/participant.cc
+  src/security.cc
 )
 add_library(fadelink::transport ALIAS fadelink_transport)
 set_target_properties(fadelink_transport PROPERTIES OUTPUT_NAME fadelink_transport EXPORT_NAME transport)

@@ -4,15 +4,25 @@
 
 using namespace fadelink::transport;
 
-TEST_CASE("wire model: one DATA datagram or one DATA_FRAG per fragment", "[transport]") {
+TEST_CASE("wire model matches the datagrams captured from Fast DDS 2.9.1", "[transport]") {
   WireModel w;
-  auto d = w.Datagrams(3001);  // padded to 3004
+  // Captured on loopback: a 3,144 B sample went out as one 3,304 B IP datagram.
+  auto d = w.Datagrams(3144);
   REQUIRE(d.size() == 1);
-  CHECK(d[0] == 28 + 20 + 16 + 12 + 24 + 3004);
-  d = w.Datagrams(w.fragment_size * 2 + 10);
+  CHECK(d[0] == 3304);
+  CHECK(w.Datagrams(3145)[0] == 3308);  // padded to 4
+  // 150,144 B without flow controller: 2 x 65,496 + 19,668.
+  d = w.Datagrams(150144);
   REQUIRE(d.size() == 3);
-  CHECK(d[0] == 28 + 20 + 16 + 12 + 36 + w.fragment_size);
-  CHECK(d[2] == 28 + 20 + 16 + 12 + 36 + 12);
+  CHECK(d[0] == 65496);
+  CHECK(d[1] == 65496);
+  CHECK(d[2] == 19668);
+  // Behind a 35,000 B-per-period flow controller: 4 x 34,996 + 11,020.
+  w.max_message_bytes = 35000;
+  d = w.Datagrams(150144);
+  REQUIRE(d.size() == 5);
+  CHECK(d[0] == 34996);
+  CHECK(d[4] == 11020);
 }
 
 TEST_CASE("capacity and fair shares", "[transport]") {

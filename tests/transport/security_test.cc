@@ -56,7 +56,16 @@ using fadelink::transport::kBevTopic;
 using fadelink::transport::kStatusTopic;
 constexpr uint32_t kPayloadBytes = 12000;  // larger than any discovery or handshake datagram
 
-// Test identities: the script runs once per test process into a temp dir removed at exit.
+// Test identities. Under ctest a fixture ("[.make-pki]" below) makes them once into
+// $FADELINK_SECURITY_PKI for every test process; run directly, the binary makes its own set in
+// a temp dir removed at exit. Either way scripts/make-security.sh runs with these arguments.
+std::string MakePkiCommand(const fs::path& dir, const fs::path& log) {
+  return "'" + std::string(FADELINK_SOURCE_DIR) + "/scripts/make-security.sh' '" + dir.string() +
+         "' --vehicles 2 --rsus 1 --observers 1 --expired expired_1 --no-bev nobev_1"
+         " --foreign foreign_1 --bev-topic " + kBevTopic + " --status-topic " + kStatusTopic +
+         " > '" + log.string() + "' 2>&1";
+}
+
 class TestPki {
  public:
   static const TestPki& Get() {
@@ -72,23 +81,31 @@ class TestPki {
 
  private:
   TestPki() {
-    char tmpl[] = "/tmp/fadelink-security-XXXXXX";
-    dir_ = mkdtemp(tmpl);
-    const std::string script = std::string(FADELINK_SOURCE_DIR) + "/scripts/make-security.sh";
-    const std::string cmd = "'" + script + "' '" + dir_.string() +
-                            "' --vehicles 2 --rsus 1 --observers 1 --expired expired_1"
-                            " --no-bev nobev_1 --foreign foreign_1 --bev-topic " +
-                            kBevTopic + " --status-topic " + kStatusTopic + " > '" +
-                            (dir_ / "make.log").string() + "' 2>&1";
-    ok_ = std::system(cmd.c_str()) == 0;
+    if (const char* shared = std::getenv("FADELINK_SECURITY_PKI"); shared && *shared) {
+      dir_ = shared;
+      if (fs::exists(dir_ / kReady)) {  // the fixture finished: nothing to run
+        ok_ = true;
+        return;
+      }
+      fs::create_directories(dir_);
+    } else {
+      char tmpl[] = "/tmp/fadelink-security-XXXXXX";
+      dir_ = mkdtemp(tmpl);
+      owned_ = true;
+    }
+    // Idempotent: on a ready fixture this only checks what is there.
+    ok_ = std::system(MakePkiCommand(dir_, dir_ / "make.log").c_str()) == 0;
     std::ifstream in(dir_ / "make.log");
     log_.assign(std::istreambuf_iterator<char>(in), {});
+    if (ok_ && !owned_) std::ofstream(dir_ / kReady) << "made by fadelink_security_tests\n";
   }
+  static constexpr char kReady[] = ".ready";
   ~TestPki() {
     std::error_code ec;
-    fs::remove_all(dir_, ec);
+    if (owned_) fs::remove_all(dir_, ec);
   }
   fs::path dir_;
+  bool owned_ = false;
   bool ok_ = false;
   std::string log_;
 };
@@ -361,6 +378,9 @@ bool Publish(Peer& writer, uint32_t sender, int count, const std::function<bool(
 }
 
 }  // namespace
+
+// The ctest fixture that makes the shared identities (tests/CMakeLists.txt); hidden otherwise.
+TEST_CASE("make the test PKI", "[.make-pki]") { RequirePki(); }
 
 TEST_CASE("disabled security configures nothing", "[transport][security]") {
   SecurityConfig config;  // enabled == false, no paths

@@ -13,16 +13,17 @@ uint32_t Pad4(uint64_t n) { return static_cast<uint32_t>((n + 3) & ~uint64_t{3})
 
 std::vector<uint32_t> WireModel::Datagrams(uint64_t serialized_bytes) const {
   const uint32_t prefix = ip_udp_bytes + rtps_header_bytes + info_dst_bytes + info_ts_bytes;
+  const uint32_t fragment = FragmentSize();
   std::vector<uint32_t> out;
-  if (serialized_bytes <= fragment_size) {
-    out.push_back(prefix + data_bytes + Pad4(serialized_bytes));
+  if (serialized_bytes <= fragment) {
+    out.push_back(prefix + data_bytes + Pad4(serialized_bytes) + statistics_bytes);
     return out;
   }
-  const uint64_t fragments = (serialized_bytes + fragment_size - 1) / fragment_size;
+  const uint64_t fragments = (serialized_bytes + fragment - 1) / fragment;
   out.reserve(fragments);
   for (uint64_t f = 0; f < fragments; ++f) {
-    const uint64_t len = std::min<uint64_t>(fragment_size, serialized_bytes - f * fragment_size);
-    out.push_back(prefix + data_frag_bytes + Pad4(len));
+    const uint64_t len = std::min<uint64_t>(fragment, serialized_bytes - f * fragment);
+    out.push_back(prefix + data_frag_bytes + Pad4(len) + statistics_bytes);
   }
   return out;
 }

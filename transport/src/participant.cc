@@ -250,19 +250,30 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
 
   ~Impl() override { Shutdown(); }
 
-  void Shutdown() {
-    // An asynchronous writer may still hold the last samples in its flow controller: give it
-    // the time the controller needs for them (Fast DDS has no flush for best-effort writers).
+  // Waits until what was written has left: acknowledged by every reader (reliable) or, for
+  // best effort behind a flow controller, for the time the controller needs (Fast DDS has no
+  // flush for best-effort writers).
+  bool Flush(int64_t timeout_ns) {
+    if (participant == nullptr || bev_writer == nullptr) return true;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::nanoseconds(timeout_ns);
+    if (config.bev_profile == "reliable") {
+      eprosima::fastrtps::Duration_t d(static_cast<double>(timeout_ns) * 1e-9);
+      return bev_writer->wait_for_acknowledgments(d) == ReturnCode_t::RETCODE_OK;
+    }
     int64_t flush_until = 0;
     {
       std::lock_guard<std::mutex> lock(mu);
-      if (config.flow_controller && stats.sent > 0) {
-        flush_until = last_send_end_ns + 20'000'000;
-      }
+      if (config.flow_controller && stats.sent > 0) flush_until = last_send_end_ns + 20'000'000;
     }
-    while (participant != nullptr && clock->NowNs() < flush_until) {
+    while (clock->NowNs() < flush_until) {
+      if (std::chrono::steady_clock::now() > deadline) return false;
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
+    return true;
+  }
+
+  void Shutdown() {
+    Flush(3'000'000'000);
     {
       std::lock_guard<std::mutex> l1(queue_mu);
       std::lock_guard<std::mutex> l2(status_mu);
@@ -378,11 +389,8 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
     }
     p.dds_arrival_ns = now;
     p.header = std::move(header);
-    if (p.due_ns <= now) {
-      std::span<const uint8_t> view(m.payload().data(), m.payload().size());
-      Deliver(p, view);
-      return;
-    }
+    // Always hand over to the delivery thread: a slow callback (decode) on Fast DDS's receive
+    // thread lets the socket buffer overflow and large samples need repairs.
     p.payload = std::move(m.payload());
     {
       std::lock_guard<std::mutex> lock(queue_mu);
@@ -556,7 +564,7 @@ Status Participant::Impl::Init() {
     fc->scheduler = eprosima::fastdds::rtps::FlowControllerSchedulerPolicy::FIFO;
     const double limit = config.flow_limit_bps > 0 ? config.flow_limit_bps : config.link.rate_bps;
     fc->period_ms = static_cast<uint64_t>(config.flow_period_ms);
-    fc->max_bytes_per_period = static_cast<int32_t>(limit / 8.0 * config.flow_period_ms / 1000.0);
+    fc->max_bytes_per_period = static_cast<int32_t>(static_cast<uint32_t>(limit / 8.0 * config.flow_period_ms / 1000.0));
     pqos.flow_controllers().push_back(fc);
   }
 
@@ -636,6 +644,15 @@ StatusOr<std::unique_ptr<Participant>> Participant::Create(const ParticipantConf
   if (impl->config.frame_id.empty()) impl->config.frame_id = "agent_" + std::to_string(config.agent_id) + "/bev";
   impl->clock = config.clock != nullptr ? config.clock : SystemClock::Instance();
   impl->link = std::make_unique<LinkModel>(config.link, impl->clock);
+  if (config.flow_controller) {
+    // The flow controller caps datagrams (and so fragments) at its bytes per period.
+    const double limit = config.flow_limit_bps > 0 ? config.flow_limit_bps : config.link.rate_bps;
+    const auto per_period = static_cast<uint32_t>(limit / 8.0 * config.flow_period_ms / 1000.0);
+    if (per_period <= impl->wire.fragment_reserve_bytes + 64) {
+      return Status(StatusCode::kInvalidArgument, "participant config: flow controller period too short for its rate");
+    }
+    impl->wire.max_message_bytes = std::min(impl->wire.max_message_bytes, per_period);
+  }
   {
     // The largest status message bounds what each agent reserves for it per frame.
     fadelink::msg::AgentStatus s;
@@ -786,6 +803,8 @@ bool Participant::WaitForNeighbours(size_t count, int64_t timeout_ns) const {
   }
   return false;
 }
+
+bool Participant::Flush(int64_t timeout_ns) { return impl_->Flush(timeout_ns); }
 
 bool Participant::Drain(int64_t timeout_ns) const {
   std::unique_lock<std::mutex> lock(impl_->queue_mu);

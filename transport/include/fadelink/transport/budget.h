@@ -18,18 +18,27 @@
 
 namespace fadelink::transport {
 
-// How Fast DDS 2.9 puts one sample of `serialized_bytes` (CDR incl. 4 B encapsulation) into
-// UDP datagrams, as seen on the wire (checked against a tshark capture, docs/transport.md).
+// How Fast DDS 2.9.1 (Debian) puts one sample of `serialized_bytes` (CDR incl. the 4 B
+// encapsulation) into UDP datagrams to one reader, as measured with tshark on loopback
+// (docs/transport.md, tests/transport/capture_check.sh):
+//   DATA datagram      = 28 + 20 + 16 + 12 + 24 + pad4(sample) + 60
+//   DATA_FRAG datagram = 28 + 20 + 16 + 12 + 36 + pad4(fragment) + 60
+// (IPv4+UDP, RTPS header, INFO_DST, INFO_TS, DATA / DATA_FRAG header, data, and the 60 B
+// vendor submessage 0x80 that Debian's statistics-enabled build appends to every datagram).
+// Fragments hold max_message_bytes - 176 bytes; max_message_bytes is the UDP transport's 65,500
+// or, behind a flow controller, its max_bytes_per_period.
 struct WireModel {
   uint32_t ip_udp_bytes = 28;      // IPv4 20 + UDP 8
   uint32_t rtps_header_bytes = 20; // "RTPS", version, vendor, GUID prefix
-  uint32_t info_ts_bytes = 12;     // INFO_TS submessage
-  uint32_t info_dst_bytes = 16;    // INFO_DST submessage (Fast DDS sends it to unicast readers)
+  uint32_t info_dst_bytes = 16;    // INFO_DST (Fast DDS addresses each unicast reader)
+  uint32_t info_ts_bytes = 12;     // INFO_TS
   uint32_t data_bytes = 24;        // DATA submessage header (no inline QoS)
   uint32_t data_frag_bytes = 36;   // DATA_FRAG submessage header
-  // Samples larger than this go out as DATA_FRAG, one fragment per datagram.
-  uint32_t fragment_size = 64000;
+  uint32_t statistics_bytes = 60;  // vendor submessage 0x80 (FASTDDS_STATISTICS build)
+  uint32_t max_message_bytes = 65500;
+  uint32_t fragment_reserve_bytes = 176;
 
+  uint32_t FragmentSize() const { return max_message_bytes - fragment_reserve_bytes; }
   // Datagram sizes (IP bytes) for one sample.
   std::vector<uint32_t> Datagrams(uint64_t serialized_bytes) const;
 };

@@ -151,6 +151,10 @@ class Participant {
   std::vector<NeighbourInfo> Neighbours() const;
   // Waits until `count` neighbours are heard (status) and matched on the BEV topic both ways.
   bool WaitForNeighbours(size_t count, int64_t timeout_ns) const;
+  // Blocks until this participant's samples have left (acknowledged by all readers with the
+  // reliable profile; through the flow controller otherwise) or the timeout passes. The
+  // destructor flushes for up to 3 s.
+  bool Flush(int64_t timeout_ns);
   // Blocks until the delivery queue is empty or the timeout passes.
   bool Drain(int64_t timeout_ns) const;
 
