@@ -4,6 +4,7 @@ add_library(fadelink_core SHARED
   src/half.cc
   src/file_io.cc
   src/safetensors.cc
+  src/npy.cc
   src/ops.cc
   src/compressor.cc
   src/weights.cc
