@@ -5,6 +5,7 @@
 #include "fadelink/core/fusion.h"
 
 #include <algorithm>
+#include <limits>
 #include <string>
 
 #include "fadelink/core/ops.h"
@@ -55,9 +56,11 @@ Status MaxFusion(ConstTensorView ego, std::span<const ConstTensorView> shared, T
   return OkStatus();
 }
 
-StatusOr<Faf> Faf::Load(const SafetensorsFile& file, std::string_view prefix) {
+StatusOr<Faf> Faf::Load(const SafetensorsFile& file, std::string_view prefix,
+                        FafOptions options) {
   const std::string p(prefix);
   Faf faf;
+  faf.options_ = options;
   FADELINK_ASSIGN_OR_RETURN(faf.proj_r_, LoadConv(file, p + "proj_r", 1));
   const int c = faf.proj_r_.out_channels();
   if (faf.proj_r_.in_channels() != c) {
@@ -103,10 +106,9 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
   const int c = channels(), h = ego.height(), w = ego.width();
   const int64_t hw = ego.shape().cells();
 
-  // Empty-cell value everywhere: F_ego + proj_out.bias.
+  // Empty-cell value everywhere: F_ego + proj_out.bias (one pass).
   out->Resize(ego.shape());
-  out->matrix() = ego.matrix();
-  out->matrix().colwise() += proj_out_.bias;
+  out->matrix() = ego.matrix().colwise() + proj_out_.bias;
 
   MaxMask(masks, {1, h, w}, &mask_);
   active_.clear();
@@ -128,46 +130,94 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
     if (slot_[i] == 0) {
       slot_[i] = static_cast<int32_t>(dep_.size());
       dep_.push_back(static_cast<int32_t>(i));
-    } else {
-      slot_[i] = -1;
     }
   }
   const int nd = static_cast<int>(dep_.size());
+  const int na = static_cast<int>(active_.size());
 
-  // max_j F_sh_j on D; columns that are exactly zero (nothing received) take r_empty_.
+  // Scratch matrices are channel-major (one row per channel, one column per cell), as the ops'
+  // LayerNorm and 1x1 conv read a C x 1 x n view; every loop below runs along a row.
+  // max_j F_sh_j on D, and which columns are not all zero (something was received).
   gathered_.resize(c, nd);
-  for (int ch = 0; ch < c; ++ch) {
-    float* row = gathered_.row(ch).data();
-    const float* s0 = shared[0].channel_data(ch);
-    for (int k = 0; k < nd; ++k) row[k] = s0[dep_[k]];
-    for (size_t j = 1; j < shared.size(); ++j) {
-      const float* sj = shared[j].channel_data(ch);
-      for (int k = 0; k < nd; ++k) row[k] = std::max(row[k], sj[dep_[k]]);
+  received_.assign(nd, 0);
+  if (options_.shared_zero_outside_mask) {
+    // Map j is read only where M_j != 0; elsewhere it is zero by the caller's guarantee, so a
+    // cell starts at 0 unless every map covers it.
+    const size_t n_maps = shared.size();
+    visit_.resize(n_maps);
+    std::vector<int32_t>& covered = covered_;
+    covered.assign(nd, 0);
+    for (size_t j = 0; j < n_maps; ++j) {
+      visit_[j].clear();
+      const float* m = masks[j].data();
+      for (int k = 0; k < nd; ++k) {
+        if (m[dep_[k]] != 0.0f) {
+          visit_[j].push_back(k);
+          ++covered[k];
+        }
+      }
+    }
+    start_.resize(nd);
+    for (int k = 0; k < nd; ++k) {
+      start_[k] = static_cast<size_t>(covered[k]) == n_maps
+                      ? -std::numeric_limits<float>::infinity()
+                      : 0.0f;
+    }
+    for (int ch = 0; ch < c; ++ch) {
+      float* row = gathered_.row(ch).data();
+      std::copy(start_.begin(), start_.end(), row);
+      for (size_t j = 0; j < n_maps; ++j) {
+        const float* sj = shared[j].channel_data(ch);
+        for (int32_t k : visit_[j]) row[k] = std::max(row[k], sj[dep_[k]]);
+      }
+    }
+    for (int ch = 0; ch < c; ++ch) {
+      const float* row = gathered_.row(ch).data();
+      for (int k = 0; k < nd; ++k) received_[k] |= row[k] != 0.0f;
+    }
+  } else {
+    for (int ch = 0; ch < c; ++ch) {
+      float* row = gathered_.row(ch).data();
+      const float* s0 = shared[0].channel_data(ch);
+      for (int k = 0; k < nd; ++k) row[k] = s0[dep_[k]];
+      for (size_t j = 1; j < shared.size(); ++j) {
+        const float* sj = shared[j].channel_data(ch);
+        for (int k = 0; k < nd; ++k) row[k] = std::max(row[k], sj[dep_[k]]);
+      }
+      for (int k = 0; k < nd; ++k) received_[k] |= row[k] != 0.0f;
     }
   }
   dep_nonzero_.clear();
   for (int k = 0; k < nd; ++k) {
-    if ((gathered_.col(k).array() != 0.0f).any()) dep_nonzero_.push_back(k);
+    if (received_[k]) dep_nonzero_.push_back(k);
   }
   const int nz = static_cast<int>(dep_nonzero_.size());
 
-  // cat_ = [F_ego; F_r] on D, one column per cell.
+  // cat_ = [F_ego; F_r] on D; F_r = r_empty_ where nothing was received.
   cat_.resize(2 * c, nd);
   for (int ch = 0; ch < c; ++ch) {
     const float* src = ego.channel_data(ch);
     float* dst = cat_.row(ch).data();
     for (int k = 0; k < nd; ++k) dst[k] = src[dep_[k]];
+    cat_.row(c + ch).setConstant(r_empty_[ch]);
   }
-  cat_.bottomRows(c).colwise() = r_empty_;
   if (nz > 0) {
     normed_.resize(c, nz);
-    for (int i = 0; i < nz; ++i) normed_.col(i) = gathered_.col(dep_nonzero_[i]);
+    for (int ch = 0; ch < c; ++ch) {
+      const float* src = gathered_.row(ch).data();
+      float* dst = normed_.row(ch).data();
+      for (int i = 0; i < nz; ++i) dst[i] = src[dep_nonzero_[i]];
+    }
     LayerNormChannels(ConstTensorView(normed_.data(), {c, 1, nz}), ln_r_.gamma, ln_r_.beta,
                       ln_r_.eps, &lnbuf_);
     projected_.resize(c, nz);
     projected_.noalias() = proj_r_.weight * lnbuf_.matrix();
-    projected_.colwise() += proj_r_.bias;
-    for (int i = 0; i < nz; ++i) cat_.bottomRows(c).col(dep_nonzero_[i]) = projected_.col(i);
+    for (int ch = 0; ch < c; ++ch) {
+      const float* src = projected_.row(ch).data();
+      const float bias = proj_r_.bias[ch];
+      float* dst = cat_.row(c + ch).data();
+      for (int i = 0; i < nz; ++i) dst[dep_nonzero_[i]] = src[i] + bias;
+    }
   }
   LayerNormChannels(ConstTensorView(cat_.data(), {2 * c, 1, nd}), ln_cat_.gamma, ln_cat_.beta,
                     ln_cat_.eps, &lnbuf_);
@@ -175,35 +225,44 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
   x_.noalias() = proj_cat_.weight * lnbuf_.matrix();
   x_.colwise() += proj_cat_.bias;
 
-  // 3x3 conv at the active cells: im2col rows ordered (c_in, ky, kx) as PyTorch's weight.
-  const int na = static_cast<int>(active_.size());
-  im2col_.resize(9 * c, na);
+  // 3x3 conv at the active cells: im2col rows ordered (c_in, ky, kx) as PyTorch's weight; the
+  // tap -> column table (-1: outside the map, the conv's zero padding) is shared by all channels.
+  tap_col_.resize(9 * size_t(na));
   for (int i = 0; i < na; ++i) {
     const int y = active_[i] / w, x = active_[i] % w;
     for (int t = 0; t < 9; ++t) {
       const int yy = y + t / 3 - 1, xx = x + t % 3 - 1;
       const bool inside = yy >= 0 && yy < h && xx >= 0 && xx < w;
-      if (!inside) {
-        for (int ch = 0; ch < c; ++ch) im2col_(ch * 9 + t, i) = 0.0f;
-        continue;
-      }
-      const int col = slot_[yy * w + xx];
-      for (int ch = 0; ch < c; ++ch) im2col_(ch * 9 + t, i) = x_(ch, col);
+      tap_col_[size_t(t) * na + i] = inside ? slot_[yy * w + xx] : -1;
+    }
+  }
+  im2col_.resize(9 * c, na);
+  for (int ch = 0; ch < c; ++ch) {
+    const float* src = x_.row(ch).data();
+    for (int t = 0; t < 9; ++t) {
+      float* dst = im2col_.row(ch * 9 + t).data();
+      const int32_t* col = tap_col_.data() + size_t(t) * na;
+      for (int i = 0; i < na; ++i) dst[i] = col[i] >= 0 ? src[col[i]] : 0.0f;
     }
   }
   merge_.resize(c, na);
   merge_.noalias() = conv_.weight * im2col_;
-  merge_.colwise() += conv_.bias;
   gate_.resize(c, na);
-  for (int i = 0; i < na; ++i) {
-    gate_.col(i) = merge_.col(i).cwiseProduct(cat_.bottomRows(c).col(slot_[active_[i]])) *
-                   mask_.data()[active_[i]];
+  for (int ch = 0; ch < c; ++ch) {
+    const float* m = merge_.row(ch).data();
+    const float* fr = cat_.row(c + ch).data();
+    const float bias = conv_.bias[ch];
+    float* g = gate_.row(ch).data();
+    for (int i = 0; i < na; ++i) {
+      g[i] = (m[i] + bias) * fr[slot_[active_[i]]] * mask_.data()[active_[i]];
+    }
   }
   delta_.resize(c, na);
   delta_.noalias() = proj_out_.weight * gate_;
   for (int ch = 0; ch < c; ++ch) {
     float* dst = out->channel_data(ch);
-    for (int i = 0; i < na; ++i) dst[active_[i]] += delta_(ch, i);
+    const float* src = delta_.row(ch).data();
+    for (int i = 0; i < na; ++i) dst[active_[i]] += src[i];
   }
   return OkStatus();
 }

@@ -60,6 +60,13 @@ TEST_CASE("FAF sparse and dense evaluations match PyTorch", "[core][model]") {
   CHECK(err_sparse <= kGoldenTolerance);
   CHECK(err_dense <= kGoldenTolerance);
   CHECK(MaxRelativeError(sparse, dense) <= 2e-6);
+
+  // The golden shared maps are zero outside their masks, so the masked reads give the same.
+  auto masked = Faf::Load(*file, "", {.shared_zero_outside_mask = true});
+  REQUIRE(masked.ok());
+  Tensor masked_out;
+  REQUIRE(masked->Fuse(in.ego, in.shared_views, in.mask_views, &masked_out).ok());
+  CHECK(MaxRelativeError(masked_out, sparse) <= 2e-6);  // same values, scratch alignment may differ
 }
 
 TEST_CASE("FAF golden comparison detects a perturbed weight", "[core][model]") {

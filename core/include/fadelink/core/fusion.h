@@ -21,8 +21,9 @@
 // empty cell). F_r at a cell of D is computed from the actual max of the shared maps; where
 // every shared map is exactly zero (nothing received) it is the constant proj_r(ln_r(0)) =
 // W_r beta_r + b_r, computed once. The result equals FuseDense within fp32 rounding for any
-// inputs (no assumption that F_sh_j vanishes outside M_j). Cost: |D| C (2C) + |A| (9C^2 + C^2)
-// multiply-adds plus one pass adding F_ego + bias, against H W (13 C^2) dense.
+// inputs (no assumption that F_sh_j vanishes outside M_j, unless FafOptions says so).
+// Cost: 2 C^2 |D| (proj_cat) + C^2 per received cell (proj_r) + 10 C^2 |A| (conv, proj_out)
+// multiply-adds plus one pass writing F_ego + bias, against 13 C^2 H W dense.
 // Without weights the fusion is MaxFusion.
 #pragma once
 
@@ -42,11 +43,22 @@ namespace fadelink::core {
 // differs from the ego map's. With no shared maps out = ego.
 Status MaxFusion(ConstTensorView ego, std::span<const ConstTensorView> shared, Tensor* out);
 
+struct FafOptions {
+  // The caller guarantees F_sh_j = 0 wherever M_j = 0 (true for maps scattered from the sent
+  // cells, and for maps and masks warped by the same bilinear sampler). Fuse then reads map j
+  // only where M_j != 0, about 3x fewer scattered loads from the dense neighbour maps; the
+  // result is unchanged for inputs that satisfy the guarantee (and wrong for others).
+  bool shared_zero_outside_mask = false;
+};
+
 class Faf {
  public:
+  using Options = FafOptions;
+
   // C from proj_r; every other tensor is checked against it. kNotFound / kShapeMismatch naming
   // the tensor.
-  static StatusOr<Faf> Load(const SafetensorsFile& file, std::string_view prefix = "");
+  static StatusOr<Faf> Load(const SafetensorsFile& file, std::string_view prefix = "",
+                            FafOptions options = {});
 
   int channels() const { return proj_r_.out_channels(); }
 
@@ -68,12 +80,17 @@ class Faf {
   Status CheckInputs(ConstTensorView ego, std::span<const ConstTensorView> shared,
                      std::span<const ConstTensorView> masks) const;
 
+  FafOptions options_;
   LayerNormWeights ln_r_, ln_cat_;
   ConvWeights proj_r_, proj_cat_, conv_, proj_out_;
   Eigen::VectorXf r_empty_;  // proj_r(ln_r(0)): F_r where nothing was received
   // Sparse scratch.
   Tensor mask_;
-  std::vector<int32_t> active_, dep_, dep_nonzero_, slot_;
+  std::vector<int32_t> active_, dep_, dep_nonzero_, slot_, tap_col_;
+  std::vector<uint8_t> received_;
+  std::vector<int32_t> covered_;
+  std::vector<std::vector<int32_t>> visit_;  // per map: the D columns where M_j != 0
+  std::vector<float> start_;
   RowMatrixXf gathered_, normed_, projected_, cat_, x_, im2col_, merge_, gate_, delta_;
   Tensor lnbuf_;
   // Dense scratch.

@@ -1,0 +1,382 @@
+// `fadelink bench model`: the learned modules at the OPV2V shape (256 x 48 x 176), ego plus 4
+// neighbours each sharing 1 % of the cells. Times FAF (sparse evaluation and dense reference)
+// and FCA over one agent's selected queries, then the same PyTorch modules on CPU with the same
+// thread count in the same run (bench/python/model_peer.py under /usr/bin/python3), and the
+// parity of the two at full scale. Weights are random (timing does not depend on them).
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <ctime>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <functional>
+#include <iostream>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "bench_suites.h"
+#include "fadelink/core/fca.h"
+#include "fadelink/core/fusion.h"
+#include "fadelink/core/safetensors.h"
+
+namespace fadelink::bench {
+namespace {
+
+using core::ConstTensorView;
+using core::Tensor;
+using Json = nlohmann::json;
+
+struct ModelBenchOptions {
+  bool json = false;
+  int frames = 20;
+  int neighbours = 4;
+  double ratio = 0.01;
+  int channels = 256;
+  int heads = 8;
+  int points = 4;
+  bool torch = true;
+  std::string selection = "both";  // objects, uniform or both
+  std::string python = "/usr/bin/python3";
+  std::string peer = std::string(FADELINK_SOURCE_DIR) + "/bench/python/model_peer.py";
+};
+
+constexpr int kHeight = 48, kWidth = 176;  // OPV2V: 281.6 m x 76.8 m at 1.6 m cells
+
+// Sorted cell list of the `k` highest values of `score` (ties by index).
+std::vector<int32_t> TopK(const std::vector<float>& score, int k) {
+  std::vector<int32_t> idx(score.size());
+  std::iota(idx.begin(), idx.end(), 0);
+  std::partial_sort(idx.begin(), idx.begin() + k, idx.end(), [&](int32_t a, int32_t b) {
+    return score[a] > score[b] || (score[a] == score[b] && a < b);
+  });
+  idx.resize(k);
+  std::sort(idx.begin(), idx.end());
+  return idx;
+}
+
+// One agent's selected cells: "objects" ranks a confidence made of car-sized Gaussian blobs
+// around the objects it sees (as a trained generator would), "uniform" picks cells at random
+// (the worst case for the sparse FAF: no overlap, maximal 3x3 spread).
+std::vector<int32_t> Select(const std::string& mode, const std::vector<std::array<float, 2>>& objects,
+                            int k, std::mt19937& rng) {
+  std::vector<float> score(kHeight * kWidth);
+  std::uniform_real_distribution<float> noise(0.0f, 0.02f);
+  for (float& s : score) s = noise(rng);
+  if (mode == "objects") {
+    std::bernoulli_distribution sees(0.6);
+    for (const auto& o : objects) {
+      if (!sees(rng)) continue;
+      for (int y = 0; y < kHeight; ++y) {
+        for (int x = 0; x < kWidth; ++x) {
+          const float dx = (x - o[0]) / 1.6f, dy = (y - o[1]) / 0.9f;  // 3.9 m x 1.6 m cars
+          score[y * kWidth + x] += std::exp(-0.5f * (dx * dx + dy * dy));
+        }
+      }
+    }
+  }
+  return TopK(score, k);
+}
+
+void FillNormal(Tensor* t, std::mt19937& rng) {
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  for (int64_t i = 0; i < t->size(); ++i) t->data()[i] = normal(rng);
+}
+
+Status AddRandom(core::SafetensorsWriter* w, const std::string& name, std::vector<int64_t> shape,
+                 float scale, float mean, std::mt19937& rng) {
+  int64_t n = 1;
+  for (int64_t d : shape) n *= d;
+  std::vector<float> v(n);
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  for (float& x : v) x = mean + scale * normal(rng);
+  return w->AddFloat(name, std::move(shape), v);
+}
+
+Status AddWeights(core::SafetensorsWriter* w, const ModelBenchOptions& o, std::mt19937& rng) {
+  const int64_t c = o.channels;
+  const float s1 = 1.0f / std::sqrt(float(c)), s2 = 1.0f / std::sqrt(2.0f * c);
+  struct Spec { const char* name; std::vector<int64_t> shape; float scale, mean; };
+  const Spec specs[] = {
+      {"faf.ln_r.weight", {c}, 0.1f, 1.0f},       {"faf.ln_r.bias", {c}, 0.1f, 0.0f},
+      {"faf.proj_r.weight", {c, c, 1, 1}, s1, 0}, {"faf.proj_r.bias", {c}, 0.1f, 0.0f},
+      {"faf.ln_cat.weight", {2 * c}, 0.1f, 1.0f}, {"faf.ln_cat.bias", {2 * c}, 0.1f, 0.0f},
+      {"faf.proj_cat.weight", {c, 2 * c, 1, 1}, s2, 0}, {"faf.proj_cat.bias", {c}, 0.1f, 0},
+      {"faf.conv.weight", {c, c, 3, 3}, s1 / 3, 0},     {"faf.conv.bias", {c}, 0.1f, 0.0f},
+      {"faf.proj_out.weight", {c, c, 1, 1}, s1, 0}, {"faf.proj_out.bias", {c}, 0.1f, 0.0f},
+      {"fca.value_proj.weight", {c, c}, s1, 0},     {"fca.value_proj.bias", {c}, 0.1f, 0.0f},
+      {"fca.sampling_offsets.weight", {2 * o.heads * o.points, c}, 0.1f, 0},
+      {"fca.sampling_offsets.bias", {2 * o.heads * o.points}, 2.0f, 0},
+      {"fca.attention_weights.weight", {o.heads * o.points, c}, s1, 0},
+      {"fca.attention_weights.bias", {o.heads * o.points}, 0.1f, 0},
+      {"fca.output_proj.weight", {c, c}, s1, 0},    {"fca.output_proj.bias", {c}, 0.1f, 0.0f},
+  };
+  for (const Spec& s : specs) FADELINK_RETURN_IF_ERROR(AddRandom(w, s.name, s.shape, s.scale, s.mean, rng));
+  return OkStatus();
+}
+
+// Wall time and this thread's CPU time: on a shared machine the wall time includes waiting for
+// a core, the CPU time does not (both sides report both).
+struct Timing {
+  double mean_ms = 0, median_ms = 0, min_ms = 0, cpu_ms = 0;
+};
+
+Timing Summarise(std::vector<double> ms, std::vector<double> cpu) {
+  Timing t;
+  if (ms.empty()) return t;
+  std::sort(ms.begin(), ms.end());
+  t.mean_ms = std::accumulate(ms.begin(), ms.end(), 0.0) / ms.size();
+  t.median_ms = ms[ms.size() / 2];
+  t.min_ms = ms.front();
+  t.cpu_ms = cpu.empty() ? 0.0 : std::accumulate(cpu.begin(), cpu.end(), 0.0) / cpu.size();
+  return t;
+}
+
+double ThreadCpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
+}
+
+Timing TimeIt(int frames, const std::function<void()>& fn) {
+  for (int i = 0; i < 2; ++i) fn();  // warm-up: scratch buffers grow, caches fill
+  std::vector<double> ms, cpu;
+  for (int i = 0; i < frames; ++i) {
+    const double cpu_start = ThreadCpuMs();
+    const auto start = std::chrono::steady_clock::now();
+    fn();
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                     .count());
+    cpu.push_back(ThreadCpuMs() - cpu_start);
+  }
+  return Summarise(ms, cpu);
+}
+
+double MaxRelativeError(const float* a, const float* b, int64_t n) {
+  double diff = 0, scale = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    if (std::isnan(a[i]) || std::isnan(b[i])) return std::numeric_limits<double>::infinity();
+    diff = std::max(diff, std::fabs(double{a[i]} - double{b[i]}));
+    scale = std::max(scale, std::fabs(double{b[i]}));
+  }
+  return diff / std::max(scale, 1e-30);
+}
+
+void Emit(const ModelBenchOptions& o, const Json& j) {
+  if (o.json) {
+    std::cout << j.dump() << "\n";
+    return;
+  }
+  std::cout << j.value("case", "?");
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    if (it.key() == "case" || it.key() == "suite") continue;
+    std::cout << "  " << it.key() << "=" << it.value().dump();
+  }
+  std::cout << "\n";
+}
+
+// Runs the peer; returns its JSON, or an object with "error".
+Json RunPeer(const ModelBenchOptions& o, const std::string& in, const std::string& out) {
+  if (access(o.python.c_str(), X_OK) != 0) return Json{{"error", o.python + " not found"}};
+  if (access(o.peer.c_str(), R_OK) != 0) return Json{{"error", o.peer + " not found"}};
+  const std::string cmd = o.python + " '" + o.peer + "' --input '" + in + "' --output '" + out +
+                          "' --frames " + std::to_string(o.frames) + " --threads 1 2>&1";
+  std::string text;
+  if (FILE* f = popen(cmd.c_str(), "r")) {
+    std::array<char, 4096> buf;
+    size_t n;
+    while ((n = fread(buf.data(), 1, buf.size(), f)) > 0) text.append(buf.data(), n);
+    pclose(f);
+  }
+  const size_t line = text.rfind('{');
+  if (line == std::string::npos) return Json{{"error", "peer printed no JSON: " + text}};
+  Json j = Json::parse(text.substr(line), nullptr, false);
+  if (j.is_discarded()) return Json{{"error", "peer printed bad JSON: " + text}};
+  return j;
+}
+
+Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
+  const int c = o.channels;
+  const int k = static_cast<int>(o.ratio * kHeight * kWidth);
+  std::mt19937 rng(2026);
+  std::vector<std::array<float, 2>> objects(20);
+  std::uniform_real_distribution<float> ox(4.0f, kWidth - 4.0f), oy(2.0f, kHeight - 2.0f);
+  for (auto& obj : objects) obj = {ox(rng), oy(rng)};
+
+  Tensor ego(c, kHeight, kWidth);
+  FillNormal(&ego, rng);
+  std::vector<Tensor> shared;
+  Tensor masks(o.neighbours, kHeight, kWidth);
+  for (int j = 0; j < o.neighbours; ++j) {
+    Tensor s(c, kHeight, kWidth);
+    std::normal_distribution<float> normal(0.0f, 1.0f);
+    for (int32_t cell : Select(mode, objects, k, rng)) {
+      masks.channel_data(j)[cell] = 1.0f;
+      for (int ch = 0; ch < c; ++ch) s.channel_data(ch)[cell] = normal(rng);
+    }
+    shared.push_back(std::move(s));
+  }
+  const std::vector<int32_t> queries = Select(mode, objects, k, rng);
+
+  // Weights and inputs in one file: the C++ modules and the PyTorch peer load the same bytes.
+  core::SafetensorsWriter writer;
+  FADELINK_RETURN_IF_ERROR(AddWeights(&writer, o, rng));
+  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.ego", {c, kHeight, kWidth},
+                                           std::span<const float>(ego.data(), ego.size())));
+  std::vector<float> all_shared;
+  for (const Tensor& s : shared) all_shared.insert(all_shared.end(), s.data(), s.data() + s.size());
+  FADELINK_RETURN_IF_ERROR(
+      writer.AddFloat("input.shared", {o.neighbours, c, kHeight, kWidth}, all_shared));
+  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.masks", {o.neighbours, kHeight, kWidth},
+                                           std::span<const float>(masks.data(), masks.size())));
+  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.fca_features", {c, kHeight, kWidth},
+                                           std::span<const float>(ego.data(), ego.size())));
+  FADELINK_RETURN_IF_ERROR(writer.Add(
+      "input.fca_cells", core::DType::kI32, {static_cast<int64_t>(queries.size())},
+      std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(queries.data()),
+                               queries.size() * sizeof(int32_t))));
+  writer.SetMetadata("heads", std::to_string(o.heads));
+  writer.SetMetadata("points", std::to_string(o.points));
+  const std::string base = (std::filesystem::temp_directory_path() /
+                            ("fadelink_model_bench_" + std::to_string(getpid()) + "_" + mode))
+                               .string();
+  const std::string in_path = base + "_in.safetensors", out_path = base + "_out.safetensors";
+  FADELINK_RETURN_IF_ERROR(writer.Write(in_path));
+  FADELINK_ASSIGN_OR_RETURN(auto file, core::SafetensorsFile::Open(in_path));
+  FADELINK_ASSIGN_OR_RETURN(core::Faf faf, core::Faf::Load(*file, "faf."));
+  FADELINK_ASSIGN_OR_RETURN(core::Faf faf_masked,
+                            core::Faf::Load(*file, "faf.", {.shared_zero_outside_mask = true}));
+  FADELINK_ASSIGN_OR_RETURN(core::Fca fca, core::Fca::Load(*file, "fca.", {.heads = o.heads}));
+
+  std::vector<ConstTensorView> sv(shared.begin(), shared.end()), mv;
+  for (int j = 0; j < o.neighbours; ++j) mv.emplace_back(masks.channel_data(j), core::Shape3{1, kHeight, kWidth});
+  Tensor fused_sparse, fused_dense, enriched;
+  Status status;
+  const Timing sparse = TimeIt(o.frames, [&] { status = faf.Fuse(ego, sv, mv, &fused_sparse); });
+  FADELINK_RETURN_IF_ERROR(status);
+  Tensor fused_masked;
+  const Timing masked =
+      TimeIt(o.frames, [&] { status = faf_masked.Fuse(ego, sv, mv, &fused_masked); });
+  FADELINK_RETURN_IF_ERROR(status);
+  const Timing dense = TimeIt(std::max(3, o.frames / 4),
+                              [&] { status = faf.FuseDense(ego, sv, mv, &fused_dense); });
+  FADELINK_RETURN_IF_ERROR(status);
+  const Timing fca_t = TimeIt(o.frames, [&] {
+    enriched = ego;  // a fresh copy each frame; its cost is reported separately below
+    status = fca.Apply(queries, enriched.view());
+  });
+  FADELINK_RETURN_IF_ERROR(status);
+  Tensor copy;
+  const Timing copy_t = TimeIt(o.frames, [&] { copy = ego; });
+
+  const Json common = {{"suite", "model"},      {"selection", mode},   {"c", c},
+                       {"h", kHeight},          {"w", kWidth},         {"neighbours", o.neighbours},
+                       {"cells_per_agent", k},  {"threads", 1}};
+  auto emit = [&](const std::string& name, const Timing& t, Json extra) {
+    Json j = common;
+    j["case"] = name;
+    j["ms_per_frame"] = t.mean_ms;
+    j["median_ms"] = t.median_ms;
+    j["min_ms"] = t.min_ms;
+    j["cpu_ms_per_frame"] = t.cpu_ms;
+    if (extra.is_object()) j.update(extra);
+    Emit(o, j);
+  };
+  emit("faf_sparse", sparse, {{"active_cells", faf.last_active_cells()},
+                              {"dependency_cells", faf.last_dependency_cells()},
+                              {"sparse_vs_dense_max_rel_err",
+                               MaxRelativeError(fused_sparse.data(), fused_dense.data(),
+                                                fused_dense.size())}});
+  emit("faf_sparse_masked_reads", masked,
+       {{"note", "FafOptions::shared_zero_outside_mask (maps are zero off their masks)"},
+        {"sparse_vs_dense_max_rel_err",
+         MaxRelativeError(fused_masked.data(), fused_dense.data(), fused_dense.size())}});
+  emit("faf_dense", dense, {});
+  Timing fca_net = fca_t;
+  fca_net.mean_ms = std::max(0.0, fca_t.mean_ms - copy_t.mean_ms);
+  fca_net.median_ms = std::max(0.0, fca_t.median_ms - copy_t.median_ms);
+  fca_net.min_ms = std::max(0.0, fca_t.min_ms - copy_t.min_ms);
+  fca_net.cpu_ms = std::max(0.0, fca_t.cpu_ms - copy_t.cpu_ms);
+  emit("fca", fca_net,
+       {{"queries", queries.size()}, {"heads", o.heads}, {"points", o.points},
+        {"note", "per agent and frame, map copy (" + std::to_string(copy_t.mean_ms) +
+                     " ms) subtracted"}});
+
+  if (o.torch) {
+    const Json peer = RunPeer(o, in_path, out_path);
+    if (peer.contains("error")) {
+      Json j = common;
+      j["case"] = "torch";
+      j["skipped"] = peer["error"];
+      Emit(o, j);
+    } else {
+      const Timing t_faf = Summarise(peer["faf_dense_ms"].get<std::vector<double>>(),
+                                     peer["faf_dense_cpu_ms"].get<std::vector<double>>());
+      const Timing t_fca = Summarise(peer["fca_ms"].get<std::vector<double>>(),
+                                     peer["fca_cpu_ms"].get<std::vector<double>>());
+      Json extra = {{"torch", peer["torch"]}, {"torch_threads", peer["threads"]}};
+      emit("torch_faf", t_faf, extra);
+      emit("torch_fca", t_fca, extra);
+      Json ratio = common;
+      ratio["case"] = "speedup_vs_torch";
+      ratio["faf_sparse"] = t_faf.mean_ms / sparse.mean_ms;
+      ratio["faf_sparse_masked_reads"] = t_faf.mean_ms / masked.mean_ms;
+      ratio["faf_dense"] = t_faf.mean_ms / dense.mean_ms;
+      ratio["fca"] = t_fca.mean_ms / std::max(1e-9, fca_net.mean_ms);
+      ratio["faf_sparse_cpu"] = t_faf.cpu_ms / std::max(1e-9, sparse.cpu_ms);
+      ratio["fca_cpu"] = t_fca.cpu_ms / std::max(1e-9, fca_net.cpu_ms);
+      auto out = core::SafetensorsFile::Open(out_path);
+      if (out.ok()) {
+        auto torch_faf = (*out)->ReadTensor("output.faf");
+        auto torch_fca = (*out)->ReadTensor("output.fca");
+        if (torch_faf.ok() && torch_fca.ok()) {
+          ratio["faf_max_rel_err_vs_torch"] =
+              MaxRelativeError(fused_sparse.data(), torch_faf->data(), torch_faf->size());
+          ratio["fca_max_rel_err_vs_torch"] =
+              MaxRelativeError(enriched.data(), torch_fca->data(), torch_fca->size());
+        }
+      }
+      Emit(o, ratio);
+    }
+  }
+  std::filesystem::remove(in_path);
+  std::filesystem::remove(out_path);
+  return OkStatus();
+}
+
+}  // namespace
+
+void AddModelSuite(CLI::App& bench) {
+  auto options = std::make_shared<ModelBenchOptions>();
+  CLI::App* cmd = bench.add_subcommand(
+      "model", "FAF (sparse and dense) and FCA at the OPV2V shape, against PyTorch on CPU");
+  cmd->add_flag("--json", options->json, "One JSON object per line");
+  cmd->add_option("--frames", options->frames, "Timed frames per case")->check(CLI::Range(1, 10000));
+  cmd->add_option("--neighbours", options->neighbours, "Collaborators")->check(CLI::Range(1, 16));
+  cmd->add_option("--ratio", options->ratio, "Shared fraction of the cells per agent")
+      ->check(CLI::Range(0.0001, 1.0));
+  cmd->add_option("--selection", options->selection, "objects, uniform or both")
+      ->check(CLI::IsMember({"objects", "uniform", "both"}));
+  cmd->add_option("--python", options->python, "Interpreter with torch for the peer");
+  cmd->add_flag("--no-torch", [options](int64_t) { options->torch = false; },
+                "Skip the PyTorch comparison");
+  cmd->callback([options] {
+    for (const char* mode : {"objects", "uniform"}) {
+      if (options->selection != "both" && options->selection != mode) continue;
+      const Status s = RunSelection(*options, mode);
+      if (!s.ok()) {
+        std::cerr << "bench model: " << s.ToString() << "\n";
+        throw CLI::RuntimeError(1);
+      }
+    }
+  });
+}
+
+}  // namespace fadelink::bench
