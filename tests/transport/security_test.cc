@@ -228,8 +228,8 @@ class Peer {
 
     fdds::DomainParticipantQos qos;
     qos.transport().use_builtin_transports = false;
-    qos.transport().user_transports.push_back(
-        fadelink::transport::MakeTappedUdpTransport(tap_, "127.0.0.1", kInitialPeersRange));
+    qos.transport().user_transports.push_back(fadelink::transport::MakeTappedUdpTransport(
+        tap_, "127.0.0.1", kInitialPeersRange, fadelink::transport::NetworkConfig{}.socket_buffer_bytes));
     qos.wire_protocol().participant_id = participant_id_;
     eprosima::fastrtps::rtps::Locator_t loopback;
     loopback.kind = LOCATOR_KIND_UDPv4;
@@ -647,6 +647,7 @@ namespace {
 // delivered once the writer's retransmission has repaired the gap.
 struct TamperResult {
   bool held = false;
+  bool injected = false;
   int intact = 0;
   int corrupted = 0;
 };
@@ -660,7 +661,12 @@ TamperResult SendTampered(const SecurityConfig& writer_config,
   Peer reader(reader_config, tap);
   Received received;
   if (!writer.MakeBevWriter() || !reader.MakeBevReader(&received)) return result;
-  if (!WaitFor([&] { return writer.BevMatched() > 0; }, std::chrono::seconds(10))) return result;
+  // Both sides matched: a reader that does not know the writer yet would drop the altered
+  // datagram for that reason alone.
+  if (!WaitFor([&] { return writer.BevMatched() > 0 && reader.BevReaderMatched() > 0; },
+               std::chrono::seconds(10))) {
+    return result;
+  }
   if (!writer.WriteBev(1, 0)) return result;
   std::optional<WireTap::Held> held;
   WaitFor([&] { return (held = tap->Take()).has_value(); }, std::chrono::seconds(5));
@@ -682,6 +688,8 @@ TamperResult SendTampered(const SecurityConfig& writer_config,
   (void)sendto(fd, held->bytes.data(), held->bytes.size(), 0, reinterpret_cast<sockaddr*>(&to),
                sizeof(to));
   close(fd);
+  // The altered datagram reached the participant's receive path (and so DDS-Security).
+  result.injected = WaitFor([&] { return tap->passing(); }, std::chrono::seconds(5));
 
   for (int seq = 1; seq < count; ++seq) (void)writer.WriteBev(1, static_cast<uint32_t>(seq));
   // Sample 0 either arrived tampered (unsecured) or is retransmitted intact (secured).
@@ -701,6 +709,7 @@ TEST_CASE("a tampered packet is rejected and the sample is repaired", "[transpor
   SECTION("secured: the altered datagram fails its AES-GCM tag and is never delivered") {
     const TamperResult r = SendTampered(pki.Agent("vehicle_1"), pki.Agent("vehicle_2"), kCount);
     REQUIRE(r.held);
+    REQUIRE(r.injected);
     CHECK(r.corrupted == 0);
     CHECK(r.intact == kCount);
   }
@@ -708,6 +717,7 @@ TEST_CASE("a tampered packet is rejected and the sample is repaired", "[transpor
     // Shows the harness really delivers the altered datagram; security is what stops it.
     const TamperResult r = SendTampered(SecurityConfig{}, SecurityConfig{}, kCount);
     REQUIRE(r.held);
+    REQUIRE(r.injected);
     CHECK(r.corrupted == 1);
     CHECK(r.intact == kCount - 1);
   }
@@ -723,8 +733,8 @@ struct WireBytes {
   int received = 0;
 };
 
-WireBytes MeasureWire(const SecurityConfig& writer_config, const SecurityConfig& reader_config,
-                      uint32_t payload, int count) {
+WireBytes MeasureWireOnce(const SecurityConfig& writer_config,
+                          const SecurityConfig& reader_config, uint32_t payload, int count) {
   auto tap = std::make_shared<WireTap>();
   Peer writer(writer_config);
   Peer reader(reader_config, tap);
@@ -737,7 +747,7 @@ WireBytes MeasureWire(const SecurityConfig& writer_config, const SecurityConfig&
   tap->ResetCounts();
   for (int seq = 0; seq < count; ++seq) {
     REQUIRE(writer.WriteBev(1, static_cast<uint32_t>(seq), payload));
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   WaitFor([&] { return received.Total() >= count; }, std::chrono::seconds(5));
   WireBytes out;
@@ -748,6 +758,18 @@ WireBytes MeasureWire(const SecurityConfig& writer_config, const SecurityConfig&
     }
   }
   out.received = received.Total();
+  return out;
+}
+
+// Best effort may lose a datagram on a loaded machine: measure again (at most 3 times) until a
+// run delivered every sample, so the byte count covers exactly `count` samples.
+WireBytes MeasureWire(const SecurityConfig& writer_config, const SecurityConfig& reader_config,
+                      uint32_t payload, int count) {
+  WireBytes out;
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    out = MeasureWireOnce(writer_config, reader_config, payload, count);
+    if (out.received == count) break;
+  }
   return out;
 }
 

@@ -157,6 +157,11 @@ void WireTap::Release(std::vector<uint8_t> first) {
   mode_ = first_.empty() ? Mode::kPass : Mode::kWaitForFirst;
 }
 
+bool WireTap::passing() const {
+  std::lock_guard lock(mu_);
+  return mode_ == Mode::kPass;
+}
+
 std::map<uint16_t, WireTap::PortCount> WireTap::Counts() const {
   std::lock_guard lock(mu_);
   return counts_;

@@ -106,6 +106,8 @@ class WireTap {
   // Ends the hold: the next datagram equal to `first` is delivered and then everything is, or
   // everything at once when `first` is empty.
   void Release(std::vector<uint8_t> first);
+  // True when no hold is in force (never set, or released and `first` has been delivered).
+  bool passing() const;
   std::map<uint16_t, PortCount> Counts() const;
   uint64_t dropped() const;
   void ResetCounts();
