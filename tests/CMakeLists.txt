@@ -74,3 +74,21 @@ target_compile_definitions(fadelink_transport_tests PRIVATE
   FADELINK_TRANSPORT_PEER="$<TARGET_FILE:fadelink_transport_peer>")
 add_dependencies(fadelink_transport_tests fadelink_transport_peer)
 catch_discover_tests(fadelink_transport_tests TEST_PREFIX "transport:" PROPERTIES LABELS transport)
+
+# DDS-Security: secured participants on 127.0.0.1; links fadelink::idl for the BEV and status
+# types. The identities (scripts/make-security.sh, openssl) are made once by a fixture.
+add_executable(fadelink_security_tests transport/security_test.cc)
+target_link_libraries(fadelink_security_tests PRIVATE fadelink::transport fadelink::idl
+  fadelink::options Catch2::Catch2WithMain)
+target_compile_definitions(fadelink_security_tests PRIVATE FADELINK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+set(fadelink_security_pki "${CMAKE_CURRENT_BINARY_DIR}/security-pki")
+add_test(NAME security:make-pki COMMAND ${CMAKE_COMMAND} -E env
+  FADELINK_SECURITY_PKI=${fadelink_security_pki} $<TARGET_FILE:fadelink_security_tests> "[.make-pki]")
+add_test(NAME security:remove-pki COMMAND ${CMAKE_COMMAND} -E rm -rf ${fadelink_security_pki})
+set_tests_properties(security:make-pki PROPERTIES FIXTURES_SETUP fadelink_security_pki
+  LABELS security TIMEOUT 120)
+set_tests_properties(security:remove-pki PROPERTIES FIXTURES_CLEANUP fadelink_security_pki
+  LABELS security)
+catch_discover_tests(fadelink_security_tests TEST_PREFIX "security:"
+  PROPERTIES LABELS security RESOURCE_LOCK fadelink_security TIMEOUT 120
+  FIXTURES_REQUIRED fadelink_security_pki ENVIRONMENT FADELINK_SECURITY_PKI=${fadelink_security_pki})
