@@ -1,0 +1,87 @@
+// One cooperative-perception agent, run as its own OS process (`fadelink agent`).
+//
+// Every frame f (wall-clock time start_ns + f / rate): sense (LiDAR in the shared deterministic
+// scene) -> BEV encode -> select and compress (codec policy and ratio, sized by rate control to
+// this agent's share of the channel) -> publish (Fast DDS participant with the DSRC link model)
+// -> wait for the neighbours' frame-f messages until the frame deadline -> decode -> warp each
+// into the ego frame with the pairwise transform from the poses in the messages -> fuse (max, or
+// FAF with weights) -> detect (heuristic, or the learned head with weights) -> evaluate against
+// the ground truth in the ego frame, fused and alone (no fusion) side by side.
+//
+// Messages that arrive after their frame was fused are stale: dropped and counted. A neighbour
+// that stops sending (killed) simply stops contributing; the agent fuses what arrives.
+//
+// Output: one JSON object per line on `status_out` for the launcher ("type":"frame" every
+// frame, "type":"summary" at the end), the summary also in <output_dir>/agent_<id>.json, and a
+// PNG per chosen frame (<output_dir>/agent_<id>_frame_<f>.png: ego BEV, fused BEV, the cells
+// each neighbour shared, detections (red) against ground truth (green)).
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "fadelink/agents/bev_encoder.h"
+#include "fadelink/core/bev_grid.h"
+#include "fadelink/agents/lidar.h"
+#include "fadelink/agents/scene.h"
+#include "fadelink/codec/wire_format.h"
+#include "fadelink/core/status.h"
+#include "fadelink/core/tensor.h"
+
+namespace fadelink::agents {
+
+struct AgentConfig {
+  int agent_id = 0;
+  SceneOptions scene;
+  LidarOptions lidar;
+  BevEncoderOptions bev;
+  int frames = 300;
+  int64_t start_ns = 0;              // CLOCK_REALTIME of frame 0; 0: one second from now
+  double deadline_ms = 80.0;         // a frame's messages are waited for until start + this
+  codec::Policy policy = codec::Policy::kFadeLead;
+  float ratio = 0.01f;
+  codec::Quant quant = codec::Quant::kFp16;
+  int zstd_level = 0;
+  // Optional safetensors files: a channel compressor (core::LoadCompressor, prefix
+  // "compressor."), and model weights with optional prefixes "confidence." (confidence head),
+  // "faf." (FAF fusion) and "head." (detection head).
+  std::string compressor_path;
+  std::string weights_path;
+  int domain_id = 0;
+  double rate_bps = 28e6;
+  double range_m = 70.0;
+  bool link_model = true;
+  // LiDAR hits (the ego's own scan plus the other agents' sensors re-cast without noise at half
+  // the azimuth resolution, summed) that make a vehicle in the grid range a target.
+  int gt_min_points = 1;
+  std::vector<int> image_frames;
+  std::string output_dir = "results/demo";
+  int expected_agents = 0;  // wait (up to 5 s) to discover this many before frame 0
+};
+
+// The pairwise transform OpenCOOD/HEAL warp with: ego frame -> neighbour frame,
+// T = T_world_neighbour^-1 * T_world_ego (poses are world-from-sensor).
+Eigen::Matrix4d EgoToNeighbour(const Eigen::Matrix4d& ego_pose, const Eigen::Matrix4d& neighbour_pose);
+// Warps a neighbour's C x H x W map (or 1 x H x W mask) into the ego's grid (core::WarpAffine).
+void WarpIntoEgo(core::ConstTensorView neighbour_map, const Eigen::Matrix4d& ego_pose,
+                 const Eigen::Matrix4d& neighbour_pose, float cell_size, core::Tensor* out);
+// The BevEncoder's sub-cell channels (occupancy, height, ground: 0..47) are positions inside a
+// cell in the sender's orientation, which a bilinear warp of whole cells cannot rotate. This
+// re-grids them exactly: every set sub-cell of the neighbour's map is moved, as a point, into
+// the ego frame and written into the ego sub-cell it falls in (height by max), overwriting
+// channels 0..47 of `warped` (the WarpAffine output of the same map). Needs >= 64 channels.
+void RegridSubcells(core::ConstTensorView neighbour_map, const Eigen::Matrix4d& ego_pose,
+                    const Eigen::Matrix4d& neighbour_pose, const core::BevGrid& grid,
+                    core::Tensor* warped);
+
+// Runs the agent to completion, or until `stop` becomes true (SIGTERM). Errors: bad
+// configuration or weight files (their codes), kUnavailable when DDS cannot start, kIoError
+// when the report cannot be written.
+Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::atomic<bool>* stop);
+
+}  // namespace fadelink::agents

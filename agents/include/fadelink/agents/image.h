@@ -1,0 +1,39 @@
+// RGB images of BEV maps for the demo's figures (the paper's Fig. 6): rendered at sub-cell
+// resolution (one pixel per 0.4 m), x to the right, y up, written as PNG with libpng.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "fadelink/core/bev_grid.h"
+#include "fadelink/core/detection.h"
+#include "fadelink/core/status.h"
+#include "fadelink/core/tensor.h"
+
+namespace fadelink::agents {
+
+struct RgbImage {
+  int width = 0, height = 0;
+  std::vector<uint8_t> rgb;  // row-major, 3 bytes per pixel, row 0 at the top
+  void Resize(int w, int h, uint8_t fill = 0);
+  uint8_t* at(int x, int y) { return rgb.data() + (static_cast<size_t>(y) * width + x) * 3; }
+  void Set(int x, int y, uint8_t r, uint8_t g, uint8_t b);
+};
+
+// kIoError naming the path when the file cannot be written.
+Status WritePng(const std::string& path, const RgbImage& image);
+
+// One pixel per sub-cell: dark background, seen cells grey, ground evidence dim blue, occupied
+// sub-cells bright by height (BevEncoder channel layout; needs >= 64 channels).
+void RenderBev(core::ConstTensorView features, RgbImage* out);
+// Tints the cells of `mask` (1 x H x W, > 0 where shared) with `rgb` over an existing render.
+void TintCells(core::ConstTensorView mask, const uint8_t rgb[3], float alpha, RgbImage* image);
+// Outlines boxes (sensor frame) on a render of `grid`.
+void DrawBoxes(const core::BevGrid& grid, std::span<const core::Box3d> boxes, const uint8_t rgb[3],
+               RgbImage* image);
+// Stacks panels vertically with `gap` pixels of white between them.
+void StackVertically(std::span<const RgbImage> panels, int gap, RgbImage* out);
+
+}  // namespace fadelink::agents

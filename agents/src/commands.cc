@@ -1,0 +1,126 @@
+#include "fadelink/agents/commands.h"
+
+#include <csignal>
+#include <cstdio>
+#include <memory>
+#include <sstream>
+#include <string>
+
+#include "fadelink/agents/agent.h"
+#include "fadelink/agents/demo.h"
+
+namespace fadelink::agents {
+namespace {
+
+std::atomic<bool> g_stop{false};
+extern "C" void OnStopSignal(int) { g_stop.store(true); }
+
+// Options shared by `agent` and `demo`, parsed as text and converted after parsing.
+struct SharedOptions {
+  AgentConfig config;
+  std::string policy = "fadelead";
+  std::string quant = "fp16";
+  std::string grid = "opv2v";
+  std::string images;
+  double link_mbps = 28.0;
+  bool no_link_model = false;
+};
+
+void AddShared(CLI::App* cmd, SharedOptions* o) {
+  AgentConfig& c = o->config;
+  cmd->add_option("--seed", c.scene.seed, "Scene seed (every agent runs the same world)")->capture_default_str();
+  cmd->add_option("--vehicles", c.scene.num_vehicles, "Vehicles in the scene (20..60)")->capture_default_str();
+  cmd->add_option("--connected", c.scene.num_connected, "Connected vehicles (1..5)")->capture_default_str();
+  cmd->add_flag("--rsu,!--no-rsu", c.scene.roadside_unit, "Add a roadside unit on a pole at the corner");
+  cmd->add_flag("--pose-noise", c.scene.pose_noise, "Gaussian pose noise 0.2 m / 0.2 deg on sent poses");
+  cmd->add_option("--frames", c.frames, "Frames to run (10 Hz)")->capture_default_str();
+  cmd->add_option("--deadline-ms", c.deadline_ms, "Frame deadline: later messages are stale")->capture_default_str();
+  cmd->add_option("--policy", o->policy, "Selection policy (fadelead, topk, threshold, where2comm, dense, ...)")->capture_default_str();
+  cmd->add_option("--ratio", c.ratio, "Cap on the share of BEV cells sent")->capture_default_str();
+  cmd->add_option("--quant", o->quant, "fp32, fp16, bf16 or int8")->capture_default_str();
+  cmd->add_option("--zstd", c.zstd_level, "zstd level (0 off)")->capture_default_str();
+  cmd->add_option("--compressor", c.compressor_path, "Channel compressor (safetensors, prefix compressor.)");
+  cmd->add_option("--weights", c.weights_path, "Model weights (prefixes confidence., faf., head.)");
+  cmd->add_option("--channels", c.bev.channels, "BEV channels: 64 or 256")->capture_default_str();
+  cmd->add_option("--grid", o->grid, "BEV grid: opv2v, v2xr or dair")->capture_default_str();
+  cmd->add_option("--domain", c.domain_id, "DDS domain id")->capture_default_str();
+  cmd->add_option("--link-mbps", o->link_mbps, "Shared channel rate (Mbit/s)")->capture_default_str();
+  cmd->add_option("--range", c.range_m, "Radio range (m)")->capture_default_str();
+  cmd->add_flag("--no-link-model", o->no_link_model, "Deliver what DDS delivers (no DSRC model)");
+  cmd->add_option("--gt-min-points", c.gt_min_points, "LiDAR hits that make a vehicle a target")->capture_default_str();
+  cmd->add_option("--images", o->images, "Comma-separated frames to render as PNG");
+  cmd->add_option("--output", c.output_dir, "Output directory")->capture_default_str();
+}
+
+// Converts the text options; throws CLI::ValidationError with the codec's message.
+void Finish(SharedOptions* o) {
+  AgentConfig& c = o->config;
+  auto policy = codec::PolicyFromName(o->policy);
+  if (!policy.ok()) throw CLI::ValidationError("--policy", policy.status().message());
+  c.policy = *policy;
+  auto quant = codec::QuantFromName(o->quant);
+  if (!quant.ok()) throw CLI::ValidationError("--quant", quant.status().message());
+  c.quant = *quant;
+  auto grid = core::BevGrid::FromName(o->grid);
+  if (!grid.ok()) throw CLI::ValidationError("--grid", grid.status().message());
+  c.bev.grid = *grid;
+  c.rate_bps = o->link_mbps * 1e6;
+  c.link_model = !o->no_link_model;
+  c.image_frames.clear();
+  std::stringstream ss(o->images);
+  for (std::string item; std::getline(ss, item, ',');) {
+    if (item.empty()) continue;
+    try {
+      c.image_frames.push_back(std::stoi(item));
+    } catch (const std::exception&) {
+      throw CLI::ValidationError("--images", "not a frame number: " + item);
+    }
+  }
+}
+
+}  // namespace
+
+void AddAgentCommands(CLI::App& app) {
+  auto agent_opts = std::make_shared<SharedOptions>();
+  CLI::App* agent = app.add_subcommand("agent", "Run one simulated agent (normally started by `demo`)");
+  AddShared(agent, agent_opts.get());
+  agent->add_option("--id", agent_opts->config.agent_id, "Agent id (connected vehicles first, then the RSU)")->required();
+  agent->add_option("--start-ns", agent_opts->config.start_ns, "CLOCK_REALTIME of frame 0 (0: in one second)");
+  agent->add_option("--expected-agents", agent_opts->config.expected_agents, "Wait to discover this many agents");
+  agent->callback([agent_opts] {
+    Finish(agent_opts.get());
+    std::signal(SIGTERM, OnStopSignal);
+    std::signal(SIGINT, OnStopSignal);
+    const Status s = RunAgent(agent_opts->config, stdout, &g_stop);
+    if (!s.ok()) {
+      std::fprintf(stderr, "fadelink agent: %s\n", s.ToString().c_str());
+      throw CLI::RuntimeError(1);
+    }
+  });
+
+  auto demo_opts = std::make_shared<SharedOptions>();
+  auto demo_cfg = std::make_shared<DemoConfig>();
+  demo_opts->config.scene.roadside_unit = true;
+  demo_opts->config.frames = 400;
+  demo_opts->config.image_frames = {150};
+  demo_opts->images = "150";
+  CLI::App* demo = app.add_subcommand(
+      "demo", "Run the multi-process cooperative-perception demo (outputs in --output)");
+  AddShared(demo, demo_opts.get());
+  demo->add_option("--kill-agent", demo_cfg->kill_agent, "Fault injection: SIGKILL this agent ...");
+  demo->add_option("--kill-at-frame", demo_cfg->kill_at_frame, "... when the run reaches this frame");
+  demo->add_option("--startup", demo_cfg->startup_s, "Seconds between launch and frame 0")->capture_default_str();
+  demo->add_flag("!--no-table", demo_cfg->live_table, "Print progress lines instead of the live table");
+  demo->callback([demo_opts, demo_cfg] {
+    Finish(demo_opts.get());
+    DemoConfig cfg = *demo_cfg;
+    cfg.agent = demo_opts->config;
+    const Status s = RunDemo(cfg);
+    if (!s.ok()) {
+      std::fprintf(stderr, "fadelink demo: %s\n", s.ToString().c_str());
+      throw CLI::RuntimeError(s.code() == StatusCode::kFailedPrecondition ? 130 : 1);
+    }
+  });
+}
+
+}  // namespace fadelink::agents

@@ -1,0 +1,94 @@
+#include "fadelink/agents/agent.h"
+
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include <Eigen/LU>
+
+#include "fadelink/agents/bev_encoder.h"
+#include "fadelink/agents/detector.h"
+#include "fadelink/agents/ground_truth.h"
+
+namespace fadelink::agents {
+namespace {
+
+// Centroid (sensor frame, metres) of the cells with band points.
+Eigen::Vector2d OccupiedCentroid(const core::Tensor& f, const core::BevGrid& g) {
+  Eigen::Vector2d sum(0, 0);
+  double n = 0;
+  for (int y = 0; y < f.height(); ++y)
+    for (int x = 0; x < f.width(); ++x) {
+      const float w = f.at(bev::kLogBand, y, x);
+      if (w <= 0.5f) continue;
+      sum += w * Eigen::Vector2d(g.CellCenterX(x), g.CellCenterY(y));
+      n += w;
+    }
+  return n > 0 ? Eigen::Vector2d(sum / n) : Eigen::Vector2d(1e9, 1e9);
+}
+
+TEST_CASE("a neighbour's map warped into the ego frame lines up with the ego's", "[agents][agent]") {
+  const Box3 truck{10, 20, 1.5, 8, 2.5, 3, 0.4};
+  const std::vector<Obstacle> world = {{truck, 3}};
+  const Eigen::Matrix4d ego = LevelPose(0, 0, 1.8, 0.3);
+  const Eigen::Matrix4d neighbour = LevelPose(30, 10, 1.8, 2.0);
+  Lidar lidar(LidarOptions{});
+  BevEncoder enc = BevEncoder::Create({}).value();
+  const core::BevGrid g = enc.options().grid;
+  PointCloud pc;
+  BevFrame mine, theirs;
+  lidar.Scan(ego, world, 1, &pc);
+  REQUIRE(enc.Encode(pc, 1.8, &mine).ok());
+  lidar.Scan(neighbour, world, 2, &pc);
+  REQUIRE(enc.Encode(pc, 1.8, &theirs).ok());
+  core::Tensor warped;
+  WarpIntoEgo(theirs.features, ego, neighbour, g.cell_size(), &warped);
+  REQUIRE(warped.shape() == mine.features.shape());
+  // The truck's centre in the ego frame.
+  const Eigen::Vector4d c = ego.inverse() * Eigen::Vector4d(truck.x, truck.y, 0, 1);
+  const Eigen::Vector2d a = OccupiedCentroid(mine.features, g), b = OccupiedCentroid(warped, g);
+  INFO("ego sees it at " << a.transpose() << ", the warped neighbour map at " << b.transpose()
+                         << ", truth " << c.head<2>().transpose());
+  CHECK((a - c.head<2>()).norm() < 3.0);
+  CHECK((b - c.head<2>()).norm() < 3.0);
+  // Re-gridded sub-cells put the truck's occupied sub-cells where the truck is, and the
+  // detector finds it on the neighbour's map alone.
+  RegridSubcells(theirs.features, ego, neighbour, g, &warped);
+  Eigen::Vector2d sub_sum(0, 0);
+  int n_sub = 0;
+  for (int y = 0; y < warped.height(); ++y)
+    for (int x = 0; x < warped.width(); ++x)
+      for (int s = 0; s < 16; ++s)
+        if (warped.at(bev::kOccupancy + s, y, x) > 0.5f) {
+          sub_sum += Eigen::Vector2d(g.x_min + (x * 4 + s % 4 + 0.5) * 0.4, g.y_min + (y * 4 + s / 4 + 0.5) * 0.4);
+          ++n_sub;
+        }
+  REQUIRE(n_sub > 5);
+  CHECK((sub_sum / n_sub - c.head<2>()).norm() < 2.5);
+  auto det = HeuristicDetector::Create(g);
+  REQUIRE(det.ok());
+  std::vector<core::Box3d> boxes;
+  REQUIRE(det->Detect(warped, 1.8, &boxes).ok());
+  REQUIRE(!boxes.empty());
+  core::Box3d truth = BoxInSensorFrame(truck, ego);
+  double best = 0;
+  for (const auto& b : boxes) best = std::max(best, core::RotatedBevIou(b, truth));
+  CHECK(best > 0.3);
+  // The identity pair leaves a map unchanged.
+  core::Tensor same;
+  WarpIntoEgo(mine.features, ego, ego, g.cell_size(), &same);
+  double max_diff = 0;
+  for (int64_t i = 0; i < same.size(); ++i)
+    max_diff = std::max(max_diff, double{std::fabs(same.data()[i] - mine.features.data()[i])});
+  CHECK(max_diff < 1e-4);
+}
+
+TEST_CASE("the pairwise transform maps ego points into the neighbour frame", "[agents][agent]") {
+  const Eigen::Matrix4d ego = LevelPose(5, -3, 1.8, 0.7), nb = LevelPose(-20, 14, 6.0, -1.1);
+  const Eigen::Vector4d p_ego(12, 4, 0, 1);
+  const Eigen::Vector4d world = ego * p_ego;
+  const Eigen::Vector4d p_nb = EgoToNeighbour(ego, nb) * p_ego;
+  CHECK((nb * p_nb - world).norm() < 1e-9);
+}
+
+}  // namespace
+}  // namespace fadelink::agents

@@ -1,0 +1,86 @@
+// Multi-process: the launcher starts real agent processes over Fast DDS on loopback.
+#include "fadelink/agents/demo.h"
+
+#include <unistd.h>
+
+#include <catch2/catch.hpp>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+namespace fadelink::agents {
+namespace {
+
+namespace fs = std::filesystem;
+
+DemoConfig SmallDemo(const std::string& dir) {
+  DemoConfig d;
+  d.binary = FADELINK_AGENT_RUNNER;
+  d.live_table = false;
+  d.startup_s = 2.5;
+  d.agent.scene.seed = 3;
+  d.agent.scene.num_vehicles = 30;
+  d.agent.scene.num_connected = 2;
+  d.agent.scene.roadside_unit = true;
+  d.agent.frames = 30;
+  d.agent.image_frames = {20};
+  d.agent.output_dir = dir;
+  return d;
+}
+
+nlohmann::json ReadReport(const std::string& dir) {
+  std::ifstream in(dir + "/report.json");
+  REQUIRE(in.good());
+  return nlohmann::json::parse(in);
+}
+
+TEST_CASE("demo: three agent processes share, fuse and report", "[agents][demo][multiprocess]") {
+  const std::string dir = (fs::temp_directory_path() / ("fadelink_demo_" + std::to_string(getpid()))).string();
+  fs::remove_all(dir);
+  REQUIRE(RunDemo(SmallDemo(dir)).ok());
+  const auto report = ReadReport(dir);
+  CHECK(report["agents_started"] == 3);
+  CHECK(report["faults"].empty());
+  REQUIRE(report["agents"].size() == 3);
+  for (const auto& a : report["agents"]) {
+    INFO(a.dump());
+    CHECK(a["frames"] == 30);
+    CHECK(a["exit_code"] == 0);
+    CHECK(a["bytes_per_frame"].get<double>() > 0);
+    // Everyone heard someone for most of the run.
+    uint64_t fused = 0;
+    for (const auto& [id, n] : a["neighbours"].items()) fused += n["frames_fused"].get<uint64_t>();
+    CHECK(fused >= 20);
+    CHECK(a["ap_fused"]["ground_truth"].get<int64_t>() > 0);
+    CHECK(fs::exists(dir + "/agent_" + std::to_string(a["agent"].get<int>()) + "_frame_20.png"));
+  }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("demo: a killed agent is recorded and the others go on", "[agents][demo][multiprocess]") {
+  const std::string dir = (fs::temp_directory_path() / ("fadelink_demo_kill_" + std::to_string(getpid()))).string();
+  fs::remove_all(dir);
+  DemoConfig d = SmallDemo(dir);
+  d.agent.image_frames.clear();
+  d.kill_agent = 1;
+  d.kill_at_frame = 10;
+  REQUIRE(RunDemo(d).ok());
+  const auto report = ReadReport(dir);
+  REQUIRE(report["faults"].size() == 1);
+  CHECK(report["faults"][0]["agent"] == 1);
+  for (const auto& a : report["agents"]) {
+    INFO(a.dump());
+    if (a["agent"] == 1) {
+      CHECK(a["killed_by_launcher"] == true);
+      CHECK(a["signal"] == 9);
+      continue;
+    }
+    CHECK(a["frames"] == 30);
+    const auto& from_killed = a["neighbours"]["1"];
+    CHECK(from_killed["last_frame"].get<int>() < 25);
+  }
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace fadelink::agents
