@@ -54,8 +54,17 @@ add_executable(fadelink_agents_tests
   agents/lidar_test.cc
   agents/bev_encoder_test.cc
   agents/detector_test.cc
+  agents/agent_test.cc
+  agents/demo_test.cc
 )
-target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options Catch2::Catch2WithMain)
+target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options
+  nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
+# The agents' CLI alone, started as child processes by the demo tests.
+add_executable(fadelink_agent_runner agents/agent_runner_main.cc)
+target_link_libraries(fadelink_agent_runner PRIVATE fadelink::agents fadelink::options CLI11::CLI11)
+target_compile_definitions(fadelink_agents_tests PRIVATE
+  FADELINK_AGENT_RUNNER="$<TARGET_FILE:fadelink_agent_runner>")
+add_dependencies(fadelink_agents_tests fadelink_agent_runner)
 catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABELS agents)
 
 # Transport: unit tests plus multi-process tests that spawn fadelink_transport_peer.
