@@ -2,7 +2,9 @@
 add_library(fadelink_options INTERFACE)
 add_library(fadelink::options ALIAS fadelink_options)
 target_compile_options(fadelink_options INTERFACE
-  $<BUILD_INTERFACE:-Wall -Wextra -Wpedantic -Wno-unused-parameter>)
+  $<BUILD_INTERFACE:-Wall -Wextra -Wpedantic -Wno-unused-parameter
+  # GCC 12 reports false positives inside its own AVX-512 intrinsics when Eigen inlines them.
+  -Wno-maybe-uninitialized>)
 if(FADELINK_NATIVE)
   target_compile_options(fadelink_options INTERFACE $<BUILD_INTERFACE:-march=native>)
 endif()

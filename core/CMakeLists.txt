@@ -22,3 +22,6 @@ target_include_directories(fadelink_core PUBLIC
 target_link_libraries(fadelink_core
   PUBLIC Eigen3::Eigen
   PRIVATE fadelink::options nlohmann_json::nlohmann_json)
+# Tensor storage uses Eigen's aligned allocator, whose layout depends on the alignment bound.
+# Pinning it keeps embedders built without -march=native ABI-compatible with this library.
+target_compile_definitions(fadelink_core PUBLIC EIGEN_MAX_ALIGN_BYTES=64)
