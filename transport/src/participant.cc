@@ -189,6 +189,109 @@ std::string g_xml_path;
 
 }  // namespace
 
+// Profiles are process-global in Fast DDS: the file is loaded once.
+static Status LoadQosProfiles(const ParticipantConfig& config) {
+  auto* factory = dds::DomainParticipantFactory::get_instance();
+  const std::string qos_file = config.qos_file.empty() ? DefaultQosFile() : config.qos_file;
+  if (!std::filesystem::exists(qos_file)) {
+    return Status(StatusCode::kNotFound, "QoS profile file " + qos_file + " does not exist");
+  }
+  // Profiles are process-global in Fast DDS: load the file once.
+  std::call_once(g_xml_once, [&] {
+    g_xml_path = qos_file;
+    g_xml_result = factory->load_XML_profiles_file(qos_file);
+  });
+  if (g_xml_result != ReturnCode_t::RETCODE_OK) {
+    return Status(StatusCode::kParseError, "Fast DDS refused the QoS profiles in " + g_xml_path);
+  }
+
+  return OkStatus();
+}
+
+// Participant QoS: the XML profile plus transports from the config (UDP whitelist, unicast
+// initial peers, no multicast, optional SHM) and the flow controller.
+static Status BuildParticipantQos(const ParticipantConfig& config, dds::DomainParticipantQos* pqos) {
+  auto* factory = dds::DomainParticipantFactory::get_instance();
+  if (factory->get_participant_qos_from_profile("fadelink_participant", *pqos) != ReturnCode_t::RETCODE_OK) {
+    return Status(StatusCode::kNotFound, "profile fadelink_participant missing in " + g_xml_path);
+  }
+  pqos->name("fadelink_agent_" + std::to_string(config.agent_id));
+  pqos->transport().use_builtin_transports = false;
+  auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
+  udp->sendBufferSize = config.network.socket_buffer_bytes;
+  udp->receiveBufferSize = config.network.socket_buffer_bytes;
+  udp->maxInitialPeersRange = config.network.max_initial_peers_range;
+  auto& builtin = pqos->wire_protocol().builtin;
+  builtin.metatrafficUnicastLocatorList.clear();
+  builtin.metatrafficMulticastLocatorList.clear();
+  builtin.initialPeersList.clear();
+  pqos->wire_protocol().default_unicast_locator_list.clear();
+  pqos->wire_protocol().default_multicast_locator_list.clear();
+  for (const std::string& a : config.network.interfaces) {
+    udp->interfaceWhiteList.push_back(a);
+    builtin.metatrafficUnicastLocatorList.push_back(UdpLocator(a));
+    pqos->wire_protocol().default_unicast_locator_list.push_back(UdpLocator(a));
+  }
+  for (const std::string& p : config.network.peers) builtin.initialPeersList.push_back(UdpLocator(p));
+  if (config.network.shared_memory) {
+    auto shm = std::make_shared<eprosima::fastdds::rtps::SharedMemTransportDescriptor>();
+    shm->segment_size(config.network.shm_segment_bytes);
+    pqos->transport().user_transports.push_back(shm);
+    // SHM locators for user data next to the UDP ones.
+    rtps::Locator_t shm_loc;
+    shm_loc.kind = LOCATOR_KIND_SHM;
+    pqos->wire_protocol().default_unicast_locator_list.push_back(shm_loc);
+  }
+  pqos->transport().user_transports.push_back(udp);
+  if (config.flow_controller) {
+    auto fc = std::make_shared<eprosima::fastdds::rtps::FlowControllerDescriptor>();
+    fc->name = kFlowControllerName;
+    fc->scheduler = eprosima::fastdds::rtps::FlowControllerSchedulerPolicy::FIFO;
+    const double limit = config.flow_limit_bps > 0 ? config.flow_limit_bps : config.link.rate_bps;
+    fc->period_ms = static_cast<uint64_t>(config.flow_period_ms);
+    fc->max_bytes_per_period = static_cast<int32_t>(static_cast<uint32_t>(limit / 8.0 * config.flow_period_ms / 1000.0));
+    pqos->flow_controllers().push_back(fc);
+  }
+
+  return OkStatus();
+}
+
+namespace {
+std::string FrameIdOf(const ParticipantConfig& config) {
+  return config.frame_id.empty() ? "agent_" + std::to_string(config.agent_id) + "/bev" : config.frame_id;
+}
+
+WireModel WireFor(const ParticipantConfig& config) {
+  WireModel wire;
+  if (config.flow_controller) {
+    const double limit = config.flow_limit_bps > 0 ? config.flow_limit_bps : config.link.rate_bps;
+    const auto per_period = static_cast<uint32_t>(limit / 8.0 * config.flow_period_ms / 1000.0);
+    wire.max_message_bytes = std::min(wire.max_message_bytes, per_period);
+  }
+  return wire;
+}
+
+uint64_t FixedSampleBytes(const std::string& frame_id) {
+  fadelink::msg::SparseBev m;
+  m.header().frame_id(frame_id);
+  return fadelink::msg::SparseBev::getCdrSerializedSize(m) + 4;
+}
+}  // namespace
+
+AirCost MessageAirCost(const ParticipantConfig& config, uint64_t payload_bytes) {
+  return SampleAirCost(config.link, WireFor(config), FixedSampleBytes(FrameIdOf(config)) + payload_bytes);
+}
+
+uint64_t StatusReserveBytes(const ParticipantConfig& config) {
+  if (config.budget.status_reserve_bytes != 0) return config.budget.status_reserve_bytes;
+  // The largest status message bounds what each agent reserves for it per frame.
+  fadelink::msg::AgentStatus s;
+  s.header().frame_id(FrameIdOf(config));
+  s.neighbours_heard(std::vector<uint32_t>(kMaxNeighboursHeard, 0));
+  const uint64_t status_bytes = fadelink::msg::AgentStatus::getCdrSerializedSize(s) + 4;
+  return SampleAirCost(config.link, WireFor(config), status_bytes).on_air_bytes;
+}
+
 struct Pending {
   int64_t due_ns = 0;
   int64_t dds_arrival_ns = 0;
@@ -513,61 +616,9 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
 
 Status Participant::Impl::Init() {
   auto* factory = dds::DomainParticipantFactory::get_instance();
-  const std::string qos_file = config.qos_file.empty() ? DefaultQosFile() : config.qos_file;
-  if (!std::filesystem::exists(qos_file)) {
-    return Status(StatusCode::kNotFound, "QoS profile file " + qos_file + " does not exist");
-  }
-  // Profiles are process-global in Fast DDS: load the file once.
-  std::call_once(g_xml_once, [&] {
-    g_xml_path = qos_file;
-    g_xml_result = factory->load_XML_profiles_file(qos_file);
-  });
-  if (g_xml_result != ReturnCode_t::RETCODE_OK) {
-    return Status(StatusCode::kParseError, "Fast DDS refused the QoS profiles in " + g_xml_path);
-  }
-
+  FADELINK_RETURN_IF_ERROR(LoadQosProfiles(config));
   dds::DomainParticipantQos pqos;
-  if (factory->get_participant_qos_from_profile("fadelink_participant", pqos) != ReturnCode_t::RETCODE_OK) {
-    return Status(StatusCode::kNotFound, "profile fadelink_participant missing in " + g_xml_path);
-  }
-  pqos.name("fadelink_agent_" + std::to_string(config.agent_id));
-  pqos.transport().use_builtin_transports = false;
-  auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
-  udp->sendBufferSize = config.network.socket_buffer_bytes;
-  udp->receiveBufferSize = config.network.socket_buffer_bytes;
-  udp->maxInitialPeersRange = config.network.max_initial_peers_range;
-  auto& builtin = pqos.wire_protocol().builtin;
-  builtin.metatrafficUnicastLocatorList.clear();
-  builtin.metatrafficMulticastLocatorList.clear();
-  builtin.initialPeersList.clear();
-  pqos.wire_protocol().default_unicast_locator_list.clear();
-  pqos.wire_protocol().default_multicast_locator_list.clear();
-  for (const std::string& a : config.network.interfaces) {
-    udp->interfaceWhiteList.push_back(a);
-    builtin.metatrafficUnicastLocatorList.push_back(UdpLocator(a));
-    pqos.wire_protocol().default_unicast_locator_list.push_back(UdpLocator(a));
-  }
-  for (const std::string& p : config.network.peers) builtin.initialPeersList.push_back(UdpLocator(p));
-  if (config.network.shared_memory) {
-    auto shm = std::make_shared<eprosima::fastdds::rtps::SharedMemTransportDescriptor>();
-    shm->segment_size(config.network.shm_segment_bytes);
-    pqos.transport().user_transports.push_back(shm);
-    // SHM locators for user data next to the UDP ones.
-    rtps::Locator_t shm_loc;
-    shm_loc.kind = LOCATOR_KIND_SHM;
-    pqos.wire_protocol().default_unicast_locator_list.push_back(shm_loc);
-  }
-  pqos.transport().user_transports.push_back(udp);
-  if (config.flow_controller) {
-    auto fc = std::make_shared<eprosima::fastdds::rtps::FlowControllerDescriptor>();
-    fc->name = kFlowControllerName;
-    fc->scheduler = eprosima::fastdds::rtps::FlowControllerSchedulerPolicy::FIFO;
-    const double limit = config.flow_limit_bps > 0 ? config.flow_limit_bps : config.link.rate_bps;
-    fc->period_ms = static_cast<uint64_t>(config.flow_period_ms);
-    fc->max_bytes_per_period = static_cast<int32_t>(static_cast<uint32_t>(limit / 8.0 * config.flow_period_ms / 1000.0));
-    pqos.flow_controllers().push_back(fc);
-  }
-
+  FADELINK_RETURN_IF_ERROR(BuildParticipantQos(config, &pqos));
   participant = factory->create_participant(config.domain_id, pqos);
   if (participant == nullptr) {
     return Status(StatusCode::kUnavailable, "Fast DDS could not create a participant on domain " +
@@ -645,28 +696,15 @@ StatusOr<std::unique_ptr<Participant>> Participant::Create(const ParticipantConf
   impl->clock = config.clock != nullptr ? config.clock : SystemClock::Instance();
   impl->link = std::make_unique<LinkModel>(config.link, impl->clock);
   if (config.flow_controller) {
-    // The flow controller caps datagrams (and so fragments) at its bytes per period.
     const double limit = config.flow_limit_bps > 0 ? config.flow_limit_bps : config.link.rate_bps;
-    const auto per_period = static_cast<uint32_t>(limit / 8.0 * config.flow_period_ms / 1000.0);
-    if (per_period <= impl->wire.fragment_reserve_bytes + 64) {
+    if (limit / 8.0 * config.flow_period_ms / 1000.0 <= impl->wire.fragment_reserve_bytes + 64) {
       return Status(StatusCode::kInvalidArgument, "participant config: flow controller period too short for its rate");
     }
-    impl->wire.max_message_bytes = std::min(impl->wire.max_message_bytes, per_period);
   }
-  {
-    // The largest status message bounds what each agent reserves for it per frame.
-    fadelink::msg::AgentStatus s;
-    s.header().frame_id(impl->config.frame_id);
-    s.neighbours_heard(std::vector<uint32_t>(kMaxNeighboursHeard, 0));
-    const uint64_t status_bytes = fadelink::msg::AgentStatus::getCdrSerializedSize(s) + 4;
-    if (impl->config.budget.status_reserve_bytes == 0) {
-      impl->config.budget.status_reserve_bytes =
-          SampleAirCost(config.link, impl->wire, status_bytes).on_air_bytes;
-    }
-    fadelink::msg::SparseBev m;
-    m.header().frame_id(impl->config.frame_id);
-    impl->fixed_sample_bytes = fadelink::msg::SparseBev::getCdrSerializedSize(m) + 4;
-  }
+  // The flow controller caps datagrams (and so fragments) at its bytes per period.
+  impl->wire = WireFor(config);
+  impl->config.budget.status_reserve_bytes = StatusReserveBytes(impl->config);
+  impl->fixed_sample_bytes = FixedSampleBytes(impl->config.frame_id);
   const uint64_t capacity = FrameCapacityBytes(config.link, config.budget);
   impl->accountant = std::make_unique<BudgetAccountant>(capacity, config.budget.FramePeriodNs());
   impl->stats.agent = config.agent_id;
@@ -835,5 +873,109 @@ std::vector<BudgetAccountant::Violation> Participant::BudgetViolations() const {
 
 uint32_t Participant::agent_id() const { return impl_->config.agent_id; }
 const ParticipantConfig& Participant::config() const { return impl_->config; }
+
+// ---- BareDdsEndpoint ---------------------------------------------------------------------------
+
+struct BareDdsEndpoint::Impl : public dds::DataReaderListener, public dds::DataWriterListener {
+  ParticipantConfig config;
+  OnSample on_sample;
+  dds::TypeSupport type{new fadelink::msg::SparseBevPubSubType()};
+  dds::DomainParticipant* participant = nullptr;
+  dds::Publisher* publisher = nullptr;
+  dds::Subscriber* subscriber = nullptr;
+  dds::Topic* topic = nullptr;
+  dds::DataWriter* writer = nullptr;
+  dds::DataReader* reader = nullptr;
+  rtps::GuidPrefix_t own_prefix;
+  fadelink::msg::SparseBev tx, rx;
+  std::atomic<int> readers{0}, writers{0};  // remote endpoints only
+
+  ~Impl() override {
+    if (participant == nullptr) return;
+    if (reader) reader->set_listener(nullptr);
+    if (writer) writer->set_listener(nullptr);
+    participant->delete_contained_entities();
+    dds::DomainParticipantFactory::get_instance()->delete_participant(participant);
+  }
+
+  void on_data_available(dds::DataReader* r) override {
+    dds::SampleInfo info;
+    while (r->take_next_sample(&rx, &info) == ReturnCode_t::RETCODE_OK) {
+      const int64_t taken = SystemClock::Instance()->NowNs();
+      if (!info.valid_data || info.sample_identity.writer_guid().guidPrefix == own_prefix) continue;
+      if (on_sample) on_sample(rx.sequence_number(), rx.sent_ns(), taken, rx.payload());
+    }
+  }
+  void on_subscription_matched(dds::DataReader*, const dds::SubscriptionMatchedStatus& s) override {
+    rtps::GUID_t guid;
+    rtps::iHandle2GUID(guid, s.last_publication_handle);
+    if (guid.guidPrefix != own_prefix) writers += s.current_count_change;
+  }
+  void on_publication_matched(dds::DataWriter*, const dds::PublicationMatchedStatus& s) override {
+    rtps::GUID_t guid;
+    rtps::iHandle2GUID(guid, s.last_subscription_handle);
+    if (guid.guidPrefix != own_prefix) readers += s.current_count_change;
+  }
+};
+
+StatusOr<std::unique_ptr<BareDdsEndpoint>> BareDdsEndpoint::Create(const ParticipantConfig& config,
+                                                                   OnSample on_sample) {
+  auto impl = std::make_unique<Impl>();
+  impl->config = config;
+  impl->config.flow_controller = false;
+  impl->on_sample = std::move(on_sample);
+  FADELINK_RETURN_IF_ERROR(LoadQosProfiles(impl->config));
+  dds::DomainParticipantQos pqos;
+  FADELINK_RETURN_IF_ERROR(BuildParticipantQos(impl->config, &pqos));
+  auto* factory = dds::DomainParticipantFactory::get_instance();
+  impl->participant = factory->create_participant(config.domain_id, pqos);
+  if (impl->participant == nullptr) return Status(StatusCode::kUnavailable, "bare DDS: no participant");
+  impl->own_prefix = impl->participant->guid().guidPrefix;
+  impl->type.register_type(impl->participant);
+  impl->topic = impl->participant->create_topic("rt/fadelink/bare_baseline", impl->type.get_type_name(),
+                                                dds::TOPIC_QOS_DEFAULT);
+  impl->publisher = impl->participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+  impl->subscriber = impl->participant->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+  dds::DataWriterQos wqos;
+  dds::DataReaderQos rqos;
+  if (!impl->topic || !impl->publisher || !impl->subscriber ||
+      impl->publisher->get_datawriter_qos_from_profile("fadelink_" + config.bev_profile + "_writer", wqos) !=
+          ReturnCode_t::RETCODE_OK ||
+      impl->subscriber->get_datareader_qos_from_profile("fadelink_" + config.bev_profile + "_reader", rqos) !=
+          ReturnCode_t::RETCODE_OK) {
+    return Status(StatusCode::kUnavailable, "bare DDS: topic or profiles unavailable");
+  }
+  const dds::StatusMask mask = dds::StatusMask::data_available() << dds::StatusMask::subscription_matched()
+                               << dds::StatusMask::publication_matched();
+  impl->writer = impl->publisher->create_datawriter(impl->topic, wqos, impl.get(), mask);
+  impl->reader = impl->subscriber->create_datareader(impl->topic, rqos, impl.get(), mask);
+  if (!impl->writer || !impl->reader) return Status(StatusCode::kUnavailable, "bare DDS: no writer/reader");
+  return std::unique_ptr<BareDdsEndpoint>(new BareDdsEndpoint(std::move(impl)));
+}
+
+BareDdsEndpoint::BareDdsEndpoint(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+BareDdsEndpoint::~BareDdsEndpoint() = default;
+
+Status BareDdsEndpoint::Write(uint32_t sequence, std::span<const uint8_t> payload) {
+  Impl& d = *impl_;
+  d.tx.sequence_number(sequence);
+  d.tx.sender(d.config.agent_id);
+  d.tx.payload().assign(payload.begin(), payload.end());
+  d.tx.sent_ns(SystemClock::Instance()->NowNs());
+  const ReturnCode_t rc = d.writer->write(&d.tx, dds::HANDLE_NIL);
+  if (rc != ReturnCode_t::RETCODE_OK) {
+    return Status(StatusCode::kUnavailable, "bare DDS: write returned " + std::to_string(rc()));
+  }
+  return OkStatus();
+}
+
+size_t BareDdsEndpoint::MatchedReaders() const { return static_cast<size_t>(std::max(0, impl_->readers.load())); }
+size_t BareDdsEndpoint::MatchedWriters() const { return static_cast<size_t>(std::max(0, impl_->writers.load())); }
+
+bool BareDdsEndpoint::Flush(int64_t timeout_ns) {
+  if (impl_->config.bev_profile != "reliable") return true;
+  eprosima::fastrtps::Duration_t d(static_cast<double>(timeout_ns) * 1e-9);
+  return impl_->writer->wait_for_acknowledgments(d) == ReturnCode_t::RETCODE_OK;
+}
 
 }  // namespace fadelink::transport

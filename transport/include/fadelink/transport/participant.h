@@ -110,6 +110,12 @@ struct ParticipantConfig {
   ReceiveCallback on_message;
 };
 
+// On-air cost of one SparseBev message with `payload_bytes` sent by a participant with this
+// config (its frame id and flow controller decide the framing), without creating one.
+AirCost MessageAirCost(const ParticipantConfig& config, uint64_t payload_bytes);
+// The status reserve a participant with this config takes off its share per frame.
+uint64_t StatusReserveBytes(const ParticipantConfig& config);
+
 // The QoS XML: $FADELINK_QOS_FILE, else the installed file, else the source tree's.
 std::string DefaultQosFile();
 
@@ -167,6 +173,35 @@ class Participant {
 
  private:
   explicit Participant(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fadelink::transport
+
+namespace fadelink::transport {
+
+// The benchmark's baseline: a plain Fast DDS writer and reader of the same SparseBev type with
+// the same network config and QoS profile as a Participant (config.domain_id, network, qos_file,
+// bev_profile; synchronous publishing), on its own topic, with none of FadeLink's logic (no link
+// model, budget, statistics or delivery thread). Not for production use.
+class BareDdsEndpoint {
+ public:
+  // Called on Fast DDS's receive thread for every sample: sequence, sent_ns, take time, payload.
+  using OnSample = std::function<void(uint32_t sequence, int64_t sent_ns, int64_t taken_ns,
+                                      std::span<const uint8_t> payload)>;
+  static StatusOr<std::unique_ptr<BareDdsEndpoint>> Create(const ParticipantConfig& config, OnSample on_sample);
+  ~BareDdsEndpoint();
+  // Writes one sample stamped with the current time.
+  Status Write(uint32_t sequence, std::span<const uint8_t> payload);
+  // Remote readers / writers matched on the baseline topic.
+  size_t MatchedReaders() const;
+  size_t MatchedWriters() const;
+  bool Flush(int64_t timeout_ns);
+
+  struct Impl;
+
+ private:
+  explicit BareDdsEndpoint(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
 };
 

@@ -1,0 +1,386 @@
+// fadelink bench transport: one-way latency of FadeLink against a bare Fast DDS writer of the
+// same bytes (FadeLead 1 % and dense maps, receiver in a child process), end to end with
+// encode and decode, budget accuracy of rate control to the share, and the capacity table.
+// Figures only; nothing is asserted. --json prints one object per line.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "bench_suites.h"
+#include "fadelink/codec/codec.h"
+#include "fadelink/core/bev_grid.h"
+#include "fadelink/core/tensor.h"
+#include "fadelink/transport/codec_bridge.h"
+#include "fadelink/transport/participant.h"
+
+namespace fadelink::bench {
+namespace {
+
+namespace ft = fadelink::transport;
+namespace fc = fadelink::codec;
+using nlohmann::json;
+
+struct Args {
+  bool json = false, quick = false;
+  std::string role;  // "" (parent) or "rx" (child receiver)
+  std::string kind = "fadelead1";
+  int domain = 0, count = 0;
+  bool flow = false;
+};
+
+// A message kind: what the sender encodes.
+struct Kind {
+  std::string name;
+  int channels;
+  fc::Policy policy;
+  fc::Quant quant;
+  float ratio;
+};
+
+Kind KindByName(const std::string& name) {
+  if (name == "dense") return {"dense", 256, fc::Policy::kDense, fc::Quant::kFp32, 1.0f};
+  if (name.rfind("where2comm", 0) == 0) {
+    return {name, 256, fc::Policy::kWhere2comm, fc::Quant::kFp32, std::stoi(name.substr(10)) / 100.0f};
+  }
+  // FadeLead sends C' = 16 fp16 channels: the encoder sees the already compressed map.
+  return {name, 16, fc::Policy::kFadeLead, fc::Quant::kFp16, std::stoi(name.substr(8)) / 100.0f};
+}
+
+struct Scene {
+  core::BevGrid grid = core::BevGrid::Opv2v();
+  core::Tensor features, confidence, density;
+  explicit Scene(int channels, uint32_t seed) {
+    const int h = grid.height(), w = grid.width();
+    features = core::Tensor(channels, h, w);
+    confidence = core::Tensor(1, h, w);
+    density = core::Tensor(1, h, w);
+    uint64_t s = seed * 0x9e3779b97f4a7c15ULL + 1;
+    auto next = [&s] {
+      s = s * 6364136223846793005ULL + 1442695040888963407ULL;
+      return static_cast<float>((s >> 40) & 0xFFFFFF) / 16777216.0f;
+    };
+    for (int64_t i = 0; i < features.size(); ++i) features.data()[i] = next() * 2 - 1;
+    for (int64_t i = 0; i < confidence.size(); ++i) confidence.data()[i] = next();
+    for (int64_t i = 0; i < density.size(); ++i) density.data()[i] = std::floor(next() * 20);
+  }
+  fc::EncodeInput Input() const { return {features.view(), confidence.view(), density.view(), {}, {}}; }
+};
+
+std::unique_ptr<fc::Encoder> MakeEncoder(const Kind& k, size_t budget = 0) {
+  fc::EncoderOptions o;
+  o.policy = k.policy;
+  o.quant = k.quant;
+  o.ratio = k.ratio;
+  o.byte_budget = budget;
+  auto e = fc::Encoder::Create(o);
+  FADELINK_CHECK(e.ok(), e.status().ToString());
+  return std::move(e).value();
+}
+
+int64_t Now() { return ft::SystemClock::Instance()->NowNs(); }
+
+json Lat(const ft::LatencySummary& s) {
+  return {{"n", s.count}, {"p50_ms", s.p50_ms}, {"p95_ms", s.p95_ms}, {"p99_ms", s.p99_ms}};
+}
+
+ft::ParticipantConfig LatencyConfig(uint32_t id, int domain, const Kind& k, bool flow) {
+  ft::ParticipantConfig c;
+  c.agent_id = id;
+  c.domain_id = domain;
+  c.bev_profile = k.name == "dense" ? "reliable" : "sensor";
+  c.apply_link_model = false;  // transport figures: what DDS does, not the radio
+  c.enforce_share = false;
+  c.flow_controller = flow;
+  return c;
+}
+
+// ---- child: receiver ----------------------------------------------------------------------------
+int RunReceiver(const Args& a) {
+  const Kind k = KindByName(a.kind);
+  std::mutex mu;
+  ft::LatencyRecorder bare_lat;
+  size_t bare_n = 0, decoded = 0, decode_errors = 0;
+  fc::Decoder decoder;
+  fc::SparseMessage sparse;
+  ft::ParticipantConfig cfg = LatencyConfig(2, a.domain, k, a.flow);
+  cfg.on_message = [&](const ft::ReceivedBev& r) {
+    // End to end: the latency recorded after this callback includes the decode.
+    if (decoder.DecodeSparse(r.payload, &sparse).ok()) ++decoded;
+    else ++decode_errors;
+  };
+  auto p = ft::Participant::Create(cfg);
+  ft::ParticipantConfig bcfg = LatencyConfig(2, a.domain + 1, k, false);
+  auto bare = ft::BareDdsEndpoint::Create(bcfg, [&](uint32_t, int64_t sent, int64_t taken, std::span<const uint8_t>) {
+    std::lock_guard<std::mutex> lock(mu);
+    bare_lat.Add(taken - sent);
+    ++bare_n;
+  });
+  if (!p.ok() || !bare.ok()) {
+    std::fprintf(stderr, "receiver: %s %s\n", p.status().ToString().c_str(), bare.status().ToString().c_str());
+    return 2;
+  }
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(a.quick ? 40 : 90);
+  while (std::chrono::steady_clock::now() < deadline) {
+    const auto s = (*p)->Stats();
+    size_t fl = 0;
+    for (auto& [id, l] : s.links) fl += l.delivered;
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      if (fl >= static_cast<size_t>(a.count) && bare_n >= static_cast<size_t>(a.count)) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  (*p)->Drain(2'000'000'000);
+  const auto s = (*p)->Stats();
+  const auto total = s.Total();
+  json j = {{"fadelink_transport", Lat(total.transport_latency.Summary())},
+            {"fadelink_e2e", Lat(total.latency.Summary())},
+            {"decoded", decoded},
+            {"decode_errors", decode_errors}};
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    j["bare"] = Lat(bare_lat.Summary());
+  }
+  std::printf("%s\n", j.dump().c_str());
+  std::fflush(stdout);
+  return 0;
+}
+
+// ---- parent: latency ----------------------------------------------------------------------------
+json RunLatency(const Args& a, const std::string& kind_name, bool flow) {
+  const Kind k = KindByName(kind_name);
+  const bool dense = k.name == "dense";
+  const int count = dense ? (a.quick ? 8 : 20) : (a.quick ? 100 : 300);
+  const double rate = dense ? 2.0 : 20.0;
+  const int domain = 150 + static_cast<int>(getpid() % 40) * 2;
+  char exe[4096];
+  const ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+  if (n <= 0) return {{"error", "no /proc/self/exe"}};
+  exe[n] = '\0';
+  const std::string cmd = std::string(exe) + " bench transport --role rx --kind " + k.name + " --domain " +
+                          std::to_string(domain) + " --count " + std::to_string(count) +
+                          (flow ? " --flow" : "") + (a.quick ? " --quick" : "");
+  FILE* child = popen(cmd.c_str(), "r");
+  if (child == nullptr) return {{"error", "could not start the receiver"}};
+
+  auto p = ft::Participant::Create(LatencyConfig(1, domain, k, flow));
+  auto bare = ft::BareDdsEndpoint::Create(LatencyConfig(1, domain + 1, k, false), nullptr);
+  json out = {{"suite", "transport"}, {"test", "latency"}, {"kind", k.name},
+              {"profile", dense ? "reliable" : "sensor"}, {"fadelink_publish", flow ? "async+flow" : "sync"}};
+  if (!p.ok() || !bare.ok()) {
+    pclose(child);
+    out["error"] = p.ok() ? bare.status().ToString() : p.status().ToString();
+    return out;
+  }
+  const bool matched = (*p)->WaitForNeighbours(1, 20'000'000'000LL);
+  for (int i = 0; i < 2000 && (*bare)->MatchedReaders() < 1; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  Scene scene(k.channels, 7);
+  auto enc = MakeEncoder(k);
+  std::vector<uint8_t> bytes;
+  fc::MessageMeta meta;
+  meta.sender_id = 1;
+  meta.grid = scene.grid;
+  fc::Decoder peek;
+  size_t message_bytes = 0;
+  const int64_t period = static_cast<int64_t>(1e9 / rate);
+  int64_t tick = Now();
+  for (int i = 0; i < count; ++i) {
+    // FadeLink: stamp at encode start, encode, publish.
+    meta.frame_seq = static_cast<uint32_t>(i);
+    meta.timestamp_ns = Now();
+    Status st = enc->Encode(scene.Input(), meta, &bytes);
+    if (!st.ok()) {
+      out["error"] = st.ToString();
+      break;
+    }
+    message_bytes = bytes.size();
+    const auto h = fc::Decoder::PeekHeader(bytes);
+    (*p)->Publish(ft::HeaderFromCodec(*h), bytes).IgnoreError();
+    // Half a period later the bare writer sends the same bytes (they never overlap).
+    std::this_thread::sleep_for(std::chrono::nanoseconds(period / 2));
+    (*bare)->Write(static_cast<uint32_t>(i), bytes).IgnoreError();
+    tick += period;
+    std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(0, tick - Now())));
+  }
+  (*p)->Flush(10'000'000'000LL);
+  (*bare)->Flush(10'000'000'000LL);
+  std::string line;
+  char buf[8192];
+  while (fgets(buf, sizeof buf, child) != nullptr) line += buf;
+  pclose(child);
+  out["matched"] = matched;
+  out["bytes"] = message_bytes;
+  out["messages"] = count;
+  out["rate_hz"] = rate;
+  const json rx = json::parse(line, nullptr, false);
+  if (!rx.is_object()) {
+    out["error"] = "receiver printed no result";
+    return out;
+  }
+  out["fadelink"] = rx["fadelink_transport"];
+  out["bare_dds"] = rx["bare"];
+  out["end_to_end"] = rx["fadelink_e2e"];
+  out["decoded"] = rx["decoded"];
+  const double bare_p50 = rx["bare"]["p50_ms"].get<double>();
+  out["p50_ratio"] = bare_p50 > 0 ? rx["fadelink_transport"]["p50_ms"].get<double>() / bare_p50 : 0.0;
+  return out;
+}
+
+// ---- budget accuracy ----------------------------------------------------------------------------
+json RunBudget(const Args& a, int agents) {
+  const int frames = a.quick ? 10 : 30;
+  const int domain = 151 + static_cast<int>(getpid() % 40) * 2;
+  const Kind k = KindByName("fadelead100");
+  std::vector<std::unique_ptr<ft::Participant>> ps;
+  json out = {{"suite", "transport"}, {"test", "budget"}, {"agents", agents}, {"frames", frames}};
+  for (int i = 0; i < agents; ++i) {
+    ft::ParticipantConfig c;
+    c.agent_id = static_cast<uint32_t>(i + 1);
+    c.domain_id = domain;
+    c.status_rate_hz = 5;
+    c.validator = ft::CodecValidator();
+    auto p = ft::Participant::Create(c);
+    if (!p.ok()) {
+      out["error"] = p.status().ToString();
+      return out;
+    }
+    (*p)->SetPose({5.0 * i, 0, 0, 0, 0, 0});
+    ps.push_back(std::move(p).value());
+  }
+  for (auto& p : ps) p->WaitForNeighbours(agents - 1, 20'000'000'000LL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  Scene scene(k.channels, 11);
+  std::vector<std::unique_ptr<fc::Encoder>> encs;
+  for (int i = 0; i < agents; ++i) encs.push_back(MakeEncoder(k));
+  std::vector<uint8_t> bytes;
+  const int64_t period = 100'000'000;
+  int64_t tick = (Now() / period + 1) * period;
+  uint64_t refused = 0;
+  double ratio_sum = 0;
+  for (int f = 0; f < frames; ++f) {
+    std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(0, tick - Now())));
+    for (int i = 0; i < agents; ++i) {
+      fc::EncoderOptions o = encs[i]->options();
+      ft::ApplyShare(*ps[i], &o);  // rate control to this agent's share
+      encs[i]->SetOptions(o).IgnoreError();
+      fc::MessageMeta meta;
+      meta.sender_id = static_cast<uint32_t>(i + 1);
+      meta.frame_seq = static_cast<uint32_t>(f);
+      meta.timestamp_ns = tick;
+      meta.grid = scene.grid;
+      meta.pose[3] = 5.0f * i;
+      fc::EncodeStats es;
+      if (!encs[i]->Encode(scene.Input(), meta, &bytes, &es).ok()) continue;
+      ratio_sum += es.ratio;
+      const auto h = fc::Decoder::PeekHeader(bytes);
+      if (ps[i]->Publish(ft::HeaderFromCodec(*h), bytes).code() == StatusCode::kResourceExhausted) ++refused;
+    }
+    tick += period;
+  }
+  for (auto& p : ps) p->Flush(2'000'000'000);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  double worst_low = 1e9, worst_high = 0;
+  uint64_t violations = 0, peak = 0, capacity = 0, malformed = 0;
+  json per = json::array();
+  for (auto& p : ps) {
+    const auto s = p->Stats();
+    const double acc = s.share_mbps > 0 ? s.sent_on_air_mbps / s.share_mbps : 0;
+    worst_low = std::min(worst_low, acc);
+    worst_high = std::max(worst_high, acc);
+    violations += s.budget_violations;
+    peak = std::max(peak, s.peak_frame_on_air_bytes);
+    capacity = s.capacity_bytes;
+    malformed += s.malformed_rejected;
+    per.push_back({{"agent", s.agent}, {"on_air_mbps", s.sent_on_air_mbps}, {"share_mbps", s.share_mbps},
+                   {"accuracy", acc}});
+  }
+  out["per_agent"] = per;
+  out["accuracy_min"] = worst_low;
+  out["accuracy_max"] = worst_high;
+  out["refused"] = refused;
+  out["budget_violations"] = violations;
+  out["malformed_rejected"] = malformed;
+  out["peak_frame_on_air_bytes"] = peak;
+  out["capacity_bytes"] = capacity;
+  out["mean_cell_ratio"] = ratio_sum / std::max(1, frames * agents);
+  return out;
+}
+
+// ---- capacity -----------------------------------------------------------------------------------
+json RunCapacity(const std::string& kind_name) {
+  const Kind k = KindByName(kind_name);
+  Scene scene(k.channels, 3);
+  auto enc = MakeEncoder(k);
+  std::vector<uint8_t> bytes;
+  fc::MessageMeta meta;
+  meta.grid = scene.grid;
+  json out = {{"suite", "transport"}, {"test", "capacity"}, {"kind", k.name}};
+  if (Status st = enc->Encode(scene.Input(), meta, &bytes); !st.ok()) {
+    out["error"] = st.ToString();
+    return out;
+  }
+  ft::ParticipantConfig c;  // defaults: 28 Mbit/s, 10 Hz, flow controller on
+  const ft::AirCost cost = ft::MessageAirCost(c, bytes.size());
+  c.budget.status_reserve_bytes = ft::StatusReserveBytes(c);
+  int most = 0;
+  for (int n = 1; n <= 1000; ++n) {
+    std::vector<uint32_t> counts(n - 1, static_cast<uint32_t>(n - 1));
+    if (ft::ShareBytes(c.link, c.budget, n - 1, counts) >= cost.on_air_bytes) most = n;
+    else break;
+  }
+  out["message_bytes"] = bytes.size();
+  out["on_air_bytes"] = cost.on_air_bytes;
+  out["radio_frames"] = cost.frames;
+  out["mbps_per_agent_at_10hz"] = cost.on_air_bytes * 8.0 * 10 / 1e6;
+  out["max_agents_at_10hz"] = most;
+  return out;
+}
+
+void Print(const Args& a, const json& j) {
+  if (a.json) {
+    std::printf("%s\n", j.dump().c_str());
+  } else {
+    std::printf("%s\n", j.dump(2).c_str());
+  }
+  std::fflush(stdout);
+}
+
+void Run(const Args& a) {
+  if (a.role == "rx") {
+    std::exit(RunReceiver(a));
+  }
+  for (const char* kind : {"dense", "where2comm1", "where2comm5", "where2comm10", "fadelead1", "fadelead5", "fadelead10"}) {
+    Print(a, RunCapacity(kind));
+  }
+  Print(a, RunLatency(a, "fadelead1", false));
+  Print(a, RunLatency(a, "fadelead1", true));
+  Print(a, RunLatency(a, "dense", false));
+  Print(a, RunBudget(a, 2));
+  Print(a, RunBudget(a, 5));
+}
+
+}  // namespace
+
+void AddTransportSuite(CLI::App& bench) {
+  auto args = std::make_shared<Args>();
+  CLI::App* cmd = bench.add_subcommand("transport",
+      "Fast DDS transport: latency vs a bare writer, end to end, budget accuracy, capacity");
+  cmd->add_flag("--json", args->json, "one JSON object per line");
+  cmd->add_flag("--quick", args->quick, "fewer messages (smoke run)");
+  // Internal: the receiver child process.
+  cmd->add_option("--role", args->role)->group("");
+  cmd->add_option("--kind", args->kind)->group("");
+  cmd->add_option("--domain", args->domain)->group("");
+  cmd->add_option("--count", args->count)->group("");
+  cmd->add_flag("--flow", args->flow)->group("");
+  cmd->callback([args] { Run(*args); });
+}
+
+}  // namespace fadelink::bench
