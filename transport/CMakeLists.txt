@@ -6,6 +6,7 @@ add_library(fadelink_transport STATIC
   src/budget.cc
   src/stats.cc
   src/participant.cc
+  src/codec_bridge.cc
   src/security.cc
 )
 add_library(fadelink::transport ALIAS fadelink_transport)
@@ -14,7 +15,7 @@ target_include_directories(fadelink_transport PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(fadelink_transport
-  PUBLIC fadelink::core
+  PUBLIC fadelink::core fadelink::codec
   PRIVATE fadelink::idl fadelink::options nlohmann_json::nlohmann_json Threads::Threads)
 # The QoS profiles are used by path: from the install tree when installed, else from here.
 set(FADELINK_QOS_INSTALL_DIR "${CMAKE_INSTALL_FULL_DATADIR}/fadelink")
