@@ -52,7 +52,9 @@ def main():
         print(json.dumps({"error": f"torch is not importable: {e}"}))
         return 0
     here = os.path.dirname(os.path.abspath(__file__))
+    # Installed: make_golden_model.py next to this script; source tree: tests/python.
     sys.path.insert(0, os.path.join(here, "..", "..", "tests", "python"))
+    sys.path.insert(0, here)
     from make_golden_model import Faf, Fca, np32, write_safetensors
 
     torch.set_num_threads(args.threads)

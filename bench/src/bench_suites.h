@@ -7,5 +7,10 @@
 namespace fadelink::bench {
 
 void AddCoreSuite(CLI::App& bench);
+// `bench transport`: latency vs a bare Fast DDS writer, end to end, budget accuracy, capacity
+// (transport_bench.cc).
+void AddTransportSuite(CLI::App& bench);
+// `bench model`: FAF (sparse, dense) and FCA at the OPV2V shape against PyTorch (model_bench.cc).
+void AddModelSuite(CLI::App& bench);
 
 }  // namespace fadelink::bench

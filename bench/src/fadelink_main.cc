@@ -11,6 +11,8 @@ int main(int argc, char** argv) {
   CLI::App* bench = app.add_subcommand("bench", "Run a benchmark suite and print its figures");
   bench->require_subcommand(1);
   fadelink::bench::AddCoreSuite(*bench);
+  fadelink::bench::AddTransportSuite(*bench);
+  fadelink::bench::AddModelSuite(*bench);
 
   CLI11_PARSE(app, argc, argv);
   return 0;

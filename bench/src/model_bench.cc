@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <cstdlib>
 #include <ctime>
 #include <cmath>
 #include <cstdio>
@@ -45,8 +46,26 @@ struct ModelBenchOptions {
   bool torch = true;
   std::string selection = "both";  // objects, uniform or both
   std::string python = "/usr/bin/python3";
-  std::string peer = std::string(FADELINK_SOURCE_DIR) + "/bench/python/model_peer.py";
+  std::string peer;  // empty: PeerScript()
 };
+
+// model_peer.py: $FADELINK_BENCH_PYTHON_DIR, else the installed copy, else the source tree.
+std::string PeerScript() {
+  if (const char* env = std::getenv("FADELINK_BENCH_PYTHON_DIR")) {
+    return std::string(env) + "/model_peer.py";
+  }
+  std::error_code ec;
+#ifdef FADELINK_BENCH_PYTHON_INSTALL_DIR
+  if (std::filesystem::exists(FADELINK_BENCH_PYTHON_INSTALL_DIR "/model_peer.py", ec)) {
+    return FADELINK_BENCH_PYTHON_INSTALL_DIR "/model_peer.py";
+  }
+#endif
+#ifdef FADELINK_BENCH_PYTHON_SOURCE_DIR
+  return FADELINK_BENCH_PYTHON_SOURCE_DIR "/model_peer.py";
+#else
+  return "bench/python/model_peer.py";
+#endif
+}
 
 constexpr int kHeight = 48, kWidth = 176;  // OPV2V: 281.6 m x 76.8 m at 1.6 m cells
 
@@ -145,8 +164,8 @@ double ThreadCpuMs() {
   return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
 }
 
-Timing TimeIt(int frames, const std::function<void()>& fn) {
-  for (int i = 0; i < 2; ++i) fn();  // warm-up: scratch buffers grow, caches fill
+Timing TimeIt(int frames, const std::function<void()>& fn, int warmup = 2) {
+  for (int i = 0; i < warmup; ++i) fn();  // scratch buffers grow, caches fill
   std::vector<double> ms, cpu;
   for (int i = 0; i < frames; ++i) {
     const double cpu_start = ThreadCpuMs();
@@ -185,9 +204,11 @@ void Emit(const ModelBenchOptions& o, const Json& j) {
 // Runs the peer; returns its JSON, or an object with "error".
 Json RunPeer(const ModelBenchOptions& o, const std::string& in, const std::string& out) {
   if (access(o.python.c_str(), X_OK) != 0) return Json{{"error", o.python + " not found"}};
-  if (access(o.peer.c_str(), R_OK) != 0) return Json{{"error", o.peer + " not found"}};
-  const std::string cmd = o.python + " '" + o.peer + "' --input '" + in + "' --output '" + out +
-                          "' --frames " + std::to_string(o.frames) + " --threads 1 2>&1";
+  const std::string peer = o.peer.empty() ? PeerScript() : o.peer;
+  if (access(peer.c_str(), R_OK) != 0) return Json{{"error", peer + " not found"}};
+  const std::string cmd = o.python + " '" + peer + "' --input '" + in + "' --output '" + out +
+                          "' --frames " + std::to_string(std::max(1, o.frames / 4)) +
+                          " --warmup 1 --threads 1 2>&1";
   std::string text;
   if (FILE* f = popen(cmd.c_str(), "r")) {
     std::array<char, 4096> buf;
@@ -265,8 +286,8 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
   const Timing masked =
       TimeIt(o.frames, [&] { status = faf_masked.Fuse(ego, sv, mv, &fused_masked); });
   FADELINK_RETURN_IF_ERROR(status);
-  const Timing dense = TimeIt(std::max(3, o.frames / 4),
-                              [&] { status = faf.FuseDense(ego, sv, mv, &fused_dense); });
+  const Timing dense = TimeIt(std::max(1, o.frames / 4),
+                              [&] { status = faf.FuseDense(ego, sv, mv, &fused_dense); }, 1);
   FADELINK_RETURN_IF_ERROR(status);
   const Timing fca_t = TimeIt(o.frames, [&] {
     enriched = ego;  // a fresh copy each frame; its cost is reported separately below
@@ -365,6 +386,7 @@ void AddModelSuite(CLI::App& bench) {
   cmd->add_option("--selection", options->selection, "objects, uniform or both")
       ->check(CLI::IsMember({"objects", "uniform", "both"}));
   cmd->add_option("--python", options->python, "Interpreter with torch for the peer");
+  cmd->add_option("--peer", options->peer, "Path of model_peer.py (default: found as bench all does)");
   cmd->add_flag("--no-torch", [options](int64_t) { options->torch = false; },
                 "Skip the PyTorch comparison");
   cmd->callback([options] {
