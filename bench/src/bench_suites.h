@@ -7,6 +7,8 @@
 namespace fadelink::bench {
 
 void AddCoreSuite(CLI::App& bench);
+// `bench codec`: sizes and timings of every policy, ratio and quantisation (codec_bench.cc).
+void AddCodecSuite(CLI::App& bench);
 // `bench transport`: latency vs a bare Fast DDS writer, end to end, budget accuracy, capacity
 // (transport_bench.cc).
 void AddTransportSuite(CLI::App& bench);
