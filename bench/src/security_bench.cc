@@ -274,7 +274,8 @@ constexpr Size kSizes[] = {
     {"FadeLead-1%-sized", 4'000, 1, 5'000'000},
     {"FadeLead-10%-sized", 40'000, 1, 5'000'000},
     {"Where2comm-sized", 400'000, 4, 20'000'000},
-    {"dense 256x48x176 fp32", 8'650'752, 20, 100'000'000},
+    // 2 Hz: at 10 Hz a loaded 2-core host loses fragments and the repair time hides the crypto.
+    {"dense 256x48x176 fp32", 8'650'752, 20, 500'000'000},
 };
 
 int RunSuite(const Options& opt) {
