@@ -44,4 +44,4 @@ if(FADELINK_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
 
-#include(FadelinkPackage)
+include(FadelinkPackage)
