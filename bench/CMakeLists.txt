@@ -3,6 +3,7 @@
 add_executable(fadelink
   src/fadelink_main.cc
   src/core_bench.cc
+  src/security_bench.cc
   src/codec_bench.cc
   src/transport_bench.cc
   src/model_bench.cc
@@ -16,3 +17,6 @@ install(TARGETS fadelink RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 # bench model: the PyTorch peer and the reference modules it imports.
 install(PROGRAMS python/model_peer.py ${PROJECT_SOURCE_DIR}/tests/python/make_golden_model.py
   DESTINATION ${CMAKE_INSTALL_DATADIR}/fadelink/python)
+# bench security: the generated DDS types and the identity script (scripts/make-security.sh).
+target_link_libraries(fadelink PRIVATE fadelink::transport fadelink::idl)
+target_compile_definitions(fadelink PRIVATE FADELINK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -7,6 +7,8 @@
 namespace fadelink::bench {
 
 void AddCoreSuite(CLI::App& bench);
+// `bench security`: DDS-Security bytes per message and latency, plain vs secured (security_bench.cc).
+void AddSecuritySuite(CLI::App& bench);
 // `bench codec`: sizes and timings of every policy, ratio and quantisation (codec_bench.cc).
 void AddCodecSuite(CLI::App& bench);
 // `bench transport`: latency vs a bare Fast DDS writer, end to end, budget accuracy, capacity

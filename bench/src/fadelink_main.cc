@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   CLI::App* bench = app.add_subcommand("bench", "Run a benchmark suite and print its figures");
   bench->require_subcommand(1);
   fadelink::bench::AddCoreSuite(*bench);
+  fadelink::bench::AddSecuritySuite(*bench);
   fadelink::bench::AddCodecSuite(*bench);
   fadelink::bench::AddTransportSuite(*bench);
   fadelink::bench::AddModelSuite(*bench);
