@@ -174,6 +174,25 @@ TEST_CASE("five agents on loopback share the channel within budget", "[transport
   }
 }
 
+TEST_CASE("five agents send codec messages sized to their share by rate control",
+          "[transport][multiprocess]") {
+  ShmCleanup shm;
+  const int domain = TestDomain(5), frames = 15;
+  std::vector<Child> kids;
+  for (int i = 0; i < 5; ++i) {
+    kids.push_back(Spawn(PeerArgs(i + 1, domain, 5, frames, 10.0 * i, {"--codec"}), "c" + std::to_string(i)));
+  }
+  const auto results = Collect(kids, 60);
+  CheckRun(results, 5, frames, false);
+  for (const json& r : results) {
+    CHECK(U(r, "codec_errors") == 0);
+    // Rate control filled the share: within 2 % below it, never above.
+    const double acc = r["sent_on_air_mbps"].get<double>() / r["share_mbps"].get<double>();
+    CHECK(acc <= 1.0);
+    CHECK(acc >= 0.98);
+  }
+}
+
 TEST_CASE("garbage on the topic is rejected and counted while the receiver keeps working",
           "[transport][multiprocess]") {
   ShmCleanup shm;

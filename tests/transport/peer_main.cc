@@ -11,6 +11,8 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "fadelink/codec/codec.h"
+#include "fadelink/transport/codec_bridge.h"
 #include "fadelink/transport/participant.h"
 #include "peer_payload.h"
 
@@ -23,7 +25,7 @@ int main(int argc, char** argv) {
   double rate = 10, x = 0, y = 0, fixed_bytes = 0, discovery_s = 15, linger_s = 5;
   std::string profile = "sensor";
   std::vector<std::string> interfaces = {"127.0.0.1"}, peers = {"127.0.0.1"};
-  bool shm = false, no_link = false, no_flow = false, no_enforce = false;
+  bool shm = false, no_link = false, no_flow = false, no_enforce = false, use_codec = false;
   app.add_option("--id", id)->required();
   app.add_option("--domain", domain)->required();
   app.add_option("--agents", agents, "agents in the run, this one included");
@@ -42,6 +44,7 @@ int main(int argc, char** argv) {
   app.add_flag("--no-link-model", no_link);
   app.add_flag("--no-flow-controller", no_flow);
   app.add_flag("--no-enforce", no_enforce);
+  app.add_flag("--codec", use_codec, "send FadeLead codec messages sized by rate control to the share");
   CLI11_PARSE(app, argc, argv);
 
   std::mutex mu;
@@ -62,9 +65,14 @@ int main(int argc, char** argv) {
   cfg.validator = [](const ft::BevHeader& h, std::span<const uint8_t> p) {
     return fadelink::transport_test::CheckPeerPayload(h.sender, h.sequence, p, /*full=*/false);
   };
+  // With the codec: PeekHeader as the validator, a full decode (checksum) as the intact check.
+  fadelink::codec::Decoder decoder;
+  fadelink::codec::SparseMessage sparse;
+  if (use_codec) cfg.validator = ft::CodecValidator();
   cfg.on_message = [&](const ft::ReceivedBev& r) {
-    const bool ok = fadelink::transport_test::CheckPeerPayload(r.header.sender, r.header.sequence,
-                                                               r.payload, /*full=*/true).ok();
+    const bool ok = use_codec ? decoder.DecodeSparse(r.payload, &sparse).ok()
+                              : fadelink::transport_test::CheckPeerPayload(r.header.sender, r.header.sequence,
+                                                                           r.payload, /*full=*/true).ok();
     std::lock_guard<std::mutex> lock(mu);
     if (ok) ++intact[r.header.sender];
     else ++mismatches;
@@ -97,6 +105,20 @@ int main(int argc, char** argv) {
   const ft::Clock* clock = ft::SystemClock::Instance();
   int64_t tick = (clock->NowNs() / period + 1) * period;
   std::vector<uint8_t> payload;
+  // Codec mode: a C' = 16 fp16 FadeLead map of the OPV2V grid, every cell a candidate, so the
+  // byte budget (the share) decides k.
+  const fadelink::core::BevGrid grid = fadelink::core::BevGrid::Opv2v();
+  fadelink::core::Tensor features(16, grid.height(), grid.width()), conf(1, grid.height(), grid.width()),
+      density(1, grid.height(), grid.width());
+  for (int64_t i = 0; i < features.size(); ++i) features.data()[i] = static_cast<float>((i * 7919 + id) % 997) / 997.0f;
+  for (int64_t i = 0; i < conf.size(); ++i) conf.data()[i] = static_cast<float>((i * 104729 + id) % 1009) / 1009.0f;
+  for (int64_t i = 0; i < density.size(); ++i) density.data()[i] = static_cast<float>(i % 13);
+  fadelink::codec::EncoderOptions eo;
+  eo.policy = fadelink::codec::Policy::kFadeLead;
+  eo.ratio = 1.0f;
+  auto encoder = fadelink::codec::Encoder::Create(eo);
+  if (!encoder.ok()) return 3;
+  uint64_t codec_errors = 0;
   for (int f = 0; f < frames; ++f) {
     while (clock->NowNs() < tick) {
       std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(tick - clock->NowNs(), 0)));
@@ -104,8 +126,26 @@ int main(int argc, char** argv) {
     const uint64_t budget = p->CodecByteBudget();
     max_budget = std::max(max_budget, budget);
     const uint64_t n = fixed_bytes > 0 ? static_cast<uint64_t>(fixed_bytes) : budget;
-    fadelink::transport_test::MakePeerPayload(id, static_cast<uint32_t>(f), n, &payload);
     ft::BevHeader h;
+    if (use_codec) {
+      fadelink::codec::EncoderOptions o = (*encoder)->options();
+      ft::ApplyShare(*p, &o);
+      fadelink::codec::MessageMeta meta;
+      meta.sender_id = id;
+      meta.frame_seq = static_cast<uint32_t>(f);
+      meta.timestamp_ns = tick;
+      meta.grid = grid;
+      meta.pose[3] = static_cast<float>(x), meta.pose[7] = static_cast<float>(y);
+      if (!(*encoder)->SetOptions(o).ok() ||
+          !(*encoder)->Encode({features.view(), conf.view(), density.view(), {}, {}}, meta, &payload).ok()) {
+        ++codec_errors;
+        tick += period;
+        continue;
+      }
+      h = ft::HeaderFromCodec(*fadelink::codec::Decoder::PeekHeader(payload));
+    } else {
+      fadelink::transport_test::MakePeerPayload(id, static_cast<uint32_t>(f), n, &payload);
+    }
     h.stamp_ns = tick;
     h.sequence = static_cast<uint32_t>(f);
     const fadelink::Status st = p->Publish(h, payload);
@@ -137,6 +177,7 @@ int main(int argc, char** argv) {
   j["failed"] = failed;
   j["garbage_sent"] = garbage_sent;
   j["max_codec_budget"] = max_budget;
+  j["codec_errors"] = codec_errors;
   j["frames"] = frames;
   std::printf("%s\n", j.dump().c_str());
   std::fflush(stdout);
