@@ -10,6 +10,7 @@ packages=(
   libeigen3-dev libzstd-dev libcli11-dev catch2 nlohmann-json3-dev libxxhash-dev
   libpng-dev clang-14 libfuzzer-14-dev libclang-rt-14-dev
   iproute2 openssl ccache
+  tshark  # tests/transport/capture_check.sh: the on-air byte count against a packet capture
 )
 if [[ "${1:-}" == "--with-torch" ]]; then packages+=(python3-torch python3-numpy); fi
 
