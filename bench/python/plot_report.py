@@ -126,7 +126,7 @@ def latency_series(records):
     """(label, sorted samples in ms, exact) per transport record carrying latencies."""
     series = []
     for r in of(records, "transport"):
-        label_parts = [str(r[k]) for k in ("case", "bench", "kind", "what", "path", "method", "name")
+        label_parts = [str(r[k]) for k in ("case", "bench", "kind", "fadelink_publish", "what", "method", "name")
                        if isinstance(r.get(k), str)]
         size = number(r, "bytes", "payload_bytes", "message_bytes", "size")
         if size is not None:
@@ -139,9 +139,11 @@ def latency_series(records):
                     continue
                 scale = 1e-3 if low.endswith("us") or "_us" in low else (1e-6 if low.endswith("ns") or "_ns" in low else 1.0)
                 series.append((f"{label} [{key}]", sorted(x * scale for x in v), True))
-        if not any(isinstance(v, list) for v in r.values()):
+        # Percentile summaries, at the top level or nested one level ({"fadelink": {"p50_ms": ..}}).
+        summaries = [("", r)] + [(k, v) for k, v in r.items() if isinstance(v, dict)]
+        for sub, summary in summaries:
             pts = []
-            for key, v in r.items():
+            for key, v in summary.items():
                 low = key.lower()
                 if not isinstance(v, (int, float)) or not low.startswith("p") or "_" not in low:
                     continue
@@ -157,7 +159,7 @@ def latency_series(records):
                     continue
                 pts.append((v * scale, q))
             if len(pts) >= 2:
-                series.append((label, sorted(pts), False))
+                series.append((f"{label} {sub}".strip(), sorted(pts), False))
     return series
 
 
@@ -230,9 +232,9 @@ def plot_codec_floor(plt, records, out):
 
 def plot_capacity(plt, records, out):
     rows = [r for r in of(records, "transport")
-            if "capacity" in " ".join(str(r.get(k, "")) for k in ("kind", "bench", "what", "metric"))]
+            if "capacity" in " ".join(str(r.get(k, "")) for k in ("test", "kind", "bench", "what"))]
     agents_key = None
-    for key in ("max_agents", "agents", "capacity_agents", "agents_at_10hz"):
+    for key in ("max_agents_at_10hz", "max_agents", "agents", "capacity_agents", "agents_at_10hz"):
         if any(number(r, key) is not None for r in rows):
             agents_key = key
             break
@@ -241,7 +243,7 @@ def plot_capacity(plt, records, out):
     rows = [r for r in rows if number(r, agents_key) is not None]
     labels = []
     for r in rows:
-        name = str(r.get("method", r.get("policy", r.get("name", "?"))))
+        name = str(r.get("method", r.get("policy", r.get("kind", r.get("name", "?")))))
         ratio = number(r, "ratio")
         labels.append(f"{name} {ratio * 100:.0f}%" if ratio else name)
     fig, ax = plt.subplots(figsize=(8, 4.2))

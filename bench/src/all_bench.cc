@@ -41,15 +41,22 @@ namespace fadelink::bench {
 namespace {
 
 namespace fs = std::filesystem;
-using nlohmann::json;
+using json = nlohmann::ordered_json;  // keeps each suite's field order in tables and CSV
 using Clock = std::chrono::steady_clock;
 
-// Suites run in this order; any other registered suite runs after them.
-const std::vector<std::string> kSuiteOrder = {"core", "codec", "model", "transport",
-                                              "security", "detection", "bandwidth"};
+// Suites run in this order (bandwidth first: it is cheap and carries the relation table); any
+// other registered suite runs after them.
+const std::vector<std::string> kSuiteOrder = {"bandwidth", "core", "codec", "model",
+                                              "transport", "security", "detection"};
 // What the lead's plan expects; one missing from the binary is reported as "not registered".
 const std::set<std::string> kExpected = {"core", "codec", "model", "transport",
                                          "security", "detection", "bandwidth"};
+// Quick mode for a suite without a --quick flag: these options (read from the suites' sources),
+// each passed only when the suite's --help lists it.
+const std::map<std::string, std::vector<std::pair<std::string, std::string>>> kQuickFallback = {
+    {"codec", {{"--iters", "3"}, {"--cbp-iters", "1"}, {"--quant", "fp16"}}},
+    {"model", {{"--frames", "3"}}},
+};
 
 struct Options {
   bool quick = false;
@@ -224,7 +231,7 @@ struct MemoryFloor {
 
 MemoryFloor MeasureMemoryFloor(bool quick) {
   MemoryFloor f;
-  f.bytes = size_t{256} << 20;  // far beyond the last-level cache
+  f.bytes = size_t{quick ? 64 : 256} << 20;  // beyond the last-level cache (32 MiB)
   const size_t n = f.bytes / sizeof(float);
   std::vector<float> a(n, 1.0f), b(n, 0.0f);
   const int reps = quick ? 3 : 8;
@@ -424,9 +431,27 @@ std::string Num(double v, const char* format = "%.1f") {
   return buf;
 }
 
+// Nested objects one level deep become "outer.inner" fields (the transport suite nests its
+// latency summaries); arrays are dropped.
+json Flatten(const json& r) {
+  json out = json::object();
+  for (auto it = r.begin(); it != r.end(); ++it) {
+    if (it.value().is_object()) {
+      for (auto in = it.value().begin(); in != it.value().end(); ++in) {
+        if (!in.value().is_structured()) out[it.key() + "." + in.key()] = in.value();
+      }
+    } else if (!it.value().is_array()) {
+      out[it.key()] = it.value();
+    }
+  }
+  return out;
+}
+
 // A generic Markdown table of the records' scalar fields (at most max_rows rows, max_cols columns).
-std::string MarkdownTable(const std::vector<json>& records, size_t max_rows, size_t max_cols,
+std::string MarkdownTable(const std::vector<json>& raw, size_t max_rows, size_t max_cols,
                           const std::set<std::string>& drop = {"suite"}) {
+  std::vector<json> records;
+  for (const json& r : raw) records.push_back(Flatten(r));
   std::vector<std::string> cols;
   for (const std::string& c : Columns(records, true)) {
     if (!drop.count(c) && cols.size() < max_cols) cols.push_back(c);
@@ -475,6 +500,7 @@ struct SuiteRun {
   std::string detail;
   double seconds = 0;
   bool quick_flag = false;
+  std::string quick_args;  // what quick mode passed
   size_t records = 0, other_lines = 0;
 };
 
@@ -516,7 +542,7 @@ void RunSuites(CLI::App& bench, Run* run) {
   }
   for (const std::string& s : kExpected) {
     if (std::find(registered.begin(), registered.end(), s) == registered.end()) {
-      run->suites.push_back({s, "not registered", "this fadelink binary has no `bench " + s + "`", 0, false, 0, 0});
+      run->suites.push_back({s, "not registered", "this fadelink binary has no `bench " + s + "`", 0, false, "", 0, 0});
     }
   }
   auto wanted = [&](const std::string& s) {
@@ -528,7 +554,7 @@ void RunSuites(CLI::App& bench, Run* run) {
     if (wanted(s)) {
       todo.push_back(s);
     } else {
-      run->suites.push_back({s, "skipped", "left out by --only / --skip", 0, false, 0, 0});
+      run->suites.push_back({s, "skipped", "left out by --only / --skip", 0, false, "", 0, 0});
     }
   }
   const std::string self = SelfExe();
@@ -556,11 +582,23 @@ void RunSuites(CLI::App& bench, Run* run) {
       continue;
     }
     std::vector<std::string> argv = {self, "bench", name, "--json"};
-    if (sr.quick_flag) argv.push_back("--quick");
+    std::string quick_args;
+    if (sr.quick_flag) {
+      argv.push_back("--quick");
+      quick_args = "--quick";
+    } else if (run->opt.quick && kQuickFallback.count(name)) {
+      for (const auto& [flag, value] : kQuickFallback.at(name)) {
+        if (help.find(flag + " ") == std::string::npos && help.find(flag + "\n") == std::string::npos) continue;
+        argv.push_back(flag);
+        argv.push_back(value);
+        quick_args += (quick_args.empty() ? "" : " ") + flag + " " + value;
+      }
+    }
+    sr.quick_args = quick_args;
     const double timeout = run->opt.quick ? QuickTimeout(*run, todo.size() - i, reserve_s)
                                           : run->opt.suite_timeout_s;
     progress.Start(static_cast<int>(i + 1), static_cast<int>(todo.size()), name,
-                   std::string(sr.quick_flag ? "--quick" : (run->opt.quick ? "(no --quick option)" : "")) +
+                   (!quick_args.empty() ? quick_args : (run->opt.quick ? "(no --quick option)" : "")) +
                        " timeout " + Num(timeout, "%.0f") + " s");
     const fs::path log = run->dir / ("logs/" + name + ".stderr.log");
     std::ofstream other(run->dir / ("logs/" + name + ".stdout.txt"));
@@ -570,7 +608,10 @@ void RunSuites(CLI::App& bench, Run* run) {
           const json j = json::parse(line, nullptr, false);
           if (j.is_object()) {
             json r = j;
-            if (!r.contains("suite")) r["suite"] = name;
+            // Records belong to the suite that printed them; a suite that uses "suite" for
+            // something else (the codec suite names the dataset) keeps it as "suite_tag".
+            if (r.contains("suite") && r["suite"] != name) r["suite_tag"] = r["suite"];
+            r["suite"] = name;
             r["_suite_run"] = name;
             run->records.push_back(std::move(r));
             ++sr.records;
@@ -674,13 +715,14 @@ std::vector<json> PeerComparison(const Run& run) {
         c[std::string("torch_") + stage] = b;
         c[std::string("speedup_") + stage] = a > 0 ? b / a : 0.0;
       }
-      // The codec suite's own figure for the same shape, ratio and fp16 (no channel compression
-      // unless the suite says otherwise), for reference.
+      // The codec suite's nearest figure (fadelead, C' = 16, fp16, same shape and ratio: the
+      // density-refined ranking instead of plain top-k), for reference.
       for (const json& r : run.by_suite("codec")) {
         const std::string shape = r.value("shape", "");
         const bool same_shape = shape.find(std::to_string(f.value("h", 0)) + "x" + std::to_string(f.value("w", 0))) != std::string::npos ||
                                 shape == f.value("shape", "");
-        if (same_shape && r.value("policy", "") == "topk" && r.value("quant", "") == "fp16" &&
+        if (same_shape && r.value("policy", "") == "fadelead" && r.value("quant", "") == "fp16" &&
+            r.value("coded_channels", 0) == 16 &&
             std::abs(r.value("ratio", 0.0) - f.value("ratio", 0.0)) < 1e-6 && r.contains("encode_us")) {
           c["codec_suite_encode_us"] = r["encode_us"];
           if (r.contains("decode_dense_us")) c["codec_suite_decode_dense_us"] = r["decode_dense_us"];
@@ -719,6 +761,13 @@ std::vector<json> CodecVsFloor(const Run& run, const json& floor) {
     const double enc = gbps(enc_bytes, r.value("encode_us", 0.0));
     o["encode_gbps"] = enc;
     o["encode_of_read_floor"] = enc / floor.value("read_gbps", 1.0);
+    if (r.contains("decode_sparse_us")) {
+      // Sparse decode reads the message and writes k cells of C' fp32 plus their indices.
+      const double cp = r.value("coded_channels", c);
+      const double d = gbps(bytes + k * cp * 4 + k * 4, r.value("decode_sparse_us", 0.0));
+      o["decode_sparse_gbps"] = d;
+      o["decode_sparse_of_memcpy_floor"] = d / floor.value("memcpy_gbps", 1.0);
+    }
     if (r.contains("decode_dense_us")) {
       const double d = gbps(dense_bytes, r.value("decode_dense_us", 0.0));
       o["decode_dense_gbps"] = d;
@@ -770,10 +819,10 @@ void Plot(std::ostringstream& md, const std::map<std::string, json>& plots, cons
 
 std::string SuiteTable(const Run& run) {
   std::ostringstream md;
-  md << "| suite | status | time (s) | records | quick flag | detail |\n|---|---|---|---|---|---|\n";
+  md << "| suite | status | time (s) | records | quick options | detail |\n|---|---|---|---|---|---|\n";
   for (const SuiteRun& s : run.suites) {
     md << "| " << s.name << " | " << s.status << " | " << Num(s.seconds) << " | " << s.records << " | "
-       << (s.quick_flag ? "--quick" : "") << " | " << s.detail << " |\n";
+       << s.quick_args << " | " << s.detail << " |\n";
   }
   return md.str();
 }
@@ -845,7 +894,7 @@ void WriteReport(Run* run, const json& floor, double total_s) {
       for (const auto& k : keys) {
         const json& r = cell[l][k];
         const std::string v = r.value("verdict", "");
-        md << " " << (v == "holds" || v == "holds exactly" ? "holds" : v == "holds approximately" ? "~ (x" + Num(r.value("factor", 0.0), "%.2f") + ")"
+        md << " " << (v == "holds" || v == "holds exactly" ? "holds" : v == "holds approximately" ? "~ (x" + Num(r.value("factor", 0.0), "%.4f") + ")"
                       : v == "fails" ? "**fails** (x" + Num(r.value("factor", 0.0), "%.2f") + ")" : v)
            << " |";
       }
@@ -881,11 +930,34 @@ void WriteReport(Run* run, const json& floor, double total_s) {
   md << "## Capacity: agents at 10 Hz within 28 Mbit/s\n\n";
   std::vector<json> capacity, transport_other;
   for (const json& r : run->by_suite("transport")) {
-    const std::string tag = r.value("kind", "") + r.value("bench", "") + r.value("what", "") + r.value("metric", "");
+    const std::string tag = r.value("test", "") + r.value("kind", "") + r.value("bench", "") + r.value("what", "");
     (tag.find("capacity") != std::string::npos ? capacity : transport_other).push_back(r);
   }
   Plot(md, plots, "capacity", "no capacity records from the transport suite");
   if (!capacity.empty()) md << MarkdownTable(capacity, 40, 12, {"suite", "_suite_run"}) << "\n";
+  std::vector<json> latency;
+  for (const json& r : transport_other) {
+    if (r.value("test", "") == "latency") latency.push_back(r);
+  }
+  if (!latency.empty()) {
+    // One row per message kind: p50 / p99 of each path the record summarises.
+    md << "| kind | bytes | path | n | p50 ms | p95 ms | p99 ms |\n|---|---|---|---|---|---|---|\n";
+    for (const json& r : latency) {
+      for (auto it = r.begin(); it != r.end(); ++it) {
+        if (!it.value().is_object() || !it.value().contains("p50_ms")) continue;
+        const json& l = it.value();
+        md << "| " << Fmt(r.value("kind", json())) << " " << Fmt(r.value("fadelink_publish", json())) << " | "
+           << Fmt(r.value("bytes", json())) << " | " << it.key() << " | " << Fmt(l.value("n", json())) << " | "
+           << Fmt(l.value("p50_ms", json())) << " | " << Fmt(l.value("p95_ms", json())) << " | "
+           << Fmt(l.value("p99_ms", json())) << " |\n";
+      }
+      if (r.contains("p50_ratio")) {
+        md << "| " << Fmt(r.value("kind", json())) << " " << Fmt(r.value("fadelink_publish", json()))
+           << " | | FadeLink / bare DDS p50 | | " << Fmt(r["p50_ratio"]) << " | | |\n";
+      }
+    }
+    md << "\n";
+  }
   if (!transport_other.empty()) {
     std::vector<json> slim;
     for (json r : transport_other) {
@@ -999,7 +1071,7 @@ int RunAll(CLI::App& bench, Options opt) {
   for (const SuiteRun& s : run.suites) {
     run.records.push_back({{"suite", "all"}, {"kind", "suite_run"}, {"name", s.name}, {"status", s.status},
                            {"detail", s.detail}, {"seconds", s.seconds}, {"records", s.records},
-                           {"quick_flag", s.quick_flag}});
+                           {"quick_flag", s.quick_flag}, {"quick_args", s.quick_args}});
   }
   for (const json& c : PeerComparison(run)) {
     json r = c;

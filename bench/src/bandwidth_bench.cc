@@ -61,7 +61,6 @@ struct Options {
   bool quick = false;
   uint64_t seed = 1;
   int frames = 10;
-  bool no_participant = false;
 };
 
 // One method's bytes per frame, averaged over the frames measured.
@@ -99,39 +98,22 @@ std::unique_ptr<core::LinearCompressor> MakeCompressor(int c, int c_out, uint64_
   return std::move(made).value();
 }
 
-// On-air cost: the transport's own accounting (Participant::CostOfPayload: CDR sample + RTPS +
-// UDP/IP + radio framing) when a participant can be created, else the wire model around the
-// payload alone (the sample's CDR fields are then not counted; said in the output).
+// On-air cost from the transport's own accounting (transport::MessageAirCost: the SparseBev CDR
+// sample + RTPS + UDP/IP, split into 802.11p frames with their framing, as airtime at 28 Mbit/s),
+// for a participant with the default configuration, as the agents run it.
 class AirCounter {
  public:
-  explicit AirCounter(bool try_participant) {
-    if (!try_participant) return;
-    transport::ParticipantConfig config;
-    config.agent_id = 0;
-    config.domain_id = 211;  // off the tests' and the demo's domains
-    config.apply_link_model = false;
-    config.enforce_share = false;
-    config.flow_controller = false;
-    auto made = transport::Participant::Create(config);
-    if (made.ok()) {
-      participant_ = std::move(made).value();
-    } else {
-      error_ = made.status().ToString();
-    }
-  }
+  AirCounter() { config_.agent_id = 0; }
   transport::AirCost Cost(uint64_t payload_bytes) const {
-    if (participant_) return participant_->CostOfPayload(payload_bytes);
-    return transport::SampleAirCost(transport::LinkParams{}, transport::WireModel{}, payload_bytes);
+    return transport::MessageAirCost(config_, payload_bytes);
   }
   std::string Source() const {
-    if (participant_) return "transport::Participant::CostOfPayload (CDR sample + RTPS + UDP/IP + 802.11p framing at 28 Mbit/s)";
-    return "transport::SampleAirCost on the payload alone (SparseBev CDR fields not counted" +
-           (error_.empty() ? std::string(")") : "; participant failed: " + error_ + ")");
+    return "transport::MessageAirCost (SparseBev CDR sample + RTPS + UDP/IP + 802.11p framing, "
+           "airtime at 28 Mbit/s)";
   }
 
  private:
-  std::unique_ptr<transport::Participant> participant_;
-  std::string error_;
+  transport::ParticipantConfig config_;
 };
 
 // The maps one agent produces this frame.
@@ -454,7 +436,7 @@ int Run(const Options& opt) {
       !check(MakeEncoder(codec::Policy::kFadeLead, codec::Quant::kFp16, enc.to16.get()), &enc.fadelead)) {
     return 1;
   }
-  const AirCounter air(!opt.no_participant);
+  const AirCounter air;
   Accumulator acc(&air, opt.frames);
   for (const Dataset& ds : datasets) {
     const Status s = MeasureDataset(ds, opt, &enc, &acc);
@@ -507,8 +489,6 @@ void AddBandwidthSuite(CLI::App& bench) {
   cmd->add_flag("--quick", opt->quick, "Fewer frames (2)");
   cmd->add_option("--seed", opt->seed, "Scene seed");
   cmd->add_option("--frames", opt->frames, "Frames averaged per dataset")->check(CLI::Range(1, 100));
-  cmd->add_flag("--no-participant", opt->no_participant,
-                "Do not create a Fast DDS participant for the on-air count (wire model only)");
   cmd->callback([opt] {
     Options o = *opt;
     if (o.quick) o.frames = std::min(o.frames, 2);
