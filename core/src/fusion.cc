@@ -106,17 +106,17 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
   const int c = channels(), h = ego.height(), w = ego.width();
   const int64_t hw = ego.shape().cells();
 
-  // Empty-cell value everywhere: F_ego + proj_out.bias (one pass).
   out->Resize(ego.shape());
-  out->matrix() = ego.matrix().colwise() + proj_out_.bias;
-
   MaxMask(masks, {1, h, w}, &mask_);
   active_.clear();
   for (int64_t i = 0; i < hw; ++i) {
     if (mask_.data()[i] != 0.0f) active_.push_back(static_cast<int32_t>(i));
   }
   dep_.clear();
-  if (active_.empty()) return OkStatus();
+  if (active_.empty()) {  // the empty-cell value everywhere
+    out->matrix() = ego.matrix().colwise() + proj_out_.bias;
+    return OkStatus();
+  }
 
   // D = A dilated by the 3x3 conv, listed in flat order; slot_ maps a cell to its column.
   slot_.assign(hw, -1);
@@ -193,10 +193,15 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
   }
   const int nz = static_cast<int>(dep_nonzero_.size());
 
-  // cat_ = [F_ego; F_r] on D; F_r = r_empty_ where nothing was received.
+  // One streaming pass over F_ego: the empty-cell value F_ego + proj_out.bias everywhere, and
+  // cat_ = [F_ego; F_r] on D gathered while the channel row is in cache (F_r = r_empty_ where
+  // nothing was received).
   cat_.resize(2 * c, nd);
   for (int ch = 0; ch < c; ++ch) {
     const float* src = ego.channel_data(ch);
+    float* row_out = out->channel_data(ch);
+    const float bias = proj_out_.bias[ch];
+    for (int64_t i = 0; i < hw; ++i) row_out[i] = src[i] + bias;
     float* dst = cat_.row(ch).data();
     for (int k = 0; k < nd; ++k) dst[k] = src[dep_[k]];
     cat_.row(c + ch).setConstant(r_empty_[ch]);
