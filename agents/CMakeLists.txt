@@ -6,6 +6,7 @@ add_library(fadelink_agents STATIC
   src/detector.cc
   src/ground_truth.cc
   src/image.cc
+  src/feature_source.cc
   src/agent.cc
   src/demo.cc
   src/commands.cc

@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 
 #include "fadelink/agents/detector.h"
+#include "fadelink/agents/feature_source.h"
 #include "fadelink/agents/ground_truth.h"
 #include "fadelink/agents/image.h"
 #include "fadelink/codec/codec.h"
@@ -138,6 +139,7 @@ struct Models {
   std::unique_ptr<core::SafetensorsFile> file;
   std::optional<core::Faf> faf;
   std::optional<core::DetectionHead> head;
+  std::optional<core::ConfidenceGenerator> confidence;  // for --features maps without one
 };
 
 bool HasPrefix(const core::SafetensorsFile& file, const std::string& prefix) {
@@ -231,6 +233,7 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
     if (HasPrefix(*models.file, "confidence.")) {
       FADELINK_ASSIGN_OR_RETURN(core::ConfidenceGenerator gen,
                                 core::ConfidenceGenerator::Load(*models.file, "confidence."));
+      models.confidence.emplace(gen);
       FADELINK_RETURN_IF_ERROR(encoder.SetConfidenceGenerator(std::move(gen)));
     }
     if (HasPrefix(*models.file, "faf.")) {
@@ -243,6 +246,13 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
       models.head.emplace(std::move(head));
     }
   }
+
+  std::optional<FeatureSource> source;
+  if (!config.features_dir.empty()) {
+    FADELINK_ASSIGN_OR_RETURN(FeatureSource fs, FeatureSource::Open(config.features_dir, config.agent_id, grid));
+    source.emplace(std::move(fs));
+  }
+  const bool evaluate = !source.has_value();
 
   codec::EncoderOptions enc_options;
   enc_options.policy = config.policy;
@@ -328,14 +338,29 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
     ego = &scene.frame().agents[config.agent_id];
     participant->SetPose(ToTransportPose(ego->reported_pose));
 
-    // 1. Sense and encode.
+    // 1. Sense and encode (or read the user's maps).
     auto t0 = SteadyClock::now();
-    CollectObstacles(scene, ego->vehicle_id, &obstacles);
-    lidar.Scan(ego->world_from_sensor, obstacles, internal::MixSeed(config.scene.seed, f, config.agent_id), &cloud);
-    t.lidar += MsSince(t0);
-    t0 = SteadyClock::now();
-    FADELINK_RETURN_IF_ERROR(encoder.Encode(cloud, ego->sensor_height, &bev));
-    t.bev += MsSince(t0);
+    Eigen::Matrix4d ego_pose = ego->reported_pose;
+    if (source) {
+      bool has_confidence = false;
+      FADELINK_RETURN_IF_ERROR(source->Load(f, &bev, &ego_pose, &has_confidence));
+      if (!has_confidence) {
+        if (models.confidence) {
+          FADELINK_RETURN_IF_ERROR(models.confidence->Run(bev.features, &bev.confidence));
+        } else {
+          NormConfidence(bev.features, &bev.confidence);
+        }
+      }
+      participant->SetPose(ToTransportPose(ego_pose));
+      t.bev += MsSince(t0);
+    } else {
+      CollectObstacles(scene, ego->vehicle_id, &obstacles);
+      lidar.Scan(ego->world_from_sensor, obstacles, internal::MixSeed(config.scene.seed, f, config.agent_id), &cloud);
+      t.lidar += MsSince(t0);
+      t0 = SteadyClock::now();
+      FADELINK_RETURN_IF_ERROR(encoder.Encode(cloud, ego->sensor_height, &bev));
+      t.bev += MsSince(t0);
+    }
 
     // 2. Select, compress and publish within the share.
     t0 = SteadyClock::now();
@@ -349,7 +374,7 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
     meta.sender_id = static_cast<uint32_t>(config.agent_id);
     meta.frame_seq = static_cast<uint32_t>(f);
     meta.timestamp_ns = stamp;
-    PoseToRowMajor(ego->reported_pose, meta.pose.data());
+    PoseToRowMajor(ego_pose, meta.pose.data());
     meta.grid = grid;
     codec::EncodeInput input;
     input.features = bev.features;
@@ -364,7 +389,7 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
       transport::BevHeader header;
       header.stamp_ns = stamp;
       header.sequence = static_cast<uint32_t>(f);
-      header.pose = ToTransportPose(ego->reported_pose);
+      header.pose = ToTransportPose(ego_pose);
       header.grid = grid;
       header.codec.format_version = codec::kFormatVersion;
       header.codec.channels = static_cast<uint16_t>(bev.features.channels());
@@ -385,15 +410,18 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
 
     // 3. Ground truth: what any connected agent's LiDAR hits this frame.
     t0 = SteadyClock::now();
-    hits.assign(scene.frame().vehicles.size() + 64, 0);
-    CountVehicleHits(cloud, &hits);
-    for (const AgentState& other : scene.frame().agents) {
-      if (other.id == config.agent_id) continue;
-      CollectObstacles(scene, other.vehicle_id, &obstacles);
-      gt_lidar.Scan(other.world_from_sensor, obstacles, 0, &other_cloud);
-      CountVehicleHits(other_cloud, &hits);
+    gt.clear();
+    if (evaluate) {
+      hits.assign(scene.frame().vehicles.size() + 64, 0);
+      CountVehicleHits(cloud, &hits);
+      for (const AgentState& other : scene.frame().agents) {
+        if (other.id == config.agent_id) continue;
+        CollectObstacles(scene, other.vehicle_id, &obstacles);
+        gt_lidar.Scan(other.world_from_sensor, obstacles, 0, &other_cloud);
+        CountVehicleHits(other_cloud, &hits);
+      }
+      GroundTruthInSensorFrame(scene.frame(), *ego, grid, hits, config.gt_min_points, &gt);
     }
-    GroundTruthInSensorFrame(scene.frame(), *ego, grid, hits, config.gt_min_points, &gt);
     t.ground_truth += MsSince(t0);
     t.frame += MsSince(busy0);
 
@@ -422,9 +450,9 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
         continue;
       }
       const Eigen::Matrix4d neighbour_pose = PoseFromRowMajor(decoded.header.meta.pose.data());
-      WarpIntoEgo(decoded.features, ego->reported_pose, neighbour_pose, grid.cell_size(), &warped[used]);
-      RegridSubcells(decoded.features, ego->reported_pose, neighbour_pose, grid, &warped[used]);
-      WarpIntoEgo(decoded.mask, ego->reported_pose, neighbour_pose, grid.cell_size(), &warped_masks[used]);
+      WarpIntoEgo(decoded.features, ego_pose, neighbour_pose, grid.cell_size(), &warped[used]);
+      if (!source) RegridSubcells(decoded.features, ego_pose, neighbour_pose, grid, &warped[used]);
+      WarpIntoEgo(decoded.mask, ego_pose, neighbour_pose, grid.cell_size(), &warped_masks[used]);
       senders.push_back(sender);
       last_frame_from[sender] = f;
       ++fused_from[sender];
@@ -451,12 +479,14 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
     if (models.head) {
       FADELINK_RETURN_IF_ERROR(models.head->Detect(fused, &boxes_fused));
       FADELINK_RETURN_IF_ERROR(models.head->Detect(bev.features, &boxes_alone));
-    } else {
+    } else if (!source) {
       FADELINK_RETURN_IF_ERROR(detector.Detect(fused, ego->sensor_height, &boxes_fused));
       FADELINK_RETURN_IF_ERROR(detector.Detect(bev.features, ego->sensor_height, &boxes_alone));
     }
-    ap_fused.AddFrame(boxes_fused, gt);
-    ap_alone.AddFrame(boxes_alone, gt);
+    if (evaluate) {
+      ap_fused.AddFrame(boxes_fused, gt);
+      ap_alone.AddFrame(boxes_alone, gt);
+    }
     t.detect += MsSince(t0);
     t.frame += MsSince(busy1);
     ++t.frames;
@@ -464,7 +494,7 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
 
     // 8. Images of the chosen frames.
     if (std::find(config.image_frames.begin(), config.image_frames.end(), f) != config.image_frames.end() &&
-        !config.output_dir.empty()) {
+        !config.output_dir.empty() && !source) {
       static constexpr uint8_t kColours[6][3] = {{255, 80, 80}, {80, 200, 255}, {255, 180, 40},
                                                  {200, 80, 255}, {80, 255, 120}, {255, 255, 255}};
       static constexpr uint8_t kGreen[3] = {0, 255, 0}, kRed[3] = {255, 40, 40};
@@ -522,7 +552,8 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
                   {"ratio", config.ratio},
                   {"quant", std::string(codec::QuantName(config.quant))},
                   {"fusion", models.faf ? "faf" : "max"},
-                  {"detector", models.head ? "learned" : "heuristic"},
+                  {"detector", models.head ? "learned" : (source ? "none" : "heuristic")},
+                  {"features", source ? config.features_dir : "built-in LiDAR + BevEncoder"},
                   {"ap_fused", ApJson(ap_fused)},
                   {"ap_alone", ApJson(ap_alone)},
                   {"bytes_per_frame", frames_done ? bytes_sent / frames_done : 0.0},

@@ -21,7 +21,7 @@ constexpr double kLeftTurnRadius = 8.0;   // keeps the arc inside the intersecti
 constexpr double kRightTurnSpeed = 5.0;   // m/s
 constexpr double kLeftTurnSpeed = 7.0;
 constexpr double kSidewalk = 3.0;
-constexpr double kAgentSpeed = 7.0;
+constexpr double kAgentSpeed = 6.0;
 constexpr double kRoofMount = 0.25;  // LiDAR above the vehicle's roof
 
 struct Direction {
@@ -154,8 +154,12 @@ void Scene::BuildMap() {
 }
 
 void Scene::BuildRoutes() {
-  auto add_route = [this](std::vector<Eigen::Vector2d> points, std::vector<double> limits) {
+  auto add_route = [this](std::vector<Eigen::Vector2d> points, std::vector<double> limits,
+                          const Direction& in) {
     Route r;
+    r.main_road_entry = in.lanes == kMainLanes;
+    // The stop line is 1 m before the crossing road's edge.
+    r.stop_line = in.half_length - ((r.main_road_entry ? kCrossLanes : kMainLanes) * kLaneWidth + 1.0);
     r.points = std::move(points);
     r.speed_limit = std::move(limits);
     r.s.resize(r.points.size());
@@ -172,7 +176,7 @@ void Scene::BuildRoutes() {
     for (int lane = 0; lane < dir.lanes; ++lane) {
       const Eigen::Vector2d p = LaneCenter(dir, lane);
       straight_routes_.push_back(
-          add_route({p - dir.d * dir.half_length, p + dir.d * dir.half_length}, {kInf}));
+          add_route({p - dir.d * dir.half_length, p + dir.d * dir.half_length}, {kInf}, dir));
     }
   }
   // Turns: right from the outer lane into the outer lane, left from the inner into the inner.
@@ -199,7 +203,7 @@ void Scene::BuildRoutes() {
       pts.back() = b;  // exact end of the arc
       pts.push_back(p1 + out.d * out.half_length);
       limits.push_back(kInf);
-      add_route(std::move(pts), std::move(limits));
+      add_route(std::move(pts), std::move(limits), in);
     }
   }
 }
@@ -249,7 +253,7 @@ void Scene::PlaceVehicles(uint64_t* rng_state) {
     int dir, lane;
     double distance;  // before the intersection centre
   };
-  constexpr Start kAgentStarts[5] = {{0, 1, 45}, {1, 0, 40}, {2, 0, 35}, {3, 1, 45}, {0, 2, 80}};
+  constexpr Start kAgentStarts[5] = {{0, 1, 40}, {1, 0, 35}, {2, 0, 45}, {3, 1, 35}, {0, 2, 65}};
   int first_straight[4] = {0, 0, 0, 0};
   for (int k = 1; k < 4; ++k) first_straight[k] = first_straight[k - 1] + Dir(k - 1).lanes;
 
@@ -315,6 +319,14 @@ void Scene::Step() {
       if (dx <= 0 || dx > 60 || std::fabs(dy) > (b.w + o.w) / 2 + 0.4) continue;
       gap = std::min(gap, dx - (b.l + o.l) / 2);
     }
+    // A red light is a standing leader at the stop line (only before it, and only when the
+    // vehicle can still stop: closer than 3 m it drives on).
+    const Route& route = routes_[me.route];
+    const double to_stop = route.stop_line - me.s - b.l / 2;
+    if (to_stop > -0.5 && !GreenFor(route.main_road_entry, frame_.time)) {
+      const double braking = me.vehicle.speed * me.vehicle.speed / (2 * 6.0);
+      if (to_stop + 2.5 > braking - 3.0) gap = std::min(gap, to_stop + 2.5);
+    }
     const double safe = gap == kInf ? kInf : std::max(0.0, (gap - 2.5) / 1.0);
     target[i] = std::min({me.desired_speed, SpeedLimitAhead(routes_[me.route], me.s, 15.0), safe});
   }
@@ -359,6 +371,11 @@ void Scene::Step() {
 
 void Scene::AdvanceTo(int index) {
   while (frame_.index < index) Step();
+}
+
+bool Scene::GreenFor(bool main_road, double time) const {
+  const double t = std::fmod(time, 30.0);
+  return main_road ? t < 18.0 : (t >= 20.0 && t < 28.0);
 }
 
 bool Scene::OnRoad(double x, double y) const {

@@ -123,6 +123,27 @@ TEST_CASE("pose noise perturbs the reported pose by about its sigma", "[agents][
   CHECK(std::sqrt(yaw_sq / n) * 180 / M_PI == Approx(0.2).epsilon(0.15));
 }
 
+TEST_CASE("the traffic light queues the cross road on red and releases it on green", "[agents][scene]") {
+  Scene s = MakeScene(6, 60, 4);
+  auto queued = [&s] {
+    int n = 0;
+    for (const Vehicle& v : s.frame().vehicles)
+      if (std::fabs(std::cos(v.box.yaw)) < 0.2 && std::fabs(v.box.x) < 7 &&
+          std::fabs(v.box.y) > 10.5 && std::fabs(v.box.y) < 80 && v.speed < 0.5)
+        ++n;
+    return n;
+  };
+  CHECK(s.GreenFor(true, 5.0));
+  CHECK_FALSE(s.GreenFor(false, 5.0));
+  CHECK(s.GreenFor(false, 24.0));
+  CHECK_FALSE(s.GreenFor(true, 19.0));
+  s.AdvanceTo(160);  // 16 s: red for the cross road since the start
+  const int on_red = queued();
+  CHECK(on_red >= 2);
+  s.AdvanceTo(270);  // 27 s: green for 7 s
+  CHECK(queued() < on_red);
+}
+
 TEST_CASE("bad options are rejected with kInvalidArgument", "[agents][scene]") {
   SceneOptions o;
   o.num_vehicles = 10;

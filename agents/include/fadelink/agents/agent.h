@@ -52,6 +52,10 @@ struct AgentConfig {
   // "faf." (FAF fusion) and "head." (detection head).
   std::string compressor_path;
   std::string weights_path;
+  // Stream the user's own feature maps and poses from files instead of LiDAR + BevEncoder
+  // (feature_source.h). There is no ground truth for them: detection runs only with a learned
+  // head ("head." weights) and nothing is evaluated.
+  std::string features_dir;
   int domain_id = 0;
   double rate_bps = 28e6;
   double range_m = 70.0;

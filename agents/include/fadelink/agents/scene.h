@@ -3,8 +3,9 @@
 // The map is fixed: a 500 m east-west road with three lanes per direction crossing a 300 m
 // north-south road with two lanes per direction at a four-way intersection at the origin;
 // buildings line both roads and stand on all four corners, so vehicles around the corner are
-// occluded. Vehicles (cars, vans, trucks) follow lane routes (straight on, or turning left or
-// right at the intersection), keep their distance to whatever is ahead and re-enter at a road
+// occluded. A traffic light alternates the two roads. Vehicles (cars, vans, trucks) follow lane routes (straight on, or turning left or
+// right at the intersection), stop at red lights, keep their distance to whatever is ahead and
+// re-enter at a road
 // end when their route ends. A few of them are connected vehicles carrying a LiDAR; optionally
 // a roadside unit is mounted high on a pole at the south-west corner (as in DAIR-V2X).
 //
@@ -101,6 +102,10 @@ class Scene {
   // Steps until frame().index == index (no-op when already there or past).
   void AdvanceTo(int index);
 
+  // The traffic light (30 s cycle): the east-west road has green for [0, 18) s, the
+  // north-south road for [20, 28) s, all red in between.
+  bool GreenFor(bool main_road, double time) const;
+
   // True when (x, y) lies on the road surface (lanes and intersection).
   bool OnRoad(double x, double y) const;
 
@@ -117,6 +122,8 @@ class Scene {
     std::vector<double> s;            // arc length at each point
     std::vector<double> speed_limit;  // per segment (points[i] -> points[i + 1])
     double length = 0;
+    bool main_road_entry = true;  // enters the intersection from the east-west road
+    double stop_line = 0;         // arc length of the stop line before the intersection
   };
   struct Mover {
     Vehicle vehicle;
