@@ -1,6 +1,7 @@
 #include <zstd.h>
 
 #include <algorithm>
+#include <cstring>
 #include <string>
 
 #include "codec_internal.h"
@@ -138,6 +139,25 @@ void Scatter(const float* rows, const std::vector<int32_t>& cells, int channels,
   }
 }
 
+// Zero-fills a channels x H x W map and scatters [k, channels] rows into it, 16 planes at a
+// time: the group's planes are written while they are still in cache and each row's 16 values
+// are one cache line, so both sides are streamed once.
+void ZeroAndScatter(const float* rows, const std::vector<int32_t>& cells, int channels,
+                    int64_t num_cells, float* map) {
+  const int64_t k = static_cast<int64_t>(cells.size());
+  constexpr int kGroup = 16;
+  for (int c0 = 0; c0 < channels; c0 += kGroup) {
+    const int g = std::min(kGroup, channels - c0);
+    float* base = map + c0 * num_cells;
+    if (k < num_cells) std::memset(base, 0, static_cast<size_t>(g * num_cells) * sizeof(float));
+    for (int64_t i = 0; i < k; ++i) {
+      const float* row = rows + i * channels + c0;
+      float* cell = base + cells[i];
+      for (int j = 0; j < g; ++j) cell[j * num_cells] = row[j];
+    }
+  }
+}
+
 }  // namespace
 
 Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, bool expand) {
@@ -163,8 +183,7 @@ Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, b
   }
   const float* rows = s.coded.data();
   if (comp != nullptr && h.k > 0) rows = s.ExpandRows(comp, h.k, h.coded_channels);
-  if (h.k < num_cells) out->features.SetZero();
-  Scatter(rows, s.cells, out_channels, num_cells, out->features.data());
+  ZeroAndScatter(rows, s.cells, out_channels, num_cells, out->features.data());
   return OkStatus();
 }
 
