@@ -259,3 +259,75 @@ TEST_CASE("policy none still sends a header the receiver can decode", "[codec]")
 
 }  // namespace
 }  // namespace fadelink::codec
+
+namespace fadelink::codec {
+namespace {
+
+core::ConvWeights RandomConv3(int out, int in, testing::Lcg& rng) {
+  core::ConvWeights w;
+  w.kernel = 3;
+  w.weight.resize(out, in * 9);
+  w.bias.resize(out);
+  for (int64_t i = 0; i < w.weight.size(); ++i) w.weight.data()[i] = 0.3f * (rng.Uniform() - 0.5f);
+  for (int i = 0; i < out; ++i) w.bias[i] = 0.1f * rng.Uniform();
+  return w;
+}
+core::BatchNormParams RandomBn(int c, testing::Lcg& rng) {
+  core::BatchNormParams bn;
+  bn.gamma = Eigen::VectorXf::Constant(c, 1.0f);
+  bn.beta = Eigen::VectorXf::Zero(c);
+  bn.mean = Eigen::VectorXf::Zero(c);
+  bn.var = Eigen::VectorXf::Constant(c, 1.0f);
+  for (int i = 0; i < c; ++i) bn.gamma[i] += 0.2f * rng.Uniform();
+  bn.eps = 1e-3f;
+  return bn;
+}
+
+TEST_CASE("OpenCOOD NaiveCompressor (3x3, not pointwise): whole-map paths", "[codec]") {
+  const int c = 4, cp = 2, h = 6, w = 8;
+  const Maps m = MakeMaps(c, h, w, 40);
+  testing::Lcg rng(41);
+  auto naive = core::NaiveCompressor::FromLayers(RandomConv3(cp, c, rng), RandomBn(cp, rng),
+                                                 RandomConv3(c, cp, rng), RandomBn(c, rng),
+                                                 RandomConv3(c, c, rng), RandomBn(c, rng));
+  REQUIRE(naive.ok());
+  const core::ChannelCompressor* comp = naive->get();
+  EncoderOptions o;
+  o.policy = Policy::kTopK;
+  o.ratio = 0.25f;  // 12 cells
+  o.quant = Quant::kFp32;
+  o.compressor = comp;
+  auto enc = MakeEncoder(o);
+  std::vector<uint8_t> bytes;
+  REQUIRE(enc->Encode(m.input(), MakeMeta(h, w), &bytes).ok());
+  DecoderOptions dopt;
+  dopt.compressor = comp;
+  Decoder dec(dopt);
+  SparseMessage coded;
+  REQUIRE(dec.DecodeSparse(bytes, &coded).ok());
+  REQUIRE(coded.cells.size() == 12);
+  // The sender compresses the whole map and sends the selected cells of it.
+  core::Tensor z;
+  comp->CompressMap(m.features, &z);
+  for (size_t i = 0; i < 12; ++i)
+    for (int ch = 0; ch < cp; ++ch)
+      CHECK(coded.values[i * cp + ch] == z.data()[ch * h * w + coded.cells[i]]);
+  // The receiver decompresses the coded map, zero where nothing was sent.
+  core::Tensor sent(cp, h, w), expect;
+  for (size_t i = 0; i < 12; ++i)
+    for (int ch = 0; ch < cp; ++ch)
+      sent.data()[ch * h * w + coded.cells[i]] = coded.values[i * cp + ch];
+  comp->DecompressMap(sent, &expect);
+  DenseMessage dense;
+  REQUIRE(dec.DecodeDense(bytes, &dense).ok());
+  REQUIRE(dense.features.shape() == expect.shape());
+  for (int64_t i = 0; i < expect.size(); ++i) CHECK(dense.features.data()[i] == expect.data()[i]);
+  SparseMessage full;
+  REQUIRE(dec.DecodeSparse(bytes, &full, /*expand=*/true).ok());
+  for (size_t i = 0; i < 12; ++i)
+    for (int ch = 0; ch < c; ++ch)
+      CHECK(full.values[i * c + ch] == expect.data()[ch * h * w + full.cells[i]]);
+}
+
+}  // namespace
+}  // namespace fadelink::codec
