@@ -3,12 +3,14 @@
 
 #include "bench_suites.h"
 #include "fadelink/agents/codec_commands.h"
+#include "fadelink/agents/commands.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"FadeLink: foreground-aware sparse BEV feature sharing over DDS within a V2X budget"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "fadelink 0.1.0");
 
+  fadelink::agents::AddAgentCommands(app);
   fadelink::agents::AddCodecCommands(app);
 
   CLI::App* bench = app.add_subcommand("bench", "Run a benchmark suite and print its figures");
