@@ -122,8 +122,10 @@ Status HeuristicDetector::Detect(core::ConstTensorView features, double sensor_h
         closeness += 1.0 / std::max(std::min(du, dv), 0.1);
       }
       if (closeness > best_score + 1e-9) {
-        // Each sub-cell is a square: its half-diagonal projection pads the extent.
-        const double pad = 0.5 * sub * (std::fabs(c) + std::fabs(s));
+        // Extents between sub-cell centres: an object's edge lies anywhere inside its edge
+        // sub-cell, so the centre is the unbiased estimate (padding by the half sub-cell made
+        // fully seen vehicles 0.4 m too long and too wide). Thin faces get at least one sub-cell.
+        const double pad = 0.5 * sub * 0.5;
         best_score = closeness;
         best_theta = th;
         best_u0 = u0 - pad;

@@ -9,7 +9,8 @@
 //   3. Oriented box per component: the orientation (every `angle_step_deg` over 90 degrees)
 //      maximising L-shape fitting's closeness criterion (sum over sub-cells of 1 / max(d, 0.1 m),
 //      d the distance to the nearest edge of the bounding rectangle at that angle), then the
-//      bounding rectangle of the sub-cells (0.4 m squares) at that angle. A LiDAR sees only the
+//      rectangle through the outermost sub-cell centres at that angle, padded by a quarter
+//      sub-cell (an edge lies anywhere inside its sub-cell). A LiDAR sees only the
 //      sides facing it, so the box is then completed to the class prior (car 4.3 x 1.8,
 //      van 5.3 x 2.0, truck 8.5 x 2.45; class from the highest sub-cell, bev::kSubHeight) by
 //      growing it away from the ego sensor; a single short face (no longer than a vehicle's
