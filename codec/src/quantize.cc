@@ -38,7 +38,7 @@ Status Quantize(Quant quant, const float* values, int64_t k, int channels, uint8
   const size_t n = static_cast<size_t>(k) * channels;
   switch (quant) {
     case Quant::kFp32:
-      std::memcpy(out, values, n * 4);
+      if (n > 0) std::memcpy(out, values, n * 4);  // k = 0 may come with null pointers
       return OkStatus();
     case Quant::kFp16: {
       // The payload may sit at any byte offset: convert into an aligned chunk, then copy.
@@ -98,7 +98,7 @@ Status Dequantize(Quant quant, std::span<const uint8_t> in, int64_t k, int chann
   const uint8_t* p = in.data();
   switch (quant) {
     case Quant::kFp32:
-      std::memcpy(out, p, n * 4);
+      if (n > 0) std::memcpy(out, p, n * 4);  // k = 0 may come with null pointers
       for (size_t i = 0; i < n; ++i)
         if (!std::isfinite(out[i])) return NonFinite(static_cast<int64_t>(i), channels);
       return OkStatus();

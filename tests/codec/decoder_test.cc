@@ -188,6 +188,22 @@ TEST_CASE("non-finite payload values, broken zstd, oversized claims", "[codec]")
   CHECK(Dense(Valid(), 100) == StatusCode::kResourceExhausted);
 }
 
+// Fuzzer finding: an fp32 message with k = 0 passed null to memcpy in a fresh decoder (UB).
+TEST_CASE("regression: fp32 messages without cells, fresh decoder and encoder", "[codec]") {
+  MessageHeader h = BaseHeader(8, 10, 2, 0);
+  h.quant = Quant::kFp32;
+  CHECK(Sparse(Craft(h, {}, {})) == StatusCode::kOk);
+  CHECK(Dense(Craft(h, {}, {})) == StatusCode::kOk);
+  EncoderOptions o;
+  o.policy = Policy::kNone;
+  o.quant = Quant::kFp32;
+  auto enc = Encoder::Create(o);
+  REQUIRE(enc.ok());
+  const auto m = MakeMaps(2, 8, 10);
+  std::vector<uint8_t> bytes;
+  CHECK((*enc)->Encode(m.input(), MakeMeta(8, 10), &bytes).ok());
+}
+
 TEST_CASE("empty grids are refused by the encoder", "[codec]") {
   auto enc = Encoder::Create({});
   REQUIRE(enc.ok());
