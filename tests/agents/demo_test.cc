@@ -23,6 +23,9 @@ DemoConfig SmallDemo(const std::string& dir) {
   d.agent.scene.num_connected = 2;
   d.agent.scene.roadside_unit = true;
   d.agent.frames = 30;
+  // Generous: the test must pass on a loaded machine, where agents fall behind real time and
+  // an 80 ms deadline leaves nothing to fuse.
+  d.agent.deadline_ms = 300;
   d.agent.image_frames = {20};
   d.agent.output_dir = dir;
   return d;
