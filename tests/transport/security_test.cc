@@ -670,10 +670,7 @@ TamperResult SendTampered(const SecurityConfig& writer_config,
   if (!writer.WriteBev(1, 0)) return result;
   std::optional<WireTap::Held> held;
   WaitFor([&] { return (held = tap->Take()).has_value(); }, std::chrono::seconds(5));
-  if (!held) {
-    for (auto& [port, c] : tap->Counts()) UNSCOPED_INFO("port " << port << ": " << c.datagrams << " datagrams, " << c.bytes << " B");
-    return result;
-  }
+  if (!held) return result;
   result.held = true;
 
   held->bytes[held->bytes.size() / 2] ^= 0x5a;
@@ -791,4 +788,30 @@ TEST_CASE("DDS-Security adds SecurityOverhead::kBytesPerDatagram to every data d
     CHECK(secured.bytes ==
           fadelink::transport::SecuredWireBytes(plain.bytes, plain.datagrams));
   }
+}
+
+TEST_CASE("secured fragments are SecurityOverhead::kFragmentReserveBytes smaller",
+          "[transport][security]") {
+  const TestPki& pki = RequirePki();
+  // Payload bytes that make a SparseBev of `serialized` bytes (CDR + 4 B encapsulation).
+  auto payload_for = [](uint32_t serialized) {
+    fadelink::msg::SparseBev empty;
+    return serialized - static_cast<uint32_t>(
+                            fadelink::msg::SparseBev::getCdrSerializedSize(empty) + 4);
+  };
+  const uint32_t largest = fadelink::transport::WireModel{}.FragmentSize() -
+                           fadelink::transport::SecurityOverhead::kFragmentReserveBytes;
+  constexpr int kCount = 3;
+  const WireBytes fits = MeasureWire(pki.Agent("vehicle_1"), pki.Agent("vehicle_2"),
+                                     payload_for(largest), kCount);
+  const WireBytes over = MeasureWire(pki.Agent("vehicle_1"), pki.Agent("vehicle_2"),
+                                     payload_for(largest + 1), kCount);
+  const WireBytes plain = MeasureWire(SecurityConfig{}, SecurityConfig{},
+                                      payload_for(largest + 1), kCount);
+  REQUIRE(fits.received == kCount);
+  REQUIRE(over.received == kCount);
+  REQUIRE(plain.received == kCount);
+  CHECK(fits.datagrams == kCount);       // the largest secured sample in one datagram
+  CHECK(over.datagrams == 2 * kCount);   // one byte more: two fragments
+  CHECK(plain.datagrams == kCount);      // unsecured, the same sample still fits
 }

@@ -64,19 +64,25 @@ struct SecurityConfig {
 [[nodiscard]] Status ApplySecurity(const SecurityConfig& config,
                                    eprosima::fastdds::dds::DomainParticipantQos& qos);
 
-// Bytes DDS-Security adds to every UDP datagram that carries a sample (DATA) or a fragment of
-// one (DATA_FRAG), with the governance of scripts/make-security.sh (data ENCRYPT, metadata
-// SIGN, rtps NONE) and AES-GCM-GMAC without origin authentication: Fast DDS 2.9 encrypts each
-// fragment's payload and wraps each submessage, so the overhead is per datagram, the number
-// of datagrams is unchanged, and it does not depend on the number of readers. Measured, not
-// derived: the test "DDS-Security adds SecurityOverhead::kBytesPerDatagram to every data
-// datagram" compares captured datagrams with and without security, and `fadelink bench
-// security` prints the figure. UDP/IP headers (28 B) are not included.
+// What DDS-Security changes on the wire, with the governance of scripts/make-security.sh (data
+// ENCRYPT, metadata SIGN, rtps NONE) and AES-GCM-GMAC without origin authentication. Measured,
+// not derived: tests/transport/security_test.cc checks both against captured datagrams and
+// `fadelink bench security` prints the first.
 struct SecurityOverhead {
+  // Added to every UDP datagram carrying a sample (DATA) or a fragment of one (DATA_FRAG):
+  // Fast DDS 2.9 encrypts each fragment's payload and wraps each submessage, so it does not
+  // depend on the payload size or the number of readers (no per-receiver MACs). Excludes
+  // UDP/IP headers. Heartbeats and acknacks grow too (signed), by a few tens of bytes.
   static constexpr uint32_t kBytesPerDatagram = 140;
+  // Fast DDS reserves room for the worst-case security headers when it sizes fragments: a
+  // secured writer's largest unfragmented sample and its fragments are this much smaller
+  // (WireModel::FragmentSize() - 292), so a sample just below the plain limit takes one
+  // more datagram when secured.
+  static constexpr uint32_t kFragmentReserveBytes = 292;
 };
 
-// UDP payload bytes of a sample with security on, given its unsecured bytes and datagrams.
+// UDP payload bytes of a secured sample sent in `datagrams` datagrams, from the unsecured bytes
+// of the same split (near a fragment boundary, split with the secured fragment size first).
 constexpr uint64_t SecuredWireBytes(uint64_t unsecured_bytes, uint64_t datagrams) {
   return unsecured_bytes + datagrams * SecurityOverhead::kBytesPerDatagram;
 }
