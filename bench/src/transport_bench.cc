@@ -192,6 +192,12 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow) {
   const int64_t period = static_cast<int64_t>(1e9 / rate);
   int64_t tick = Now();
   for (int i = 0; i < count; ++i) {
+    // The bare writer and FadeLink send half a period apart (never overlapping) and swap order
+    // every message; on odd messages the bare writer sends the previous encode (same size).
+    if (i % 2 == 1) {
+      (*bare)->Write(static_cast<uint32_t>(i), bytes).IgnoreError();
+      std::this_thread::sleep_for(std::chrono::nanoseconds(period / 2));
+    }
     // FadeLink: stamp at encode start, encode, publish.
     meta.frame_seq = static_cast<uint32_t>(i);
     meta.timestamp_ns = Now();
@@ -203,9 +209,10 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow) {
     message_bytes = bytes.size();
     const auto h = fc::Decoder::PeekHeader(bytes);
     (*p)->Publish(ft::HeaderFromCodec(*h), bytes).IgnoreError();
-    // Half a period later the bare writer sends the same bytes (they never overlap).
-    std::this_thread::sleep_for(std::chrono::nanoseconds(period / 2));
-    (*bare)->Write(static_cast<uint32_t>(i), bytes).IgnoreError();
+    if (i % 2 == 0) {
+      std::this_thread::sleep_for(std::chrono::nanoseconds(period / 2));
+      (*bare)->Write(static_cast<uint32_t>(i), bytes).IgnoreError();
+    }
     tick += period;
     std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(0, tick - Now())));
   }

@@ -344,6 +344,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
   mutable std::mutex queue_mu;
   mutable std::condition_variable queue_cv;
   std::priority_queue<Pending, std::vector<Pending>, std::greater<>> queue;
+  std::vector<std::vector<uint8_t>> spare_buffers;  // delivered payloads, reused by takes
   bool delivering = false;
   bool stop = false;
   std::thread delivery_thread;
@@ -493,10 +494,15 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
     p.dds_arrival_ns = now;
     p.header = std::move(header);
     // Always hand over to the delivery thread: a slow callback (decode) on Fast DDS's receive
-    // thread lets the socket buffer overflow and large samples need repairs.
-    p.payload = std::move(m.payload());
+    // thread lets the socket buffer overflow and large samples need repairs. The payload is
+    // swapped with a recycled buffer so the next take deserialises into warm memory.
     {
       std::lock_guard<std::mutex> lock(queue_mu);
+      p.payload.swap(m.payload());
+      if (!spare_buffers.empty()) {
+        m.payload().swap(spare_buffers.back());
+        spare_buffers.pop_back();
+      }
       queue.push(std::move(p));
     }
     queue_cv.notify_all();
@@ -539,6 +545,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
       lock.unlock();
       Deliver(p, p.payload);
       lock.lock();
+      if (spare_buffers.size() < 4) spare_buffers.push_back(std::move(p.payload));
       delivering = false;
       queue_cv.notify_all();
     }
