@@ -11,6 +11,7 @@ packages=(
   libpng-dev clang-14 libfuzzer-14-dev libclang-rt-14-dev
   iproute2 openssl ccache
   tshark  # tests/transport/capture_check.sh: the on-air byte count against a packet capture
+  python3-matplotlib  # bench all: plots of the report (bench/python/plot_report.py)
 )
 if [[ "${1:-}" == "--with-torch" ]]; then packages+=(python3-torch python3-numpy); fi
 

@@ -102,3 +102,14 @@ set_tests_properties(security:remove-pki PROPERTIES FIXTURES_CLEANUP fadelink_se
 catch_discover_tests(fadelink_security_tests TEST_PREFIX "security:"
   PROPERTIES LABELS security RESOURCE_LOCK fadelink_security TIMEOUT 120
   FIXTURES_REQUIRED fadelink_security_pki ENVIRONMENT FADELINK_SECURITY_PKI=${fadelink_security_pki})
+
+# bench all --quick end to end (tests/bench/all_bench_smoke.cmake): results.jsonl and report.md
+# exist and carry the bandwidth relation table. Serial: its suites start DDS participants and
+# time things, and its budget assumes the machine is not running other tests.
+if(TARGET fadelink)
+  add_test(NAME bench:all_quick
+    COMMAND ${CMAKE_COMMAND} -DFADELINK=$<TARGET_FILE:fadelink>
+            -DOUT=${CMAKE_CURRENT_BINARY_DIR}/bench_all_quick -DBUDGET=75
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/bench/all_bench_smoke.cmake)
+  set_tests_properties(bench:all_quick PROPERTIES LABELS bench TIMEOUT 150 RUN_SERIAL TRUE)
+endif()

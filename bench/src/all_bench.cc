@@ -225,16 +225,22 @@ class Progress {
 // every byte of its input (or output) can go on one core.
 
 struct MemoryFloor {
+  // At the dense OPV2V map's size (256 x 48 x 176 fp32 = 8.65 MB), buffers reused as the codec
+  // reuses its own (cache-resident where the cache holds them): the floor the codec is held to.
   double memcpy_gbps = 0, read_gbps = 0, fill_gbps = 0;
   size_t bytes = 0;
+  // Over buffers far beyond the last-level cache: DRAM bandwidth.
+  double dram_memcpy_gbps = 0, dram_read_gbps = 0, dram_fill_gbps = 0;
+  size_t dram_bytes = 0;
 };
 
-MemoryFloor MeasureMemoryFloor(bool quick) {
-  MemoryFloor f;
-  f.bytes = size_t{quick ? 64 : 256} << 20;  // beyond the last-level cache (32 MiB)
-  const size_t n = f.bytes / sizeof(float);
+struct Bandwidths {
+  double memcpy_gbps, read_gbps, fill_gbps;
+};
+
+Bandwidths MeasureBandwidths(size_t bytes, int reps) {
+  const size_t n = bytes / sizeof(float);
   std::vector<float> a(n, 1.0f), b(n, 0.0f);
-  const int reps = quick ? 3 : 8;
   auto best = [&](auto&& fn) {
     double best_s = 1e30;
     for (int r = 0; r < reps; ++r) {
@@ -242,19 +248,35 @@ MemoryFloor MeasureMemoryFloor(bool quick) {
       fn();
       best_s = std::min(best_s, Seconds(t0));
     }
-    return static_cast<double>(f.bytes) / best_s / 1e9;
+    return static_cast<double>(bytes) / best_s / 1e9;
   };
-  f.memcpy_gbps = best([&] { std::memcpy(b.data(), a.data(), f.bytes); });
+  Bandwidths out{};
+  out.memcpy_gbps = best([&] { std::memcpy(b.data(), a.data(), bytes); });
   volatile float sink = 0;
-  f.read_gbps = best([&] {
+  out.read_gbps = best([&] {
     float acc[16] = {};
     for (size_t i = 0; i + 16 <= n; i += 16) {
       for (int j = 0; j < 16; ++j) acc[j] += a[i + j];
     }
     sink = std::accumulate(acc, acc + 16, 0.0f);
   });
-  f.fill_gbps = best([&] { std::memset(b.data(), 0, f.bytes); });
+  out.fill_gbps = best([&] { std::memset(b.data(), 0, bytes); });
   (void)sink;
+  return out;
+}
+
+MemoryFloor MeasureMemoryFloor(bool quick) {
+  MemoryFloor f;
+  f.bytes = size_t{256} * 48 * 176 * sizeof(float);
+  const Bandwidths hot = MeasureBandwidths(f.bytes, quick ? 20 : 60);
+  f.memcpy_gbps = hot.memcpy_gbps;
+  f.read_gbps = hot.read_gbps;
+  f.fill_gbps = hot.fill_gbps;
+  f.dram_bytes = (quick ? size_t{128} : size_t{512}) << 20;
+  const Bandwidths dram = MeasureBandwidths(f.dram_bytes, quick ? 2 : 5);
+  f.dram_memcpy_gbps = dram.memcpy_gbps;
+  f.dram_read_gbps = dram.read_gbps;
+  f.dram_fill_gbps = dram.fill_gbps;
   return f;
 }
 
@@ -560,7 +582,7 @@ void RunSuites(CLI::App& bench, Run* run) {
   const std::string self = SelfExe();
   Progress progress(run->start);
   // The peer, plotting and the report need about this much of the quick budget at the end.
-  const double reserve_s = run->opt.no_peer ? 8.0 : 18.0;
+  const double reserve_s = run->opt.no_peer ? 10.0 : 28.0;
   for (size_t i = 0; i < todo.size(); ++i) {
     const std::string& name = todo[i];
     SuiteRun sr;
@@ -632,7 +654,8 @@ void RunSuites(CLI::App& bench, Run* run) {
     } else if (cr.timed_out) {
       sr.status = "timeout";
       sr.detail = "stopped after " + Num(timeout, "%.0f") + " s" +
-                  (run->opt.quick && !sr.quick_flag ? " (the suite has no --quick option)" : "") +
+                  (run->opt.quick && !sr.quick_flag ? " (the suite has no --quick option" +
+                   (quick_args.empty() ? std::string(")") : "; ran with " + quick_args + ")") : "") +
                   "; records so far kept";
     } else if (cr.exit_code == 0) {
       sr.status = "ok";
@@ -654,7 +677,7 @@ void RunSuites(CLI::App& bench, Run* run) {
 }
 
 void RunPeer(Run* run) {
-  const int reps = run->opt.quick ? 30 : 200;
+  const int reps = run->opt.quick ? 20 : 200;
   std::fprintf(stderr, "[peer] FadeLink codec pipeline, %d reps per shape and ratio...\n", reps);
   for (json& j : TimeFadeLinkPipeline(reps)) run->records.push_back(std::move(j));
   const std::string script = PythonDir() + "/codec_peer.py";
@@ -741,6 +764,7 @@ std::vector<json> CodecVsFloor(const Run& run, const json& floor) {
   if (floor.is_null()) return out;
   for (const json& r : run.by_suite("codec")) {
     if (!r.contains("encode_us") || !r.contains("shape") || !r.contains("k")) continue;
+    if (r.value("policy", "") == "none") continue;  // sends nothing: no throughput to speak of
     int c = 0, h = 0, w = 0;
     if (std::sscanf(r.value("shape", "").c_str(), "%dx%dx%d", &c, &h, &w) != 3) {
       // Shapes named like "opv2v" carry their dimensions elsewhere.
@@ -931,7 +955,11 @@ void WriteReport(Run* run, const json& floor, double total_s) {
   std::vector<json> capacity, transport_other;
   for (const json& r : run->by_suite("transport")) {
     const std::string tag = r.value("test", "") + r.value("kind", "") + r.value("bench", "") + r.value("what", "");
-    (tag.find("capacity") != std::string::npos ? capacity : transport_other).push_back(r);
+    if (tag.find("capacity") != std::string::npos) {
+      capacity.push_back(r);
+    } else {
+      transport_other.push_back(r);
+    }
   }
   Plot(md, plots, "capacity", "no capacity records from the transport suite");
   if (!capacity.empty()) md << MarkdownTable(capacity, 40, 12, {"suite", "_suite_run"}) << "\n";
@@ -958,9 +986,13 @@ void WriteReport(Run* run, const json& floor, double total_s) {
     }
     md << "\n";
   }
-  if (!transport_other.empty()) {
+  std::vector<json> transport_rest;
+  for (const json& r : transport_other) {
+    if (r.value("test", "") != "latency") transport_rest.push_back(r);
+  }
+  if (!transport_rest.empty()) {
     std::vector<json> slim;
-    for (json r : transport_other) {
+    for (json r : transport_rest) {
       for (auto it = r.begin(); it != r.end();) it = it.value().is_array() ? r.erase(it) : std::next(it);
       slim.push_back(r);
     }
@@ -970,9 +1002,13 @@ void WriteReport(Run* run, const json& floor, double total_s) {
   // Codec against the floor.
   md << "## Codec throughput against the memory-bandwidth floor\n\n";
   if (!floor.is_null()) {
-    md << "Measured in this run on one core over " << floor.value("bytes", 0) / (1 << 20) << " MiB buffers: memcpy "
+    md << "Measured in this run on one core, best of many repeats. The floor: buffers of the dense OPV2V map's size ("
+       << Num(floor.value("bytes", 0.0) / 1e6, "%.2f") << " MB), reused as the codec reuses its own: memcpy "
        << Num(floor.value("memcpy_gbps", 0.0), "%.1f") << " GB/s, streaming read " << Num(floor.value("read_gbps", 0.0), "%.1f")
-       << " GB/s, zero fill " << Num(floor.value("fill_gbps", 0.0), "%.1f") << " GB/s.\n\n";
+       << " GB/s, zero fill " << Num(floor.value("fill_gbps", 0.0), "%.1f") << " GB/s. DRAM (" << floor.value("dram_bytes", 0) / (1 << 20)
+       << " MiB buffers): memcpy " << Num(floor.value("dram_memcpy_gbps", 0.0), "%.1f") << ", read "
+       << Num(floor.value("dram_read_gbps", 0.0), "%.1f") << ", fill " << Num(floor.value("dram_fill_gbps", 0.0), "%.1f")
+       << " GB/s.\n\n";
   }
   Plot(md, plots, "codec_floor", "the codec suite gave no timing records");
   const std::vector<json> vs_floor = CodecVsFloor(*run, floor);
@@ -1063,7 +1099,9 @@ int RunAll(CLI::App& bench, Options opt) {
   std::fprintf(stderr, "[floor] memory bandwidth...\n");
   const MemoryFloor mf = MeasureMemoryFloor(opt.quick);
   const json floor = {{"suite", "all"}, {"kind", "memory_floor"}, {"bytes", mf.bytes},
-                      {"memcpy_gbps", mf.memcpy_gbps}, {"read_gbps", mf.read_gbps}, {"fill_gbps", mf.fill_gbps}};
+                      {"memcpy_gbps", mf.memcpy_gbps}, {"read_gbps", mf.read_gbps}, {"fill_gbps", mf.fill_gbps},
+                      {"dram_bytes", mf.dram_bytes}, {"dram_memcpy_gbps", mf.dram_memcpy_gbps},
+                      {"dram_read_gbps", mf.dram_read_gbps}, {"dram_fill_gbps", mf.dram_fill_gbps}};
   run.records.push_back(floor);
 
   RunSuites(bench, &run);

@@ -16,5 +16,9 @@ void AddCodecSuite(CLI::App& bench);
 void AddTransportSuite(CLI::App& bench);
 // `bench model`: FAF (sparse, dense) and FCA at the OPV2V shape against PyTorch (model_bench.cc).
 void AddModelSuite(CLI::App& bench);
+// `bench bandwidth`: bytes per frame per method and the paper's relation (bandwidth_bench.cc).
+void AddBandwidthSuite(CLI::App& bench);
+// `bench all`: every registered suite as a child process, then report.md (all_bench.cc).
+void AddAllSuite(CLI::App& bench);
 
 }  // namespace fadelink::bench

@@ -20,6 +20,8 @@ int main(int argc, char** argv) {
   fadelink::bench::AddCodecSuite(*bench);
   fadelink::bench::AddTransportSuite(*bench);
   fadelink::bench::AddModelSuite(*bench);
+  fadelink::bench::AddBandwidthSuite(*bench);
+  fadelink::bench::AddAllSuite(*bench);
 
   CLI11_PARSE(app, argc, argv);
   return 0;
