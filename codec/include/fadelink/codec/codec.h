@@ -5,6 +5,8 @@
 // Thread safety: an Encoder or Decoder is a reusable context for one thread at a time; distinct
 // objects are independent. After the first few messages of a given shape, Encode / Decode*
 // allocate nothing (the output buffers keep their capacity; tests/codec/alloc_test.cc proves it).
+// Exceptions: cbp (a training-time policy) lets Eigen allocate its GEMM workspace, and the
+// smoothing policies inherit one allocation per call from core::GaussianSmooth.
 #pragma once
 
 #include <cstdint>
@@ -73,8 +75,10 @@ struct EncoderOptions {
   std::optional<float> threshold;
   Quant quant = Quant::kFp16;
   int zstd_level = 0;  // 0: off; 1..22: try zstd, keep it only when the body shrinks
-  // > 0: rate control. k becomes the largest prefix of the policy's ranking whose whole message
-  // (header, index section, payload, checksum) is <= byte_budget bytes.
+  // > 0: rate control. k becomes the largest prefix of the policy's selection (never more than
+  // the ratio / threshold allow; set ratio = 1 for a budget-only cap) whose whole message
+  // (header, index section, payload, checksum) is <= byte_budget bytes. Planned without zstd,
+  // which can only make the message smaller.
   size_t byte_budget = 0;
   // C -> C' on the sender; nullptr = identity (C' = C). Not owned; must outlive the encoder.
   const core::ChannelCompressor* compressor = nullptr;
