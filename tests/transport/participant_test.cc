@@ -297,12 +297,14 @@ TEST_CASE("agents in two network namespaces over a tbf 28 Mbit/s veth", "[transp
   std::vector<Child> kids;
   kids.push_back(Spawn({"/usr/sbin/ip", "netns", "exec", net.a, FADELINK_TRANSPORT_PEER, "--id", "1", "--domain",
                         std::to_string(domain), "--agents", "2", "--frames", std::to_string(frames), "--x", "0",
-                        "--interface", "10.77.0.1", "--peer", "10.77.0.2"},
+                        "--interface", "10.77.0.1", "--peer", "10.77.0.2", "--profile", "reliable"},
                        "n0"));
   kids.push_back(Spawn({"/usr/sbin/ip", "netns", "exec", net.b, FADELINK_TRANSPORT_PEER, "--id", "2", "--domain",
                         std::to_string(domain), "--agents", "2", "--frames", std::to_string(frames), "--x", "20",
-                        "--interface", "10.77.0.2", "--peer", "10.77.0.1"},
+                        "--interface", "10.77.0.2", "--peer", "10.77.0.1", "--profile", "reliable"},
                        "n1"));
+  // Reliable profile: a budget-sized message is ~9 fragments, and over a real link one lost
+  // fragment would lose the whole best-effort sample; the qdisc must still drop nothing.
   const auto results = Collect(kids, 60);
   CheckRun(results, 2, frames, false);
   // The kernel-shaped link dropped nothing and carried at least the budgeted payloads.
