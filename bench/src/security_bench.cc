@@ -336,8 +336,10 @@ int RunSuite(const Options& opt) {
     fadelink::msg::SparseBev probe;
     probe.payload().resize(size.bytes);
     const uint64_t serialized = fadelink::msg::SparseBev::getCdrSerializedSize(probe) + 4;
+    transport::WireModel secured_wire;
+    secured_wire.fragment_reserve_bytes += transport::SecurityOverhead::kFragmentReserveBytes;
     const double predicted = static_cast<double>(
-        transport::SecuredWireBytes(0, transport::WireModel{}.Datagrams(serialized).size()));
+        transport::SecuredWireBytes(0, secured_wire.Datagrams(serialized).size()));
     for (const auto& [mode, res] : {std::pair{"plain", &plain}, std::pair{"secured", &secured}}) {
       if (!res->ok) ++failures;
       const double with_ip = res->bytes_per_msg + 28.0 * res->datagrams_per_msg;
