@@ -64,13 +64,13 @@ bool ShapeElements(std::span<const int64_t> shape, int64_t* elements) {
   return true;
 }
 
-std::string ShapeString(std::span<const int64_t> shape) {
-  std::string s = "[";
+std::string JoinDims(std::span<const int64_t> shape) {
+  std::string s;
   for (size_t i = 0; i < shape.size(); ++i) {
     if (i > 0) s += ", ";
     s += std::to_string(shape[i]);
   }
-  return s + "]";
+  return s;
 }
 
 Status WriteFileBytes(const std::string& path, std::span<const uint8_t> bytes) {

@@ -31,8 +31,10 @@ class MappedFile {
 
 // Product of non-negative dims (1 for an empty shape); false when it overflows int64.
 bool ShapeElements(std::span<const int64_t> shape, int64_t* elements);
+// "2, 3, 4": the dims joined for messages and headers.
+std::string JoinDims(std::span<const int64_t> shape);
 // "[2, 3, 4]" for messages.
-std::string ShapeString(std::span<const int64_t> shape);
+inline std::string ShapeString(std::span<const int64_t> shape) { return "[" + JoinDims(shape) + "]"; }
 
 // Writes `bytes` to `path`, replacing it; kIoError naming the path on any failure.
 Status WriteFileBytes(const std::string& path, std::span<const uint8_t> bytes);

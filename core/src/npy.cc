@@ -145,14 +145,9 @@ uint32_t LoadLe(const uint8_t* p, int bytes) {
   return v;
 }
 
-std::string DescribeShapeTuple(std::span<const int64_t> shape) {
-  std::string s = "(";
-  for (size_t i = 0; i < shape.size(); ++i) {
-    if (i > 0) s += ", ";
-    s += std::to_string(shape[i]);
-  }
-  if (shape.size() == 1) s += ",";
-  return s + ")";
+// Python's repr of the shape tuple: "()", "(5,)", "(2, 3)".
+std::string ShapeTuple(std::span<const int64_t> shape) {
+  return "(" + internal::JoinDims(shape) + (shape.size() == 1 ? ",)" : ")");
 }
 
 }  // namespace
@@ -258,7 +253,7 @@ StatusOr<std::vector<uint8_t>> SerializeNpy(std::span<const int64_t> shape,
                   "npy shape " + internal::ShapeString(shape) + " does not hold " +
                       std::to_string(values.size()) + " values");
   std::string dict = std::string("{'descr': '") + (as_half ? "<f2" : "<f4") +
-                     "', 'fortran_order': False, 'shape': " + DescribeShapeTuple(shape) + ", }";
+                     "', 'fortran_order': False, 'shape': " + ShapeTuple(shape) + ", }";
   // NumPy's layout, byte for byte: spare spaces so the first dim can grow in place, then padding
   // that ends the header with '\n' at a multiple of 64 (a full 64 when already aligned).
   if (!shape.empty()) dict.append(kGrowthDigits - std::to_string(shape[0]).size(), ' ');
