@@ -7,6 +7,7 @@ add_executable(fadelink
   src/codec_bench.cc
   src/transport_bench.cc
   src/model_bench.cc
+  src/detection_bench.cc
   src/bandwidth_bench.cc
   src/all_bench.cc
 )

@@ -18,6 +18,8 @@ void AddTransportSuite(CLI::App& bench);
 void AddModelSuite(CLI::App& bench);
 // `bench bandwidth`: bytes per frame per method and the paper's relation (bandwidth_bench.cc).
 void AddBandwidthSuite(CLI::App& bench);
+// `bench detection`: AP and bytes per frame per method through agent processes (detection_bench.cc).
+void AddDetectionSuite(CLI::App& bench);
 // `bench all`: every registered suite as a child process, then report.md (all_bench.cc).
 void AddAllSuite(CLI::App& bench);
 

@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   fadelink::bench::AddCodecSuite(*bench);
   fadelink::bench::AddTransportSuite(*bench);
   fadelink::bench::AddModelSuite(*bench);
+  fadelink::bench::AddDetectionSuite(*bench);
   fadelink::bench::AddBandwidthSuite(*bench);
   fadelink::bench::AddAllSuite(*bench);
 
