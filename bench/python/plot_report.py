@@ -205,7 +205,9 @@ def plot_codec_floor(plt, records, out):
         axes = [axes]
     for ax, shape in zip(axes, shapes):
         sub = [r for r in sel if r.get("shape") == shape]
-        labels = [f"{r.get('policy')} {100 * (r.get('ratio') or 0):.0f}%" for r in sub]
+        labels = [f"{r.get('policy')} {100 * (r.get('ratio') or 0):.0f}%"
+                  + (f" C'={r['coded_channels']}" if r.get("coded_channels") not in (None, 256) else "")
+                  for r in sub]
         xs = range(len(sub))
         ax.bar([x - 0.2 for x in xs], [r.get("encode_gbps", 0) for r in sub], width=0.4, label="encode")
         ax.bar([x + 0.2 for x in xs], [r.get("decode_dense_gbps", 0) for r in sub], width=0.4,

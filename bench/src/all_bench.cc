@@ -55,7 +55,8 @@ const std::set<std::string> kExpected = {"core", "codec", "model", "transport",
 // each passed only when the suite's --help lists it.
 const std::map<std::string, std::vector<std::pair<std::string, std::string>>> kQuickFallback = {
     {"codec", {{"--iters", "3"}, {"--cbp-iters", "1"}, {"--quant", "fp16"}}},
-    {"model", {{"--frames", "3"}}},
+    {"model", {{"--frames", "3"}, {"--no-torch", ""}}},
+    {"detection", {{"--seeds", "1"}, {"--ratios", "0.01"}, {"--frames", "5"}}},
 };
 
 struct Options {
@@ -272,8 +273,8 @@ MemoryFloor MeasureMemoryFloor(bool quick) {
   f.memcpy_gbps = hot.memcpy_gbps;
   f.read_gbps = hot.read_gbps;
   f.fill_gbps = hot.fill_gbps;
-  f.dram_bytes = (quick ? size_t{128} : size_t{512}) << 20;
-  const Bandwidths dram = MeasureBandwidths(f.dram_bytes, quick ? 2 : 5);
+  f.dram_bytes = size_t{quick ? 128u : 256u} << 20;
+  const Bandwidths dram = MeasureBandwidths(f.dram_bytes, quick ? 2 : 3);
   f.dram_memcpy_gbps = dram.memcpy_gbps;
   f.dram_read_gbps = dram.read_gbps;
   f.dram_fill_gbps = dram.fill_gbps;
@@ -612,8 +613,8 @@ void RunSuites(CLI::App& bench, Run* run) {
       for (const auto& [flag, value] : kQuickFallback.at(name)) {
         if (help.find(flag + " ") == std::string::npos && help.find(flag + "\n") == std::string::npos) continue;
         argv.push_back(flag);
-        argv.push_back(value);
-        quick_args += (quick_args.empty() ? "" : " ") + flag + " " + value;
+        if (!value.empty()) argv.push_back(value);
+        quick_args += (quick_args.empty() ? "" : " ") + flag + (value.empty() ? "" : " " + value);
       }
     }
     sr.quick_args = quick_args;
@@ -780,7 +781,7 @@ std::vector<json> CodecVsFloor(const Run& run, const json& floor) {
     // Dense decode writes the C x H x W map and the mask; sparse decode writes k cells.
     const double dense_bytes = static_cast<double>(c) * cells * 4 + cells * 4 + bytes;
     json o = {{"shape", r["shape"]}, {"policy", r.value("policy", "")}, {"ratio", r.value("ratio", 0.0)},
-              {"quant", r.value("quant", "")}, {"bytes", bytes}};
+              {"quant", r.value("quant", "")}, {"coded_channels", r.value("coded_channels", c)}, {"bytes", bytes}};
     auto gbps = [](double b, double us) { return us > 0 ? b / (us * 1e-6) / 1e9 : 0.0; };
     const double enc = gbps(enc_bytes, r.value("encode_us", 0.0));
     o["encode_gbps"] = enc;
