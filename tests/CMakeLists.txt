@@ -8,6 +8,7 @@ add_executable(fadelink_core_tests
   core/safetensors_test.cc
   core/npy_test.cc
   core/half_test.cc
+  core/tensor_test.cc
   core/ops_test.cc
   core/confidence_test.cc
   core/fca_test.cc
