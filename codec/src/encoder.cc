@@ -155,10 +155,17 @@ Status Encoder::Encode(const EncodeInput& input, const MessageMeta& meta,
   const bool pointwise = comp == nullptr || comp->is_pointwise();
   if (pointwise) {
     s.gathered.resize(static_cast<size_t>(rows) * channels);
-    for (int c = 0; c < channels; ++c) {
-      const float* plane = f.data() + c * num_cells;
-      float* dst = s.gathered.data() + c;
-      for (int64_t i = 0; i < k; ++i) dst[i * channels] = plane[s.cells[i]];
+    // 16 planes at a time: each row's 16 values are one cache line and the 16 planes are read
+    // as streams (a plain channel-outer loop misses the cache on every write for large k).
+    constexpr int kGroup = 16;
+    for (int c0 = 0; c0 < channels; c0 += kGroup) {
+      const int g = std::min(kGroup, channels - c0);
+      const float* base = f.data() + c0 * num_cells;
+      for (int64_t i = 0; i < k; ++i) {
+        const float* cell = base + s.cells[i];
+        float* row = s.gathered.data() + i * channels + c0;
+        for (int j = 0; j < g; ++j) row[j] = cell[j * num_cells];
+      }
     }
     std::fill(s.gathered.begin() + k * channels, s.gathered.begin() + rows * channels, 0.0f);
     // NaN / Inf: only the cells that go out are read; a non-finite one is refused.
