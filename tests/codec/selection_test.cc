@@ -243,7 +243,8 @@ TEST_CASE("selection input errors carry specific codes", "[codec]") {
   CHECK((*enc)->Select(in, &sel).code() == StatusCode::kInvalidArgument);
   o.policy = Policy::kCosdh;
   REQUIRE((*enc)->SetOptions(o).ok());
-  in = MakeMaps(2, 4, 5).input();
+  const Maps fresh = MakeMaps(2, 4, 5);  // the views borrow it: it must outlive them
+  in = fresh.input();
   in.receiver_density = {};
   CHECK((*enc)->Select(in, &sel).code() == StatusCode::kInvalidArgument);
 
