@@ -51,6 +51,7 @@ target_link_libraries(fadelink_codec_alloc_tests PRIVATE fadelink::codec fadelin
 catch_discover_tests(fadelink_codec_alloc_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
 
 add_executable(fadelink_agents_tests
+  agents/codec_commands_test.cc
   agents/scene_test.cc
   agents/lidar_test.cc
   agents/bev_encoder_test.cc
