@@ -9,12 +9,13 @@
 #
 # Usage: scripts/soak.sh [--binary PATH] [--minutes M] [--connected N] [--output DIR]
 #                        [--domain D] [--interval S] [--warmup S] [-- extra demo options...]
+#        scripts/soak.sh --analyze DIR [--warmup S]   (report on a finished run again)
 #   e.g. scripts/soak.sh --binary build/release/bench/fadelink -- --rsu
 set -euo pipefail
 
 die() { echo "soak: $*" >&2; exit 1; }
 bin=build/release/bench/fadelink minutes=10 connected=5 out=results/soak domain=91
-interval=5 warmup=60 extra=()
+interval=5 warmup=60 extra=() analyze_only=0
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --binary) bin=$2; shift 2 ;;
@@ -24,11 +25,13 @@ while [[ $# -gt 0 ]]; do
     --domain) domain=$2; shift 2 ;;
     --interval) interval=$2; shift 2 ;;
     --warmup) warmup=$2; shift 2 ;;
+    --analyze) out=$2; analyze_only=1; shift 2 ;;
     --) shift; extra=("$@"); break ;;
     -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
     *) die "unknown option $1" ;;
   esac
 done
+if ((analyze_only == 0)); then
 [[ -x "$bin" ]] || die "$bin is not an executable (build the fadelink CLI or pass --binary)"
 [[ "$minutes" =~ ^[0-9]+$ && "$minutes" -ge 1 ]] || die "--minutes must be a positive integer"
 frames=$((minutes * 600))
@@ -45,13 +48,15 @@ while kill -0 "$demo" 2>/dev/null; do
   now=$(date +%s.%N)
   t=$(awk -v a="$start" -v b="$now" 'BEGIN { printf "%.1f", b - a }')
   for pid in $(pgrep -P "$demo" || true); do
-    id=$(tr '\0' ' ' <"/proc/$pid/cmdline" 2>/dev/null | sed -n 's/.*--id \([0-9]*\).*/\1/p')
+    # An agent may exit between pgrep and these reads: tolerate it.
+    id=$( (tr '\0' ' ' 2>/dev/null <"/proc/$pid/cmdline" || true) | sed -n 's/.*--id \([0-9]*\).*/\1/p')
     rss=$(awk '/^VmRSS:/ { print $2 }' "/proc/$pid/status" 2>/dev/null || true)
     [[ -n "$id" && -n "$rss" ]] && echo "$t,$id,$pid,$rss" >>"$out/rss.csv"
   done
   sleep "$interval"
 done
 wait "$demo" || echo "soak: demo exited with status $?" >&2
+fi
 
 /usr/bin/python3 - "$out" "$warmup" <<'EOF'
 import csv, json, re, sys
