@@ -290,6 +290,13 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
     inbox.Put(m.header.sender, m.header.sequence, std::move(in));
   };
   pc.network.shared_memory = false;
+  if (!config.security_dir.empty()) {
+    const bool is_rsu = config.scene.roadside_unit && config.agent_id == config.scene.num_connected;
+    pc.security = transport::SecurityConfig::FromAgentDir(
+        config.security_dir + (is_rsu ? "/rsu_1" : "/vehicle_" + std::to_string(config.agent_id + 1)));
+    // The RSU role may publish BEV but not read it: it shares and evaluates alone.
+    pc.subscribe_bev = !is_rsu;
+  }
   auto participant_or = transport::Participant::Create(pc);
   if (!participant_or.ok()) return participant_or.status().WithContext(where + "starting DDS");
   std::unique_ptr<transport::Participant> participant = std::move(participant_or).value();

@@ -42,6 +42,8 @@ void AddShared(CLI::App* cmd, SharedOptions* o) {
   cmd->add_option("--compressor", c.compressor_path, "Channel compressor (safetensors, prefix compressor.)");
   cmd->add_option("--weights", c.weights_path, "Model weights (prefixes confidence., faf., head.)");
   cmd->add_option("--features", c.features_dir, "Stream feature maps + poses from DIR/agent_<id>/ instead of LiDAR");
+  cmd->add_option("--security", c.security_dir,
+                  "DDS-Security on, with identities from scripts/make-security.sh DIR (off by default)");
   cmd->add_option("--channels", c.bev.channels, "BEV channels: 64 or 256")->capture_default_str();
   cmd->add_option("--grid", o->grid, "BEV grid: opv2v, v2xr or dair")->capture_default_str();
   cmd->add_option("--domain", c.domain_id, "DDS domain id")->capture_default_str();

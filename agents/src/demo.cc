@@ -164,6 +164,7 @@ std::vector<std::string> AgentArguments(const AgentConfig& c) {
   if (!c.compressor_path.empty()) a.insert(a.end(), {"--compressor", c.compressor_path});
   if (!c.weights_path.empty()) a.insert(a.end(), {"--weights", c.weights_path});
   if (!c.features_dir.empty()) a.insert(a.end(), {"--features", c.features_dir});
+  if (!c.security_dir.empty()) a.insert(a.end(), {"--security", c.security_dir});
   // The grid by name: the presets are the only grids the CLI knows.
   if (c.bev.grid == core::BevGrid::DairV2x()) a.insert(a.end(), {"--grid", "dair"});
   std::string images;

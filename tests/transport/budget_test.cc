@@ -1,4 +1,6 @@
 #include "fadelink/transport/budget.h"
+#include "fadelink/transport/participant.h"
+#include "fadelink/transport/security.h"
 
 #include <catch2/catch.hpp>
 
@@ -71,4 +73,20 @@ TEST_CASE("budget accountant reports every frame over capacity once", "[transpor
   CHECK(v[0].on_air_bytes == 1001);
   CHECK(v[1].frame == 2);
   CHECK(acc.PeakFrameBytes() == 1501);
+}
+
+TEST_CASE("secured participants pay DDS-Security's bytes on every datagram", "[transport]") {
+  ParticipantConfig plain;
+  ParticipantConfig secured = plain;
+  secured.security.enabled = true;
+  // One datagram, and a dense map that fragments: secured fragments carry 292 B less, so more
+  // datagrams (each of them possibly one radio frame shorter).
+  const AirCost small_plain = MessageAirCost(plain, 3000);
+  const AirCost small_secured = MessageAirCost(secured, 3000);
+  CHECK(small_secured.wire_bytes == small_plain.wire_bytes + SecurityOverhead::kBytesPerDatagram);
+  const uint64_t dense = 256ull * 48 * 176 * 4;
+  const AirCost dense_plain = MessageAirCost(plain, dense);
+  const AirCost dense_secured = MessageAirCost(secured, dense);
+  CHECK(dense_secured.wire_bytes > dense_plain.wire_bytes + SecurityOverhead::kBytesPerDatagram);
+  CHECK(dense_secured.on_air_bytes > dense_plain.on_air_bytes);
 }

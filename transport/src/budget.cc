@@ -16,14 +16,14 @@ std::vector<uint32_t> WireModel::Datagrams(uint64_t serialized_bytes) const {
   const uint32_t fragment = FragmentSize();
   std::vector<uint32_t> out;
   if (serialized_bytes <= fragment) {
-    out.push_back(prefix + data_bytes + Pad4(serialized_bytes) + statistics_bytes);
+    out.push_back(prefix + data_bytes + Pad4(serialized_bytes) + statistics_bytes + security_bytes);
     return out;
   }
   const uint64_t fragments = (serialized_bytes + fragment - 1) / fragment;
   out.reserve(fragments);
   for (uint64_t f = 0; f < fragments; ++f) {
     const uint64_t len = std::min<uint64_t>(fragment, serialized_bytes - f * fragment);
-    out.push_back(prefix + data_frag_bytes + Pad4(len) + statistics_bytes);
+    out.push_back(prefix + data_frag_bytes + Pad4(len) + statistics_bytes + security_bytes);
   }
   return out;
 }

@@ -268,6 +268,10 @@ WireModel WireFor(const ParticipantConfig& config) {
     const auto per_period = static_cast<uint32_t>(limit / 8.0 * config.flow_period_ms / 1000.0);
     wire.max_message_bytes = std::min(wire.max_message_bytes, per_period);
   }
+  if (config.security.enabled) {
+    wire.fragment_reserve_bytes += SecurityOverhead::kFragmentReserveBytes;
+    wire.security_bytes = SecurityOverhead::kBytesPerDatagram;
+  }
   return wire;
 }
 
@@ -626,10 +630,15 @@ Status Participant::Impl::Init() {
   FADELINK_RETURN_IF_ERROR(LoadQosProfiles(config));
   dds::DomainParticipantQos pqos;
   FADELINK_RETURN_IF_ERROR(BuildParticipantQos(config, &pqos));
+  FADELINK_RETURN_IF_ERROR(ApplySecurity(config.security, pqos));
   participant = factory->create_participant(config.domain_id, pqos);
   if (participant == nullptr) {
-    return Status(StatusCode::kUnavailable, "Fast DDS could not create a participant on domain " +
-                                                std::to_string(config.domain_id));
+    return Status(StatusCode::kUnavailable,
+                  "Fast DDS could not create a participant on domain " +
+                      std::to_string(config.domain_id) +
+                      (config.security.enabled
+                           ? " (DDS-Security refused this agent's certificate, permissions or governance)"
+                           : ""));
   }
   own_prefix = participant->guid().guidPrefix;
   if (bev_type.register_type(participant) != ReturnCode_t::RETCODE_OK ||
@@ -664,10 +673,10 @@ Status Participant::Impl::Init() {
   const dds::StatusMask mask = dds::StatusMask::data_available() << dds::StatusMask::subscription_matched()
                                << dds::StatusMask::publication_matched();
   bev_writer = publisher->create_datawriter(bev_topic, wqos, this, mask);
-  bev_reader = subscriber->create_datareader(bev_topic, rqos, this, mask);
+  if (config.subscribe_bev) bev_reader = subscriber->create_datareader(bev_topic, rqos, this, mask);
   status_writer = publisher->create_datawriter(status_topic, swqos, nullptr);
   status_reader = subscriber->create_datareader(status_topic, srqos, this, dds::StatusMask::data_available());
-  if (!bev_writer || !bev_reader || !status_writer || !status_reader) {
+  if (!bev_writer || (config.subscribe_bev && !bev_reader) || !status_writer || !status_reader) {
     return Status(StatusCode::kUnavailable, "Fast DDS could not create the data writers/readers");
   }
   delivery_thread = std::thread([this] { DeliveryLoop(); });

@@ -57,6 +57,10 @@ struct AgentConfig {
   // head ("head." weights) and nothing is evaluated.
   std::string features_dir;
   int domain_id = 0;
+  // DDS-Security identities made by scripts/make-security.sh DIR; empty: security off. Each agent
+  // uses DIR/vehicle_<id + 1>, the roadside unit DIR/rsu_1 (docs/security.md); under its
+  // permissions the RSU shares but does not read BEV messages (it evaluates alone).
+  std::string security_dir;
   double rate_bps = 28e6;
   double range_m = 70.0;
   bool link_model = true;

@@ -35,6 +35,7 @@ struct WireModel {
   uint32_t data_bytes = 24;        // DATA submessage header (no inline QoS)
   uint32_t data_frag_bytes = 36;   // DATA_FRAG submessage header
   uint32_t statistics_bytes = 60;  // vendor submessage 0x80 (FASTDDS_STATISTICS build)
+  uint32_t security_bytes = 0;     // DDS-Security per datagram (SecurityOverhead) when enabled
   uint32_t max_message_bytes = 65500;
   uint32_t fragment_reserve_bytes = 176;
 

@@ -23,6 +23,7 @@
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/clock.h"
 #include "fadelink/transport/link_model.h"
+#include "fadelink/transport/security.h"
 #include "fadelink/transport/stats.h"
 
 namespace fadelink::transport {
@@ -108,6 +109,11 @@ struct ParticipantConfig {
   const Clock* clock = nullptr;  // null: SystemClock; not owned
   Validator validator;
   ReceiveCallback on_message;
+  // DDS-Security (off by default); when on, the wire model counts its per-datagram overhead.
+  SecurityConfig security;
+  // false: publish only, no BEV reader (a roadside unit under scripts/make-security.sh's
+  // permissions shares but does not fuse).
+  bool subscribe_bev = true;
 };
 
 // On-air cost of one SparseBev message with `payload_bytes` sent by a participant with this
