@@ -68,7 +68,8 @@ target_link_libraries(fadelink_agent_runner PRIVATE fadelink::agents fadelink::o
 target_compile_definitions(fadelink_agents_tests PRIVATE
   FADELINK_AGENT_RUNNER="$<TARGET_FILE:fadelink_agent_runner>")
 add_dependencies(fadelink_agents_tests fadelink_agent_runner)
-catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABELS agents)
+# Serial: the demo tests run several agent processes against real time.
+catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABELS agents RUN_SERIAL TRUE)
 
 # Transport: unit tests plus multi-process tests that spawn fadelink_transport_peer.
 add_executable(fadelink_transport_peer transport/peer_main.cc)
