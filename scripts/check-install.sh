@@ -7,4 +7,9 @@ prefix="$build_dir/install"
 cmake --install "$build_dir" --prefix "$prefix" >/dev/null
 cmake -S examples -B "$build_dir/examples" -G Ninja -DCMAKE_PREFIX_PATH="$(realpath "$prefix")" >/dev/null
 cmake --build "$build_dir/examples" -j"$(nproc)"
-LD_LIBRARY_PATH="$(realpath "$prefix")/lib" "$build_dir/examples/embed_codec"
+lib="$(realpath "$prefix")/lib"
+# A sanitizer build (preset ci) installs libraries that need the ASan runtime loaded first; the
+# embedder is a plain program, so preload it rather than rebuild the libraries.
+preload=""
+if ldd "$lib/libfadelink_core.so" | grep -q libasan; then preload="$(gcc -print-file-name=libasan.so)"; fi
+LD_PRELOAD="$preload" LD_LIBRARY_PATH="$lib" "$build_dir/examples/embed_codec"
