@@ -18,6 +18,7 @@ option(FADELINK_NATIVE "Tune for the build machine (-march=native)" ON)
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(GNUInstallDirs)
 include(FadelinkWarnings)
+include(FadelinkLayer)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)

@@ -1,4 +1,4 @@
-add_library(fadelink_agents STATIC
+fadelink_add_layer(agents STATIC
   src/codec_commands.cc
   src/scene.cc
   src/lidar.cc
@@ -11,9 +11,6 @@ add_library(fadelink_agents STATIC
   src/demo.cc
   src/commands.cc
 )
-add_library(fadelink::agents ALIAS fadelink_agents)
-target_include_directories(fadelink_agents PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(fadelink_agents
   PUBLIC fadelink::core fadelink::codec fadelink::transport CLI11::CLI11
-  PRIVATE fadelink::options nlohmann_json::nlohmann_json PNG::PNG Threads::Threads)
+  PRIVATE nlohmann_json::nlohmann_json PNG::PNG Threads::Threads)

@@ -1,6 +1,6 @@
 # fadelink::transport: Fast DDS participants, QoS, link model, budget, statistics. The only
 # layer that links fadelink::idl (generated DDS types).
-add_library(fadelink_transport STATIC
+fadelink_add_layer(transport STATIC
   src/clock.cc
   src/link_model.cc
   src/budget.cc
@@ -9,14 +9,9 @@ add_library(fadelink_transport STATIC
   src/codec_bridge.cc
   src/security.cc
 )
-add_library(fadelink::transport ALIAS fadelink_transport)
-set_target_properties(fadelink_transport PROPERTIES OUTPUT_NAME fadelink_transport EXPORT_NAME transport)
-target_include_directories(fadelink_transport PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(fadelink_transport
   PUBLIC fadelink::core fadelink::codec
-  PRIVATE fadelink::idl fadelink::options nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE fadelink::idl nlohmann_json::nlohmann_json Threads::Threads)
 # The QoS profiles are used by path: from the install tree when installed, else from here.
 set(FADELINK_QOS_INSTALL_DIR "${CMAKE_INSTALL_FULL_DATADIR}/fadelink")
 target_compile_definitions(fadelink_transport PRIVATE
