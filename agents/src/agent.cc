@@ -291,7 +291,7 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
   };
   pc.network.shared_memory = false;
   if (!config.security_dir.empty()) {
-    const bool is_rsu = config.scene.roadside_unit && config.agent_id == config.scene.num_connected;
+    const bool is_rsu = scene.frame().agents[config.agent_id].kind == AgentKind::kRoadsideUnit;
     pc.security = transport::SecurityConfig::FromAgentDir(
         config.security_dir + (is_rsu ? "/rsu_1" : "/vehicle_" + std::to_string(config.agent_id + 1)));
     // The RSU role may publish BEV but not read it: it shares and evaluates alone.
