@@ -49,18 +49,40 @@ struct Inbound {
   int64_t delivered_ns = 0;
 };
 
+// Why a neighbour's message was dropped unfused.
+struct StaleCounts {
+  uint64_t late_by_sequence = 0;  // its frame was already fused
+  uint64_t stamp_too_old = 0;     // older than a frame deadline when it arrived
+  uint64_t stamp_in_future = 0;   // stamped later than the receiver's clock + tolerance
+  uint64_t total() const { return late_by_sequence + stamp_too_old + stamp_in_future; }
+  Json ToJson() const {
+    return {{"late_by_sequence", late_by_sequence},
+            {"stamp_too_old", stamp_too_old},
+            {"stamp_in_future", stamp_in_future}};
+  }
+};
+
 // Filled by the participant's callback thread, drained by the frame loop.
 class Inbox {
  public:
-  // Returns false (and counts it stale) when the frame was already fused.
-  void Put(uint32_t sender, uint32_t sequence, Inbound msg) {
+  // `max_age_ns`: a message whose stamp is older than this on arrival is stale; `future_ns`: one
+  // stamped more than this ahead of the receiver's clock is stale too (the sender's clock is off).
+  Inbox(int64_t max_age_ns, int64_t future_ns) : max_age_ns_(max_age_ns), future_ns_(future_ns) {}
+
+  // Keeps the message for its frame, or counts it stale. `now_ns` is the receiver's clock.
+  void Put(uint32_t sender, uint32_t sequence, Inbound msg, int64_t now_ns) {
     std::lock_guard<std::mutex> lock(mu_);
-    if (static_cast<int64_t>(sequence) < next_frame_) {
-      ++stale_;
-      return;
+    // The stamp is checked first: it is what tells a skewed clock from a slow link.
+    if (msg.stamp_ns > now_ns + future_ns_) {
+      ++stale_.stamp_in_future;
+    } else if (now_ns - msg.stamp_ns > max_age_ns_) {
+      ++stale_.stamp_too_old;
+    } else if (static_cast<int64_t>(sequence) < next_frame_) {
+      ++stale_.late_by_sequence;
+    } else {
+      messages_[sender][sequence] = std::move(msg);
+      cv_.notify_all();
     }
-    messages_[sender][sequence] = std::move(msg);
-    cv_.notify_all();
   }
   // Waits until `count` senders have frame f or the deadline passes.
   void WaitFor(int frame, size_t count, int64_t deadline_ns, const transport::Clock& clock) {
@@ -82,7 +104,7 @@ class Inbox {
         if (static_cast<int>(it->first) == frame) {
           out[sender] = std::move(it->second);
         } else {
-          ++stale_;
+          ++stale_.late_by_sequence;
         }
         it = by_seq.erase(it);
       }
@@ -90,17 +112,28 @@ class Inbox {
     next_frame_ = frame + 1;
     return out;
   }
-  uint64_t stale() const {
+  StaleCounts stale() const {
     std::lock_guard<std::mutex> lock(mu_);
     return stale_;
   }
 
  private:
+  const int64_t max_age_ns_, future_ns_;
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::map<uint32_t, std::map<uint32_t, Inbound>> messages_;
   int64_t next_frame_ = 0;
-  uint64_t stale_ = 0;
+  StaleCounts stale_;
+};
+
+// This agent's clock: the system clock shifted by AgentConfig::clock_offset_ns (fault injection).
+class OffsetClock final : public transport::Clock {
+ public:
+  explicit OffsetClock(int64_t offset_ns) : offset_ns_(offset_ns) {}
+  int64_t NowNs() const override { return transport::SystemClock::Instance()->NowNs() + offset_ns_; }
+
+ private:
+  const int64_t offset_ns_;
 };
 
 struct Timings {
@@ -267,8 +300,11 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
   codec::Decoder decoder(dec_options);
 
   // Transport.
-  const transport::Clock& clock = *transport::SystemClock::Instance();
-  Inbox inbox;
+  // The frame schedule and the stamps sent use this agent's (possibly offset) clock; the
+  // participant keeps the system clock: the link model simulates the radio in true time.
+  const OffsetClock clock(config.clock_offset_ns);
+  Inbox inbox(static_cast<int64_t>(config.deadline_ms * 1e6),
+              static_cast<int64_t>(config.stamp_tolerance_ms * 1e6));
   std::atomic<uint64_t> decode_rejects{0};
   transport::ParticipantConfig pc;
   pc.agent_id = static_cast<uint32_t>(config.agent_id);
@@ -281,13 +317,13 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
   pc.validator = [](const transport::BevHeader&, std::span<const uint8_t> payload) -> Status {
     return codec::Decoder::PeekHeader(payload).status();
   };
-  pc.on_message = [&inbox](const transport::ReceivedBev& m) {
+  pc.on_message = [&inbox, &clock](const transport::ReceivedBev& m) {
     if (!m.verdict.delivered) return;
     Inbound in;
     in.payload.assign(m.payload.begin(), m.payload.end());
     in.stamp_ns = m.header.stamp_ns;
     in.delivered_ns = m.delivered_ns;
-    inbox.Put(m.header.sender, m.header.sequence, std::move(in));
+    inbox.Put(m.header.sender, m.header.sequence, std::move(in), clock.NowNs());
   };
   pc.network.shared_memory = false;
   if (!config.security_dir.empty()) {
@@ -535,7 +571,7 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
                    {"fused", used},
                    {"in_range", in_range},
                    {"rejected", st.malformed_rejected + decode_rejects.load()},
-                   {"stale", inbox.stale()},
+                   {"stale", inbox.stale().total()},
                    {"behind", frames_behind}};
       if (f % 10 == 9 || f + 1 == config.frames) {
         line["ap50"] = ap_fused.AveragePrecision(1);
@@ -564,7 +600,9 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
                   {"ap_fused", ApJson(ap_fused)},
                   {"ap_alone", ApJson(ap_alone)},
                   {"bytes_per_frame", frames_done ? bytes_sent / frames_done : 0.0},
-                  {"stale_dropped", inbox.stale()},
+                  {"clock_offset_ms", config.clock_offset_ns / 1e6},
+                  {"stale_dropped", inbox.stale().total()},
+                  {"stale", inbox.stale().ToJson()},
                   {"decode_rejected", decode_rejects.load()},
                   {"publish_failures", publish_failures},
                   {"encode_failures", encode_failures},

@@ -1,5 +1,6 @@
 #include "fadelink/agents/commands.h"
 
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <memory>
@@ -35,6 +36,8 @@ void AddShared(CLI::App* cmd, SharedOptions* o) {
   cmd->add_flag("--pose-noise", c.scene.pose_noise, "Gaussian pose noise 0.2 m / 0.2 deg on sent poses");
   cmd->add_option("--frames", c.frames, "Frames to run (10 Hz)")->capture_default_str();
   cmd->add_option("--deadline-ms", c.deadline_ms, "Frame deadline: later messages are stale")->capture_default_str();
+  cmd->add_option("--stamp-tolerance-ms", c.stamp_tolerance_ms,
+                  "Messages stamped further ahead of this agent's clock are stale")->capture_default_str();
   cmd->add_option("--policy", o->policy, "Selection policy (fadelead, topk, threshold, where2comm, dense, ...)")->capture_default_str();
   cmd->add_option("--ratio", c.ratio, "Cap on the share of BEV cells sent")->capture_default_str();
   cmd->add_option("--quant", o->quant, "fp32, fp16, bf16 or int8")->capture_default_str();
@@ -90,8 +93,12 @@ void AddAgentCommands(CLI::App& app) {
   agent->add_option("--id", agent_opts->config.agent_id, "Agent id (connected vehicles first, then the RSU)")->required();
   agent->add_option("--start-ns", agent_opts->config.start_ns, "CLOCK_REALTIME of frame 0 (0: in one second)");
   agent->add_option("--expected-agents", agent_opts->config.expected_agents, "Wait to discover this many agents");
-  agent->callback([agent_opts] {
+  auto clock_offset_ms = std::make_shared<double>(0.0);
+  agent->add_option("--clock-offset-ms", *clock_offset_ms,
+                    "Fault injection: shift this agent's clock (frame schedule and stamps)")->capture_default_str();
+  agent->callback([agent_opts, clock_offset_ms] {
     Finish(agent_opts.get());
+    agent_opts->config.clock_offset_ns = static_cast<int64_t>(std::llround(*clock_offset_ms * 1e6));
     std::signal(SIGTERM, OnStopSignal);
     std::signal(SIGINT, OnStopSignal);
     const Status s = RunAgent(agent_opts->config, stdout, &g_stop);

@@ -8,7 +8,9 @@
 // FAF with weights) -> detect (heuristic, or the learned head with weights) -> evaluate against
 // the ground truth in the ego frame, fused and alone (no fusion) side by side.
 //
-// Messages that arrive after their frame was fused are stale: dropped and counted. A neighbour
+// Stale messages are dropped and counted by cause: stamped (by the sender's clock) more than a
+// deadline before their arrival or more than a tolerance after it, by the receiver's clock, or
+// arriving after their frame was fused. A neighbour
 // that stops sending (killed) simply stops contributing; the agent fuses what arrives.
 //
 // Output: one JSON object per line on `status_out` for the launcher ("type":"frame" every
@@ -43,6 +45,12 @@ struct AgentConfig {
   int frames = 300;
   int64_t start_ns = 0;              // CLOCK_REALTIME of frame 0; 0: one second from now
   double deadline_ms = 80.0;         // a frame's messages are waited for until start + this
+  // Shifts this agent's clock (its frame schedule and the stamps it sends) by this much, to
+  // inject clock skew; the link model keeps true time.
+  int64_t clock_offset_ns = 0;
+  // A received message is stale (dropped, counted by cause) when, by the receiver's clock, its
+  // stamp is more than deadline_ms old on arrival or more than this far in the future.
+  double stamp_tolerance_ms = 20.0;
   codec::Policy policy = codec::Policy::kFadeLead;
   float ratio = 0.01f;
   codec::Quant quant = codec::Quant::kFp16;
