@@ -135,6 +135,17 @@ void CheckRun(const std::vector<json>& results, int agents, int frames, bool exp
     CHECK(U(r, "malformed_rejected") == 0);
     CHECK(U(r, "peak_frame_on_air_bytes") <= U(r, "capacity_bytes"));
     CHECK(U(r, "max_codec_budget") > 0);
+    // Histories drained at the end and never past their QoS bounds (the soak's growth check).
+    const json& h = r["history"];
+    CHECK(U(h, "delivery_queue") == 0);
+    for (const char* topic : {"bev", "status"}) {
+      INFO(topic);
+      CHECK(U(h[topic], "reader_limit") > 0);
+      CHECK(U(h[topic], "writer_limit") > 0);
+      CHECK(U(h[topic], "reader_unread_peak") <= U(h[topic], "reader_limit"));
+      CHECK(h[topic]["writer_acknowledged"].get<bool>());
+    }
+    CHECK(U(h["bev"], "reader_unread") == 0);
     REQUIRE(r["links"].size() == static_cast<size_t>(agents - 1));
     for (const json& l : r["links"]) {
       const uint64_t sender = l["sender"].get<uint64_t>();

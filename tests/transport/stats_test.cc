@@ -39,6 +39,10 @@ TEST_CASE("agent stats serialise to JSON with per-link entries", "[transport]") 
   l.delivered = 4;
   l.lost = 1;
   l.latency.Add(2'000'000);
+  s.bev_history.reader_unread = 2;
+  s.bev_history.writer_limit = 4;
+  s.status_history.writer_acknowledged = false;
+  s.delivery_queue_peak = 9;
   const auto j = nlohmann::json::parse(AgentStatsJson(s));
   CHECK(j["agent"] == 3);
   CHECK(j["sent"] == 5);
@@ -47,4 +51,8 @@ TEST_CASE("agent stats serialise to JSON with per-link entries", "[transport]") 
   CHECK(j["links"][0]["lost"] == 1);
   CHECK(j["links"][0]["latency"]["p50_ms"] == Approx(2.0));
   CHECK(s.Total().delivered == 4);
+  CHECK(j["history"]["bev"]["reader_unread"] == 2);
+  CHECK(j["history"]["bev"]["writer_limit"] == 4);
+  CHECK(j["history"]["status"]["writer_acknowledged"] == false);
+  CHECK(j["history"]["delivery_queue_peak"] == 9);
 }

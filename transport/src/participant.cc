@@ -296,6 +296,19 @@ uint64_t StatusReserveBytes(const ParticipantConfig& config) {
   return SampleAirCost(config.link, WireFor(config), status_bytes).on_air_bytes;
 }
 
+namespace {
+uint64_t HistoryBound(const dds::HistoryQosPolicy& history, const dds::ResourceLimitsQosPolicy& limits) {
+  if (history.kind == dds::KEEP_LAST_HISTORY_QOS) return static_cast<uint64_t>(std::max(0, history.depth));
+  return limits.max_samples > 0 ? static_cast<uint64_t>(limits.max_samples) : 0;  // 0: unlimited
+}
+TopicHistoryStats HistoryLimits(const dds::DataWriterQos& w, const dds::DataReaderQos& r) {
+  TopicHistoryStats h;
+  h.writer_limit = HistoryBound(w.history(), w.resource_limits());
+  h.reader_limit = HistoryBound(r.history(), r.resource_limits());
+  return h;
+}
+}  // namespace
+
 struct Pending {
   int64_t due_ns = 0;
   int64_t dds_arrival_ns = 0;
@@ -340,6 +353,11 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
   uint64_t fixed_sample_bytes = 0;  // CDR bytes around the payload for this frame id
   uint32_t status_sequence = 0;
   int64_t last_send_end_ns = 0;  // when the flow controller will have sent the last sample
+
+  // History bounds from the QoS (Stats reports them next to the measured occupancy).
+  TopicHistoryStats bev_history_limits, status_history_limits;
+  std::atomic<uint64_t> bev_unread_peak{0}, status_unread_peak{0};
+  uint64_t delivery_queue_peak = 0;  // under queue_mu
 
   std::mutex tx_mu;  // serialises writes (the outgoing sample is reused)
   BevSample tx_sample;
@@ -427,6 +445,12 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
 
   // ---- receive path -------------------------------------------------------------------------
   void on_data_available(dds::DataReader* reader) override {
+    // The backlog when a take begins: what the soak watches for growth.
+    const uint64_t unread = reader->get_unread_count();
+    auto& peak = reader == status_reader ? status_unread_peak : bev_unread_peak;
+    uint64_t seen = peak.load(std::memory_order_relaxed);
+    while (unread > seen && !peak.compare_exchange_weak(seen, unread, std::memory_order_relaxed)) {
+    }
     if (reader == status_reader) return OnStatus();
     dds::SampleInfo info;
     for (int guard = 0; guard < 4096; ++guard) {
@@ -508,6 +532,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
         spare_buffers.pop_back();
       }
       queue.push(std::move(p));
+      delivery_queue_peak = std::max<uint64_t>(delivery_queue_peak, queue.size());
     }
     queue_cv.notify_all();
   }
@@ -670,6 +695,8 @@ Status Participant::Impl::Init() {
       subscriber->get_datareader_qos_from_profile("fadelink_status_reader", srqos) != ReturnCode_t::RETCODE_OK) {
     return Status(StatusCode::kNotFound, "status QoS profiles missing in " + g_xml_path);
   }
+  bev_history_limits = HistoryLimits(wqos, rqos);
+  status_history_limits = HistoryLimits(swqos, srqos);
   const dds::StatusMask mask = dds::StatusMask::data_available() << dds::StatusMask::subscription_matched()
                                << dds::StatusMask::publication_matched();
   bev_writer = publisher->create_datawriter(bev_topic, wqos, this, mask);
@@ -868,8 +895,28 @@ bool Participant::Drain(int64_t timeout_ns) const {
 
 AgentStats Participant::Stats() const {
   const Impl& d = *impl_;
+  // DDS first, outside our locks (Fast DDS takes its own history locks).
+  TopicHistoryStats bev = d.bev_history_limits, status = d.status_history_limits;
+  if (d.bev_reader != nullptr) bev.reader_unread = d.bev_reader->get_unread_count();
+  if (d.status_reader != nullptr) status.reader_unread = d.status_reader->get_unread_count();
+  bev.reader_unread_peak = d.bev_unread_peak.load(std::memory_order_relaxed);
+  status.reader_unread_peak = d.status_unread_peak.load(std::memory_order_relaxed);
+  if (d.config.bev_profile == "reliable" && d.bev_writer != nullptr) {
+    bev.writer_acknowledged =
+        d.bev_writer->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(0, 0)) == ReturnCode_t::RETCODE_OK;
+  }
+  uint64_t queued = 0, queued_peak = 0;
+  {
+    std::lock_guard<std::mutex> lock(d.queue_mu);
+    queued = d.queue.size();
+    queued_peak = d.delivery_queue_peak;
+  }
   std::lock_guard<std::mutex> lock(d.mu);
   AgentStats s = d.stats;
+  s.bev_history = bev;
+  s.status_history = status;
+  s.delivery_queue = queued;
+  s.delivery_queue_peak = queued_peak;
   s.malformed_rejected += d.deserialize_failures.load(std::memory_order_relaxed);
   s.budget_violations = d.accountant->violation_count();
   s.peak_frame_on_air_bytes = d.accountant->PeakFrameBytes();

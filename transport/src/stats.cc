@@ -80,6 +80,11 @@ nlohmann::json LatencyJson(const LatencySummary& s) {
   return {{"count", s.count}, {"p50_ms", s.p50_ms}, {"p95_ms", s.p95_ms},
           {"p99_ms", s.p99_ms}, {"max_ms", s.max_ms}, {"mean_ms", s.mean_ms}};
 }
+nlohmann::json HistoryJson(const TopicHistoryStats& h) {
+  return {{"reader_unread", h.reader_unread}, {"reader_unread_peak", h.reader_unread_peak},
+          {"reader_limit", h.reader_limit}, {"writer_limit", h.writer_limit},
+          {"writer_acknowledged", h.writer_acknowledged}};
+}
 }  // namespace
 
 std::string AgentStatsJson(const AgentStats& s) {
@@ -114,6 +119,10 @@ std::string AgentStatsJson(const AgentStats& s) {
                       {"share_bytes", s.share_bytes},
                       {"share_mbps", s.share_mbps},
                       {"sent_on_air_mbps", s.sent_on_air_mbps},
+                      {"history", {{"bev", HistoryJson(s.bev_history)},
+                                   {"status", HistoryJson(s.status_history)},
+                                   {"delivery_queue", s.delivery_queue},
+                                   {"delivery_queue_peak", s.delivery_queue_peak}}},
                       {"links", links}};
   return j.dump();
 }

@@ -55,6 +55,19 @@ struct LinkStats {
   LatencyRecorder transport_latency;  // sent -> DDS delivery (publish to take)
 };
 
+// Occupancy of one topic's DDS histories, sampled when Stats() is called (the soak watches
+// these for growth). Fast DDS 2.9's DDS API exposes the reader's unread count but no writer
+// history size: the writer side reports its QoS bound (KEEP_LAST depth or KEEP_ALL
+// max_samples, which it cannot exceed: write() blocks and then fails, counted in
+// publish_failures) and, for a reliable writer, whether every sample is acknowledged.
+struct TopicHistoryStats {
+  uint64_t reader_unread = 0;       // samples in the reader history not yet taken, now
+  uint64_t reader_unread_peak = 0;  // largest backlog seen when a take began
+  uint64_t reader_limit = 0;        // reader history bound (depth or max_samples)
+  uint64_t writer_limit = 0;        // writer history bound
+  bool writer_acknowledged = true;  // reliable: nothing unacknowledged now; best effort: true
+};
+
 struct AgentStats {
   uint32_t agent = 0;
   uint64_t sent = 0, sent_payload_bytes = 0, sent_on_air_bytes = 0, sent_wire_bytes = 0;
@@ -70,6 +83,9 @@ struct AgentStats {
   double sent_on_air_mbps = 0;     // over the sending interval
   int64_t first_sent_ns = 0, last_sent_ns = 0;
   std::map<uint32_t, LinkStats> links;
+  TopicHistoryStats bev_history, status_history;
+  // FadeLink's own queue of messages the link model holds until their modelled arrival.
+  uint64_t delivery_queue = 0, delivery_queue_peak = 0;
 
   // Totals over every link.
   LinkStats Total() const;
