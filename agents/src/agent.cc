@@ -243,6 +243,9 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
     return Status(StatusCode::kInvalidArgument,
                   where + "id outside 0.." + std::to_string(scene.num_agents() - 1));
   if (config.frames < 1) return Status(StatusCode::kInvalidArgument, where + "frames must be >= 1");
+  if (config.first_frame < 0 || config.first_frame >= config.frames)
+    return Status(StatusCode::kInvalidArgument, where + "first frame " + std::to_string(config.first_frame) +
+                                                    " outside 0.." + std::to_string(config.frames - 1));
   FADELINK_RETURN_IF_ERROR(config.lidar.Validate());
   const core::BevGrid grid = config.bev.grid;
   FADELINK_ASSIGN_OR_RETURN(BevEncoder encoder, BevEncoder::Create(config.bev));
@@ -341,8 +344,10 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
   const int64_t period_ns = static_cast<int64_t>(1e9 / config.scene.rate_hz);
   const int64_t start_ns = config.start_ns > 0 ? config.start_ns : clock.NowNs() + 1'000'000'000;
   if (config.expected_agents > 1)
-    participant->WaitForNeighbours(config.expected_agents - 1,
-                                   std::max<int64_t>(0, std::min<int64_t>(start_ns - clock.NowNs(), 5'000'000'000)));
+    participant->WaitForNeighbours(
+        config.expected_agents - 1,
+        std::max<int64_t>(0, std::min<int64_t>(start_ns + config.first_frame * period_ns - clock.NowNs(),
+                                               5'000'000'000)));
   if (!config.output_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(config.output_dir, ec);
@@ -367,7 +372,7 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
   int frames_done = 0;
   const AgentState* ego = nullptr;
 
-  for (int f = 0; f < config.frames; ++f) {
+  for (int f = config.first_frame; f < config.frames; ++f) {
     if (stop && stop->load()) break;
     const int64_t frame_start = start_ns + f * period_ns;
     const int64_t now0 = clock.NowNs();
@@ -480,6 +485,7 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
     warped.resize(received.size());
     warped_masks.resize(received.size());
     std::vector<uint32_t> senders;
+    std::vector<double> fused_latency_ms;  // stamp -> delivery of each fused message (soak percentiles)
     size_t used = 0;
     for (auto& [sender, in] : received) {
       if (!decoder.DecodeDense(in.payload, &decoded).ok()) {
@@ -497,6 +503,7 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
       if (!source) RegridSubcells(decoded.features, ego_pose, neighbour_pose, grid, &warped[used]);
       WarpIntoEgo(decoded.mask, ego_pose, neighbour_pose, grid.cell_size(), &warped_masks[used]);
       senders.push_back(sender);
+      fused_latency_ms.push_back(static_cast<double>(in.delivered_ns - in.stamp_ns) / 1e6);
       last_frame_from[sender] = f;
       ++fused_from[sender];
       ++used;
@@ -572,7 +579,9 @@ Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::ato
                    {"in_range", in_range},
                    {"rejected", st.malformed_rejected + decode_rejects.load()},
                    {"stale", inbox.stale().total()},
-                   {"behind", frames_behind}};
+                   {"behind", frames_behind},
+                   {"fused_from", senders},
+                   {"fused_latency_ms", fused_latency_ms}};
       if (f % 10 == 9 || f + 1 == config.frames) {
         line["ap50"] = ap_fused.AveragePrecision(1);
         line["ap50_alone"] = ap_alone.AveragePrecision(1);

@@ -93,6 +93,8 @@ void AddAgentCommands(CLI::App& app) {
   agent->add_option("--id", agent_opts->config.agent_id, "Agent id (connected vehicles first, then the RSU)")->required();
   agent->add_option("--start-ns", agent_opts->config.start_ns, "CLOCK_REALTIME of frame 0 (0: in one second)");
   agent->add_option("--expected-agents", agent_opts->config.expected_agents, "Wait to discover this many agents");
+  agent->add_option("--first-frame", agent_opts->config.first_frame,
+                    "Start at this frame of the --start-ns schedule (a restarted agent rejoins)")->capture_default_str();
   auto clock_offset_ms = std::make_shared<double>(0.0);
   agent->add_option("--clock-offset-ms", *clock_offset_ms,
                     "Fault injection: shift this agent's clock (frame schedule and stamps)")->capture_default_str();

@@ -44,6 +44,9 @@ struct AgentConfig {
   BevEncoderOptions bev;
   int frames = 300;
   int64_t start_ns = 0;              // CLOCK_REALTIME of frame 0; 0: one second from now
+  // The first frame to run (frames first_frame..frames-1 on the schedule of start_ns): a
+  // restarted agent rejoins the running schedule instead of replaying from frame 0.
+  int first_frame = 0;
   double deadline_ms = 80.0;         // a frame's messages are waited for until start + this
   // Shifts this agent's clock (its frame schedule and the stamps it sends) by this much, to
   // inject clock skew; the link model keeps true time.
