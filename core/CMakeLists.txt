@@ -6,6 +6,7 @@ fadelink_add_layer(core SHARED
   src/safetensors.cc
   src/npy.cc
   src/ops.cc
+  src/sparse_map.cc
   src/compressor.cc
   src/weights.cc
   src/confidence.cc

@@ -10,6 +10,7 @@ add_executable(fadelink_core_tests
   core/half_test.cc
   core/tensor_test.cc
   core/ops_test.cc
+  core/sparse_map_test.cc
   core/confidence_test.cc
   core/fca_test.cc
   core/fusion_test.cc
@@ -33,6 +34,9 @@ add_executable(fadelink_codec_tests
   codec/rate_control_test.cc
   codec/golden_test.cc
   codec/mutation_test.cc
+  codec/payload_test.cc
+  codec/object_list_test.cc
+  codec/point_cloud_test.cc
 )
 target_include_directories(fadelink_codec_tests PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
 target_link_libraries(fadelink_codec_tests PRIVATE fadelink::codec fadelink::options

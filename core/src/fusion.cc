@@ -31,6 +31,17 @@ Status CheckShared(ConstTensorView ego, std::span<const ConstTensorView> shared)
   return OkStatus();
 }
 
+Status CheckSparseShared(ConstTensorView ego, std::span<const SparseMapView> shared) {
+  for (size_t j = 0; j < shared.size(); ++j) {
+    if (shared[j].shape() != ego.shape()) {
+      return Status(StatusCode::kShapeMismatch, "shared sparse map " + std::to_string(j) +
+                                                    " is " + ShapeText(shared[j].shape()) +
+                                                    ", the ego map " + ShapeText(ego.shape()));
+    }
+  }
+  return OkStatus();
+}
+
 // mask = max_j masks[j] over one H x W plane (zeros when there are none).
 void MaxMask(std::span<const ConstTensorView> masks, Shape3 plane, Tensor* mask) {
   mask->Resize(plane);
@@ -53,6 +64,45 @@ Status MaxFusion(ConstTensorView ego, std::span<const ConstTensorView> shared, T
   ArrayMap y(out->data(), ego.size());
   y = ConstArrayMap(ego.data(), ego.size());
   for (const ConstTensorView& s : shared) y = y.max(ConstArrayMap(s.data(), s.size()));
+  return OkStatus();
+}
+
+Status MaxFusion(ConstTensorView ego, std::span<const SparseMapView> shared, Tensor* out) {
+  FADELINK_RETURN_IF_ERROR(CheckSparseShared(ego, shared));
+  out->Resize(ego.shape());
+  const int c = ego.channels();
+  const int64_t hw = ego.shape().cells(), n = ego.size();
+  ArrayMap y(out->data(), n);
+  if (shared.empty()) {
+    y = ConstArrayMap(ego.data(), n);
+    return OkStatus();
+  }
+  // Some collaborator's zero takes part wherever not every one of them sent the cell; where all
+  // did, the max starts from the ego value alone.
+  y = ConstArrayMap(ego.data(), n).max(0.0f);
+  thread_local std::vector<int32_t> coverage;
+  if (coverage.size() < static_cast<size_t>(hw)) coverage.resize(hw, 0);
+  for (const SparseMapView& s : shared) {
+    for (int32_t cell : s.cells) ++coverage[cell];
+  }
+  const int32_t all = static_cast<int32_t>(shared.size());
+  for (const SparseMapView& s : shared) {
+    for (int32_t cell : s.cells) {
+      if (coverage[cell] == all) {
+        for (int ch = 0; ch < c; ++ch) out->data()[ch * hw + cell] = ego.data()[ch * hw + cell];
+      }
+    }
+  }
+  for (const SparseMapView& s : shared) {
+    for (int64_t i = 0; i < s.size(); ++i) {
+      const float* row = s.row(i);
+      float* dst = out->data() + s.cells[i];
+      for (int ch = 0; ch < c; ++ch) dst[ch * hw] = std::max(dst[ch * hw], row[ch]);
+    }
+  }
+  for (const SparseMapView& s : shared) {
+    for (int32_t cell : s.cells) coverage[cell] = 0;
+  }
   return OkStatus();
 }
 

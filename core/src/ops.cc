@@ -4,6 +4,8 @@
 
 #include "fadelink/core/ops.h"
 
+#include "warp_grid.h"
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -290,15 +292,18 @@ void BilinearSample(ConstTensorView in, float x, float y, float* out_channels) {
   }
 }
 
-namespace {
+namespace internal {
 
-// One output cell of the warp: the four taps are base, base + 1, base + W, base + W + 1 (the
-// base is clamped into the map, and taps that fall in the zero padding get weight 0), so the
-// per-channel loop needs no index arithmetic and no bounds checks. Requires H, W >= 2.
-struct WarpTap {
-  int32_t base;
-  float w[4];
-};
+WarpGrid::WarpGrid(std::span<const float, 16> m, float cell_size, int h, int wd)
+    : h_(h),
+      wd_(wd),
+      // normalize_pairwise_tfm: rows/cols [0,1] and [0,1,3] of the 4x4, rescaled to [-1, 1].
+      a00_(m[0]),
+      a01_(double{m[1]} * h / wd),
+      a02_(m[3] / (double{cell_size} * wd) * 2),
+      a10_(double{m[4]} * wd / h),
+      a11_(m[5]),
+      a12_(m[7] / (double{cell_size} * h) * 2) {}
 
 WarpTap MakeWarpTap(double x, double y, int h, int wd) {
   WarpTap t{0, {0.0f, 0.0f, 0.0f, 0.0f}};
@@ -316,6 +321,12 @@ WarpTap MakeWarpTap(double x, double y, int h, int wd) {
   }
   return t;
 }
+
+}  // namespace internal
+
+namespace {
+
+using internal::WarpTap;
 
 // Applies the grid to kBlock channels per pass over the cells: the tap is loaded once per
 // block, and kBlock planes stay in cache together. Reads happen in plain scalar form on purpose:
@@ -343,26 +354,14 @@ void WarpAffine(ConstTensorView in, std::span<const float, 16> ego_to_neighbor, 
   out->Resize(in.shape());
   const int64_t hw = in.shape().cells();
   if (hw == 0) return;
-  const auto& m = ego_to_neighbor;
-  // normalize_pairwise_tfm: rows/cols [0,1] and [0,1,3] of the 4x4, rescaled to [-1, 1] units.
-  const double a00 = m[0], a01 = double{m[1]} * h / wd, a02 = m[3] / (double{cell_size} * wd) * 2;
-  const double a10 = double{m[4]} * wd / h, a11 = m[5], a12 = m[7] / (double{cell_size} * h) * 2;
-  // Sample position (pixel coordinates) of output cell (i, j): affine_grid with
-  // align_corners=False puts pixel centres at (2i + 1) / n - 1; grid_sample unnormalises with
-  // ((g + 1) * n - 1) / 2.
-  auto sample_point = [&](int i, int j, double* x, double* y) {
-    const double yn = (2.0 * i + 1.0) / h - 1.0;
-    const double xn = (2.0 * j + 1.0) / wd - 1.0;
-    *x = ((a00 * xn + a01 * yn + a02 + 1.0) * wd - 1.0) / 2.0;
-    *y = ((a10 * xn + a11 * yn + a12 + 1.0) * h - 1.0) / 2.0;
-  };
+  const internal::WarpGrid warp_grid(ego_to_neighbor, cell_size, h, wd);
 
   if (h < 2 || wd < 2) {  // degenerate maps: no 2 x 2 base; sample cell by cell
     std::vector<float> values(c);
     for (int i = 0; i < h; ++i) {
       for (int j = 0; j < wd; ++j) {
         double x, y;
-        sample_point(i, j, &x, &y);
+        warp_grid.SamplePoint(i, j, &x, &y);
         BilinearSample(in, static_cast<float>(x), static_cast<float>(y), values.data());
         for (int ch = 0; ch < c; ++ch) out->at(ch, i, j) = values[ch];
       }
@@ -375,8 +374,8 @@ void WarpAffine(ConstTensorView in, std::span<const float, 16> ego_to_neighbor, 
   for (int i = 0; i < h; ++i) {
     for (int j = 0; j < wd; ++j) {
       double x, y;
-      sample_point(i, j, &x, &y);
-      grid[int64_t{i} * wd + j] = MakeWarpTap(x, y, h, wd);
+      warp_grid.SamplePoint(i, j, &x, &y);
+      grid[int64_t{i} * wd + j] = internal::MakeWarpTap(x, y, h, wd);
     }
   }
   constexpr int kBlock = 8;

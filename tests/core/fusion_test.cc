@@ -4,6 +4,8 @@
 #include <random>
 
 #include "model_golden.h"
+#include "reference_ops.h"
+#include "sparse_testing.h"
 
 namespace fadelink::core {
 namespace {
@@ -200,10 +202,60 @@ TEST_CASE("Max fusion matches OpenCOOD's MaxFusion, zeros of unsent cells includ
   REQUIRE(MaxFusion(ego, views, &out).ok());
   CHECK(out.at(0, 0, 0) == 0.0f);
   CHECK(out.at(0, 0, 1) == 3.0f);
-  REQUIRE(MaxFusion(ego, {}, &out).ok());
+  REQUIRE(MaxFusion(ego, std::span<const ConstTensorView>(), &out).ok());
   CHECK(out.at(0, 0, 0) == -1.0f);
   Tensor wrong(1, 2, 2);
   const ConstTensorView bad[] = {wrong};
+  CHECK(MaxFusion(ego, bad, &out).code() == StatusCode::kShapeMismatch);
+}
+
+TEST_CASE("Max fusion of sparse maps equals max fusion of the scattered maps", "[core][sparse]") {
+  std::mt19937 rng(17);
+  const int c = 6, h = 9, w = 13;
+  const Tensor ego = testing::RandomTensor({c, h, w}, rng);
+  for (int n : {0, 1, 3}) {
+    std::vector<SparseMap> sparse;
+    std::vector<Tensor> dense(n);
+    std::vector<ConstTensorView> dense_views;
+    for (int j = 0; j < n; ++j) {
+      // Overlapping selections (40 of 117 cells each) so some cells are covered by all maps.
+      const Tensor values = testing::RandomTensor({c, h, w}, rng);
+      sparse.push_back(testing::SparseFromDense(values, testing::RandomCells(h, w, 40, rng)));
+      ScatterSparse(sparse.back(), &dense[j]);
+      dense_views.push_back(dense[j]);
+    }
+    // Cells every map sent: there the max starts from the ego value alone.
+    const std::vector<int32_t> common = {5, 50, 100};
+    for (SparseMap& map : sparse) {
+      SparseMap merged;
+      merged.Reset(c, h, w);
+      std::vector<int32_t> cells(map.cells().begin(), map.cells().end());
+      cells.insert(cells.end(), common.begin(), common.end());
+      std::sort(cells.begin(), cells.end());
+      cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+      for (int32_t cell : cells) {
+        float* row = merged.Append(cell, 1.0f);
+        for (int ch = 0; ch < c; ++ch) row[ch] = -2.0f - std::abs(ego.data()[ch * h * w + cell]);
+      }
+      map = std::move(merged);
+    }
+    for (int j = 0; j < n; ++j) ScatterSparse(sparse[j], &dense[j]);
+    std::vector<SparseMapView> views(sparse.begin(), sparse.end());
+    Tensor want, got;
+    REQUIRE(MaxFusion(ego, dense_views, &want).ok());
+    REQUIRE(MaxFusion(ego, views, &got).ok());
+    CAPTURE(n);
+    REQUIRE(got.shape() == want.shape());
+    CHECK(MaxRelativeError(got, want) == 0.0);
+    if (n > 0) CHECK(got.at(0, 0, 5) == std::max(ego.at(0, 0, 5), -2.0f - std::abs(ego.at(0, 0, 5))));
+    // Twice in a row (the per-thread coverage counts are reset).
+    REQUIRE(MaxFusion(ego, views, &got).ok());
+    CHECK(MaxRelativeError(got, want) == 0.0);
+  }
+  SparseMap wrong;
+  wrong.Reset(c, h, w + 1);
+  const SparseMapView bad[] = {wrong};
+  Tensor out;
   CHECK(MaxFusion(ego, bad, &out).code() == StatusCode::kShapeMismatch);
 }
 

@@ -3,6 +3,7 @@
 // Where2Comm's smoothing conv).
 #include <array>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -11,6 +12,7 @@
 #include "fadelink/core/ops.h"
 #include "fadelink/core/safetensors.h"
 #include "reference_ops.h"
+#include "sparse_testing.h"
 
 namespace fadelink::core {
 namespace {
@@ -39,6 +41,8 @@ float Scalar(const SafetensorsFile& file, const std::string& name) {
 
 struct GoldenCase {
   Tensor input, expected;
+  std::vector<float> transform;  // warp cases: the 4x4
+  float cell_size = 0.0f;
 };
 
 GoldenCase ReadCase(const SafetensorsFile& file, const std::string& prefix) {
@@ -46,7 +50,15 @@ GoldenCase ReadCase(const SafetensorsFile& file, const std::string& prefix) {
   auto expected = file.ReadTensor(prefix + "output");
   REQUIRE(input.ok());
   REQUIRE(expected.ok());
-  return {std::move(input).value(), std::move(expected).value()};
+  return {std::move(input).value(), std::move(expected).value(), {}, 0.0f};
+}
+
+GoldenCase ReadWarpCase(const SafetensorsFile& file, const std::string& prefix) {
+  GoldenCase golden = ReadCase(file, prefix);
+  const std::vector<int64_t> shape = {4, 4};
+  REQUIRE(file.ReadFloat(prefix + "transform", shape, &golden.transform).ok());
+  golden.cell_size = Scalar(file, prefix + "cell_size");
+  return golden;
 }
 
 TEST_CASE("WarpAffine matches PyTorch affine_grid + grid_sample", "[core][ops][parity]") {
@@ -55,15 +67,41 @@ TEST_CASE("WarpAffine matches PyTorch affine_grid + grid_sample", "[core][ops][p
   REQUIRE(cases >= 8);
   for (int i = 0; i < cases; ++i) {
     const std::string p = "case" + std::to_string(i) + ".";
-    const GoldenCase golden = ReadCase(*file, p);
-    std::vector<float> t;
-    const std::vector<int64_t> shape = {4, 4};
-    REQUIRE(file->ReadFloat(p + "transform", shape, &t).ok());
+    const GoldenCase golden = ReadWarpCase(*file, p);
     Tensor out;
-    WarpAffine(golden.input, std::span<const float, 16>(t.data(), 16), Scalar(*file, p + "cell_size"),
-               &out);
+    WarpAffine(golden.input, std::span<const float, 16>(golden.transform.data(), 16),
+               golden.cell_size, &out);
     INFO("case " << i);
     CHECK(MaxError(out, golden.expected) <= 1e-5);
+  }
+}
+
+TEST_CASE("WarpAffineSparse matches the golden warps on all and on random cells",
+          "[core][ops][parity][sparse]") {
+  const auto file = OpenGolden("warp.safetensors");
+  const int cases = CaseCount(*file);
+  std::mt19937 rng(4);
+  for (int i = 0; i < cases; ++i) {
+    const std::string p = "case" + std::to_string(i) + ".";
+    const GoldenCase golden = ReadWarpCase(*file, p);
+    const std::span<const float, 16> transform(golden.transform.data(), 16);
+    const float cell = golden.cell_size;
+    const Shape3 s = golden.input.shape();
+    INFO("case " << i);
+    // Every cell sent: the sparse warp is PyTorch's warp.
+    const std::vector<int32_t> all = testing::RandomCells(s.h, s.w, s.h * s.w, rng);
+    SparseMap warped;
+    WarpAffineSparse(testing::SparseFromDense(golden.input, all), transform, cell, &warped);
+    Tensor scattered;
+    ScatterSparse(warped, &scattered);
+    CHECK(MaxError(scattered, golden.expected) <= 1e-5);
+    // A tenth of the cells: equal to the dense warp of the scattered map.
+    const std::vector<int32_t> some = testing::RandomCells(s.h, s.w, s.h * s.w / 10 + 1, rng);
+    const testing::SparseWarpCheck check =
+        testing::CompareSparseWarp(testing::SparseFromDense(golden.input, some), transform, cell);
+    CHECK(check.value_error <= 1e-5);
+    CHECK(check.mask_error <= 1e-5);
+    CHECK(check.nonzero_outside == 0);
   }
 }
 

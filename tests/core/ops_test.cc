@@ -19,6 +19,7 @@ namespace {
 using testing::MaxError;
 using testing::RandomConv;
 using testing::RandomTensor;
+using testing::Transform;
 using testing::ReferenceConv;
 
 
@@ -229,16 +230,6 @@ TEST_CASE("BilinearSample interpolates and pads with zeros", "[core][ops]") {
     BilinearSample(in, x, y, v);
     for (int c = 0; c < 3; ++c) CHECK(v[c] == 0.0f);
   }
-}
-
-std::array<float, 16> Transform(double yaw_deg, double tx, double ty) {
-  const double yaw = yaw_deg * std::numbers::pi / 180.0;
-  std::array<float, 16> m{};
-  m[0] = static_cast<float>(std::cos(yaw)), m[1] = static_cast<float>(-std::sin(yaw));
-  m[4] = static_cast<float>(std::sin(yaw)), m[5] = static_cast<float>(std::cos(yaw));
-  m[10] = m[15] = 1.0f;
-  m[3] = static_cast<float>(tx), m[7] = static_cast<float>(ty);
-  return m;
 }
 
 TEST_CASE("WarpAffine: identity, whole-cell translation, 90 degree rotation", "[core][ops]") {

@@ -3,7 +3,9 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <numbers>
 #include <random>
 
 #include <catch2/catch.hpp>
@@ -11,6 +13,17 @@
 #include "fadelink/core/ops.h"
 
 namespace fadelink::core::testing {
+
+// A planar pairwise transform (yaw in degrees, translation in metres) as a row-major 4x4.
+inline std::array<float, 16> Transform(double yaw_deg, double tx, double ty) {
+  const double yaw = yaw_deg * std::numbers::pi / 180.0;
+  std::array<float, 16> m{};
+  m[0] = static_cast<float>(std::cos(yaw)), m[1] = static_cast<float>(-std::sin(yaw));
+  m[4] = static_cast<float>(std::sin(yaw)), m[5] = static_cast<float>(std::cos(yaw));
+  m[10] = m[15] = 1.0f;
+  m[3] = static_cast<float>(tx), m[7] = static_cast<float>(ty);
+  return m;
+}
 
 inline Tensor RandomTensor(Shape3 shape, std::mt19937& rng) {
   std::normal_distribution<float> normal(0.0f, 1.0f);

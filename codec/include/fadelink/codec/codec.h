@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "fadelink/codec/wire_format.h"
+#include "fadelink/core/sparse_map.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
 
@@ -173,6 +174,11 @@ struct SparseMessage {
   int channels = 0;            // C' or, when expanded, C
   core::ConstMatrixMap matrix() const {
     return core::ConstMatrixMap(values.data(), static_cast<int64_t>(cells.size()), channels);
+  }
+  // The cells as a core sparse map (mask 1 at each), e.g. for core::WarpAffineSparse; valid
+  // while this message is not modified.
+  core::SparseMapView map() const {
+    return {channels, header.height, header.width, cells, values.data(), {}};
   }
 };
 

@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "fadelink/core/safetensors.h"
+#include "fadelink/core/sparse_map.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
 #include "fadelink/core/weights.h"
@@ -42,6 +43,12 @@ namespace fadelink::core {
 // `out` = max(ego, shared...) element-wise (resized). kShapeMismatch when a shared map's shape
 // differs from the ego map's. With no shared maps out = ego.
 Status MaxFusion(ConstTensorView ego, std::span<const ConstTensorView> shared, Tensor* out);
+// The same with sparse shared maps (sparse_map.h, already in the ego frame, e.g. from
+// WarpAffineSparse): equal to MaxFusion of the scattered dense maps, so where any collaborator
+// sent nothing its zero takes part. Reads the ego map once and each shared map's cells only.
+// kShapeMismatch when a shared map's C, H or W differs from the ego map's. Per-thread scratch of
+// H * W ints.
+Status MaxFusion(ConstTensorView ego, std::span<const SparseMapView> shared, Tensor* out);
 
 struct FafOptions {
   // The caller guarantees F_sh_j = 0 wherever M_j = 0 (true for maps scattered from the sent
