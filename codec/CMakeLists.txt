@@ -6,6 +6,9 @@ fadelink_add_layer(codec SHARED
   src/rate_control.cc
   src/encoder.cc
   src/decoder.cc
+  src/payload.cc
+  src/object_list.cc
+  src/point_cloud.cc
 )
 target_link_libraries(fadelink_codec
   PUBLIC fadelink::core

@@ -2,6 +2,7 @@
 // density maps from a fixed LCG, so every run (and every golden regeneration) sees the same data.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -69,6 +70,21 @@ inline MessageMeta MakeMeta(int h, int w) {
   meta.pose = {0.f, -1.f, 0.f, 10.5f, 1.f, 0.f, 0.f, -3.25f, 0.f, 0.f, 1.f, 1.5f, 0.f, 0.f, 0.f, 1.f};
   meta.grid = SmallGrid(h, w);
   return meta;
+}
+
+// One random edit of a message for the payload mutation loops: flip a bit, overwrite a byte of
+// the first `header_bytes`, truncate, or insert a run of equal bytes.
+inline void MutateOnce(Lcg& rng, size_t header_bytes, std::vector<uint8_t>* m) {
+  const size_t n = m->size();
+  switch (rng.Next() % 4) {
+    case 0: if (n) (*m)[rng.Next() % n] ^= static_cast<uint8_t>(1u << (rng.Next() % 8)); break;
+    case 1: if (n) (*m)[rng.Next() % std::min(n, header_bytes)] = rng.Next() & 0xff; break;
+    case 2: m->resize(n ? rng.Next() % n : 0); break;
+    case 3:
+      m->insert(m->begin() + (n ? rng.Next() % (n + 1) : 0), 1 + rng.Next() % 12,
+                static_cast<uint8_t>(rng.Next()));
+      break;
+  }
 }
 
 }  // namespace fadelink::codec::testing
