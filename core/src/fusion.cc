@@ -154,39 +154,15 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
                  std::span<const ConstTensorView> masks, Tensor* out) {
   FADELINK_RETURN_IF_ERROR(CheckInputs(ego, shared, masks));
   const int c = channels(), h = ego.height(), w = ego.width();
-  const int64_t hw = ego.shape().cells();
 
   out->Resize(ego.shape());
   MaxMask(masks, {1, h, w}, &mask_);
-  active_.clear();
-  for (int64_t i = 0; i < hw; ++i) {
-    if (mask_.data()[i] != 0.0f) active_.push_back(static_cast<int32_t>(i));
-  }
-  dep_.clear();
-  if (active_.empty()) {  // the empty-cell value everywhere
+  if (!ListActiveAndDependencies(h, w)) {  // the empty-cell value everywhere
     out->matrix() = ego.matrix().colwise() + proj_out_.bias;
     return OkStatus();
   }
-
-  // D = A dilated by the 3x3 conv, listed in flat order; slot_ maps a cell to its column.
-  slot_.assign(hw, -1);
-  for (int32_t a : active_) {
-    const int y = a / w, x = a % w;
-    for (int yy = std::max(0, y - 1); yy <= std::min(h - 1, y + 1); ++yy) {
-      for (int xx = std::max(0, x - 1); xx <= std::min(w - 1, x + 1); ++xx) slot_[yy * w + xx] = 0;
-    }
-  }
-  for (int64_t i = 0; i < hw; ++i) {
-    if (slot_[i] == 0) {
-      slot_[i] = static_cast<int32_t>(dep_.size());
-      dep_.push_back(static_cast<int32_t>(i));
-    }
-  }
   const int nd = static_cast<int>(dep_.size());
-  const int na = static_cast<int>(active_.size());
 
-  // Scratch matrices are channel-major (one row per channel, one column per cell), as the ops'
-  // LayerNorm and 1x1 conv read a C x 1 x n view; every loop below runs along a row.
   // max_j F_sh_j on D, and which columns are not all zero (something was received).
   gathered_.resize(c, nd);
   received_.assign(nd, 0);
@@ -237,6 +213,110 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
       for (int k = 0; k < nd; ++k) received_[k] |= row[k] != 0.0f;
     }
   }
+  FuseGathered(ego, out);
+  return OkStatus();
+}
+
+Status Faf::Fuse(ConstTensorView ego, std::span<const SparseMapView> shared, Tensor* out) {
+  if (ego.channels() != channels()) {
+    return Status(StatusCode::kShapeMismatch, "FAF expects " + std::to_string(channels()) +
+                                                  " channels, the ego map has " +
+                                                  std::to_string(ego.channels()));
+  }
+  FADELINK_RETURN_IF_ERROR(CheckSparseShared(ego, shared));
+  const int c = channels(), h = ego.height(), w = ego.width();
+  const int64_t hw = ego.shape().cells();
+  out->Resize(ego.shape());
+
+  // M = max_j M_j with the unlisted cells' zeros, exactly as over the scattered mask planes:
+  // listed_count_ counts the maps that list a cell (kept all zero between calls).
+  mask_.Resize({1, h, w});
+  mask_.SetZero();
+  if (listed_count_.size() < static_cast<size_t>(hw)) listed_count_.resize(hw, 0);
+  const int32_t n_maps = static_cast<int32_t>(shared.size());
+  for (const SparseMapView& s : shared) {
+    for (int64_t i = 0; i < s.size(); ++i) {
+      const int32_t cell = s.cells[i];
+      float& m = mask_.data()[cell];
+      m = listed_count_[cell]++ == 0 ? s.mask_at(i) : std::max(m, s.mask_at(i));
+    }
+  }
+  for (const SparseMapView& s : shared) {
+    for (int32_t cell : s.cells) {
+      if (listed_count_[cell] < n_maps) mask_.data()[cell] = std::max(mask_.data()[cell], 0.0f);
+    }
+  }
+  const bool any_active = ListActiveAndDependencies(h, w);
+  if (!any_active) {
+    for (const SparseMapView& s : shared) {
+      for (int32_t cell : s.cells) listed_count_[cell] = 0;
+    }
+    out->matrix() = ego.matrix().colwise() + proj_out_.bias;
+    return OkStatus();
+  }
+  const int nd = static_cast<int>(dep_.size());
+
+  // max_j F_sh_j on D, one contiguous C-vector per cell: it starts at 0 unless every map lists
+  // the cell (then from the maps alone), and each map's rows that fall in D are max-ed in.
+  cell_major_.resize(nd, c);
+  for (int k = 0; k < nd; ++k) {
+    const bool all = listed_count_[dep_[k]] == n_maps;
+    cell_major_.row(k).setConstant(all ? -std::numeric_limits<float>::infinity() : 0.0f);
+  }
+  for (const SparseMapView& s : shared) {
+    for (int64_t i = 0; i < s.size(); ++i) {
+      const int32_t col = slot_[s.cells[i]];
+      if (col < 0) continue;
+      Eigen::Map<Eigen::ArrayXf> dst(cell_major_.row(col).data(), c);
+      dst = dst.max(Eigen::Map<const Eigen::ArrayXf>(s.row(i), c));
+    }
+  }
+  for (const SparseMapView& s : shared) {
+    for (int32_t cell : s.cells) listed_count_[cell] = 0;
+  }
+  received_.resize(nd);
+  for (int k = 0; k < nd; ++k) {
+    received_[k] = (cell_major_.row(k).array() != 0.0f).any();
+  }
+  gathered_.resize(c, nd);
+  gathered_ = cell_major_.transpose();
+  FuseGathered(ego, out);
+  return OkStatus();
+}
+
+bool Faf::ListActiveAndDependencies(int h, int w) {
+  const int64_t hw = int64_t{h} * w;
+  active_.clear();
+  for (int64_t i = 0; i < hw; ++i) {
+    if (mask_.data()[i] != 0.0f) active_.push_back(static_cast<int32_t>(i));
+  }
+  dep_.clear();
+  if (active_.empty()) return false;
+
+  // D = A dilated by the 3x3 conv, listed in flat order; slot_ maps a cell to its column.
+  slot_.assign(hw, -1);
+  for (int32_t a : active_) {
+    const int y = a / w, x = a % w;
+    for (int yy = std::max(0, y - 1); yy <= std::min(h - 1, y + 1); ++yy) {
+      for (int xx = std::max(0, x - 1); xx <= std::min(w - 1, x + 1); ++xx) slot_[yy * w + xx] = 0;
+    }
+  }
+  for (int64_t i = 0; i < hw; ++i) {
+    if (slot_[i] == 0) {
+      slot_[i] = static_cast<int32_t>(dep_.size());
+      dep_.push_back(static_cast<int32_t>(i));
+    }
+  }
+  return true;
+}
+
+// Scratch matrices are channel-major (one row per channel, one column per cell), as the ops'
+// LayerNorm and 1x1 conv read a C x 1 x n view; every loop below runs along a row.
+void Faf::FuseGathered(ConstTensorView ego, Tensor* out) {
+  const int c = channels(), h = ego.height(), w = ego.width();
+  const int64_t hw = ego.shape().cells();
+  const int nd = static_cast<int>(dep_.size());
+  const int na = static_cast<int>(active_.size());
   dep_nonzero_.clear();
   for (int k = 0; k < nd; ++k) {
     if (received_[k]) dep_nonzero_.push_back(k);
@@ -319,8 +399,8 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
     const float* src = delta_.row(ch).data();
     for (int i = 0; i < na; ++i) dst[active_[i]] += src[i];
   }
-  return OkStatus();
 }
+
 
 Status Faf::FuseDense(ConstTensorView ego, std::span<const ConstTensorView> shared,
                       std::span<const ConstTensorView> masks, Tensor* out) {

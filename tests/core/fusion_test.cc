@@ -63,6 +63,19 @@ TEST_CASE("FAF sparse and dense evaluations match PyTorch", "[core][model]") {
   CHECK(err_dense <= kGoldenTolerance);
   CHECK(MaxRelativeError(sparse, dense) <= 2e-6);
 
+  // The same maps as sparse cells.
+  std::vector<SparseMap> cells;
+  for (size_t j = 0; j < in.shared.size(); ++j) {
+    cells.push_back(testing::SparseFromPlanes(in.shared[j], in.mask_views[j]));
+  }
+  const std::vector<SparseMapView> cell_views(cells.begin(), cells.end());
+  Tensor from_cells;
+  REQUIRE(faf->Fuse(in.ego, cell_views, &from_cells).ok());
+  const double err_cells = MaxRelativeError(from_cells, want);
+  CAPTURE(err_cells);
+  CHECK(err_cells <= kGoldenTolerance);
+  CHECK(MaxRelativeError(from_cells, dense) <= 1e-5);
+
   // The golden shared maps are zero outside their masks, so the masked reads give the same.
   auto masked = Faf::Load(*file, "", {.shared_zero_outside_mask = true});
   REQUIRE(masked.ok());
@@ -157,6 +170,35 @@ TEST_CASE("FAF sparse evaluation equals dense on sparse masks at borders and cor
   const double err = MaxRelativeError(sparse, dense);
   CAPTURE(err);
   CHECK(err <= 2e-6);
+
+  // Sparse inputs: the same cells (plus the stray ones of map 2, mask 0 there), and a cell every
+  // map lists with negative values and fractional masks (the max then starts from the maps alone).
+  for (int j = 0; j < 4; ++j) {
+    masks[j].at(0, 7, 9) = 0.2f + 0.1f * j;
+    for (int ch = 0; ch < c; ++ch) shared[j].at(ch, 7, 9) = -1.0f - std::abs(normal(rng));
+  }
+  std::vector<SparseMap> cells;
+  for (int j = 0; j < 4; ++j) cells.push_back(testing::SparseFromPlanes(shared[j], masks[j]));
+  const std::vector<SparseMapView> cell_views(cells.begin(), cells.end());
+  Tensor from_cells;
+  REQUIRE(faf->FuseDense(ego, sv, mv, &dense).ok());
+  REQUIRE(faf->Fuse(ego, cell_views, &from_cells).ok());
+  const double err_cells = MaxRelativeError(from_cells, dense);
+  CAPTURE(err_cells);
+  CHECK(err_cells <= 1e-5);
+  // Twice (scratch reused, per-cell counts reset), then with one map only.
+  REQUIRE(faf->Fuse(ego, cell_views, &from_cells).ok());
+  CHECK(MaxRelativeError(from_cells, dense) <= 1e-5);
+  REQUIRE(faf->FuseDense(ego, std::span(sv).first(1), std::span(mv).first(1), &dense).ok());
+  REQUIRE(faf->Fuse(ego, std::span(cell_views).first(1), &from_cells).ok());
+  CHECK(MaxRelativeError(from_cells, dense) <= 1e-5);
+  REQUIRE(faf->Fuse(ego, std::span<const SparseMapView>(), &from_cells).ok());
+  REQUIRE(faf->FuseDense(ego, {}, {}, &dense).ok());
+  CHECK(MaxRelativeError(from_cells, dense) <= 1e-5);
+  SparseMap narrow;
+  narrow.Reset(c - 1, h, w);
+  const SparseMapView bad[] = {narrow};
+  CHECK(faf->Fuse(ego, bad, &from_cells).code() == StatusCode::kShapeMismatch);
 
   // No collaborators: M = 0 everywhere, so the output is F_ego + proj_out.bias, both ways.
   REQUIRE(faf->Fuse(ego, {}, {}, &sparse).ok());

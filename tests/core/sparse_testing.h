@@ -28,6 +28,25 @@ inline SparseMap SparseFromDense(const Tensor& dense, std::span<const int32_t> c
   return map;
 }
 
+// The cells of a dense map and its mask plane where either is non-zero, with the plane's mask
+// values: the sparse form of a scattered (or warped) collaborator map.
+inline SparseMap SparseFromPlanes(ConstTensorView dense, ConstTensorView mask) {
+  const int64_t hw = dense.shape().cells();
+  std::vector<int32_t> cells;
+  std::vector<float> values;
+  for (int64_t i = 0; i < hw; ++i) {
+    bool listed = mask.data()[i] != 0.0f;
+    for (int ch = 0; ch < dense.channels(); ++ch) listed |= dense.data()[ch * hw + i] != 0.0f;
+    if (listed) {
+      cells.push_back(static_cast<int32_t>(i));
+      values.push_back(mask.data()[i]);
+    }
+  }
+  Tensor copy(dense.shape());
+  std::copy(dense.data(), dense.data() + dense.size(), copy.data());
+  return SparseFromDense(copy, cells, values);
+}
+
 // `count` distinct random cells of an h x w map, increasing.
 inline std::vector<int32_t> RandomCells(int h, int w, int count, std::mt19937& rng) {
   std::vector<int32_t> all(int64_t{h} * w);

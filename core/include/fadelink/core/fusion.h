@@ -75,6 +75,12 @@ class Faf {
   // maps and masks differ. Keeps scratch: one Faf per thread; `out` must not alias an input.
   Status Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
               std::span<const ConstTensorView> masks, Tensor* out);
+  // The same sparse evaluation with the shared maps given as their cells (sparse_map.h, already
+  // in the ego frame, e.g. from WarpAffineSparse; M_j = the view's mask, 1 where it has none, 0
+  // off the listed cells; F_sh_j = 0 off them). Equal to Fuse / FuseDense of the scattered maps
+  // and masks within fp32 rounding, but reads each shared map's cells only, not H x W x C
+  // planes. kShapeMismatch when C, H or W disagree with the ego map or the weights.
+  Status Fuse(ConstTensorView ego, std::span<const SparseMapView> shared, Tensor* out);
   // The same formula evaluated on every cell with the dense ops (reference and benchmark).
   Status FuseDense(ConstTensorView ego, std::span<const ConstTensorView> shared,
                    std::span<const ConstTensorView> masks, Tensor* out);
@@ -87,6 +93,11 @@ class Faf {
   Status CheckInputs(ConstTensorView ego, std::span<const ConstTensorView> shared,
                      std::span<const ConstTensorView> masks) const;
 
+  // M (in mask_) -> active_; D, slot_ (cell -> D column). False when nothing is active.
+  bool ListActiveAndDependencies(int h, int w);
+  // From gathered_ (max_j F_sh_j on D, channel-major) and received_: the output.
+  void FuseGathered(ConstTensorView ego, Tensor* out);
+
   FafOptions options_;
   LayerNormWeights ln_r_, ln_cat_;
   ConvWeights proj_r_, proj_cat_, conv_, proj_out_;
@@ -96,6 +107,8 @@ class Faf {
   std::vector<int32_t> active_, dep_, dep_nonzero_, slot_, tap_col_;
   std::vector<uint8_t> received_;
   std::vector<int32_t> covered_;
+  std::vector<int32_t> listed_count_;  // sparse input: maps listing a cell (H * W, kept zero)
+  RowMatrixXf cell_major_;             // sparse input: max_j F_sh_j on D, one row per cell
   std::vector<std::vector<int32_t>> visit_;  // per map: the D columns where M_j != 0
   std::vector<float> start_;
   RowMatrixXf gathered_, normed_, projected_, cat_, x_, im2col_, merge_, gate_, delta_;
