@@ -7,6 +7,7 @@ fadelink_add_layer(agents STATIC
   src/ground_truth.cc
   src/image.cc
   src/feature_source.cc
+  src/sharing.cc
   src/agent.cc
   src/demo.cc
   src/commands.cc

@@ -63,6 +63,7 @@ add_executable(fadelink_agents_tests
   agents/agent_test.cc
   agents/demo_test.cc
   agents/feature_source_test.cc
+  agents/sharing_test.cc
 )
 target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)

@@ -1,0 +1,162 @@
+// Late- and early-fusion helpers: boxes and points moved between sensor frames, box merging by
+// rotated NMS, payload validation by kind, and a neighbour's boxes that survive the object-list
+// codec landing on the ego's ground truth.
+#include "fadelink/agents/sharing.h"
+
+#include <cmath>
+
+#include <Eigen/LU>
+#include <catch2/catch.hpp>
+
+#include "fadelink/agents/scene.h"
+
+namespace fadelink::agents {
+namespace {
+
+Eigen::Matrix4d Pose(double x, double y, double z, double yaw) {
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  m(0, 0) = std::cos(yaw), m(0, 1) = -std::sin(yaw);
+  m(1, 0) = std::sin(yaw), m(1, 1) = std::cos(yaw);
+  m(0, 3) = x, m(1, 3) = y, m(2, 3) = z;
+  return m;
+}
+
+TEST_CASE("share modes parse and name their payloads", "[agents]") {
+  CHECK(*ShareModeFromName("late") == ShareMode::kLate);
+  CHECK(*ShareModeFromName("early") == ShareMode::kEarly);
+  CHECK(*ShareModeFromName("intermediate") == ShareMode::kIntermediate);
+  CHECK(ShareModeFromName("boxes").status().code() == StatusCode::kInvalidArgument);
+  CHECK(PayloadKindFor(ShareMode::kLate) == codec::PayloadKind::kObjectList);
+  CHECK(PayloadKindFor(ShareMode::kEarly) == codec::PayloadKind::kPointCloud);
+  CHECK(ClassFromLength(4.3f) == codec::ObjectClass::kCar);
+  CHECK(ClassFromLength(5.3f) == codec::ObjectClass::kVan);
+  CHECK(ClassFromLength(8.5f) == codec::ObjectClass::kTruck);
+}
+
+TEST_CASE("neighbour boxes move into the ego frame and outside ones are dropped", "[agents]") {
+  const core::BevGrid grid = core::BevGrid::Opv2v();
+  const Eigen::Matrix4d ego = Pose(100, 50, 1.8, 0.0);
+  const Eigen::Matrix4d nb = Pose(120, 50, 6.0, M_PI / 2);  // 20 m ahead, facing +y, on a pole
+  core::Box3d b;
+  b.x = 5, b.y = 0, b.z = -5.2f, b.l = 4.3f, b.w = 1.8f, b.h = 1.6f, b.yaw = 0.1f, b.score = 0.9f;
+  core::Box3d far = b;
+  far.y = -200;  // behind the grid of the ego
+  std::vector<core::Box3d> out;
+  const core::Box3d in[] = {b, far};
+  AppendBoxesInEgo(in, ego, nb, grid, &out);
+  REQUIRE(out.size() == 1);
+  // The neighbour's +x is the world's +y: (5, 0) in its frame is (120, 55) in the world.
+  CHECK(out[0].x == Approx(20.0).margin(1e-4));
+  CHECK(out[0].y == Approx(5.0).margin(1e-4));
+  CHECK(out[0].z == Approx(-1.0).margin(1e-4));
+  CHECK(out[0].yaw == Approx(0.1 + M_PI / 2).margin(1e-5));
+  CHECK(out[0].score == 0.9f);
+  CHECK(out[0].l == 4.3f);
+}
+
+TEST_CASE("merging keeps the best of overlapping boxes", "[agents]") {
+  core::Box3d a;
+  a.x = 10, a.y = 2, a.l = 4.3f, a.w = 1.8f, a.h = 1.6f, a.score = 0.6f;
+  core::Box3d b = a;
+  b.x += 0.3f, b.score = 0.8f;  // the same car seen by a neighbour
+  core::Box3d c = a;
+  c.x = 30, c.score = 0.5f;
+  std::vector<core::Box3d> merged;
+  const core::Box3d all[] = {a, b, c};
+  MergeBoxes(all, 0.15, &merged);
+  REQUIRE(merged.size() == 2);
+  CHECK(merged[0].score == 0.8f);
+  CHECK(merged[1].x == 30.0f);
+}
+
+TEST_CASE("neighbour points move into the ego frame, labelled shared", "[agents]") {
+  PointCloud cloud;
+  cloud.points.push_back({1, 2, 3});
+  cloud.labels.push_back(kLabelGround);
+  std::vector<float> xyz;
+  CloudToXyz(cloud, &xyz);
+  REQUIRE(xyz == std::vector<float>{1, 2, 3});
+  const Eigen::Matrix4d ego = Pose(0, 0, 2.0, 0.0);
+  const Eigen::Matrix4d nb = Pose(10, 0, 6.0, M_PI);
+  const float pts[] = {2.0f, 1.0f, -6.0f};  // on the ground, 2 m in front of the neighbour
+  AppendPointsInEgo(pts, ego, nb, &cloud);
+  REQUIRE(cloud.points.size() == 2);
+  CHECK(cloud.labels[1] == kLabelShared);
+  CHECK(cloud.points[1].x == Approx(8.0f).margin(1e-4));
+  CHECK(cloud.points[1].y == Approx(-1.0f).margin(1e-4));
+  CHECK(cloud.points[1].z == Approx(-2.0f).margin(1e-4));  // the ground, 2 m below the ego sensor
+  CHECK(AboveGroundZ(2.0) == Approx(0.3 - 2.0));
+}
+
+TEST_CASE("shared payloads validate by kind against the transport header", "[agents]") {
+  codec::SenderMeta meta;
+  meta.sender_id = 4;
+  meta.frame_seq = 9;
+  std::vector<uint8_t> objects, points;
+  core::Box3d b;
+  b.l = b.w = b.h = 1, b.score = 0.5f;
+  REQUIRE(codec::EncodeObjectList(std::span<const core::Box3d>(&b, 1), {}, meta, {}, &objects).ok());
+  codec::PointCloudEncoder enc;
+  const float pts[] = {1, 2, 3, 4, 5, 6};
+  REQUIRE(enc.Encode(pts, meta, {}, &points).ok());
+  CHECK(ValidateSharedPayload(4, 9, objects).ok());
+  CHECK(ValidateSharedPayload(4, 9, points).ok());
+  CHECK(ValidateSharedPayload(5, 9, objects).code() == StatusCode::kCorrupt);
+  CHECK(ValidateSharedPayload(4, 8, points).code() == StatusCode::kCorrupt);
+  objects.pop_back();
+  CHECK(ValidateSharedPayload(4, 9, objects).code() == StatusCode::kTruncated);
+  const std::vector<uint8_t> junk = {'J', 'U', 'N', 'K', 0, 0};
+  CHECK(ValidateSharedPayload(4, 9, junk).code() == StatusCode::kBadMagic);
+}
+
+TEST_CASE("a neighbour's boxes through the object-list codec land on the ego's ground truth", "[agents]") {
+  // Ground truth in the ego frame of one scene frame; the neighbour "detects" the same vehicles
+  // exactly, in its own frame; after encode, decode and the move they match to within a few cm.
+  SceneOptions so;
+  so.seed = 3;
+  so.num_connected = 2;
+  so.roadside_unit = true;
+  auto scene = Scene::Create(so);
+  REQUIRE(scene.ok());
+  const AgentState& ego = scene->frame().agents[0];
+  const AgentState& nb = scene->frame().agents[2];
+  const Eigen::Matrix4d nb_inv = nb.world_from_sensor.inverse();
+  std::vector<core::Box3d> seen;
+  for (const Vehicle& v : scene->frame().vehicles) {
+    const Eigen::Vector4d c = nb_inv * Eigen::Vector4d(v.box.x, v.box.y, v.box.z, 1);
+    if (std::hypot(c.x(), c.y()) > 60) continue;
+    core::Box3d b;
+    b.x = static_cast<float>(c.x()), b.y = static_cast<float>(c.y()), b.z = static_cast<float>(c.z());
+    b.l = static_cast<float>(v.box.l), b.w = static_cast<float>(v.box.w), b.h = static_cast<float>(v.box.h);
+    b.yaw = static_cast<float>(v.box.yaw - PoseYaw(nb.world_from_sensor));
+    b.score = 0.9f;
+    seen.push_back(b);
+  }
+  REQUIRE(seen.size() >= 3);
+  codec::SenderMeta meta;
+  PoseToRowMajor(nb.world_from_sensor, meta.pose.data());
+  std::vector<uint8_t> bytes;
+  REQUIRE(codec::EncodeObjectList(seen, {}, meta, {}, &bytes).ok());
+  codec::ObjectListMessage msg;
+  REQUIRE(codec::DecodeObjectList(bytes, &msg).ok());
+  std::vector<core::Box3d> in_ego;
+  const core::BevGrid grid = core::BevGrid::Opv2v();
+  AppendBoxesInEgo(msg.boxes, ego.world_from_sensor, PoseFromRowMajor(msg.meta.pose.data()), grid, &in_ego);
+  REQUIRE_FALSE(in_ego.empty());
+  const Eigen::Matrix4d ego_inv = ego.world_from_sensor.inverse();
+  for (const core::Box3d& b : in_ego) {
+    double best = 0;
+    for (const Vehicle& v : scene->frame().vehicles) {
+      const Eigen::Vector4d c = ego_inv * Eigen::Vector4d(v.box.x, v.box.y, v.box.z, 1);
+      core::Box3d g;
+      g.x = static_cast<float>(c.x()), g.y = static_cast<float>(c.y());
+      g.l = static_cast<float>(v.box.l), g.w = static_cast<float>(v.box.w);
+      g.yaw = static_cast<float>(v.box.yaw - PoseYaw(ego.world_from_sensor));
+      best = std::max(best, core::RotatedBevIou(b, g));
+    }
+    CHECK(best > 0.97);
+  }
+}
+
+}  // namespace
+}  // namespace fadelink::agents
