@@ -3,6 +3,7 @@
 #include "fadelink/transport/security.h"
 
 #include <catch2/catch.hpp>
+#include <map>
 
 using namespace fadelink::transport;
 
@@ -60,19 +61,51 @@ TEST_CASE("codec budget is the largest payload whose sample fits the share", "[t
 }
 
 TEST_CASE("budget accountant reports every frame over capacity once", "[transport]") {
-  BudgetAccountant acc(1000, 100'000'000);
+  BudgetAccountant acc(1000);
   CHECK_FALSE(acc.Add(0, 600));
-  CHECK_FALSE(acc.Add(99'999'999, 400));   // exactly at capacity: fine
-  CHECK(acc.Add(99'999'999, 1));           // over
-  CHECK_FALSE(acc.Add(50'000'000, 500));   // same frame: reported already
-  CHECK_FALSE(acc.Add(100'000'000, 1000)); // next frame
-  CHECK(acc.Add(250'000'000, 1001));
+  CHECK_FALSE(acc.Add(0, 400));    // exactly at capacity: fine
+  CHECK(acc.Add(0, 1));            // over
+  CHECK_FALSE(acc.Add(0, 500));    // same frame: reported already
+  CHECK_FALSE(acc.Add(1, 1000));   // next frame
+  CHECK(acc.Add(2, 1001));
   const auto v = acc.Violations();
   REQUIRE(v.size() == 2);
   CHECK(v[0].frame == 0);
   CHECK(v[0].on_air_bytes == 1001);
   CHECK(v[1].frame == 2);
   CHECK(acc.PeakFrameBytes() == 1501);
+}
+
+// The demo's case: five senders within their shares whose stamps jitter with processing time
+// across the 100 ms windows (frame start 60 ms into a window, 5 or 45 ms of processing), so two
+// frames of a sender share a stamp window. Per frame sequence (the paper's constraint) they fit.
+TEST_CASE("budget accountant counts per sender frame, not per stamp window", "[transport]") {
+  const uint64_t capacity = 350'000, share = 69'300;
+  const int64_t period = 100'000'000;
+  BudgetAccountant acc(capacity);
+  std::map<int64_t, uint64_t> per_window;  // what a stamp-window count would have seen
+  for (uint32_t f = 0; f < 20; ++f) {
+    for (int sender = 0; sender < 5; ++sender) {
+      const int64_t stamp = f * period + period * 6 / 10 + (f % 2 == 0 ? 45 : 5) * 1'000'000 + sender;
+      per_window[stamp / period] += share;
+      CHECK_FALSE(acc.Add(f, share));
+    }
+  }
+  CHECK(acc.violation_count() == 0);
+  CHECK(acc.PeakFrameBytes() == 5 * share);
+  uint64_t window_peak = 0;
+  for (const auto& [w, total] : per_window) window_peak = std::max(window_peak, total);
+  CHECK(window_peak == 10 * share);  // > capacity: the old count's false violations
+
+  // One sender over its share in frame 7 puts that frame, and only that one, over capacity.
+  BudgetAccountant over(capacity);
+  for (uint32_t f = 0; f < 20; ++f) {
+    for (int sender = 0; sender < 5; ++sender) over.Add(f, sender == 2 && f == 7 ? share + 5'000 : share);
+  }
+  const auto v = over.Violations();
+  REQUIRE(v.size() == 1);
+  CHECK(v[0].frame == 7);
+  CHECK(v[0].on_air_bytes == 5 * share + 5'000);
 }
 
 TEST_CASE("secured participants pay DDS-Security's bytes on every datagram", "[transport]") {

@@ -185,6 +185,38 @@ TEST_CASE("five agents on loopback share the channel within budget", "[transport
   }
 }
 
+// Budget accounting follows the paper's per-frame constraint: compliant senders whose stamps
+// jitter across window boundaries (two frames of a sender in one 100 ms stamp window) raise no
+// violation; a sender over its share raises one in every frame at every receiver.
+TEST_CASE("receivers account the budget per sender frame: jitter passes, over-share fails",
+          "[transport][multiprocess]") {
+  ShmCleanup shm;
+  const int frames = 10;
+  {
+    std::vector<Child> kids;
+    for (int i = 0; i < 3; ++i) {
+      kids.push_back(Spawn(PeerArgs(i + 1, TestDomain(6), 3, frames, 10.0 * i, {"--stamp-jitter"}),
+                           "j" + std::to_string(i)));
+    }
+    CheckRun(Collect(kids, 40), 3, frames, false);
+  }
+  std::vector<Child> kids;
+  // Agent 1 ignores its share (~170 kB of 350 kB) and sends 250 kB per frame.
+  kids.push_back(Spawn(PeerArgs(1, TestDomain(7), 2, frames, 0.0, {"--no-enforce", "--bytes", "250000"}), "o1"));
+  kids.push_back(Spawn(PeerArgs(2, TestDomain(7), 2, frames, 10.0), "o2"));
+  const auto results = Collect(kids, 40);
+  REQUIRE(results.size() == 2);
+  for (const json& r : results) {
+    INFO(r.dump());
+    REQUIRE(r.is_object());
+    CHECK(U(r, "sent") == static_cast<uint64_t>(frames));
+    REQUIRE(r["links"].size() == 1);
+    CHECK(U(r["links"][0], "received") == static_cast<uint64_t>(frames));
+    CHECK(U(r, "budget_violations") == static_cast<uint64_t>(frames));
+    CHECK(U(r, "peak_frame_on_air_bytes") > U(r, "capacity_bytes"));
+  }
+}
+
 TEST_CASE("five agents send codec messages sized to their share by rate control",
           "[transport][multiprocess]") {
   ShmCleanup shm;

@@ -25,7 +25,7 @@ int main(int argc, char** argv) {
   double rate = 10, x = 0, y = 0, fixed_bytes = 0, discovery_s = 15, linger_s = 5;
   std::string profile = "sensor";
   std::vector<std::string> interfaces = {"127.0.0.1"}, peers = {"127.0.0.1"};
-  bool shm = false, no_link = false, no_flow = false, no_enforce = false, use_codec = false;
+  bool shm = false, no_link = false, no_flow = false, no_enforce = false, use_codec = false, jitter = false;
   app.add_option("--id", id)->required();
   app.add_option("--domain", domain)->required();
   app.add_option("--agents", agents, "agents in the run, this one included");
@@ -44,6 +44,9 @@ int main(int argc, char** argv) {
   app.add_flag("--no-link-model", no_link);
   app.add_flag("--no-flow-controller", no_flow);
   app.add_flag("--no-enforce", no_enforce);
+  app.add_flag("--stamp-jitter", jitter,
+               "frames start 60 % into a 100 ms window and take 45 / 5 % of a period to encode, "
+               "alternately (the demo's processing jitter: two frames of a sender share a stamp window)");
   app.add_flag("--codec", use_codec, "send FadeLead codec messages sized by rate control to the share");
   CLI11_PARSE(app, argc, argv);
 
@@ -103,7 +106,7 @@ int main(int argc, char** argv) {
   const int64_t period = static_cast<int64_t>(1e9 / rate);
   uint64_t refused = 0, failed = 0, max_budget = 0;
   const ft::Clock* clock = ft::SystemClock::Instance();
-  int64_t tick = (clock->NowNs() / period + 1) * period;
+  int64_t tick = (clock->NowNs() / period + 1) * period + (jitter ? period * 6 / 10 : 0);
   std::vector<uint8_t> payload;
   // Codec mode: a C' = 16 fp16 FadeLead map of the OPV2V grid, every cell a candidate, so the
   // byte budget (the share) decides k.
@@ -120,8 +123,10 @@ int main(int argc, char** argv) {
   if (!encoder.ok()) return 3;
   uint64_t codec_errors = 0;
   for (int f = 0; f < frames; ++f) {
-    while (clock->NowNs() < tick) {
-      std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(tick - clock->NowNs(), 0)));
+    // The encode start (stamp) of this frame: the tick, plus the processing time when jittered.
+    const int64_t start = tick + (jitter ? period * (f % 2 == 0 ? 45 : 5) / 100 : 0);
+    while (clock->NowNs() < start) {
+      std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(start - clock->NowNs(), 0)));
     }
     const uint64_t budget = p->CodecByteBudget();
     max_budget = std::max(max_budget, budget);
@@ -133,7 +138,7 @@ int main(int argc, char** argv) {
       fadelink::codec::MessageMeta meta;
       meta.sender_id = id;
       meta.frame_seq = static_cast<uint32_t>(f);
-      meta.timestamp_ns = tick;
+      meta.timestamp_ns = start;
       meta.grid = grid;
       meta.pose[3] = static_cast<float>(x), meta.pose[7] = static_cast<float>(y);
       if (!(*encoder)->SetOptions(o).ok() ||
@@ -146,7 +151,7 @@ int main(int argc, char** argv) {
     } else {
       fadelink::transport_test::MakePeerPayload(id, static_cast<uint32_t>(f), n, &payload);
     }
-    h.stamp_ns = tick;
+    h.stamp_ns = start;
     h.sequence = static_cast<uint32_t>(f);
     const fadelink::Status st = p->Publish(h, payload);
     if (st.code() == fadelink::StatusCode::kResourceExhausted) ++refused;

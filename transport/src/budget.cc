@@ -70,26 +70,21 @@ uint64_t CodecBudgetForShare(const LinkParams& link, const WireModel& wire,
   return lo;
 }
 
-BudgetAccountant::BudgetAccountant(uint64_t capacity_bytes, int64_t period_ns)
-    : capacity_(capacity_bytes), period_ns_(period_ns) {
-  FADELINK_CHECK(period_ns > 0, "budget frame period must be positive");
-}
+BudgetAccountant::BudgetAccountant(uint64_t capacity_bytes) : capacity_(capacity_bytes) {}
 
-bool BudgetAccountant::Add(int64_t stamp_ns, uint64_t on_air_bytes) {
-  const int64_t frame = stamp_ns >= 0 ? stamp_ns / period_ns_ : (stamp_ns + 1) / period_ns_ - 1;
+bool BudgetAccountant::Add(uint32_t frame_sequence, uint64_t on_air_bytes) {
   std::lock_guard<std::mutex> lock(mu_);
-  uint64_t& total = frames_[frame];
-  total += on_air_bytes;
-  peak_ = std::max(peak_, total);
-  // Keep a window of recent frames; stamps older than that are too late to matter.
-  while (frames_.size() > 64) frames_.erase(frames_.begin());
-  while (reported_.size() > 64) reported_.erase(reported_.begin());
-  if (total > capacity_ && !reported_[frame]) {
-    reported_[frame] = true;
-    violations_.push_back({frame, total, capacity_});
-    return true;
+  Frame& f = frames_[frame_sequence];
+  f.total += on_air_bytes;
+  peak_ = std::max(peak_, f.total);
+  const bool newly_over = f.total > capacity_ && !f.reported;
+  if (newly_over) {
+    f.reported = true;
+    violations_.push_back({frame_sequence, f.total, capacity_});
   }
-  return false;
+  // Frames older than the window are complete: nothing of theirs is still on the way.
+  while (frames_.size() > kWindowFrames) frames_.erase(frames_.begin());
+  return newly_over;
 }
 
 std::vector<BudgetAccountant::Violation> BudgetAccountant::Violations() const {

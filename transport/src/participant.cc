@@ -499,7 +499,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
         ++ls.reordered;
       }
       ls.last_stamp_ns = header.stamp_ns;
-      if (in_range && accountant->Add(header.stamp_ns, cost.on_air_bytes)) ++stats.budget_violations;
+      if (in_range && accountant->Add(header.sequence, cost.on_air_bytes)) ++stats.budget_violations;
       LinkVerdict verdict;
       if (config.apply_link_model) {
         verdict = link->Receive(header.sender, config.agent_id, header.sequence, header.sent_ns,
@@ -749,7 +749,7 @@ StatusOr<std::unique_ptr<Participant>> Participant::Create(const ParticipantConf
   impl->config.budget.status_reserve_bytes = StatusReserveBytes(impl->config);
   impl->fixed_sample_bytes = FixedSampleBytes(impl->config.frame_id);
   const uint64_t capacity = FrameCapacityBytes(config.link, config.budget);
-  impl->accountant = std::make_unique<BudgetAccountant>(capacity, config.budget.FramePeriodNs());
+  impl->accountant = std::make_unique<BudgetAccountant>(capacity);
   impl->stats.agent = config.agent_id;
   impl->stats.capacity_bytes = capacity;
   FADELINK_RETURN_IF_ERROR(impl->Init());
@@ -799,7 +799,7 @@ Status Participant::Publish(BevHeader header, std::span<const uint8_t> payload) 
     return Status(rc == ReturnCode_t::RETCODE_TIMEOUT ? StatusCode::kTimeout : StatusCode::kUnavailable,
                   "Publish: DataWriter::write returned " + std::to_string(rc()));
   }
-  if (d.accountant->Add(header.stamp_ns, cost.on_air_bytes)) ++d.stats.budget_violations;
+  if (d.accountant->Add(header.sequence, cost.on_air_bytes)) ++d.stats.budget_violations;
   d.link->Transmit(header.sent_ns, cost);
   if (d.config.flow_controller) {
     const double limit = d.config.flow_limit_bps > 0 ? d.config.flow_limit_bps : d.config.link.rate_bps;

@@ -1,6 +1,7 @@
 // The bandwidth budget (docs/transport.md): channel capacity per frame period, each sender's
 // share of it, the conversion of an on-air share into the codec's byte budget, and the
-// receiver-side accounting of the paper's constraint sum_j |P_j->i| <= B per frame.
+// receiver-side accounting of the paper's constraint sum_j |P_j->i| <= B per frame (the
+// senders' frame sequence).
 //
 // Bytes are counted as on the air: the CDR sample (payload + message fields) wrapped by RTPS
 // (WireModel), UDP and IPv4, split into radio frames with link framing (link_model.h), and
@@ -81,22 +82,28 @@ uint64_t CodecBudgetForShare(const LinkParams& link, const WireModel& wire,
                              uint64_t fixed_sample_bytes, uint64_t share_on_air_bytes,
                              uint64_t max_payload_bytes);
 
-// Receiver-side accounting: on-air bytes per frame period (by the message stamp) over every
-// transmission this agent hears or makes; a frame over capacity is a violation, reported once.
-// Thread-safe.
+// Receiver-side accounting of the paper's constraint sum_j |P_j->i| <= B per frame: on-air
+// bytes per collaboration frame over every transmission this agent hears or makes, a frame over
+// capacity is a violation, reported once. A frame is the senders' frame sequence number (the
+// agents number frames from one shared scene clock, so the same number is the same round at
+// every agent), not the arrival or stamp window: stamps jitter with each sender's processing
+// time, so one window can hold two frames of a sender, and a window count would report
+// compliant senders as over budget. Thread-safe.
 class BudgetAccountant {
  public:
   struct Violation {
-    int64_t frame = 0;           // floor(stamp / period)
+    int64_t frame = 0;           // the senders' frame sequence number
     uint64_t on_air_bytes = 0;   // the frame's total when it first went over
     uint64_t capacity_bytes = 0;
   };
 
-  BudgetAccountant(uint64_t capacity_bytes, int64_t period_ns);
+  explicit BudgetAccountant(uint64_t capacity_bytes);
 
-  // Returns true when this message put its frame over capacity (first time only).
-  bool Add(int64_t stamp_ns, uint64_t on_air_bytes);
+  // Adds one transmission of frame `frame_sequence`. Returns true when it put the frame over
+  // capacity (first time only). Keeps the most recent kWindowFrames frames.
+  bool Add(uint32_t frame_sequence, uint64_t on_air_bytes);
 
+  static constexpr size_t kWindowFrames = 64;
   uint64_t capacity_bytes() const { return capacity_; }
   std::vector<Violation> Violations() const;
   size_t violation_count() const;
@@ -104,12 +111,14 @@ class BudgetAccountant {
   uint64_t PeakFrameBytes() const;
 
  private:
+  struct Frame {
+    uint64_t total = 0;
+    bool reported = false;
+  };
   const uint64_t capacity_;
-  const int64_t period_ns_;
   mutable std::mutex mu_;
-  std::map<int64_t, uint64_t> frames_;  // recent frames only
+  std::map<uint32_t, Frame> frames_;  // recent frames only
   std::vector<Violation> violations_;
-  std::map<int64_t, bool> reported_;
   uint64_t peak_ = 0;
 };
 
