@@ -236,402 +236,536 @@ void RegridSubcells(core::ConstTensorView nb, const Eigen::Matrix4d& ego_pose,
     }
 }
 
-Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::atomic<bool>* stop) {
+namespace {
+
+// One agent's pipeline. Every frame runs the stages in order:
+//   Sense    LiDAR + BEV encode (or the user's maps)
+//   Share    encode what this agent shares and publish it          <- shared content produced
+//   Targets  ground truth for the evaluation
+//   Receive  wait until the deadline, take the neighbours' frame-f messages
+//   Consume  decode + warp each neighbour's content into the ego frame  <- shared content consumed
+//   Fuse     max or FAF fusion of the ego map and what was consumed
+//   Detect   fused and alone
+//   Evaluate AP fused and alone
+//   Report   images of chosen frames, the status line
+// Sharing modes other than intermediate features (boxes, points) plug into Share and Consume
+// (and, for points, Sense): the stages between them stay as they are.
+class AgentPipeline {
+ public:
+  static StatusOr<std::unique_ptr<AgentPipeline>> Create(const AgentConfig& config);
+  Status Run(std::FILE* status_out, const std::atomic<bool>* stop);
+
+ private:
+  explicit AgentPipeline(const AgentConfig& config, Scene scene, BevEncoder encoder,
+                         HeuristicDetector detector)
+      : config_(config),
+        where_("agent " + std::to_string(config.agent_id) + ": "),
+        grid_(config.bev.grid),
+        scene_(std::move(scene)),
+        encoder_(std::move(encoder)),
+        detector_(std::move(detector)),
+        lidar_(config.lidar),
+        gt_lidar_(VisibilityLidar(config.lidar)),
+        clock_(config.clock_offset_ns),
+        inbox_(static_cast<int64_t>(config.deadline_ms * 1e6),
+               static_cast<int64_t>(config.stamp_tolerance_ms * 1e6)) {}
+
+  // The other agents' sensors re-cast for visibility only: no noise, half the resolution.
+  static LidarOptions VisibilityLidar(LidarOptions o) {
+    o.range_noise = 0;
+    o.azimuth_step_deg *= 2;
+    return o;
+  }
+
+  // Set-up, in Create's order.
+  Status LoadModels();
+  Status CreateCodec();
+  Status StartTransport();
+
+  // Stages (see the class comment).
+  void WaitForFrameStart();
+  Status Sense();
+  Status Share();
+  void Targets();
+  void Receive();
+  void Consume();
+  Status Fuse();
+  Status Detect();
+  void Evaluate();
+  Status Report(std::FILE* status_out);
+  Status WriteSummary(std::FILE* status_out);
+
+  // Intermediate features: the codec message of this agent's map, and a received one decoded
+  // and warped into the ego frame (false: rejected).
+  Status EncodeFeatures(std::vector<uint8_t>* message, codec::EncodeStats* stats);
+  bool ConsumeFeatures(uint32_t sender, const Inbound& in);
+
+  const AgentConfig config_;
+  const std::string where_;
+  const core::BevGrid grid_;
+  Scene scene_;
+  BevEncoder encoder_;
+  HeuristicDetector detector_;
+  Lidar lidar_, gt_lidar_;
+  std::unique_ptr<core::SafetensorsFile> compressor_file_;
+  std::unique_ptr<core::ChannelCompressor> compressor_;
+  Models models_;
+  std::optional<FeatureSource> source_;
+  codec::EncoderOptions enc_options_;
+  std::unique_ptr<codec::Encoder> codec_encoder_;
+  std::optional<codec::Decoder> decoder_;
+  // The frame schedule and the stamps sent use this agent's (possibly offset) clock; the
+  // participant keeps the system clock: the link model simulates the radio in true time.
+  const OffsetClock clock_;
+  Inbox inbox_;
+  std::atomic<uint64_t> decode_rejects_{0};
+  std::unique_ptr<transport::Participant> participant_;
+  int64_t period_ns_ = 0, start_ns_ = 0;
+
+  // The current frame.
+  int frame_ = 0;
+  int64_t frame_start_ns_ = 0;
+  int64_t stamp_ns_ = 0;  // when this frame's sharing started (the e2e latency origin)
+  const AgentState* ego_ = nullptr;
+  Eigen::Matrix4d ego_pose_ = Eigen::Matrix4d::Identity();
+  PointCloud cloud_, other_cloud_;
+  std::vector<Obstacle> obstacles_;
+  BevFrame bev_;
+  std::vector<uint8_t> message_;
+  bool shared_ok_ = false;
+  codec::EncodeStats estats_;
+  size_t in_range_ = 0;
+  std::map<uint32_t, Inbound> received_;
+  // What the neighbours contributed this frame, in the ego frame: features and sent-cell masks.
+  codec::DenseMessage decoded_;
+  std::vector<core::Tensor> warped_, warped_masks_;
+  std::vector<uint32_t> senders_;
+  core::Tensor fused_;
+  std::vector<core::Box3d> boxes_fused_, boxes_alone_, gt_;
+  std::vector<int> hits_;
+
+  // The run.
+  core::ApEvaluator ap_fused_, ap_alone_;
+  Timings t_;
+  std::map<uint32_t, int> last_frame_from_;  // neighbour -> last frame fused from it
+  std::map<uint32_t, uint64_t> fused_from_;  // neighbour -> frames fused
+  uint64_t publish_failures_ = 0, encode_failures_ = 0, frames_behind_ = 0;
+  double bytes_sent_ = 0;
+  int frames_done_ = 0;
+};
+
+StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig& config) {
   const std::string where = "agent " + std::to_string(config.agent_id) + ": ";
   FADELINK_ASSIGN_OR_RETURN(Scene scene, Scene::Create(config.scene));
   if (config.agent_id < 0 || config.agent_id >= scene.num_agents())
     return Status(StatusCode::kInvalidArgument,
                   where + "id outside 0.." + std::to_string(scene.num_agents() - 1));
   if (config.frames < 1) return Status(StatusCode::kInvalidArgument, where + "frames must be >= 1");
-  if (config.first_frame < 0 || config.first_frame >= config.frames)
-    return Status(StatusCode::kInvalidArgument, where + "first frame " + std::to_string(config.first_frame) +
-                                                    " outside 0.." + std::to_string(config.frames - 1));
   FADELINK_RETURN_IF_ERROR(config.lidar.Validate());
-  const core::BevGrid grid = config.bev.grid;
   FADELINK_ASSIGN_OR_RETURN(BevEncoder encoder, BevEncoder::Create(config.bev));
-  FADELINK_ASSIGN_OR_RETURN(HeuristicDetector detector, HeuristicDetector::Create(grid));
-  Lidar lidar(config.lidar);
-  LidarOptions exact = config.lidar;
-  exact.range_noise = 0;
-  exact.azimuth_step_deg = 2 * config.lidar.azimuth_step_deg;  // visibility needs no more
-  Lidar gt_lidar(exact);  // the other agents' sensors, for visibility only
+  FADELINK_ASSIGN_OR_RETURN(HeuristicDetector detector, HeuristicDetector::Create(config.bev.grid));
+  std::unique_ptr<AgentPipeline> p(
+      new AgentPipeline(config, std::move(scene), std::move(encoder), std::move(detector)));
+  FADELINK_RETURN_IF_ERROR(p->LoadModels());
+  FADELINK_RETURN_IF_ERROR(p->CreateCodec());
+  FADELINK_RETURN_IF_ERROR(p->StartTransport());
+  return p;
+}
 
-  // Optional weights.
-  std::unique_ptr<core::SafetensorsFile> compressor_file;
-  std::unique_ptr<core::ChannelCompressor> compressor;
-  if (!config.compressor_path.empty()) {
-    FADELINK_ASSIGN_OR_RETURN(compressor_file, core::SafetensorsFile::Open(config.compressor_path));
-    FADELINK_ASSIGN_OR_RETURN(compressor, core::LoadCompressor(*compressor_file, "compressor."));
-  }
-  Models models;
-  if (!config.weights_path.empty()) {
-    FADELINK_ASSIGN_OR_RETURN(models.file, core::SafetensorsFile::Open(config.weights_path));
-    if (HasPrefix(*models.file, "confidence.")) {
+Status AgentPipeline::LoadModels() {
+  if (!config_.weights_path.empty()) {
+    FADELINK_ASSIGN_OR_RETURN(models_.file, core::SafetensorsFile::Open(config_.weights_path));
+    if (HasPrefix(*models_.file, "confidence.")) {
       FADELINK_ASSIGN_OR_RETURN(core::ConfidenceGenerator gen,
-                                core::ConfidenceGenerator::Load(*models.file, "confidence."));
-      models.confidence.emplace(gen);
-      FADELINK_RETURN_IF_ERROR(encoder.SetConfidenceGenerator(std::move(gen)));
+                                core::ConfidenceGenerator::Load(*models_.file, "confidence."));
+      models_.confidence.emplace(gen);
+      FADELINK_RETURN_IF_ERROR(encoder_.SetConfidenceGenerator(std::move(gen)));
     }
-    if (HasPrefix(*models.file, "faf.")) {
-      FADELINK_ASSIGN_OR_RETURN(core::Faf faf, core::Faf::Load(*models.file, "faf."));
-      models.faf.emplace(std::move(faf));
+    if (HasPrefix(*models_.file, "faf.")) {
+      FADELINK_ASSIGN_OR_RETURN(core::Faf faf, core::Faf::Load(*models_.file, "faf."));
+      models_.faf.emplace(std::move(faf));
     }
-    if (HasPrefix(*models.file, "head.")) {
+    if (HasPrefix(*models_.file, "head.")) {
       FADELINK_ASSIGN_OR_RETURN(core::DetectionHead head,
-                                core::DetectionHead::Load(*models.file, "head.", grid));
-      models.head.emplace(std::move(head));
+                                core::DetectionHead::Load(*models_.file, "head.", grid_));
+      models_.head.emplace(std::move(head));
     }
   }
-
-  std::optional<FeatureSource> source;
-  if (!config.features_dir.empty()) {
-    FADELINK_ASSIGN_OR_RETURN(FeatureSource fs, FeatureSource::Open(config.features_dir, config.agent_id, grid));
-    source.emplace(std::move(fs));
+  if (!config_.features_dir.empty()) {
+    FADELINK_ASSIGN_OR_RETURN(FeatureSource fs,
+                              FeatureSource::Open(config_.features_dir, config_.agent_id, grid_));
+    source_.emplace(std::move(fs));
   }
-  const bool evaluate = !source.has_value();
+  return OkStatus();
+}
 
-  codec::EncoderOptions enc_options;
-  enc_options.policy = config.policy;
-  enc_options.ratio = config.ratio;
-  enc_options.quant = config.quant;
-  enc_options.zstd_level = config.zstd_level;
-  enc_options.compressor = compressor.get();
-  FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<codec::Encoder> codec_encoder,
-                            codec::Encoder::Create(enc_options));
+Status AgentPipeline::CreateCodec() {
+  if (!config_.compressor_path.empty()) {
+    FADELINK_ASSIGN_OR_RETURN(compressor_file_, core::SafetensorsFile::Open(config_.compressor_path));
+    FADELINK_ASSIGN_OR_RETURN(compressor_, core::LoadCompressor(*compressor_file_, "compressor."));
+  }
+  enc_options_.policy = config_.policy;
+  enc_options_.ratio = config_.ratio;
+  enc_options_.quant = config_.quant;
+  enc_options_.zstd_level = config_.zstd_level;
+  enc_options_.compressor = compressor_.get();
+  FADELINK_ASSIGN_OR_RETURN(codec_encoder_, codec::Encoder::Create(enc_options_));
   codec::DecoderOptions dec_options;
-  dec_options.compressor = compressor.get();
-  codec::Decoder decoder(dec_options);
+  dec_options.compressor = compressor_.get();
+  decoder_.emplace(dec_options);
+  return OkStatus();
+}
 
-  // Transport.
-  // The frame schedule and the stamps sent use this agent's (possibly offset) clock; the
-  // participant keeps the system clock: the link model simulates the radio in true time.
-  const OffsetClock clock(config.clock_offset_ns);
-  Inbox inbox(static_cast<int64_t>(config.deadline_ms * 1e6),
-              static_cast<int64_t>(config.stamp_tolerance_ms * 1e6));
-  std::atomic<uint64_t> decode_rejects{0};
+Status AgentPipeline::StartTransport() {
   transport::ParticipantConfig pc;
-  pc.agent_id = static_cast<uint32_t>(config.agent_id);
-  pc.domain_id = config.domain_id;
-  pc.link.rate_bps = config.rate_bps;
-  pc.link.range_m = config.range_m;
-  pc.link.seed = config.scene.seed;
-  pc.apply_link_model = config.link_model;
-  pc.budget.frame_rate_hz = config.scene.rate_hz;
+  pc.agent_id = static_cast<uint32_t>(config_.agent_id);
+  pc.domain_id = config_.domain_id;
+  pc.link.rate_bps = config_.rate_bps;
+  pc.link.range_m = config_.range_m;
+  pc.link.seed = config_.scene.seed;
+  pc.apply_link_model = config_.link_model;
+  pc.budget.frame_rate_hz = config_.scene.rate_hz;
   pc.validator = [](const transport::BevHeader&, std::span<const uint8_t> payload) -> Status {
     return codec::Decoder::PeekHeader(payload).status();
   };
-  pc.on_message = [&inbox, &clock](const transport::ReceivedBev& m) {
+  pc.on_message = [this](const transport::ReceivedBev& m) {
     if (!m.verdict.delivered) return;
     Inbound in;
     in.payload.assign(m.payload.begin(), m.payload.end());
     in.stamp_ns = m.header.stamp_ns;
     in.delivered_ns = m.delivered_ns;
-    inbox.Put(m.header.sender, m.header.sequence, std::move(in), clock.NowNs());
+    inbox_.Put(m.header.sender, m.header.sequence, std::move(in), clock_.NowNs());
   };
   pc.network.shared_memory = false;
-  if (!config.security_dir.empty()) {
-    const bool is_rsu = scene.frame().agents[config.agent_id].kind == AgentKind::kRoadsideUnit;
+  const AgentState& me = scene_.frame().agents[config_.agent_id];
+  if (!config_.security_dir.empty()) {
+    const bool is_rsu = me.kind == AgentKind::kRoadsideUnit;
     pc.security = transport::SecurityConfig::FromAgentDir(
-        config.security_dir + (is_rsu ? "/rsu_1" : "/vehicle_" + std::to_string(config.agent_id + 1)));
+        config_.security_dir +
+        (is_rsu ? "/rsu_1" : "/vehicle_" + std::to_string(config_.agent_id + 1)));
     // The RSU role may publish BEV but not read it: it shares and evaluates alone.
     pc.subscribe_bev = !is_rsu;
   }
-  auto participant_or = transport::Participant::Create(pc);
-  if (!participant_or.ok()) return participant_or.status().WithContext(where + "starting DDS");
-  std::unique_ptr<transport::Participant> participant = std::move(participant_or).value();
-  participant->SetPose(ToTransportPose(scene.frame().agents[config.agent_id].reported_pose));
+  auto participant = transport::Participant::Create(pc);
+  if (!participant.ok()) return participant.status().WithContext(where_ + "starting DDS");
+  participant_ = std::move(participant).value();
+  participant_->SetPose(ToTransportPose(me.reported_pose));
+  period_ns_ = static_cast<int64_t>(1e9 / config_.scene.rate_hz);
+  start_ns_ = config_.start_ns > 0 ? config_.start_ns : clock_.NowNs() + 1'000'000'000;
+  return OkStatus();
+}
 
-  const int64_t period_ns = static_cast<int64_t>(1e9 / config.scene.rate_hz);
-  const int64_t start_ns = config.start_ns > 0 ? config.start_ns : clock.NowNs() + 1'000'000'000;
-  if (config.expected_agents > 1)
-    participant->WaitForNeighbours(
-        config.expected_agents - 1,
-        std::max<int64_t>(0, std::min<int64_t>(start_ns + config.first_frame * period_ns - clock.NowNs(),
-                                               5'000'000'000)));
-  if (!config.output_dir.empty()) {
+Status AgentPipeline::Run(std::FILE* status_out, const std::atomic<bool>* stop) {
+  if (config_.expected_agents > 1)
+    participant_->WaitForNeighbours(
+        config_.expected_agents - 1,
+        std::max<int64_t>(0, std::min<int64_t>(start_ns_ - clock_.NowNs(), 5'000'000'000)));
+  if (!config_.output_dir.empty()) {
     std::error_code ec;
-    std::filesystem::create_directories(config.output_dir, ec);
+    std::filesystem::create_directories(config_.output_dir, ec);
   }
-
-  // Per-frame state, reused.
-  PointCloud cloud, other_cloud;
-  std::vector<Obstacle> obstacles;
-  BevFrame bev;
-  std::vector<uint8_t> message;
-  codec::DenseMessage decoded;
-  std::vector<core::Tensor> warped, warped_masks;
-  core::Tensor fused;
-  std::vector<core::Box3d> boxes_fused, boxes_alone, gt;
-  std::vector<int> hits;
-  core::ApEvaluator ap_fused, ap_alone;
-  Timings t;
-  std::map<uint32_t, int> last_frame_from;  // neighbour -> last frame fused from it
-  std::map<uint32_t, uint64_t> fused_from;  // neighbour -> frames fused
-  uint64_t publish_failures = 0, encode_failures = 0, frames_behind = 0;
-  double bytes_sent = 0;
-  int frames_done = 0;
-  const AgentState* ego = nullptr;
-
-  for (int f = config.first_frame; f < config.frames; ++f) {
+  for (frame_ = 0; frame_ < config_.frames; ++frame_) {
     if (stop && stop->load()) break;
-    const int64_t frame_start = start_ns + f * period_ns;
-    const int64_t now0 = clock.NowNs();
-    if (now0 < frame_start) {
-      std::this_thread::sleep_for(std::chrono::nanoseconds(frame_start - now0));
-    } else if (now0 > frame_start + period_ns) {
-      ++frames_behind;
-    }
+    WaitForFrameStart();
     const auto busy0 = SteadyClock::now();
-    scene.AdvanceTo(f);
-    ego = &scene.frame().agents[config.agent_id];
-    participant->SetPose(ToTransportPose(ego->reported_pose));
-
-    // 1. Sense and encode (or read the user's maps).
-    auto t0 = SteadyClock::now();
-    Eigen::Matrix4d ego_pose = ego->reported_pose;
-    if (source) {
-      bool has_confidence = false;
-      FADELINK_RETURN_IF_ERROR(source->Load(f, &bev, &ego_pose, &has_confidence));
-      if (!has_confidence) {
-        if (models.confidence) {
-          FADELINK_RETURN_IF_ERROR(models.confidence->Run(bev.features, &bev.confidence));
-        } else {
-          NormConfidence(bev.features, &bev.confidence);
-        }
-      }
-      participant->SetPose(ToTransportPose(ego_pose));
-      t.bev += MsSince(t0);
-    } else {
-      CollectObstacles(scene, ego->vehicle_id, &obstacles);
-      lidar.Scan(ego->world_from_sensor, obstacles, internal::MixSeed(config.scene.seed, f, config.agent_id), &cloud);
-      t.lidar += MsSince(t0);
-      t0 = SteadyClock::now();
-      FADELINK_RETURN_IF_ERROR(encoder.Encode(cloud, ego->sensor_height, &bev));
-      t.bev += MsSince(t0);
-    }
-
-    // 2. Select, compress and publish within the share.
-    t0 = SteadyClock::now();
-    const int64_t stamp = clock.NowNs();
-    const uint64_t budget = participant->CodecByteBudget();
-    if (enc_options.byte_budget != budget) {
-      enc_options.byte_budget = budget;
-      FADELINK_RETURN_IF_ERROR(codec_encoder->SetOptions(enc_options));
-    }
-    codec::MessageMeta meta;
-    meta.sender_id = static_cast<uint32_t>(config.agent_id);
-    meta.frame_seq = static_cast<uint32_t>(f);
-    meta.timestamp_ns = stamp;
-    PoseToRowMajor(ego_pose, meta.pose.data());
-    meta.grid = grid;
-    codec::EncodeInput input;
-    input.features = bev.features;
-    input.confidence = bev.confidence;
-    input.density = bev.density;
-    codec::EncodeStats estats;
-    const Status encoded = budget == 0 ? Status(StatusCode::kResourceExhausted, "no share")
-                                       : codec_encoder->Encode(input, meta, &message, &estats);
-    t.encode += MsSince(t0);
-    t0 = SteadyClock::now();
-    if (encoded.ok()) {
-      transport::BevHeader header;
-      header.stamp_ns = stamp;
-      header.sequence = static_cast<uint32_t>(f);
-      header.pose = ToTransportPose(ego_pose);
-      header.grid = grid;
-      header.codec.format_version = codec::kFormatVersion;
-      header.codec.channels = static_cast<uint16_t>(bev.features.channels());
-      header.codec.compressed_channels =
-          static_cast<uint16_t>(compressor ? compressor->out_channels() : bev.features.channels());
-      header.codec.dtype = static_cast<uint8_t>(config.quant);
-      header.codec.policy = static_cast<uint8_t>(config.policy);
-      header.codec.k = static_cast<uint32_t>(estats.k);
-      if (participant->Publish(header, message).ok()) {
-        bytes_sent += message.size();
-      } else {
-        ++publish_failures;
-      }
-    } else {
-      ++encode_failures;
-    }
-    t.publish += MsSince(t0);
-
-    // 3. Ground truth: what any connected agent's LiDAR hits this frame.
-    t0 = SteadyClock::now();
-    gt.clear();
-    if (evaluate) {
-      hits.assign(scene.frame().vehicles.size() + 64, 0);
-      CountVehicleHits(cloud, &hits);
-      for (const AgentState& other : scene.frame().agents) {
-        if (other.id == config.agent_id) continue;
-        CollectObstacles(scene, other.vehicle_id, &obstacles);
-        gt_lidar.Scan(other.world_from_sensor, obstacles, 0, &other_cloud);
-        CountVehicleHits(other_cloud, &hits);
-      }
-      GroundTruthInSensorFrame(scene.frame(), *ego, grid, hits, config.gt_min_points, &gt);
-    }
-    t.ground_truth += MsSince(t0);
-    t.frame += MsSince(busy0);
-
-    // 4. Receive until the deadline (or until every neighbour in range has sent).
-    size_t in_range = 0;
-    for (const auto& n : participant->Neighbours()) in_range += n.in_range;
-    inbox.WaitFor(f, in_range, frame_start + static_cast<int64_t>(config.deadline_ms * 1e6), clock);
+    FADELINK_RETURN_IF_ERROR(Sense());
+    FADELINK_RETURN_IF_ERROR(Share());
+    Targets();
+    t_.frame += MsSince(busy0);
+    Receive();  // waits: not busy time
     const auto busy1 = SteadyClock::now();
-    std::map<uint32_t, Inbound> received = inbox.Take(f);
-
-    // 5. Decode and warp into the ego frame.
-    t0 = SteadyClock::now();
-    warped.resize(received.size());
-    warped_masks.resize(received.size());
-    std::vector<uint32_t> senders;
-    std::vector<double> fused_latency_ms;  // stamp -> delivery of each fused message (soak percentiles)
-    size_t used = 0;
-    for (auto& [sender, in] : received) {
-      if (!decoder.DecodeDense(in.payload, &decoded).ok()) {
-        decode_rejects.fetch_add(1);
-        continue;
-      }
-      if (decoded.features.channels() != bev.features.channels() ||
-          decoded.features.height() != bev.features.height() ||
-          decoded.features.width() != bev.features.width()) {
-        decode_rejects.fetch_add(1);
-        continue;
-      }
-      const Eigen::Matrix4d neighbour_pose = PoseFromRowMajor(decoded.header.meta.pose.data());
-      WarpIntoEgo(decoded.features, ego_pose, neighbour_pose, grid.cell_size(), &warped[used]);
-      if (!source) RegridSubcells(decoded.features, ego_pose, neighbour_pose, grid, &warped[used]);
-      WarpIntoEgo(decoded.mask, ego_pose, neighbour_pose, grid.cell_size(), &warped_masks[used]);
-      senders.push_back(sender);
-      fused_latency_ms.push_back(static_cast<double>(in.delivered_ns - in.stamp_ns) / 1e6);
-      last_frame_from[sender] = f;
-      ++fused_from[sender];
-      ++used;
-    }
-    t.decode_warp += MsSince(t0);
-
-    // 6. Fuse.
-    t0 = SteadyClock::now();
-    std::vector<core::ConstTensorView> shared, masks;
-    for (size_t i = 0; i < used; ++i) {
-      shared.push_back(warped[i]);
-      masks.push_back(warped_masks[i]);
-    }
-    if (models.faf) {
-      FADELINK_RETURN_IF_ERROR(models.faf->Fuse(bev.features, shared, masks, &fused));
-    } else {
-      FADELINK_RETURN_IF_ERROR(core::MaxFusion(bev.features, shared, &fused));
-    }
-    t.fuse += MsSince(t0);
-
-    // 7. Detect, fused and alone, and evaluate.
-    t0 = SteadyClock::now();
-    if (models.head) {
-      FADELINK_RETURN_IF_ERROR(models.head->Detect(fused, &boxes_fused));
-      FADELINK_RETURN_IF_ERROR(models.head->Detect(bev.features, &boxes_alone));
-    } else if (!source) {
-      FADELINK_RETURN_IF_ERROR(detector.Detect(fused, ego->sensor_height, &boxes_fused));
-      FADELINK_RETURN_IF_ERROR(detector.Detect(bev.features, ego->sensor_height, &boxes_alone));
-    }
-    if (evaluate) {
-      ap_fused.AddFrame(boxes_fused, gt);
-      ap_alone.AddFrame(boxes_alone, gt);
-    }
-    t.detect += MsSince(t0);
-    t.frame += MsSince(busy1);
-    ++t.frames;
-    ++frames_done;
-
-    // 8. Images of the chosen frames.
-    if (std::find(config.image_frames.begin(), config.image_frames.end(), f) != config.image_frames.end() &&
-        !config.output_dir.empty() && !source) {
-      static constexpr uint8_t kColours[6][3] = {{255, 80, 80}, {80, 200, 255}, {255, 180, 40},
-                                                 {200, 80, 255}, {80, 255, 120}, {255, 255, 255}};
-      static constexpr uint8_t kGreen[3] = {0, 255, 0}, kRed[3] = {255, 40, 40};
-      std::vector<RgbImage> panels(4);
-      RenderBev(bev.features, &panels[0]);
-      RenderBev(fused, &panels[1]);
-      RenderBev(bev.features, &panels[2]);
-      for (size_t i = 0; i < used; ++i) TintCells(warped_masks[i], kColours[senders[i] % 6], 0.6f, &panels[2]);
-      RenderBev(fused, &panels[3]);
-      DrawBoxes(grid, gt, kGreen, &panels[3]);
-      DrawBoxes(grid, boxes_fused, kRed, &panels[3]);
-      RgbImage composite;
-      StackVertically(panels, 6, &composite);
-      const std::string path = config.output_dir + "/agent_" + std::to_string(config.agent_id) +
-                               "_frame_" + std::to_string(f) + ".png";
-      FADELINK_RETURN_IF_ERROR(WritePng(path, composite));
-    }
-
-    // 9. Status line for the launcher.
-    if (status_out) {
-      const transport::AgentStats st = participant->Stats();
-      const transport::LinkStats total = st.Total();
-      Json line = {{"type", "frame"},
-                   {"agent", config.agent_id},
-                   {"frame", f},
-                   {"sent_mbps", st.sent_on_air_mbps},
-                   {"share_mbps", st.share_mbps},
-                   {"bytes", encoded.ok() ? message.size() : 0},
-                   {"k", encoded.ok() ? estats.k : 0},
-                   {"latency_p50_ms", total.latency.Summary().p50_ms},
-                   {"fused", used},
-                   {"in_range", in_range},
-                   {"rejected", st.malformed_rejected + decode_rejects.load()},
-                   {"stale", inbox.stale().total()},
-                   {"behind", frames_behind},
-                   {"fused_from", senders},
-                   {"fused_latency_ms", fused_latency_ms}};
-      if (f % 10 == 9 || f + 1 == config.frames) {
-        line["ap50"] = ap_fused.AveragePrecision(1);
-        line["ap50_alone"] = ap_alone.AveragePrecision(1);
-      }
-      std::fprintf(status_out, "%s\n", line.dump().c_str());
-      std::fflush(status_out);
-    }
+    Consume();
+    FADELINK_RETURN_IF_ERROR(Fuse());
+    FADELINK_RETURN_IF_ERROR(Detect());
+    Evaluate();
+    t_.frame += MsSince(busy1);
+    ++t_.frames;
+    ++frames_done_;
+    FADELINK_RETURN_IF_ERROR(Report(status_out));
   }
-  participant->Drain(200'000'000);
+  participant_->Drain(200'000'000);
+  return WriteSummary(status_out);
+}
 
-  // Summary.
-  const transport::AgentStats st = participant->Stats();
+void AgentPipeline::WaitForFrameStart() {
+  frame_start_ns_ = start_ns_ + frame_ * period_ns_;
+  const int64_t now = clock_.NowNs();
+  if (now < frame_start_ns_) {
+    std::this_thread::sleep_for(std::chrono::nanoseconds(frame_start_ns_ - now));
+  } else if (now > frame_start_ns_ + period_ns_) {
+    ++frames_behind_;
+  }
+  scene_.AdvanceTo(frame_);
+  ego_ = &scene_.frame().agents[config_.agent_id];
+  ego_pose_ = ego_->reported_pose;
+  participant_->SetPose(ToTransportPose(ego_pose_));
+}
+
+Status AgentPipeline::Sense() {
+  auto t0 = SteadyClock::now();
+  if (source_) {
+    bool has_confidence = false;
+    FADELINK_RETURN_IF_ERROR(source_->Load(frame_, &bev_, &ego_pose_, &has_confidence));
+    if (!has_confidence) {
+      if (models_.confidence) {
+        FADELINK_RETURN_IF_ERROR(models_.confidence->Run(bev_.features, &bev_.confidence));
+      } else {
+        NormConfidence(bev_.features, &bev_.confidence);
+      }
+    }
+    participant_->SetPose(ToTransportPose(ego_pose_));
+    t_.bev += MsSince(t0);
+    return OkStatus();
+  }
+  CollectObstacles(scene_, ego_->vehicle_id, &obstacles_);
+  lidar_.Scan(ego_->world_from_sensor, obstacles_,
+              internal::MixSeed(config_.scene.seed, frame_, config_.agent_id), &cloud_);
+  t_.lidar += MsSince(t0);
+  t0 = SteadyClock::now();
+  FADELINK_RETURN_IF_ERROR(encoder_.Encode(cloud_, ego_->sensor_height, &bev_));
+  t_.bev += MsSince(t0);
+  return OkStatus();
+}
+
+Status AgentPipeline::Share() {
+  auto t0 = SteadyClock::now();
+  stamp_ns_ = clock_.NowNs();
+  const Status encoded = EncodeFeatures(&message_, &estats_);
+  shared_ok_ = encoded.ok();
+  t_.encode += MsSince(t0);
+  t0 = SteadyClock::now();
+  if (shared_ok_) {
+    transport::BevHeader header;
+    header.stamp_ns = stamp_ns_;
+    header.sequence = static_cast<uint32_t>(frame_);
+    header.pose = ToTransportPose(ego_pose_);
+    header.grid = grid_;
+    header.codec.format_version = codec::kFormatVersion;
+    header.codec.channels = static_cast<uint16_t>(bev_.features.channels());
+    header.codec.compressed_channels =
+        static_cast<uint16_t>(compressor_ ? compressor_->out_channels() : bev_.features.channels());
+    header.codec.dtype = static_cast<uint8_t>(config_.quant);
+    header.codec.policy = static_cast<uint8_t>(config_.policy);
+    header.codec.k = static_cast<uint32_t>(estats_.k);
+    if (participant_->Publish(header, message_).ok()) {
+      bytes_sent_ += message_.size();
+    } else {
+      ++publish_failures_;
+    }
+  } else {
+    ++encode_failures_;
+  }
+  t_.publish += MsSince(t0);
+  return OkStatus();
+}
+
+Status AgentPipeline::EncodeFeatures(std::vector<uint8_t>* message, codec::EncodeStats* stats) {
+  const uint64_t budget = participant_->CodecByteBudget();
+  if (budget == 0) return Status(StatusCode::kResourceExhausted, "no share");
+  if (enc_options_.byte_budget != budget) {
+    enc_options_.byte_budget = budget;
+    FADELINK_RETURN_IF_ERROR(codec_encoder_->SetOptions(enc_options_));
+  }
+  codec::MessageMeta meta;
+  meta.sender_id = static_cast<uint32_t>(config_.agent_id);
+  meta.frame_seq = static_cast<uint32_t>(frame_);
+  meta.timestamp_ns = stamp_ns_;
+  PoseToRowMajor(ego_pose_, meta.pose.data());
+  meta.grid = grid_;
+  codec::EncodeInput input;
+  input.features = bev_.features;
+  input.confidence = bev_.confidence;
+  input.density = bev_.density;
+  return codec_encoder_->Encode(input, meta, message, stats);
+}
+
+// Ground truth: what any connected agent's LiDAR hits this frame.
+void AgentPipeline::Targets() {
+  const auto t0 = SteadyClock::now();
+  gt_.clear();
+  if (!source_) {
+    hits_.assign(scene_.frame().vehicles.size() + 64, 0);
+    CountVehicleHits(cloud_, &hits_);
+    for (const AgentState& other : scene_.frame().agents) {
+      if (other.id == config_.agent_id) continue;
+      CollectObstacles(scene_, other.vehicle_id, &obstacles_);
+      gt_lidar_.Scan(other.world_from_sensor, obstacles_, 0, &other_cloud_);
+      CountVehicleHits(other_cloud_, &hits_);
+    }
+    GroundTruthInSensorFrame(scene_.frame(), *ego_, grid_, hits_, config_.gt_min_points, &gt_);
+  }
+  t_.ground_truth += MsSince(t0);
+}
+
+// Until the deadline, or until every neighbour in range has sent.
+void AgentPipeline::Receive() {
+  in_range_ = 0;
+  for (const auto& n : participant_->Neighbours()) in_range_ += n.in_range;
+  inbox_.WaitFor(frame_, in_range_,
+                 frame_start_ns_ + static_cast<int64_t>(config_.deadline_ms * 1e6), clock_);
+  received_ = inbox_.Take(frame_);
+}
+
+void AgentPipeline::Consume() {
+  const auto t0 = SteadyClock::now();
+  warped_.resize(received_.size());
+  warped_masks_.resize(received_.size());
+  senders_.clear();
+  for (const auto& [sender, in] : received_) {
+    if (!ConsumeFeatures(sender, in)) {
+      decode_rejects_.fetch_add(1);
+      continue;
+    }
+    senders_.push_back(sender);
+    last_frame_from_[sender] = frame_;
+    ++fused_from_[sender];
+  }
+  t_.decode_warp += MsSince(t0);
+}
+
+bool AgentPipeline::ConsumeFeatures(uint32_t, const Inbound& in) {
+  if (!decoder_->DecodeDense(in.payload, &decoded_).ok()) return false;
+  if (decoded_.features.shape() != bev_.features.shape()) return false;
+  const size_t slot = senders_.size();
+  const Eigen::Matrix4d neighbour_pose = PoseFromRowMajor(decoded_.header.meta.pose.data());
+  WarpIntoEgo(decoded_.features, ego_pose_, neighbour_pose, grid_.cell_size(), &warped_[slot]);
+  if (!source_) RegridSubcells(decoded_.features, ego_pose_, neighbour_pose, grid_, &warped_[slot]);
+  WarpIntoEgo(decoded_.mask, ego_pose_, neighbour_pose, grid_.cell_size(), &warped_masks_[slot]);
+  return true;
+}
+
+Status AgentPipeline::Fuse() {
+  const auto t0 = SteadyClock::now();
+  std::vector<core::ConstTensorView> shared, masks;
+  for (size_t i = 0; i < senders_.size(); ++i) {
+    shared.push_back(warped_[i]);
+    masks.push_back(warped_masks_[i]);
+  }
+  if (models_.faf) {
+    FADELINK_RETURN_IF_ERROR(models_.faf->Fuse(bev_.features, shared, masks, &fused_));
+  } else {
+    FADELINK_RETURN_IF_ERROR(core::MaxFusion(bev_.features, shared, &fused_));
+  }
+  t_.fuse += MsSince(t0);
+  return OkStatus();
+}
+
+Status AgentPipeline::Detect() {
+  const auto t0 = SteadyClock::now();
+  if (models_.head) {
+    FADELINK_RETURN_IF_ERROR(models_.head->Detect(fused_, &boxes_fused_));
+    FADELINK_RETURN_IF_ERROR(models_.head->Detect(bev_.features, &boxes_alone_));
+  } else if (!source_) {
+    FADELINK_RETURN_IF_ERROR(detector_.Detect(fused_, ego_->sensor_height, &boxes_fused_));
+    FADELINK_RETURN_IF_ERROR(detector_.Detect(bev_.features, ego_->sensor_height, &boxes_alone_));
+  }
+  t_.detect += MsSince(t0);
+  return OkStatus();
+}
+
+// User maps (--features) have no ground truth: nothing is evaluated.
+void AgentPipeline::Evaluate() {
+  if (source_) return;
+  ap_fused_.AddFrame(boxes_fused_, gt_);
+  ap_alone_.AddFrame(boxes_alone_, gt_);
+}
+
+Status AgentPipeline::Report(std::FILE* status_out) {
+  const bool image = std::find(config_.image_frames.begin(), config_.image_frames.end(), frame_) !=
+                     config_.image_frames.end();
+  if (image && !config_.output_dir.empty() && !source_) {
+    static constexpr uint8_t kColours[6][3] = {{255, 80, 80}, {80, 200, 255}, {255, 180, 40},
+                                               {200, 80, 255}, {80, 255, 120}, {255, 255, 255}};
+    static constexpr uint8_t kGreen[3] = {0, 255, 0}, kRed[3] = {255, 40, 40};
+    std::vector<RgbImage> panels(4);
+    RenderBev(bev_.features, &panels[0]);
+    RenderBev(fused_, &panels[1]);
+    RenderBev(bev_.features, &panels[2]);
+    for (size_t i = 0; i < senders_.size(); ++i)
+      TintCells(warped_masks_[i], kColours[senders_[i] % 6], 0.6f, &panels[2]);
+    RenderBev(fused_, &panels[3]);
+    DrawBoxes(grid_, gt_, kGreen, &panels[3]);
+    DrawBoxes(grid_, boxes_fused_, kRed, &panels[3]);
+    RgbImage composite;
+    StackVertically(panels, 6, &composite);
+    const std::string path = config_.output_dir + "/agent_" + std::to_string(config_.agent_id) +
+                             "_frame_" + std::to_string(frame_) + ".png";
+    FADELINK_RETURN_IF_ERROR(WritePng(path, composite));
+  }
+  if (!status_out) return OkStatus();
+  const transport::AgentStats st = participant_->Stats();
+  const transport::LinkStats total = st.Total();
+  Json line = {{"type", "frame"},
+               {"agent", config_.agent_id},
+               {"frame", frame_},
+               {"sent_mbps", st.sent_on_air_mbps},
+               {"share_mbps", st.share_mbps},
+               {"bytes", shared_ok_ ? message_.size() : 0},
+               {"k", shared_ok_ ? estats_.k : 0},
+               {"latency_p50_ms", total.latency.Summary().p50_ms},
+               {"fused", senders_.size()},
+               {"in_range", in_range_},
+               {"rejected", st.malformed_rejected + decode_rejects_.load()},
+               {"stale", inbox_.stale().total()},
+               {"behind", frames_behind_}};
+  if (frame_ % 10 == 9 || frame_ + 1 == config_.frames) {
+    line["ap50"] = ap_fused_.AveragePrecision(1);
+    line["ap50_alone"] = ap_alone_.AveragePrecision(1);
+  }
+  std::fprintf(status_out, "%s\n", line.dump().c_str());
+  std::fflush(status_out);
+  return OkStatus();
+}
+
+Status AgentPipeline::WriteSummary(std::FILE* status_out) {
+  const transport::AgentStats st = participant_->Stats();
+  const StaleCounts stale = inbox_.stale();
   Json summary = {{"type", "summary"},
-                  {"agent", config.agent_id},
-                  {"kind", ego && ego->kind == AgentKind::kRoadsideUnit ? "rsu" : "vehicle"},
-                  {"frames", frames_done},
-                  {"frames_requested", config.frames},
-                  {"frames_behind_real_time", frames_behind},
-                  {"policy", std::string(codec::PolicyName(config.policy))},
-                  {"ratio", config.ratio},
-                  {"quant", std::string(codec::QuantName(config.quant))},
-                  {"fusion", models.faf ? "faf" : "max"},
-                  {"detector", models.head ? "learned" : (source ? "none" : "heuristic")},
-                  {"features", source ? config.features_dir : "built-in LiDAR + BevEncoder"},
-                  {"ap_fused", ApJson(ap_fused)},
-                  {"ap_alone", ApJson(ap_alone)},
-                  {"bytes_per_frame", frames_done ? bytes_sent / frames_done : 0.0},
-                  {"clock_offset_ms", config.clock_offset_ns / 1e6},
-                  {"stale_dropped", inbox.stale().total()},
-                  {"stale", inbox.stale().ToJson()},
-                  {"decode_rejected", decode_rejects.load()},
-                  {"publish_failures", publish_failures},
-                  {"encode_failures", encode_failures},
-                  {"timings", t.ToJson()},
+                  {"agent", config_.agent_id},
+                  {"kind", ego_ && ego_->kind == AgentKind::kRoadsideUnit ? "rsu" : "vehicle"},
+                  {"frames", frames_done_},
+                  {"frames_requested", config_.frames},
+                  {"frames_behind_real_time", frames_behind_},
+                  {"policy", std::string(codec::PolicyName(config_.policy))},
+                  {"ratio", config_.ratio},
+                  {"quant", std::string(codec::QuantName(config_.quant))},
+                  {"fusion", models_.faf ? "faf" : "max"},
+                  {"detector", models_.head ? "learned" : (source_ ? "none" : "heuristic")},
+                  {"features", source_ ? config_.features_dir : "built-in LiDAR + BevEncoder"},
+                  {"ap_fused", ApJson(ap_fused_)},
+                  {"ap_alone", ApJson(ap_alone_)},
+                  {"bytes_per_frame", frames_done_ ? bytes_sent_ / frames_done_ : 0.0},
+                  {"clock_offset_ms", config_.clock_offset_ns / 1e6},
+                  {"stale_dropped", stale.total()},
+                  {"stale", stale.ToJson()},
+                  {"decode_rejected", decode_rejects_.load()},
+                  {"publish_failures", publish_failures_},
+                  {"encode_failures", encode_failures_},
+                  {"timings", t_.ToJson()},
                   {"transport", Json::parse(transport::AgentStatsJson(st))}};
   Json neighbours = Json::object();
-  for (const auto& [sender, last] : last_frame_from)
-    neighbours[std::to_string(sender)] = {{"last_frame", last}, {"frames_fused", fused_from[sender]}};
+  for (const auto& [sender, last] : last_frame_from_)
+    neighbours[std::to_string(sender)] = {{"last_frame", last}, {"frames_fused", fused_from_[sender]}};
   summary["neighbours"] = neighbours;
   if (status_out) {
     std::fprintf(status_out, "%s\n", summary.dump().c_str());
     std::fflush(status_out);
   }
-  if (!config.output_dir.empty()) {
-    const std::string path = config.output_dir + "/agent_" + std::to_string(config.agent_id) + ".json";
+  if (!config_.output_dir.empty()) {
+    const std::string path =
+        config_.output_dir + "/agent_" + std::to_string(config_.agent_id) + ".json";
     std::ofstream out(path);
     out << summary.dump(2) << "\n";
-    if (!out) return Status(StatusCode::kIoError, where + "cannot write " + path);
+    if (!out) return Status(StatusCode::kIoError, where_ + "cannot write " + path);
   }
   return OkStatus();
+}
+
+}  // namespace
+
+Status RunAgent(const AgentConfig& config, std::FILE* status_out, const std::atomic<bool>* stop) {
+  FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<AgentPipeline> pipeline, AgentPipeline::Create(config));
+  return pipeline->Run(status_out, stop);
 }
 
 }  // namespace fadelink::agents
