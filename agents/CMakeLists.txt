@@ -10,6 +10,7 @@ fadelink_add_layer(agents STATIC
   src/sharing.cc
   src/agent.cc
   src/demo.cc
+  src/inject.cc
   src/commands.cc
 )
 target_link_libraries(fadelink_agents

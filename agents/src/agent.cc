@@ -340,6 +340,7 @@ class AgentPipeline {
   codec::DenseMessage decoded_;
   std::vector<core::Tensor> warped_, warped_masks_;
   std::vector<uint32_t> senders_;
+  std::vector<double> fused_latency_ms_;  // stamp -> delivery of each fused message (soak percentiles)
   core::Tensor fused_;
   std::vector<core::Box3d> boxes_fused_, boxes_alone_, gt_;
   std::vector<int> hits_;
@@ -361,6 +362,9 @@ StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig
     return Status(StatusCode::kInvalidArgument,
                   where + "id outside 0.." + std::to_string(scene.num_agents() - 1));
   if (config.frames < 1) return Status(StatusCode::kInvalidArgument, where + "frames must be >= 1");
+  if (config.first_frame < 0 || config.first_frame >= config.frames)
+    return Status(StatusCode::kInvalidArgument, where + "first frame " + std::to_string(config.first_frame) +
+                                                    " outside 0.." + std::to_string(config.frames - 1));
   FADELINK_RETURN_IF_ERROR(config.lidar.Validate());
   FADELINK_ASSIGN_OR_RETURN(BevEncoder encoder, BevEncoder::Create(config.bev));
   FADELINK_ASSIGN_OR_RETURN(HeuristicDetector detector, HeuristicDetector::Create(config.bev.grid));
@@ -459,12 +463,14 @@ Status AgentPipeline::Run(std::FILE* status_out, const std::atomic<bool>* stop) 
   if (config_.expected_agents > 1)
     participant_->WaitForNeighbours(
         config_.expected_agents - 1,
-        std::max<int64_t>(0, std::min<int64_t>(start_ns_ - clock_.NowNs(), 5'000'000'000)));
+        std::max<int64_t>(0, std::min<int64_t>(start_ns_ + config_.first_frame * period_ns_ - clock_.NowNs(),
+                                               5'000'000'000)));
   if (!config_.output_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(config_.output_dir, ec);
   }
-  for (frame_ = 0; frame_ < config_.frames; ++frame_) {
+  // A restarted agent rejoins the running schedule at first_frame.
+  for (frame_ = config_.first_frame; frame_ < config_.frames; ++frame_) {
     if (stop && stop->load()) break;
     WaitForFrameStart();
     const auto busy0 = SteadyClock::now();
@@ -611,12 +617,14 @@ void AgentPipeline::Consume() {
   warped_.resize(received_.size());
   warped_masks_.resize(received_.size());
   senders_.clear();
+  fused_latency_ms_.clear();
   for (const auto& [sender, in] : received_) {
     if (!ConsumeFeatures(sender, in)) {
       decode_rejects_.fetch_add(1);
       continue;
     }
     senders_.push_back(sender);
+    fused_latency_ms_.push_back(static_cast<double>(in.delivered_ns - in.stamp_ns) / 1e6);
     last_frame_from_[sender] = frame_;
     ++fused_from_[sender];
   }
@@ -707,7 +715,9 @@ Status AgentPipeline::Report(std::FILE* status_out) {
                {"in_range", in_range_},
                {"rejected", st.malformed_rejected + decode_rejects_.load()},
                {"stale", inbox_.stale().total()},
-               {"behind", frames_behind_}};
+               {"behind", frames_behind_},
+               {"fused_from", senders_},
+               {"fused_latency_ms", fused_latency_ms_}};
   if (frame_ % 10 == 9 || frame_ + 1 == config_.frames) {
     line["ap50"] = ap_fused_.AveragePrecision(1);
     line["ap50_alone"] = ap_alone_.AveragePrecision(1);

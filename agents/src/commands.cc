@@ -9,6 +9,7 @@
 
 #include "fadelink/agents/agent.h"
 #include "fadelink/agents/demo.h"
+#include "fadelink/agents/inject.h"
 
 namespace fadelink::agents {
 namespace {
@@ -20,6 +21,7 @@ extern "C" void OnStopSignal(int) { g_stop.store(true); }
 struct SharedOptions {
   AgentConfig config;
   std::string policy = "fadelead";
+  std::string share = "intermediate";
   std::string quant = "fp16";
   std::string grid = "opv2v";
   std::string images;
@@ -39,10 +41,13 @@ void AddShared(CLI::App* cmd, SharedOptions* o) {
   cmd->add_option("--stamp-tolerance-ms", c.stamp_tolerance_ms,
                   "Messages stamped further ahead of this agent's clock are stale")->capture_default_str();
   cmd->add_option("--policy", o->policy, "Selection policy (fadelead, topk, threshold, where2comm, dense, ...)")->capture_default_str();
+  cmd->add_option("--share", o->share, "What agents share: intermediate (BEV features), late (boxes) or early (points)")->capture_default_str();
   cmd->add_option("--ratio", c.ratio, "Cap on the share of BEV cells sent")->capture_default_str();
   cmd->add_option("--quant", o->quant, "fp32, fp16, bf16 or int8")->capture_default_str();
   cmd->add_option("--zstd", c.zstd_level, "zstd level (0 off)")->capture_default_str();
-  cmd->add_option("--compressor", c.compressor_path, "Channel compressor (safetensors, prefix compressor.)");
+  cmd->add_option("--compressor", c.compressor_path,
+                  "Channel compressor: bev16 (default for the built-in BEV: 16 sub-cell heights), "
+                  "none (all C channels; default for --features), or a safetensors FILE (prefix compressor.)");
   cmd->add_option("--weights", c.weights_path, "Model weights (prefixes confidence., faf., head.)");
   cmd->add_option("--features", c.features_dir, "Stream feature maps + poses from DIR/agent_<id>/ instead of LiDAR");
   cmd->add_option("--security", c.security_dir,
@@ -64,6 +69,9 @@ void Finish(SharedOptions* o) {
   auto policy = codec::PolicyFromName(o->policy);
   if (!policy.ok()) throw CLI::ValidationError("--policy", policy.status().message());
   c.policy = *policy;
+  auto share = ShareModeFromName(o->share);
+  if (!share.ok()) throw CLI::ValidationError("--share", share.status().message());
+  c.share = *share;
   auto quant = codec::QuantFromName(o->quant);
   if (!quant.ok()) throw CLI::ValidationError("--quant", quant.status().message());
   c.quant = *quant;
@@ -121,17 +129,59 @@ void AddAgentCommands(CLI::App& app) {
   AddShared(demo, demo_opts.get());
   demo->add_option("--kill-agent", demo_cfg->kill_agent, "Fault injection: SIGKILL this agent ...");
   demo->add_option("--kill-at-frame", demo_cfg->kill_at_frame, "... when the run reaches this frame");
+  demo->add_option("--restart-agent", demo_cfg->restart_agent, "Fault injection: SIGKILL this agent and start it again ...");
+  demo->add_option("--restart-at-frame", demo_cfg->restart_at_frame, "... when the run reaches this frame");
+  demo->add_option("--restart-margin", demo_cfg->restart_margin_s,
+                   "Seconds from the relaunch to the frame it rejoins at")->capture_default_str();
+  demo->add_option("--clock-offset-agent", demo_cfg->clock_offset_agent, "Fault injection: this agent's clock is off ...");
+  demo->add_option("--clock-offset-ms", demo_cfg->clock_offset_ms, "... by this much (ms, + ahead, - behind)");
+  demo->add_option("--inject-mbps", demo_cfg->inject_mbps,
+                   "Fault injection: a `fadelink inject` process sends garbage BEV samples at this on-air rate");
+  demo->add_option("--inject-bytes", demo_cfg->inject_bytes, "Bytes per garbage sample")->capture_default_str();
+  demo->add_option("--inject-mode", demo_cfg->inject_mode, "Garbage kind: mixed, cdr or payload")->capture_default_str();
   demo->add_option("--startup", demo_cfg->startup_s, "Seconds between launch and frame 0")->capture_default_str();
   demo->add_flag("!--no-table", demo_cfg->live_table, "Print progress lines instead of the live table");
   demo->callback([demo_opts, demo_cfg] {
     Finish(demo_opts.get());
     DemoConfig cfg = *demo_cfg;
     cfg.agent = demo_opts->config;
+    if (!InjectModeFromName(cfg.inject_mode).ok())
+      throw CLI::ValidationError("--inject-mode", InjectModeFromName(cfg.inject_mode).status().message());
     const Status s = RunDemo(cfg);
     if (!s.ok()) {
       std::fprintf(stderr, "fadelink demo: %s\n", s.ToString().c_str());
       throw CLI::RuntimeError(s.code() == StatusCode::kFailedPrecondition ? 130 : 1);
     }
+  });
+
+  auto inject_cfg = std::make_shared<InjectConfig>();
+  auto inject_mode = std::make_shared<std::string>("mixed");
+  auto inject_mbps = std::make_shared<double>(28.0);
+  CLI::App* inject = app.add_subcommand(
+      "inject", "Fault injection: publish garbage BEV samples on the agents' DDS domain at a given rate");
+  inject->add_option("--domain", inject_cfg->domain_id, "DDS domain id of the agents")->required();
+  inject->add_option("--mbps", *inject_mbps, "On-air rate of the garbage (Mbit/s)")->capture_default_str();
+  inject->add_option("--bytes", inject_cfg->message_bytes, "Bytes per sample")->capture_default_str();
+  inject->add_option("--mode", *inject_mode, "mixed, cdr (not a SparseBev) or payload (garbage codec bytes)")->capture_default_str();
+  inject->add_option("--seconds", inject_cfg->seconds, "Duration")->capture_default_str();
+  inject->add_option("--start-ns", inject_cfg->start_ns, "CLOCK_REALTIME to start at (0: now)");
+  inject->add_option("--sender", inject_cfg->sender_id, "Sender id it claims")->capture_default_str();
+  inject->add_option("--seed", inject_cfg->seed, "Seed of the garbage bytes")->capture_default_str();
+  inject->callback([inject_cfg, inject_mode, inject_mbps] {
+    auto mode = InjectModeFromName(*inject_mode);
+    if (!mode.ok()) throw CLI::ValidationError("--mode", mode.status().message());
+    InjectConfig cfg = *inject_cfg;
+    cfg.mode = *mode;
+    cfg.rate_bps = *inject_mbps * 1e6;
+    std::signal(SIGTERM, OnStopSignal);
+    std::signal(SIGINT, OnStopSignal);
+    const StatusOr<InjectStats> stats = RunInject(cfg, &g_stop);
+    if (!stats.ok()) {
+      std::fprintf(stderr, "fadelink inject: %s\n", stats.status().ToString().c_str());
+      throw CLI::RuntimeError(1);
+    }
+    std::printf("%s\n", InjectStatsJson(cfg, *stats).c_str());
+    std::fflush(stdout);
   });
 }
 

@@ -8,6 +8,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstring>
@@ -46,9 +47,60 @@ struct Child {
   int exit_code = 0, signal = 0;
   bool killed_by_us = false;
   int last_frame = -1;
+  int restarts = 0, first_frame = 0;  // of the current incarnation
   Json last;     // latest frame line
   Json summary;  // its summary line
+  std::ofstream frames_log;  // every frame line, across incarnations
 };
+
+// fork + exec of `binary args`, stdout into a non-blocking pipe (*fd), stderr into `log`
+// (appended when `append`: a restarted agent keeps its first life's log).
+Status Launch(const std::string& binary, const std::vector<std::string>& args, const std::string& log,
+              bool append, pid_t* pid, int* fd) {
+  int fds[2];
+  if (pipe(fds) != 0) return Status(StatusCode::kUnavailable, "demo: pipe failed: " + std::string(std::strerror(errno)));
+  const pid_t child = fork();
+  if (child == 0) {
+    dup2(fds[1], STDOUT_FILENO);
+    close(fds[0]);
+    close(fds[1]);
+    const int log_fd = open(log.c_str(), O_WRONLY | O_CREAT | (append ? O_APPEND : O_TRUNC), 0644);
+    if (log_fd >= 0) dup2(log_fd, STDERR_FILENO);
+    signal(SIGINT, SIG_IGN);  // Ctrl-C reaches the launcher, which stops the children
+    std::vector<char*> argv;
+    argv.push_back(const_cast<char*>(binary.c_str()));
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(binary.c_str(), argv.data());
+    std::fprintf(stderr, "exec %s failed: %s\n", binary.c_str(), std::strerror(errno));
+    _exit(127);
+  }
+  close(fds[1]);
+  if (child < 0) {
+    close(fds[0]);
+    return Status(StatusCode::kUnavailable, "demo: fork failed: " + std::string(std::strerror(errno)));
+  }
+  fcntl(fds[0], F_SETFL, fcntl(fds[0], F_GETFL) | O_NONBLOCK);
+  *pid = child;
+  *fd = fds[0];
+  return OkStatus();
+}
+
+// Reads what a child printed; complete lines go to `on_line`.
+template <typename OnLine>
+void DrainPipe(int fd, std::string* buffer, OnLine on_line) {
+  char buf[65536];
+  while (true) {
+    const ssize_t n = read(fd, buf, sizeof(buf));
+    if (n <= 0) break;
+    buffer->append(buf, static_cast<size_t>(n));
+  }
+  size_t pos;
+  while ((pos = buffer->find('\n')) != std::string::npos) {
+    on_line(buffer->substr(0, pos));
+    buffer->erase(0, pos + 1);
+  }
+}
 
 // Fast DDS shared-memory files that no live process has open or mapped and that appeared
 // since `since` (so another user's running session is never touched).
@@ -112,19 +164,11 @@ void PrintTable(const std::vector<Child>& children, int frames, bool tty, double
 }
 
 void ReadLines(Child* c) {
-  char buf[65536];
-  while (true) {
-    const ssize_t n = read(c->fd, buf, sizeof(buf));
-    if (n <= 0) break;
-    c->buffer.append(buf, static_cast<size_t>(n));
-  }
-  size_t pos;
-  while ((pos = c->buffer.find('\n')) != std::string::npos) {
-    const std::string line = c->buffer.substr(0, pos);
-    c->buffer.erase(0, pos + 1);
+  DrainPipe(c->fd, &c->buffer, [c](const std::string& line) {
     Json j = Json::parse(line, nullptr, false);
-    if (j.is_discarded() || !j.is_object()) continue;
+    if (j.is_discarded() || !j.is_object()) return;
     if (j.value("type", "") == "frame") {
+      if (c->frames_log) c->frames_log << line << "\n";
       // Keep the last AP figures: they are only on every tenth line.
       for (const char* key : {"ap50", "ap50_alone"})
         if (!j.contains(key) && c->last.contains(key)) j[key] = c->last[key];
@@ -133,7 +177,7 @@ void ReadLines(Child* c) {
     } else if (j.value("type", "") == "summary") {
       c->summary = j;
     }
-  }
+  });
 }
 
 }  // namespace
@@ -148,6 +192,7 @@ std::vector<std::string> AgentArguments(const AgentConfig& c) {
                                 "--frames", std::to_string(c.frames),
                                 "--deadline-ms", std::to_string(c.deadline_ms),
                                 "--policy", std::string(codec::PolicyName(c.policy)),
+                                "--share", std::string(ShareModeName(c.share)),
                                 "--ratio", std::to_string(c.ratio),
                                 "--quant", std::string(codec::QuantName(c.quant)),
                                 "--zstd", std::to_string(c.zstd_level),
@@ -158,7 +203,10 @@ std::vector<std::string> AgentArguments(const AgentConfig& c) {
                                 "--gt-min-points", std::to_string(c.gt_min_points),
                                 "--output", c.output_dir,
                                 "--start-ns", std::to_string(c.start_ns),
-                                "--expected-agents", std::to_string(c.expected_agents)};
+                                "--expected-agents", std::to_string(c.expected_agents),
+                                "--stamp-tolerance-ms", std::to_string(c.stamp_tolerance_ms)};
+  if (c.first_frame > 0) a.insert(a.end(), {"--first-frame", std::to_string(c.first_frame)});
+  if (c.clock_offset_ns != 0) a.insert(a.end(), {"--clock-offset-ms", std::to_string(c.clock_offset_ns / 1e6)});
   if (c.scene.pose_noise) a.push_back("--pose-noise");
   if (!c.link_model) a.push_back("--no-link-model");
   if (!c.compressor_path.empty()) a.insert(a.end(), {"--compressor", c.compressor_path});
@@ -168,7 +216,10 @@ std::vector<std::string> AgentArguments(const AgentConfig& c) {
   // The grid by name: the presets are the only grids the CLI knows.
   if (c.bev.grid == core::BevGrid::DairV2x()) a.insert(a.end(), {"--grid", "dair"});
   std::string images;
-  for (int f : c.image_frames) images += (images.empty() ? "" : ",") + std::to_string(f);
+  for (int f : c.image_frames) {
+    if (!images.empty()) images += ',';
+    images += std::to_string(f);
+  }
   if (!images.empty()) a.insert(a.end(), {"--images", images});
   return a;
 }
@@ -185,6 +236,7 @@ Status RunDemo(const DemoConfig& config) {
   const fs::file_time_type shm_since = fs::file_time_type::clock::now() - std::chrono::seconds(1);
   const std::string binary = config.binary.empty() ? fs::read_symlink("/proc/self/exe", ec).string() : config.binary;
   base.start_ns = RealtimeNs() + static_cast<int64_t>(config.startup_s * 1e9);
+  const int64_t period_ns = static_cast<int64_t>(1e9 / base.scene.rate_hz);
 
   struct sigaction sa {};
   sa.sa_handler = OnInterrupt;
@@ -194,46 +246,53 @@ Status RunDemo(const DemoConfig& config) {
   sigaction(SIGTERM, &sa, &old_term);
   g_interrupted.store(false);
 
+  auto agent_config = [&](int id, int first_frame) {
+    AgentConfig ac = base;
+    ac.agent_id = id;
+    ac.first_frame = first_frame;
+    if (id == config.clock_offset_agent)
+      ac.clock_offset_ns = static_cast<int64_t>(std::llround(config.clock_offset_ms * 1e6));
+    return ac;
+  };
+  auto log_path = [&](int id) { return base.output_dir + "/agent_" + std::to_string(id) + ".log"; };
+
   std::vector<Child> children(n);
   Status launch_error;
   for (int i = 0; i < n && launch_error.ok(); ++i) {
-    AgentConfig ac = base;
-    ac.agent_id = i;
-    const std::vector<std::string> args = AgentArguments(ac);
-    int fds[2];
-    if (pipe(fds) != 0) {
-      launch_error = Status(StatusCode::kUnavailable, "demo: pipe failed: " + std::string(std::strerror(errno)));
-      break;
-    }
-    const std::string log = base.output_dir + "/agent_" + std::to_string(i) + ".log";
-    const pid_t pid = fork();
-    if (pid == 0) {
-      dup2(fds[1], STDOUT_FILENO);
-      close(fds[0]);
-      close(fds[1]);
-      const int log_fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (log_fd >= 0) dup2(log_fd, STDERR_FILENO);
-      signal(SIGINT, SIG_IGN);  // Ctrl-C reaches the launcher, which stops the children
-      std::vector<char*> argv;
-      argv.push_back(const_cast<char*>(binary.c_str()));
-      for (const std::string& s : args) argv.push_back(const_cast<char*>(s.c_str()));
-      argv.push_back(nullptr);
-      execv(binary.c_str(), argv.data());
-      std::fprintf(stderr, "exec %s failed: %s\n", binary.c_str(), std::strerror(errno));
-      _exit(127);
-    }
-    close(fds[1]);
-    if (pid < 0) {
-      close(fds[0]);
-      launch_error = Status(StatusCode::kUnavailable, "demo: fork failed: " + std::string(std::strerror(errno)));
-      break;
-    }
-    fcntl(fds[0], F_SETFL, fcntl(fds[0], F_GETFL) | O_NONBLOCK);
-    children[i].id = i;
-    children[i].kind = i < base.scene.num_connected ? "vehicle" : "rsu";
-    children[i].pid = pid;
-    children[i].fd = fds[0];
-    children[i].running = true;
+    Child& c = children[i];
+    launch_error = Launch(binary, AgentArguments(agent_config(i, 0)), log_path(i), false, &c.pid, &c.fd);
+    if (!launch_error.ok()) break;
+    c.id = i;
+    c.kind = i < base.scene.num_connected ? "vehicle" : "rsu";
+    c.running = true;
+    c.frames_log.open(base.output_dir + "/agent_" + std::to_string(i) + ".frames.jsonl", std::ios::trunc);
+  }
+
+  // The garbage sender, from frame 0 to the end of the run.
+  struct Injector {
+    pid_t pid = -1;
+    int fd = -1;
+    std::string buffer;
+    bool running = false;
+    int exit_code = 0, signal = 0;
+    Json summary;
+  } injector;
+  auto read_injector = [&injector] {
+    DrainPipe(injector.fd, &injector.buffer, [&injector](const std::string& line) {
+      Json j = Json::parse(line, nullptr, false);
+      if (j.is_object() && j.value("type", "") == "inject_summary") injector.summary = j;
+    });
+  };
+  if (launch_error.ok() && config.inject_mbps > 0) {
+    char mbps[32];
+    std::snprintf(mbps, sizeof(mbps), "%g", config.inject_mbps);
+    const std::vector<std::string> args = {
+        "inject", "--domain", std::to_string(base.domain_id), "--mbps", mbps,
+        "--bytes", std::to_string(config.inject_bytes), "--mode", config.inject_mode,
+        "--start-ns", std::to_string(base.start_ns),
+        "--seconds", std::to_string(base.frames / base.scene.rate_hz + 1.0)};
+    launch_error = Launch(binary, args, base.output_dir + "/inject.log", false, &injector.pid, &injector.fd);
+    injector.running = launch_error.ok();
   }
 
   const bool tty = config.live_table && isatty(STDOUT_FILENO);
@@ -241,8 +300,17 @@ Status RunDemo(const DemoConfig& config) {
   const double limit_s = config.startup_s + base.frames / base.scene.rate_hz * 3 + 30;
   auto last_print = t0 - std::chrono::seconds(10);
   bool interrupted = false, timed_out = false;
+  bool restart_killed = false, restart_done = false;
   Json faults = Json::array();
-  while (true) {
+  auto reap = [&](Child& c, int status) {
+    c.running = false;
+    ReadLines(&c);
+    close(c.fd);
+    c.fd = -1;
+    c.signal = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
+    c.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 0;
+  };
+  while (launch_error.ok()) {
     std::vector<pollfd> pfds;
     for (Child& c : children)
       if (c.fd >= 0) pfds.push_back({c.fd, POLLIN, 0});
@@ -253,6 +321,7 @@ Status RunDemo(const DemoConfig& config) {
       if (c.fd >= 0) ReadLines(&c);
       max_frame = std::max(max_frame, c.last_frame);
     }
+    if (injector.fd >= 0) read_injector();
     // Fault injection.
     if (config.kill_agent >= 0 && config.kill_agent < n && max_frame >= config.kill_at_frame) {
       Child& victim = children[config.kill_agent];
@@ -263,27 +332,51 @@ Status RunDemo(const DemoConfig& config) {
                           {"at_frame", max_frame}});
       }
     }
+    if (config.restart_agent >= 0 && config.restart_agent < n && !restart_killed &&
+        max_frame >= config.restart_at_frame && children[config.restart_agent].running) {
+      Child& victim = children[config.restart_agent];
+      kill(victim.pid, SIGKILL);
+      victim.killed_by_us = true;
+      restart_killed = true;
+      faults.push_back({{"agent", victim.id}, {"event", "killed by the launcher (SIGKILL) to restart it"},
+                        {"at_frame", max_frame}, {"last_frame_before", victim.last_frame}});
+    }
     // Reap.
-    bool any_running = false;
     for (Child& c : children) {
       if (!c.running) continue;
       int status = 0;
-      if (waitpid(c.pid, &status, WNOHANG) == c.pid) {
-        c.running = false;
-        ReadLines(&c);
-        close(c.fd);
-        c.fd = -1;
-        if (WIFSIGNALED(status)) c.signal = WTERMSIG(status);
-        if (WIFEXITED(status)) c.exit_code = WEXITSTATUS(status);
-        if ((c.signal || c.exit_code) && !c.killed_by_us)
-          faults.push_back({{"agent", c.id},
-                            {"event", c.signal ? "crashed (signal " + std::to_string(c.signal) + ")"
-                                               : "exited with code " + std::to_string(c.exit_code)},
-                            {"at_frame", c.last_frame}});
+      if (waitpid(c.pid, &status, WNOHANG) != c.pid) continue;
+      reap(c, status);
+      if ((c.signal || c.exit_code) && !c.killed_by_us)
+        faults.push_back({{"agent", c.id},
+                          {"event", c.signal ? "crashed (signal " + std::to_string(c.signal) + ")"
+                                             : "exited with code " + std::to_string(c.exit_code)},
+                          {"at_frame", c.last_frame}});
+    }
+    // Restart: once the victim is reaped, relaunch it on the running schedule.
+    if (restart_killed && !restart_done && !children[config.restart_agent].running) {
+      restart_done = true;
+      Child& c = children[config.restart_agent];
+      const int64_t join_ns = RealtimeNs() + static_cast<int64_t>(config.restart_margin_s * 1e9);
+      const int first = static_cast<int>((join_ns - base.start_ns + period_ns - 1) / period_ns);
+      if (first >= base.frames) {
+        faults.push_back({{"agent", c.id}, {"event", "not restarted: the run ends first"}, {"at_frame", max_frame}});
       } else {
-        any_running = true;
+        launch_error = Launch(binary, AgentArguments(agent_config(c.id, first)), log_path(c.id), true, &c.pid, &c.fd);
+        if (launch_error.ok()) {
+          c.running = true;
+          c.killed_by_us = false;
+          c.signal = c.exit_code = 0;
+          c.summary = Json();
+          ++c.restarts;
+          c.first_frame = first;
+          faults.push_back({{"agent", c.id}, {"event", "restarted by the launcher"}, {"at_frame", max_frame},
+                            {"first_frame", first}});
+        }
       }
     }
+    bool any_running = false;
+    for (const Child& c : children) any_running = any_running || c.running;
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (std::chrono::steady_clock::now() - last_print > std::chrono::seconds(tty ? 1 : 5) || !any_running) {
       PrintTable(children, base.frames, tty, elapsed);
@@ -293,40 +386,54 @@ Status RunDemo(const DemoConfig& config) {
     if (g_interrupted.load() || elapsed > limit_s) {
       interrupted = g_interrupted.load();
       timed_out = !interrupted;
-      // Stop everyone: SIGTERM lets the participants close; SIGKILL what is left after 3 s.
-      for (Child& c : children)
-        if (c.running) kill(c.pid, SIGTERM);
-      const auto grace = std::chrono::steady_clock::now() + std::chrono::seconds(3);
-      while (std::chrono::steady_clock::now() < grace) {
-        bool left = false;
-        for (Child& c : children) {
-          if (!c.running) continue;
-          int status = 0;
-          if (waitpid(c.pid, &status, WNOHANG) == c.pid) {
-            c.running = false;
-            if (c.fd >= 0) {
-              ReadLines(&c);
-              close(c.fd);
-              c.fd = -1;
-            }
-          } else {
-            left = true;
-          }
-        }
-        if (!left) break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(50));
-      }
-      for (Child& c : children)
-        if (c.running) {
-          kill(c.pid, SIGKILL);
-          waitpid(c.pid, nullptr, 0);
-          c.running = false;
-          if (c.fd >= 0) close(c.fd);
-          c.fd = -1;
-        }
       break;
     }
   }
+  // Stop whoever is left (after Ctrl-C, a timeout or a launch error; the injector always):
+  // SIGTERM lets the participants close; SIGKILL what is left after 3 s.
+  for (Child& c : children)
+    if (c.running) kill(c.pid, SIGTERM);
+  if (injector.running) kill(injector.pid, SIGTERM);
+  const auto grace = std::chrono::steady_clock::now() + std::chrono::seconds(3);
+  while (std::chrono::steady_clock::now() < grace) {
+    bool left = false;
+    for (Child& c : children) {
+      if (!c.running) continue;
+      int status = 0;
+      if (waitpid(c.pid, &status, WNOHANG) == c.pid) reap(c, status);
+      else left = true;
+    }
+    if (injector.running) {
+      int status = 0;
+      if (waitpid(injector.pid, &status, WNOHANG) == injector.pid) {
+        injector.running = false;
+        injector.signal = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
+        injector.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 0;
+      } else {
+        left = true;
+      }
+    }
+    if (!left) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  for (Child& c : children)
+    if (c.running) {
+      kill(c.pid, SIGKILL);
+      int status = 0;
+      waitpid(c.pid, &status, 0);
+      reap(c, status);
+    }
+  if (injector.running) {
+    kill(injector.pid, SIGKILL);
+    waitpid(injector.pid, nullptr, 0);
+    injector.running = false;
+    injector.signal = SIGKILL;
+  }
+  if (injector.fd >= 0) {
+    read_injector();
+    close(injector.fd);
+  }
+  for (Child& c : children) c.frames_log.close();
   sigaction(SIGINT, &old_int, nullptr);
   sigaction(SIGTERM, &old_term, nullptr);
   const int shm_removed = CleanSharedMemory(shm_since);
@@ -341,6 +448,8 @@ Status RunDemo(const DemoConfig& config) {
     entry["exit_code"] = c.exit_code;
     entry["signal"] = c.signal;
     entry["killed_by_launcher"] = c.killed_by_us;
+    entry["restarts"] = c.restarts;
+    if (c.restarts) entry["restarted_at_frame"] = c.first_frame;
     if (c.summary.is_object()) {
       ap_fused += c.summary["ap_fused"].value("ap50", 0.0);
       ap_alone += c.summary["ap_alone"].value("ap50", 0.0);
@@ -360,6 +469,7 @@ Status RunDemo(const DemoConfig& config) {
                  {"pose_noise", base.scene.pose_noise},
                  {"link_mbps", base.rate_bps / 1e6},
                  {"range_m", base.range_m},
+                 {"deadline_ms", base.deadline_ms},
                  {"domain", base.domain_id},
                  {"wall_time_s", elapsed},
                  {"interrupted", interrupted},
@@ -369,6 +479,14 @@ Status RunDemo(const DemoConfig& config) {
                  {"mean_ap50_fused", with_summary ? ap_fused / with_summary : 0.0},
                  {"mean_ap50_alone", with_summary ? ap_alone / with_summary : 0.0},
                  {"agents", agents}};
+  if (config.clock_offset_agent >= 0)
+    report["clock_offset"] = {{"agent", config.clock_offset_agent}, {"offset_ms", config.clock_offset_ms}};
+  if (config.inject_mbps > 0) {
+    Json inj = injector.summary.is_object() ? injector.summary : Json::object();
+    inj["exit_code"] = injector.exit_code;
+    inj["signal"] = injector.signal;
+    report["injector"] = inj;
+  }
   const std::string path = base.output_dir + "/report.json";
   std::ofstream out(path);
   out << report.dump(2) << "\n";
