@@ -4,7 +4,7 @@
 #include <utility>
 #include <vector>
 
-#include "file_io.h"
+#include "fadelink/core/weights.h"
 
 namespace fadelink::core {
 namespace {
@@ -27,50 +27,6 @@ Status CheckBatchNorm(std::string_view what, const BatchNormParams& bn, int64_t 
     if (v->size() != want) return ShapeError(what, v->size(), want);
   }
   return OkStatus();
-}
-
-// Reads a conv weight [c_out, c_in, k, k] (c_out / c_in < 0: taken from the file) and its bias.
-StatusOr<ConvWeights> ReadConv(const SafetensorsFile& file, const std::string& prefix, int c_out,
-                               int c_in, int k) {
-  const std::string weight_name = prefix + "weight";
-  const TensorInfo* info = file.Find(weight_name);
-  if (info == nullptr) {
-    return Status(StatusCode::kNotFound, "tensor '" + weight_name + "': not in the file");
-  }
-  const std::vector<int64_t>& shape = info->shape;
-  if (shape.size() != 4 || shape[2] != k || shape[3] != k || shape[0] <= 0 || shape[1] <= 0 ||
-      (c_out >= 0 && shape[0] != c_out) || (c_in >= 0 && shape[1] != c_in)) {
-    const std::string want = "[" + (c_out >= 0 ? std::to_string(c_out) : "C_out") + ", " +
-                             (c_in >= 0 ? std::to_string(c_in) : "C_in") + ", " +
-                             std::to_string(k) + ", " + std::to_string(k) + "]";
-    return Status(StatusCode::kShapeMismatch, "tensor '" + weight_name + "': shape " +
-                                                  internal::ShapeString(shape) + ", expected " + want);
-  }
-  ConvWeights conv;
-  conv.kernel = k;
-  std::vector<float> values;
-  FADELINK_RETURN_IF_ERROR(file.ReadFloat(weight_name, shape, &values));
-  conv.weight = ConstMatrixMap(values.data(), shape[0], shape[1] * k * k);
-  const std::vector<int64_t> bias_shape = {shape[0]};
-  FADELINK_RETURN_IF_ERROR(file.ReadFloat(prefix + "bias", bias_shape, &values));
-  conv.bias = Eigen::Map<const Eigen::VectorXf>(values.data(), shape[0]);
-  return conv;
-}
-
-StatusOr<BatchNormParams> ReadBatchNorm(const SafetensorsFile& file, const std::string& prefix,
-                                        int channels) {
-  BatchNormParams bn;
-  bn.eps = kNaiveBatchNormEps;
-  const std::vector<int64_t> shape = {channels};
-  std::vector<float> values;
-  const std::pair<const char*, Eigen::VectorXf*> fields[] = {
-      {"weight", &bn.gamma}, {"bias", &bn.beta}, {"running_mean", &bn.mean},
-      {"running_var", &bn.var}};
-  for (const auto& [name, target] : fields) {
-    FADELINK_RETURN_IF_ERROR(file.ReadFloat(prefix + name, shape, &values));
-    *target = Eigen::Map<const Eigen::VectorXf>(values.data(), channels);
-  }
-  return bn;
 }
 
 void ApplyRows(const Eigen::Ref<const RowMatrixXf>& in, const ConvWeights& w, RowMatrixXf* out) {
@@ -207,10 +163,10 @@ StatusOr<std::unique_ptr<ChannelCompressor>> LoadCompressor(const SafetensorsFil
                                                             std::string_view prefix) {
   const std::string p(prefix);
   if (file.Find(p + "encoder.weight") != nullptr) {
-    FADELINK_ASSIGN_OR_RETURN(ConvWeights encoder, ReadConv(file, p + "encoder.", -1, -1, 1));
+    FADELINK_ASSIGN_OR_RETURN(ConvWeights encoder, LoadConv(file, p + "encoder", 1));
     FADELINK_ASSIGN_OR_RETURN(
         ConvWeights decoder,
-        ReadConv(file, p + "decoder.", encoder.in_channels(), encoder.out_channels(), 1));
+        LoadConv(file, p + "decoder", 1, encoder.in_channels(), encoder.out_channels()));
     FADELINK_ASSIGN_OR_RETURN(
         std::unique_ptr<LinearCompressor> linear,
         LinearCompressor::FromWeights(std::move(encoder.weight), std::move(encoder.bias),
@@ -218,14 +174,14 @@ StatusOr<std::unique_ptr<ChannelCompressor>> LoadCompressor(const SafetensorsFil
     return std::unique_ptr<ChannelCompressor>(std::move(linear));
   }
   if (file.Find(p + "encoder.0.weight") != nullptr) {
-    FADELINK_ASSIGN_OR_RETURN(ConvWeights encoder, ReadConv(file, p + "encoder.0.", -1, -1, 3));
+    FADELINK_ASSIGN_OR_RETURN(ConvWeights encoder, LoadConv(file, p + "encoder.0", 3));
     const int c = encoder.in_channels(), c_small = encoder.out_channels();
     FADELINK_ASSIGN_OR_RETURN(BatchNormParams encoder_bn,
-                              ReadBatchNorm(file, p + "encoder.1.", c_small));
-    FADELINK_ASSIGN_OR_RETURN(ConvWeights decoder0, ReadConv(file, p + "decoder.0.", c, c_small, 3));
-    FADELINK_ASSIGN_OR_RETURN(BatchNormParams decoder0_bn, ReadBatchNorm(file, p + "decoder.1.", c));
-    FADELINK_ASSIGN_OR_RETURN(ConvWeights decoder1, ReadConv(file, p + "decoder.3.", c, c, 3));
-    FADELINK_ASSIGN_OR_RETURN(BatchNormParams decoder1_bn, ReadBatchNorm(file, p + "decoder.4.", c));
+                              LoadBatchNorm(file, p + "encoder.1", kNaiveBatchNormEps, c_small));
+    FADELINK_ASSIGN_OR_RETURN(ConvWeights decoder0, LoadConv(file, p + "decoder.0", 3, c, c_small));
+    FADELINK_ASSIGN_OR_RETURN(BatchNormParams decoder0_bn, LoadBatchNorm(file, p + "decoder.1", kNaiveBatchNormEps, c));
+    FADELINK_ASSIGN_OR_RETURN(ConvWeights decoder1, LoadConv(file, p + "decoder.3", 3, c, c));
+    FADELINK_ASSIGN_OR_RETURN(BatchNormParams decoder1_bn, LoadBatchNorm(file, p + "decoder.4", kNaiveBatchNormEps, c));
     FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<NaiveCompressor> naive,
                               NaiveCompressor::FromLayers(encoder, encoder_bn, decoder0,
                                                           decoder0_bn, decoder1, decoder1_bn));

@@ -219,29 +219,45 @@ void GaussianSmooth(ConstTensorView plane, int kernel_size, float sigma, Tensor*
   FADELINK_CHECK(out->data() != plane.data() || out->size() == 0, "GaussianSmooth in place");
   const int h = plane.height(), wd = plane.width();
   const int r = kernel_size / 2;
-  // Where2Comm's kernel, rounded to fp32 as its Conv2d weights are.
-  std::vector<float> kernel(size_t(kernel_size) * kernel_size);
-  for (int dy = -r; dy <= r; ++dy) {
-    for (int dx = -r; dx <= r; ++dx) {
-      const double g = 1.0 / (2.0 * std::numbers::pi * sigma) *
-                       std::exp(-double(dx * dx + dy * dy) / (2.0 * double{sigma} * sigma));
-      kernel[(dy + r) * kernel_size + dx + r] = static_cast<float>(g);
+  // Where2Comm's kernel, rounded to fp32 as its Conv2d weights are; kept per thread and rebuilt
+  // only when the size or sigma changes, so steady-state calls allocate nothing.
+  thread_local std::vector<float> kernel;
+  thread_local int cached_size = 0;
+  thread_local float cached_sigma = 0.0f;
+  if (cached_size != kernel_size || cached_sigma != sigma) {
+    kernel.resize(size_t(kernel_size) * kernel_size);
+    for (int dy = -r; dy <= r; ++dy) {
+      for (int dx = -r; dx <= r; ++dx) {
+        const double g = 1.0 / (2.0 * std::numbers::pi * sigma) *
+                         std::exp(-double(dx * dx + dy * dy) / (2.0 * double{sigma} * sigma));
+        kernel[(dy + r) * kernel_size + dx + r] = static_cast<float>(g);
+      }
     }
+    cached_size = kernel_size;
+    cached_sigma = sigma;
   }
   out->Resize(plane.shape());
   const float* src = plane.data();
   float* dst = out->data();
-  for (int y = 0; y < h; ++y) {
+  // The same sum, in the same order, for every cell: taps in the zero padding are skipped.
+  auto smooth_cell = [&](int y, int x, int kx0, int kx1) {
     const int ky0 = std::max(0, r - y), ky1 = std::min(kernel_size, h + r - y);
-    for (int x = 0; x < wd; ++x) {
-      const int kx0 = std::max(0, r - x), kx1 = std::min(kernel_size, wd + r - x);
-      float sum = 0.0f;
-      for (int ky = ky0; ky < ky1; ++ky) {
-        const float* row = src + int64_t{y + ky - r} * wd + (x - r);
-        const float* k = kernel.data() + ky * kernel_size;
-        for (int kx = kx0; kx < kx1; ++kx) sum += k[kx] * row[kx];
-      }
-      dst[int64_t{y} * wd + x] = sum;
+    float sum = 0.0f;
+    for (int ky = ky0; ky < ky1; ++ky) {
+      const float* row = src + int64_t{y + ky - r} * wd + (x - r);
+      const float* k = kernel.data() + ky * kernel_size;
+      for (int kx = kx0; kx < kx1; ++kx) sum += k[kx] * row[kx];
+    }
+    dst[int64_t{y} * wd + x] = sum;
+  };
+  for (int y = 0; y < h; ++y) {
+    const int x_begin = std::min(r, wd), x_end = std::max(x_begin, wd - r);
+    for (int x = 0; x < x_begin; ++x) {
+      smooth_cell(y, x, std::max(0, r - x), std::min(kernel_size, wd + r - x));
+    }
+    for (int x = x_begin; x < x_end; ++x) smooth_cell(y, x, 0, kernel_size);  // full rows
+    for (int x = x_end; x < wd; ++x) {
+      smooth_cell(y, x, std::max(0, r - x), std::min(kernel_size, wd + r - x));
     }
   }
 }

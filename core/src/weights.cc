@@ -4,6 +4,7 @@
 
 #include "fadelink/core/weights.h"
 
+#include <utility>
 #include <vector>
 
 namespace fadelink::core {
@@ -92,6 +93,22 @@ StatusOr<LayerNormWeights> LoadLayerNorm(const SafetensorsFile& file, std::strin
   FADELINK_RETURN_IF_ERROR(ReadVector(file, weight, shape[0], &ln.gamma));
   FADELINK_RETURN_IF_ERROR(ReadVector(file, std::string(name) + ".bias", shape[0], &ln.beta));
   return ln;
+}
+
+StatusOr<BatchNormParams> LoadBatchNorm(const SafetensorsFile& file, std::string_view name,
+                                        float eps, int channels) {
+  const std::string prefix = std::string(name) + ".";
+  const int64_t want[] = {channels};
+  FADELINK_ASSIGN_OR_RETURN(std::vector<int64_t> shape, CheckedShape(file, prefix + "weight", want));
+  BatchNormParams bn;
+  bn.eps = eps;
+  const std::pair<const char*, Eigen::VectorXf*> fields[] = {
+      {"weight", &bn.gamma}, {"bias", &bn.beta}, {"running_mean", &bn.mean},
+      {"running_var", &bn.var}};
+  for (const auto& [field, target] : fields) {
+    FADELINK_RETURN_IF_ERROR(ReadVector(file, prefix + field, shape[0], target));
+  }
+  return bn;
 }
 
 }  // namespace fadelink::core

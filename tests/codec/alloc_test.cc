@@ -171,9 +171,8 @@ TEST_CASE("encoder and decoder allocate nothing per message in steady state", "[
   CheckSteadyState(cases, lc.get(), c, h, w);
 }
 
-// core::GaussianSmooth builds its 5 x 5 kernel in a std::vector on every call (one allocation
-// per message); reported to core. Runs and reports, but may fail until that is fixed.
-TEST_CASE("smoothing policies allocate nothing per message in steady state", "[codec][!mayfail]") {
+// core::GaussianSmooth keeps its kernel per thread, so the smoothing policies allocate nothing.
+TEST_CASE("smoothing policies allocate nothing per message in steady state", "[codec]") {
   std::vector<Case> cases;
   for (Policy p : {Policy::kWhere2comm, Policy::kCosdh}) {
     EncoderOptions o;

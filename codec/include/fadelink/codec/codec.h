@@ -5,8 +5,7 @@
 // Thread safety: an Encoder or Decoder is a reusable context for one thread at a time; distinct
 // objects are independent. After the first few messages of a given shape, Encode / Decode*
 // allocate nothing (the output buffers keep their capacity; tests/codec/alloc_test.cc proves it).
-// Exceptions: cbp (a training-time policy) lets Eigen allocate its GEMM workspace, and the
-// smoothing policies inherit one allocation per call from core::GaussianSmooth.
+// Exception: cbp (a training-time policy) lets Eigen allocate its GEMM workspace.
 #pragma once
 
 #include <cstdint>

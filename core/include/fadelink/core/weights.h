@@ -34,6 +34,11 @@ struct LayerNormWeights {
 StatusOr<LayerNormWeights> LoadLayerNorm(const SafetensorsFile& file, std::string_view name,
                                          int channels = kAnyDim);
 
+// nn.BatchNorm2d `name`.{weight, bias, running_mean, running_var}, each [C] (eps is not stored
+// in a state_dict: the module's constructor argument).
+StatusOr<BatchNormParams> LoadBatchNorm(const SafetensorsFile& file, std::string_view name,
+                                        float eps, int channels = kAnyDim);
+
 // True when the file holds `name`.weight (lets a module tell "not in this checkpoint" from a
 // malformed entry).
 bool HasModule(const SafetensorsFile& file, std::string_view name);
