@@ -129,8 +129,11 @@ Status Selector::Run(const EncoderOptions& options, const EncodeInput& input, Se
   FADELINK_RETURN_IF_ERROR(ValidateInput(options, input, &confidence_, &conf));
   const int h = input.features.height(), w = input.features.width();
   const int64_t cells = int64_t{h} * w;
-  const int64_t cap = std::clamp<int64_t>(
-      static_cast<int64_t>(std::floor(static_cast<double>(options.ratio) * cells)), 0, cells);
+  // floor(ratio * H * W) of the decimal ratio the user meant: the float 0.01f is 0.0099999998,
+  // so the product is taken in double and nudged up by 1e-6 relative (a float's error is 6e-8).
+  const double want = static_cast<double>(options.ratio) * static_cast<double>(cells);
+  const int64_t cap =
+      std::clamp<int64_t>(static_cast<int64_t>(std::floor(want * (1.0 + 1e-6))), 0, cells);
   out->ranking.clear();
   out->ranking.reserve(static_cast<size_t>(cells));
   switch (options.policy) {

@@ -56,6 +56,23 @@ TEST_CASE("topk keeps floor(ratio * H * W) cells, ties broken by cell index", "[
   CHECK(Run(o, m.input()).ranking == sel.ranking);
 }
 
+TEST_CASE("the cell count of a ratio is the decimal ratio's floor (float ratios below it)",
+          "[codec]") {
+  EncoderOptions o;
+  o.policy = Policy::kTopK;
+  // DAIR-V2X 126 x 50: 0.01f * 6300 is 62.9999986 in float arithmetic, 63 meant.
+  Maps dair = MakeMaps(2, 50, 126);
+  o.ratio = 0.01f;
+  CHECK(Run(o, dair.input()).selected == 63);
+  Maps small = MakeMaps(2, 10, 10);
+  o.ratio = 0.29f;  // 0.28999999 * 100
+  CHECK(Run(o, small.input()).selected == 29);
+  o.ratio = 0.295f;  // a genuine fraction still rounds down
+  CHECK(Run(o, small.input()).selected == 29);
+  o.ratio = 1.0f;
+  CHECK(Run(o, small.input()).selected == 100);
+}
+
 TEST_CASE("threshold selects score > t capped by ratio; default t = 0.5", "[codec]") {
   Maps m = MakeMaps(2, 8, 8, 3);
   EncoderOptions o;
