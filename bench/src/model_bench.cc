@@ -26,7 +26,9 @@
 #include "bench_suites.h"
 #include "fadelink/core/fca.h"
 #include "fadelink/core/fusion.h"
+#include "fadelink/core/ops.h"
 #include "fadelink/core/safetensors.h"
+#include "fadelink/core/sparse_map.h"
 
 namespace fadelink::bench {
 namespace {
@@ -44,6 +46,7 @@ struct ModelBenchOptions {
   int heads = 8;
   int points = 4;
   bool torch = true;
+  bool quick = false;  // --quick: 3 frames, one dense frame, no PyTorch peer
   std::string selection = "both";  // objects, uniform or both
   std::string python = "/usr/bin/python3";
   std::string peer;  // empty: PeerScript()
@@ -144,7 +147,7 @@ Status AddWeights(core::SafetensorsWriter* w, const ModelBenchOptions& o, std::m
 // Wall time and this thread's CPU time: on a shared machine the wall time includes waiting for
 // a core, the CPU time does not (both sides report both).
 struct Timing {
-  double mean_ms = 0, median_ms = 0, min_ms = 0, cpu_ms = 0;
+  double mean_ms = 0, median_ms = 0, min_ms = 0, cpu_ms = 0, cpu_median_ms = 0;
 };
 
 Timing Summarise(std::vector<double> ms, std::vector<double> cpu) {
@@ -155,6 +158,10 @@ Timing Summarise(std::vector<double> ms, std::vector<double> cpu) {
   t.median_ms = ms[ms.size() / 2];
   t.min_ms = ms.front();
   t.cpu_ms = cpu.empty() ? 0.0 : std::accumulate(cpu.begin(), cpu.end(), 0.0) / cpu.size();
+  if (!cpu.empty()) {
+    std::sort(cpu.begin(), cpu.end());
+    t.cpu_median_ms = cpu[cpu.size() / 2];
+  }
   return t;
 }
 
@@ -234,13 +241,16 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
   Tensor ego(c, kHeight, kWidth);
   FillNormal(&ego, rng);
   std::vector<Tensor> shared;
+  std::vector<core::SparseMap> shared_cells(o.neighbours);  // the same maps as sent cells
   Tensor masks(o.neighbours, kHeight, kWidth);
   for (int j = 0; j < o.neighbours; ++j) {
     Tensor s(c, kHeight, kWidth);
     std::normal_distribution<float> normal(0.0f, 1.0f);
+    shared_cells[j].Reset(c, kHeight, kWidth);
     for (int32_t cell : Select(mode, objects, k, rng)) {
       masks.channel_data(j)[cell] = 1.0f;
-      for (int ch = 0; ch < c; ++ch) s.channel_data(ch)[cell] = normal(rng);
+      float* row = shared_cells[j].Append(cell, 1.0f);
+      for (int ch = 0; ch < c; ++ch) row[ch] = s.channel_data(ch)[cell] = normal(rng);
     }
     shared.push_back(std::move(s));
   }
@@ -282,12 +292,68 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
   Status status;
   const Timing sparse = TimeIt(o.frames, [&] { status = faf.Fuse(ego, sv, mv, &fused_sparse); });
   FADELINK_RETURN_IF_ERROR(status);
+  const int64_t sparse_active = faf.last_active_cells(), sparse_dep = faf.last_dependency_cells();
   Tensor fused_masked;
   const Timing masked =
       TimeIt(o.frames, [&] { status = faf_masked.Fuse(ego, sv, mv, &fused_masked); });
   FADELINK_RETURN_IF_ERROR(status);
-  const Timing dense = TimeIt(std::max(1, o.frames / 4),
+  const int dense_frames = o.quick ? 1 : std::max(1, o.frames / 4);
+  const Timing dense = TimeIt(dense_frames,
                               [&] { status = faf.FuseDense(ego, sv, mv, &fused_dense); }, 1);
+  FADELINK_RETURN_IF_ERROR(status);
+  // Sparse inputs: the neighbours' cells instead of their dense maps.
+  const std::vector<core::SparseMapView> cell_views(shared_cells.begin(), shared_cells.end());
+  Tensor fused_cells;
+  const Timing cells_t = TimeIt(o.frames, [&] { status = faf.Fuse(ego, cell_views, &fused_cells); });
+  FADELINK_RETURN_IF_ERROR(status);
+  const int64_t cells_active = faf.last_active_cells(), cells_dep = faf.last_dependency_cells();
+
+  // The receive path with the neighbours in their own frames (yaw 20-80 deg, 6-24 m away):
+  // dense = WarpAffine of each scattered map and mask + FAF on the dense maps (masked reads);
+  // sparse = WarpAffineSparse of each neighbour's cells + sparse-input FAF.
+  std::vector<std::array<float, 16>> poses(o.neighbours);
+  for (int j = 0; j < o.neighbours; ++j) {
+    const double yaw = (20.0 + 20.0 * j) * 3.14159265358979323846 / 180.0;
+    auto& m = poses[j];
+    m = {};
+    m[0] = static_cast<float>(std::cos(yaw)), m[1] = static_cast<float>(-std::sin(yaw));
+    m[4] = static_cast<float>(std::sin(yaw)), m[5] = static_cast<float>(std::cos(yaw));
+    m[10] = m[15] = 1.0f;
+    m[3] = 6.0f * (j + 1), m[7] = (j % 2 ? -1.0f : 1.0f) * 2.0f * (j + 1);
+  }
+  constexpr float kCellSize = 1.6f;  // 0.4 m voxels x 4 downsampling
+  std::vector<core::SparseMap> warped_cells(o.neighbours);
+  int64_t warped_touched = 0;
+  const Timing warp_sparse_t = TimeIt(o.frames, [&] {
+    warped_touched = 0;
+    for (int j = 0; j < o.neighbours; ++j) {
+      core::WarpAffineSparse(shared_cells[j], poses[j], kCellSize, &warped_cells[j]);
+      warped_touched += warped_cells[j].size();
+    }
+  });
+  std::vector<Tensor> warped_dense(o.neighbours), warped_masks(o.neighbours);
+  const Timing warp_dense_t = TimeIt(std::max(1, o.frames / 2), [&] {
+    for (int j = 0; j < o.neighbours; ++j) {
+      core::WarpAffine(shared[j], poses[j], kCellSize, &warped_dense[j]);
+      core::WarpAffine(mv[j], poses[j], kCellSize, &warped_masks[j]);
+    }
+  }, 1);
+  const std::vector<core::SparseMapView> warped_views(warped_cells.begin(), warped_cells.end());
+  const std::vector<ConstTensorView> wsv(warped_dense.begin(), warped_dense.end()),
+      wmv(warped_masks.begin(), warped_masks.end());
+  Tensor fused_warped_cells, fused_warped_masked, fused_warped_dense;
+  const Timing warped_cells_t =
+      TimeIt(o.frames, [&] { status = faf.Fuse(ego, warped_views, &fused_warped_cells); });
+  FADELINK_RETURN_IF_ERROR(status);
+  const int64_t warped_active = faf.last_active_cells(), warped_dep = faf.last_dependency_cells();
+  const Timing warped_masked_t = TimeIt(
+      o.frames, [&] { status = faf_masked.Fuse(ego, wsv, wmv, &fused_warped_masked); });
+  FADELINK_RETURN_IF_ERROR(status);
+  FADELINK_RETURN_IF_ERROR(faf.FuseDense(ego, wsv, wmv, &fused_warped_dense));
+  Tensor max_cells, max_dense;
+  const Timing max_cells_t = TimeIt(o.frames, [&] { status = core::MaxFusion(ego, warped_views, &max_cells); });
+  FADELINK_RETURN_IF_ERROR(status);
+  const Timing max_dense_t = TimeIt(o.frames, [&] { status = core::MaxFusion(ego, wsv, &max_dense); });
   FADELINK_RETURN_IF_ERROR(status);
   const Timing fca_t = TimeIt(o.frames, [&] {
     enriched = ego;  // a fresh copy each frame; its cost is reported separately below
@@ -307,11 +373,12 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
     j["median_ms"] = t.median_ms;
     j["min_ms"] = t.min_ms;
     j["cpu_ms_per_frame"] = t.cpu_ms;
+    j["cpu_median_ms"] = t.cpu_median_ms;
     if (extra.is_object()) j.update(extra);
     Emit(o, j);
   };
-  emit("faf_sparse", sparse, {{"active_cells", faf.last_active_cells()},
-                              {"dependency_cells", faf.last_dependency_cells()},
+  emit("faf_sparse", sparse, {{"active_cells", sparse_active},
+                              {"dependency_cells", sparse_dep},
                               {"sparse_vs_dense_max_rel_err",
                                MaxRelativeError(fused_sparse.data(), fused_dense.data(),
                                                 fused_dense.size())}});
@@ -320,17 +387,55 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
         {"sparse_vs_dense_max_rel_err",
          MaxRelativeError(fused_masked.data(), fused_dense.data(), fused_dense.size())}});
   emit("faf_dense", dense, {});
+  emit("faf_sparse_input", cells_t,
+       {{"active_cells", cells_active}, {"dependency_cells", cells_dep},
+        {"note", "Fuse(ego, SparseMapView cells): neighbours as sent cells, no dense maps"},
+        {"sparse_vs_dense_max_rel_err",
+         MaxRelativeError(fused_cells.data(), fused_dense.data(), fused_dense.size())}});
+  emit("warp_sparse", warp_sparse_t,
+       {{"maps", o.neighbours}, {"touched_cells", warped_touched},
+        {"note", "WarpAffineSparse of every neighbour's cells per frame (yaw 20-80 deg)"}});
+  emit("warp_dense", warp_dense_t,
+       {{"maps", o.neighbours},
+        {"note", "WarpAffine of every neighbour's scattered map and mask per frame"}});
+  emit("faf_sparse_input_warped", warped_cells_t,
+       {{"active_cells", warped_active}, {"dependency_cells", warped_dep},
+        {"note", "sparse-input FAF on the warped neighbour cells"},
+        {"sparse_vs_dense_max_rel_err",
+         MaxRelativeError(fused_warped_cells.data(), fused_warped_dense.data(),
+                          fused_warped_dense.size())}});
+  emit("faf_sparse_masked_reads_warped", warped_masked_t,
+       {{"note", "dense-input FAF (masked reads) on the densely warped maps"},
+        {"sparse_vs_dense_max_rel_err",
+         MaxRelativeError(fused_warped_masked.data(), fused_warped_dense.data(),
+                          fused_warped_dense.size())}});
+  emit("max_fusion_sparse_input_warped", max_cells_t,
+       {{"equal_to_dense", MaxRelativeError(max_cells.data(), max_dense.data(), max_dense.size()) == 0.0}});
+  emit("max_fusion_dense_warped", max_dense_t, {});
+  {
+    Timing path = warp_sparse_t;
+    path.mean_ms += warped_cells_t.mean_ms, path.median_ms += warped_cells_t.median_ms;
+    path.min_ms += warped_cells_t.min_ms, path.cpu_ms += warped_cells_t.cpu_ms;
+    path.cpu_median_ms += warped_cells_t.cpu_median_ms;
+    emit("receive_path_sparse", path, {{"note", "warp_sparse + faf_sparse_input_warped"}});
+    path = warp_dense_t;
+    path.mean_ms += warped_masked_t.mean_ms, path.median_ms += warped_masked_t.median_ms;
+    path.min_ms += warped_masked_t.min_ms, path.cpu_ms += warped_masked_t.cpu_ms;
+    path.cpu_median_ms += warped_masked_t.cpu_median_ms;
+    emit("receive_path_dense", path, {{"note", "warp_dense + faf_sparse_masked_reads_warped"}});
+  }
   Timing fca_net = fca_t;
   fca_net.mean_ms = std::max(0.0, fca_t.mean_ms - copy_t.mean_ms);
   fca_net.median_ms = std::max(0.0, fca_t.median_ms - copy_t.median_ms);
   fca_net.min_ms = std::max(0.0, fca_t.min_ms - copy_t.min_ms);
   fca_net.cpu_ms = std::max(0.0, fca_t.cpu_ms - copy_t.cpu_ms);
+  fca_net.cpu_median_ms = std::max(0.0, fca_t.cpu_median_ms - copy_t.cpu_median_ms);
   emit("fca", fca_net,
        {{"queries", queries.size()}, {"heads", o.heads}, {"points", o.points},
         {"note", "per agent and frame, map copy (" + std::to_string(copy_t.mean_ms) +
                      " ms) subtracted"}});
 
-  if (o.torch) {
+  if (o.torch && !o.quick) {
     const Json peer = RunPeer(o, in_path, out_path);
     if (peer.contains("error")) {
       Json j = common;
@@ -349,6 +454,7 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
       ratio["case"] = "speedup_vs_torch";
       ratio["faf_sparse"] = t_faf.mean_ms / sparse.mean_ms;
       ratio["faf_sparse_masked_reads"] = t_faf.mean_ms / masked.mean_ms;
+      ratio["faf_sparse_input"] = t_faf.mean_ms / cells_t.mean_ms;
       ratio["faf_dense"] = t_faf.mean_ms / dense.mean_ms;
       ratio["fca"] = t_fca.mean_ms / std::max(1e-9, fca_net.mean_ms);
       ratio["faf_sparse_cpu"] = t_faf.cpu_ms / std::max(1e-9, sparse.cpu_ms);
@@ -387,9 +493,12 @@ void AddModelSuite(CLI::App& bench) {
       ->check(CLI::IsMember({"objects", "uniform", "both"}));
   cmd->add_option("--python", options->python, "Interpreter with torch for the peer");
   cmd->add_option("--peer", options->peer, "Path of model_peer.py (default: found as bench all does)");
+  cmd->add_flag("--quick", options->quick,
+                "Smoke run: 3 frames per case, one dense frame, no PyTorch peer");
   cmd->add_flag("--no-torch", [options](int64_t) { options->torch = false; },
                 "Skip the PyTorch comparison");
   cmd->callback([options] {
+    if (options->quick) options->frames = std::min(options->frames, 3);
     for (const char* mode : {"objects", "uniform"}) {
       if (options->selection != "both" && options->selection != mode) continue;
       const Status s = RunSelection(*options, mode);
