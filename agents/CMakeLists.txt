@@ -3,6 +3,7 @@ fadelink_add_layer(agents STATIC
   src/scene.cc
   src/lidar.cc
   src/bev_encoder.cc
+  src/bev_compressor.cc
   src/detector.cc
   src/ground_truth.cc
   src/image.cc

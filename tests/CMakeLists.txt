@@ -59,6 +59,7 @@ add_executable(fadelink_agents_tests
   agents/scene_test.cc
   agents/lidar_test.cc
   agents/bev_encoder_test.cc
+  agents/bev_compressor_test.cc
   agents/detector_test.cc
   agents/agent_test.cc
   agents/demo_test.cc

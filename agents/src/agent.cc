@@ -16,6 +16,7 @@
 #include <Eigen/LU>
 #include <nlohmann/json.hpp>
 
+#include "fadelink/agents/bev_compressor.h"
 #include "fadelink/agents/detector.h"
 #include "fadelink/agents/feature_source.h"
 #include "fadelink/agents/ground_truth.h"
@@ -404,8 +405,14 @@ Status AgentPipeline::LoadModels() {
 }
 
 Status AgentPipeline::CreateCodec() {
-  if (!config_.compressor_path.empty()) {
-    FADELINK_ASSIGN_OR_RETURN(compressor_file_, core::SafetensorsFile::Open(config_.compressor_path));
+  const std::string& name = config_.compressor_path;
+  if (name == kBuiltinCompressor || (name.empty() && !source_)) {
+    if (source_)
+      return Status(StatusCode::kInvalidArgument,
+                    where_ + "--compressor bev16 needs the built-in BEV, not --features maps");
+    compressor_ = std::make_unique<BevHeightCompressor>(encoder_.channels());
+  } else if (!name.empty() && name != kNoCompressor) {
+    FADELINK_ASSIGN_OR_RETURN(compressor_file_, core::SafetensorsFile::Open(name));
     FADELINK_ASSIGN_OR_RETURN(compressor_, core::LoadCompressor(*compressor_file_, "compressor."));
   }
   enc_options_.policy = config_.policy;

@@ -37,6 +37,9 @@
 
 namespace fadelink::agents {
 
+inline constexpr const char* kBuiltinCompressor = "bev16";
+inline constexpr const char* kNoCompressor = "none";
+
 struct AgentConfig {
   int agent_id = 0;
   SceneOptions scene;
@@ -58,10 +61,13 @@ struct AgentConfig {
   float ratio = 0.01f;
   codec::Quant quant = codec::Quant::kFp16;
   int zstd_level = 0;
-  // Optional safetensors files: a channel compressor (core::LoadCompressor, prefix
-  // "compressor."), and model weights with optional prefixes "confidence." (confidence head),
-  // "faf." (FAF fusion) and "head." (detection head).
+  // The channel compressor: empty = kBuiltinCompressor for the built-in BEV and none for
+  // --features maps; kBuiltinCompressor = BevHeightCompressor (bev_compressor.h, C' = 16);
+  // kNoCompressor = send all C channels; anything else a safetensors file
+  // (core::LoadCompressor, prefix "compressor.").
   std::string compressor_path;
+  // Optional model weights (safetensors) with optional prefixes "confidence." (confidence head),
+  // "faf." (FAF fusion) and "head." (detection head).
   std::string weights_path;
   // Stream the user's own feature maps and poses from files instead of LiDAR + BevEncoder
   // (feature_source.h). There is no ground truth for them: detection runs only with a learned
