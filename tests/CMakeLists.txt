@@ -63,6 +63,7 @@ add_executable(fadelink_agents_tests
   agents/detector_test.cc
   agents/agent_test.cc
   agents/demo_test.cc
+  agents/fault_test.cc
   agents/feature_source_test.cc
   agents/sharing_test.cc
 )
