@@ -300,6 +300,12 @@ class AgentPipeline {
   // and warped into the ego frame (false: rejected).
   Status EncodeFeatures(std::vector<uint8_t>* message, codec::EncodeStats* stats);
   bool ConsumeFeatures(uint32_t sender, const Inbound& in);
+  // Late / early fusion (sharing.h): this agent's boxes or points as a codec payload sized to
+  // the share, one received payload moved into the ego frame (false: rejected), and the
+  // fusion of what arrived.
+  Status EncodeShared(std::vector<uint8_t>* message);
+  bool ConsumeShared(const Inbound& in);
+  Status FuseShared();
 
   const AgentConfig config_;
   const std::string where_;
@@ -315,6 +321,16 @@ class AgentPipeline {
   codec::EncoderOptions enc_options_;
   std::unique_ptr<codec::Encoder> codec_encoder_;
   std::optional<codec::Decoder> decoder_;
+  // Late / early fusion: codec contexts, and this frame's neighbour boxes and merged cloud in
+  // the ego frame.
+  codec::PointCloudEncoder points_encoder_;
+  codec::PointCloudDecoder points_decoder_;
+  codec::ObjectListMessage objects_in_;
+  std::vector<codec::ObjectClass> classes_;
+  std::vector<float> xyz_, xyz_in_;
+  std::vector<core::Box3d> shared_boxes_;
+  PointCloud merged_cloud_;
+  BevFrame merged_bev_;
   // The frame schedule and the stamps sent use this agent's (possibly offset) clock; the
   // participant keeps the system clock: the link model simulates the radio in true time.
   const OffsetClock clock_;
@@ -436,8 +452,8 @@ Status AgentPipeline::StartTransport() {
   pc.link.seed = config_.scene.seed;
   pc.apply_link_model = config_.link_model;
   pc.budget.frame_rate_hz = config_.scene.rate_hz;
-  pc.validator = [](const transport::BevHeader&, std::span<const uint8_t> payload) -> Status {
-    return codec::Decoder::PeekHeader(payload).status();
+  pc.validator = [](const transport::BevHeader& h, std::span<const uint8_t> payload) -> Status {
+    return ValidateSharedPayload(h.sender, h.sequence, payload);  // BEV, boxes or points
   };
   pc.on_message = [this](const transport::ReceivedBev& m) {
     if (!m.verdict.delivered) return;
@@ -543,7 +559,8 @@ Status AgentPipeline::Sense() {
 Status AgentPipeline::Share() {
   auto t0 = SteadyClock::now();
   stamp_ns_ = clock_.NowNs();
-  const Status encoded = EncodeFeatures(&message_, &estats_);
+  const Status encoded = config_.share == ShareMode::kIntermediate ? EncodeFeatures(&message_, &estats_)
+                                                                  : EncodeShared(&message_);
   shared_ok_ = encoded.ok();
   t_.encode += MsSince(t0);
   t0 = SteadyClock::now();
@@ -560,6 +577,11 @@ Status AgentPipeline::Share() {
     header.codec.dtype = static_cast<uint8_t>(config_.quant);
     header.codec.policy = static_cast<uint8_t>(config_.policy);
     header.codec.k = static_cast<uint32_t>(estats_.k);
+    if (config_.share != ShareMode::kIntermediate)  // boxes or points: version 1 + a marker
+      header.codec = {1, 0, 0, 0,
+                      config_.share == ShareMode::kLate ? codec::kPolicyMarkerObjectList
+                                                        : codec::kPolicyMarkerPointCloud,
+                      static_cast<uint32_t>(estats_.k)};
     if (participant_->Publish(header, message_).ok()) {
       bytes_sent_ += message_.size();
     } else {
@@ -625,8 +647,10 @@ void AgentPipeline::Consume() {
   warped_masks_.resize(received_.size());
   senders_.clear();
   fused_latency_ms_.clear();
+  shared_boxes_.clear();
+  if (config_.share == ShareMode::kEarly) merged_cloud_ = cloud_;
   for (const auto& [sender, in] : received_) {
-    if (!ConsumeFeatures(sender, in)) {
+    if (!(config_.share == ShareMode::kIntermediate ? ConsumeFeatures(sender, in) : ConsumeShared(in))) {
       decode_rejects_.fetch_add(1);
       continue;
     }
@@ -649,8 +673,77 @@ bool AgentPipeline::ConsumeFeatures(uint32_t, const Inbound& in) {
   return true;
 }
 
+Status AgentPipeline::EncodeShared(std::vector<uint8_t>* message) {
+  const uint64_t budget = participant_->CodecByteBudget();
+  if (budget == 0) return Status(StatusCode::kResourceExhausted, "no share");
+  codec::SenderMeta meta;
+  meta.sender_id = static_cast<uint32_t>(config_.agent_id);
+  meta.frame_seq = static_cast<uint32_t>(frame_);
+  meta.timestamp_ns = stamp_ns_;
+  PoseToRowMajor(ego_pose_, meta.pose.data());
+  estats_ = {};
+  if (config_.share == ShareMode::kLate) {
+    if (models_.head) {
+      FADELINK_RETURN_IF_ERROR(models_.head->Detect(bev_.features, &boxes_alone_));
+    } else if (!source_) {
+      FADELINK_RETURN_IF_ERROR(detector_.Detect(bev_.features, ego_->sensor_height, &boxes_alone_));
+    } else {
+      boxes_alone_.clear();
+    }
+    classes_.resize(boxes_alone_.size());
+    for (size_t i = 0; i < boxes_alone_.size(); ++i) classes_[i] = ClassFromLength(boxes_alone_[i].l);
+    codec::ObjectListOptions o;
+    o.byte_budget = budget;
+    codec::ObjectListStats st;
+    FADELINK_RETURN_IF_ERROR(codec::EncodeObjectList(boxes_alone_, classes_, meta, o, message, &st));
+    estats_.k = static_cast<int64_t>(st.sent);
+  } else {
+    if (source_)
+      return Status(StatusCode::kFailedPrecondition, "early fusion needs the built-in LiDAR");
+    CloudToXyz(cloud_, &xyz_);
+    codec::PointCloudOptions o;
+    o.byte_budget = budget;
+    o.zstd_level = config_.zstd_level;
+    o.priority_z = AboveGroundZ(ego_->sensor_height);
+    codec::PointCloudStats st;
+    FADELINK_RETURN_IF_ERROR(points_encoder_.Encode(xyz_, meta, o, message, &st));
+    estats_.k = static_cast<int64_t>(st.sent);
+  }
+  estats_.total_bytes = message->size();
+  return OkStatus();
+}
+
+bool AgentPipeline::ConsumeShared(const Inbound& in) {
+  if (config_.share == ShareMode::kLate) {
+    if (!codec::DecodeObjectList(in.payload, &objects_in_).ok()) return false;
+    AppendBoxesInEgo(objects_in_.boxes, ego_pose_, PoseFromRowMajor(objects_in_.meta.pose.data()),
+                     grid_, &shared_boxes_);
+    return true;
+  }
+  codec::PointCloudHeader h;
+  if (!points_decoder_.Decode(in.payload, &h, &xyz_in_).ok()) return false;
+  AppendPointsInEgo(xyz_in_, ego_pose_, PoseFromRowMajor(h.meta.pose.data()), &merged_cloud_);
+  return true;
+}
+
+// Early: the ego's BevEncoder on its scan plus the neighbours' points. Late: features are not
+// fused (boxes are, in Detect); the fused map is the ego's own for the images.
+Status AgentPipeline::FuseShared() {
+  if (config_.share == ShareMode::kEarly) {
+    FADELINK_RETURN_IF_ERROR(encoder_.Encode(merged_cloud_, ego_->sensor_height, &merged_bev_));
+    std::swap(fused_, merged_bev_.features);  // both keep their storage across frames
+    return OkStatus();
+  }
+  return core::MaxFusion(bev_.features, std::span<const core::ConstTensorView>(), &fused_);
+}
+
 Status AgentPipeline::Fuse() {
   const auto t0 = SteadyClock::now();
+  if (config_.share != ShareMode::kIntermediate) {
+    FADELINK_RETURN_IF_ERROR(FuseShared());
+    t_.fuse += MsSince(t0);
+    return OkStatus();
+  }
   std::vector<core::ConstTensorView> shared, masks;
   for (size_t i = 0; i < senders_.size(); ++i) {
     shared.push_back(warped_[i]);
@@ -667,6 +760,13 @@ Status AgentPipeline::Fuse() {
 
 Status AgentPipeline::Detect() {
   const auto t0 = SteadyClock::now();
+  if (config_.share == ShareMode::kLate) {
+    // Own boxes were detected when they were shared: fused = own + neighbours' after NMS.
+    shared_boxes_.insert(shared_boxes_.end(), boxes_alone_.begin(), boxes_alone_.end());
+    MergeBoxes(shared_boxes_, 0.15, &boxes_fused_);
+    t_.detect += MsSince(t0);
+    return OkStatus();
+  }
   if (models_.head) {
     FADELINK_RETURN_IF_ERROR(models_.head->Detect(fused_, &boxes_fused_));
     FADELINK_RETURN_IF_ERROR(models_.head->Detect(bev_.features, &boxes_alone_));
@@ -696,7 +796,7 @@ Status AgentPipeline::Report(std::FILE* status_out) {
     RenderBev(bev_.features, &panels[0]);
     RenderBev(fused_, &panels[1]);
     RenderBev(bev_.features, &panels[2]);
-    for (size_t i = 0; i < senders_.size(); ++i)
+    for (size_t i = 0; config_.share == ShareMode::kIntermediate && i < senders_.size(); ++i)
       TintCells(warped_masks_[i], kColours[senders_[i] % 6], 0.6f, &panels[2]);
     RenderBev(fused_, &panels[3]);
     DrawBoxes(grid_, gt_, kGreen, &panels[3]);
@@ -764,6 +864,9 @@ Status AgentPipeline::WriteSummary(std::FILE* status_out) {
   for (const auto& [sender, last] : last_frame_from_)
     neighbours[std::to_string(sender)] = {{"last_frame", last}, {"frames_fused", fused_from_[sender]}};
   summary["neighbours"] = neighbours;
+  summary["share"] = std::string(ShareModeName(config_.share));
+  summary["channels"] = bev_.features.channels();
+  summary["coded_channels"] = compressor_ ? compressor_->out_channels() : bev_.features.channels();
   if (status_out) {
     std::fprintf(status_out, "%s\n", summary.dump().c_str());
     std::fflush(status_out);

@@ -1,18 +1,22 @@
-// `fadelink bench detection`: AP at IoU 0.3 / 0.5 / 0.7 and bytes per frame of cooperative
-// perception on the simulated scene, through real agent processes over Fast DDS with the DSRC
-// link model (each configuration is one `fadelink demo` run: connected vehicles + RSU, the
-// same seeds for every method). Also the sensor figures: LiDAR ms per scan and BEV encode ms.
+// `fadelink bench detection`: the paper's Table I on the simulated scene. AP at IoU 0.3 / 0.5 /
+// 0.7 and bytes per frame per method, through real agent processes over Fast DDS with the DSRC
+// link model: each (method, seed) is one `fadelink demo` run (connected vehicles + RSU, the same
+// seeds for every method), and a row averages every agent of every seed (per-seed values are
+// in the JSON). Also the sensor figures: LiDAR ms per scan and BEV encode ms.
 //
-// Methods: "No fusion" (each agent's own detections, measured in the same runs), "Dense
-// intermediate" (policy dense, every cell, cut by rate control to the share), Where2Comm and
-// FadeLead at each ratio. Late fusion (boxes) and early fusion (points) need message types the
-// transport does not carry yet and are not run.
+// Methods: "No fusion" (each agent's own detections, measured in the same runs), "Late fusion
+// (boxes)" (--share late: object lists, merged by rotated NMS), "Early fusion (points)"
+// (--share early: LiDAR points subsampled to the share), "Dense intermediate" (policy dense, cut
+// by rate control to the share), Where2Comm, CoSDH and FadeLead at each ratio. Intermediate
+// rows use the demo's default channel compressor and quantisation, and each row says what went
+// on the wire (C', quantisation) as the agents report it.
 #include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -24,6 +28,7 @@
 #include "fadelink/agents/demo.h"
 #include "fadelink/agents/lidar.h"
 #include "fadelink/agents/scene.h"
+#include "fadelink/agents/sharing.h"
 
 namespace fadelink::bench {
 namespace {
@@ -32,7 +37,8 @@ using Json = nlohmann::json;
 
 struct DetectionOptions {
   bool json = false;
-  std::vector<uint64_t> seeds = {1, 2};
+  bool quick = false;
+  std::vector<uint64_t> seeds = {1, 2, 3};
   std::vector<float> ratios = {0.01f, 0.05f, 0.10f};
   int frames = 100;
   int connected = 2;
@@ -43,10 +49,11 @@ void Emit(const DetectionOptions& o, const Json& j) {
   if (o.json) {
     std::printf("%s\n", j.dump().c_str());
   } else if (j.contains("method")) {
-    std::printf("%-22s ratio %5.2f  AP30 %.3f  AP50 %.3f  AP70 %.3f  bytes/frame %10.0f\n",
+    std::printf("%-22s %5.2f  %-10s AP30 %.3f  AP50 %.3f  AP70 %.3f  bytes/frame %9.0f  (%.0f s)\n",
                 j["method"].get<std::string>().c_str(), j["ratio"].get<double>(),
-                j["ap30"].get<double>(), j["ap50"].get<double>(), j["ap70"].get<double>(),
-                j["bytes_per_frame"].get<double>());
+                j.value("wire", std::string("")).c_str(), j["ap30"].get<double>(),
+                j["ap50"].get<double>(), j["ap70"].get<double>(), j["bytes_per_frame"].get<double>(),
+                j.value("run_time_s", 0.0));
   } else {
     std::printf("%s\n", j.dump().c_str());
   }
@@ -69,7 +76,8 @@ void SensorFigures(const DetectionOptions& o) {
   std::vector<agents::Obstacle> obstacles;
   double lidar_ms = 0, bev_ms = 0, points = 0;
   int n = 0;
-  for (int f = 0; f < 40; ++f) {
+  const int frames = o.quick ? 10 : 40;
+  for (int f = 0; f < frames; ++f) {
     for (const agents::AgentState& a : scene->frame().agents) {
       agents::CollectObstacles(*scene, a.vehicle_id, &obstacles);
       auto t0 = std::chrono::steady_clock::now();
@@ -89,84 +97,154 @@ void SensorFigures(const DetectionOptions& o) {
            {"rays_per_scan", 32 * 1800}, {"scans", n}});
 }
 
-void Run(const DetectionOptions& o) {
-  SensorFigures(o);
-  struct Method {
-    std::string name;
-    codec::Policy policy;
-    float ratio;
-  };
-  std::vector<Method> methods = {{"Dense intermediate", codec::Policy::kDense, 1.0f}};
-  for (float r : o.ratios) {
-    methods.push_back({"Where2Comm", codec::Policy::kWhere2comm, r});
-    methods.push_back({"FadeLead", codec::Policy::kFadeLead, r});
+struct Method {
+  std::string name;
+  agents::ShareMode share;
+  codec::Policy policy;
+  float ratio;  // 0 for the methods that send no BEV cells
+};
+
+// Sums over the agents of one run.
+struct RunTotals {
+  double ap[3] = {0, 0, 0}, alone[3] = {0, 0, 0}, bytes = 0;
+  int agents = 0;
+  Json wire;  // what the agents said went on the wire (first agent)
+};
+
+// One demo run; false (with a message on stderr) when it fails or leaves no report.
+bool RunOne(const DetectionOptions& o, const Method& m, uint64_t seed, RunTotals* t) {
+  agents::DemoConfig d;
+  d.live_table = false;
+  d.startup_s = 2.5;
+  d.agent.scene.seed = seed;
+  d.agent.scene.num_connected = o.connected;
+  d.agent.scene.roadside_unit = true;
+  d.agent.frames = o.frames;
+  d.agent.share = m.share;
+  d.agent.policy = m.policy;
+  if (m.ratio > 0) d.agent.ratio = m.ratio;
+  d.agent.deadline_ms = 300;  // this suite measures accuracy, not timeliness
+  d.agent.image_frames.clear();
+  std::string tag = std::string(agents::ShareModeName(m.share));
+  if (m.share == agents::ShareMode::kIntermediate)
+    tag += "_" + std::string(codec::PolicyName(m.policy)) + "_" + std::to_string(m.ratio);
+  d.agent.output_dir = o.output + "/" + tag + "_seed" + std::to_string(seed);
+  // The demo prints its table; keep this suite's output clean.
+  std::fflush(stdout);
+  const int saved = dup(1);
+  std::FILE* devnull = std::fopen("/dev/null", "w");
+  if (devnull) dup2(fileno(devnull), 1);
+  const Status s = agents::RunDemo(d);
+  std::fflush(stdout);
+  dup2(saved, 1);
+  close(saved);
+  if (devnull) std::fclose(devnull);
+  if (!s.ok()) {
+    std::fprintf(stderr, "bench detection: %s seed %llu: %s\n", m.name.c_str(),
+                 static_cast<unsigned long long>(seed), s.ToString().c_str());
+    return false;
   }
-  Json no_fusion_sum = {{"ap30", 0.0}, {"ap50", 0.0}, {"ap70", 0.0}};
-  int no_fusion_runs = 0;
-  const auto t_start = std::chrono::steady_clock::now();
-  for (const Method& m : methods) {
-    double ap[3] = {0, 0, 0}, bytes = 0;
-    int runs = 0;
-    for (uint64_t seed : o.seeds) {
-      agents::DemoConfig d;
-      d.live_table = false;
-      d.startup_s = 2.5;
-      d.agent.scene.seed = seed;
-      d.agent.scene.num_connected = o.connected;
-      d.agent.scene.roadside_unit = true;
-      d.agent.frames = o.frames;
-      d.agent.policy = m.policy;
-      d.agent.ratio = m.ratio;
-      d.agent.deadline_ms = 300;  // this suite measures accuracy, not timeliness
-      d.agent.image_frames.clear();
-      d.agent.output_dir = o.output + "/" + std::string(codec::PolicyName(m.policy)) + "_" +
-                           std::to_string(m.ratio) + "_seed" + std::to_string(seed);
-      // The demo prints its table; keep this suite's output clean.
-      std::fflush(stdout);
-      const int saved = dup(1);
-      std::FILE* devnull = std::fopen("/dev/null", "w");
-      if (devnull) dup2(fileno(devnull), 1);
-      const Status s = agents::RunDemo(d);
-      std::fflush(stdout);
-      dup2(saved, 1);
-      close(saved);
-      if (devnull) std::fclose(devnull);
-      if (!s.ok()) {
-        std::fprintf(stderr, "bench detection: %s seed %llu: %s\n", m.name.c_str(),
-                     static_cast<unsigned long long>(seed), s.ToString().c_str());
-        continue;
-      }
-      std::ifstream in(d.agent.output_dir + "/report.json");
-      const Json report = Json::parse(in, nullptr, false);
-      if (report.is_discarded()) continue;
-      for (const auto& a : report["agents"]) {
-        if (!a.contains("ap_fused")) continue;
-        ap[0] += a["ap_fused"]["ap30"].get<double>();
-        ap[1] += a["ap_fused"]["ap50"].get<double>();
-        ap[2] += a["ap_fused"]["ap70"].get<double>();
-        bytes += a["bytes_per_frame"].get<double>();
-        no_fusion_sum["ap30"] = no_fusion_sum["ap30"].get<double>() + a["ap_alone"]["ap30"].get<double>();
-        no_fusion_sum["ap50"] = no_fusion_sum["ap50"].get<double>() + a["ap_alone"]["ap50"].get<double>();
-        no_fusion_sum["ap70"] = no_fusion_sum["ap70"].get<double>() + a["ap_alone"]["ap70"].get<double>();
-        ++no_fusion_runs;
-        ++runs;
-      }
+  std::ifstream in(d.agent.output_dir + "/report.json");
+  const Json report = Json::parse(in, nullptr, false);
+  if (report.is_discarded() || !report.contains("agents")) return false;
+  for (const auto& a : report["agents"]) {
+    if (!a.contains("ap_fused")) continue;
+    const char* keys[3] = {"ap30", "ap50", "ap70"};
+    for (int i = 0; i < 3; ++i) {
+      t->ap[i] += a["ap_fused"][keys[i]].get<double>();
+      t->alone[i] += a["ap_alone"][keys[i]].get<double>();
     }
-    if (runs == 0) continue;
-    Emit(o, {{"suite", "detection"}, {"method", m.name}, {"ratio", m.ratio}, {"ap30", ap[0] / runs},
-             {"ap50", ap[1] / runs}, {"ap70", ap[2] / runs}, {"bytes_per_frame", bytes / runs},
-             {"seeds", o.seeds}, {"agents", o.connected + 1}, {"frames", o.frames}});
+    t->bytes += a["bytes_per_frame"].get<double>();
+    if (t->agents == 0) {
+      for (const char* k : {"share", "quant", "coded_channels", "channels", "compressor"})
+        if (a.contains(k)) t->wire[k] = a[k];
+    }
+    ++t->agents;
   }
-  if (no_fusion_runs > 0)
-    Emit(o, {{"suite", "detection"}, {"method", "No fusion"}, {"ratio", 0.0},
-             {"ap30", no_fusion_sum["ap30"].get<double>() / no_fusion_runs},
-             {"ap50", no_fusion_sum["ap50"].get<double>() / no_fusion_runs},
-             {"ap70", no_fusion_sum["ap70"].get<double>() / no_fusion_runs},
-             {"bytes_per_frame", 0.0}, {"seeds", o.seeds}, {"agents", o.connected + 1},
-             {"frames", o.frames}});
+  return t->agents > 0;
+}
+
+// "C'=16 fp16", "boxes", "points": what a row sent, from the agents' own reports.
+std::string WireLabel(const Method& m, const Json& wire) {
+  if (m.share == agents::ShareMode::kLate) return "boxes";
+  if (m.share == agents::ShareMode::kEarly) return "points";
+  std::string label;
+  if (wire.contains("coded_channels")) label += "C'=" + wire["coded_channels"].dump();
+  else if (wire.contains("channels")) label += "C'=" + wire["channels"].dump();
+  if (wire.contains("quant")) label += (label.empty() ? "" : " ") + wire["quant"].get<std::string>();
+  return label;
+}
+
+void Run(DetectionOptions o) {
+  if (o.quick) {
+    o.seeds.resize(1);
+    o.ratios = {0.01f};
+    o.frames = std::min(o.frames, 30);
+  }
+  SensorFigures(o);
+  std::vector<Method> methods = {
+      {"Late fusion (boxes)", agents::ShareMode::kLate, codec::Policy::kNone, 0.0f},
+      {"Early fusion (points)", agents::ShareMode::kEarly, codec::Policy::kNone, 0.0f},
+      {"Dense intermediate", agents::ShareMode::kIntermediate, codec::Policy::kDense, 1.0f}};
+  for (float r : o.ratios) {
+    methods.push_back({"Where2Comm", agents::ShareMode::kIntermediate, codec::Policy::kWhere2comm, r});
+    methods.push_back({"CoSDH", agents::ShareMode::kIntermediate, codec::Policy::kCosdh, r});
+    methods.push_back({"FadeLead", agents::ShareMode::kIntermediate, codec::Policy::kFadeLead, r});
+  }
+  const auto t_start = std::chrono::steady_clock::now();
+  // No fusion: every agent's own detections in every run (they do not depend on the method).
+  std::map<uint64_t, std::array<double, 4>> alone_by_seed;  // ap30, ap50, ap70, agents
+  for (const Method& m : methods) {
+    const auto t0 = std::chrono::steady_clock::now();
+    double ap[3] = {0, 0, 0}, bytes = 0;
+    int agents_total = 0;
+    Json per_seed = Json::array();
+    Json wire = Json::object();
+    std::vector<uint64_t> seeds_done;
+    for (uint64_t seed : o.seeds) {
+      RunTotals t;
+      if (!RunOne(o, m, seed, &t)) continue;
+      for (int i = 0; i < 3; ++i) ap[i] += t.ap[i];
+      bytes += t.bytes;
+      agents_total += t.agents;
+      auto& a = alone_by_seed[seed];
+      for (int i = 0; i < 3; ++i) a[i] += t.alone[i];
+      a[3] += t.agents;
+      if (wire.empty()) wire = t.wire;
+      seeds_done.push_back(seed);
+      per_seed.push_back({{"seed", seed}, {"ap30", t.ap[0] / t.agents}, {"ap50", t.ap[1] / t.agents},
+                          {"ap70", t.ap[2] / t.agents}, {"bytes_per_frame", t.bytes / t.agents},
+                          {"agents", t.agents}});
+    }
+    if (agents_total == 0) continue;
+    Emit(o, {{"suite", "detection"}, {"method", m.name}, {"ratio", m.ratio},
+             {"share", std::string(agents::ShareModeName(m.share))},
+             {"policy", m.share == agents::ShareMode::kIntermediate ? std::string(codec::PolicyName(m.policy)) : ""},
+             {"wire", WireLabel(m, wire)}, {"wire_detail", wire},
+             {"ap30", ap[0] / agents_total}, {"ap50", ap[1] / agents_total}, {"ap70", ap[2] / agents_total},
+             {"bytes_per_frame", bytes / agents_total}, {"seeds", seeds_done}, {"per_seed", per_seed},
+             {"agents", o.connected + 1}, {"frames", o.frames},
+             {"run_time_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()}});
+  }
+  double alone[3] = {0, 0, 0}, n = 0;
+  Json per_seed = Json::array();
+  std::vector<uint64_t> seeds_done;
+  for (const auto& [seed, a] : alone_by_seed) {
+    for (int i = 0; i < 3; ++i) alone[i] += a[i];
+    n += a[3];
+    seeds_done.push_back(seed);
+    per_seed.push_back({{"seed", seed}, {"ap30", a[0] / a[3]}, {"ap50", a[1] / a[3]},
+                        {"ap70", a[2] / a[3]}, {"bytes_per_frame", 0.0}, {"agents", a[3]}});
+  }
+  if (n > 0)
+    Emit(o, {{"suite", "detection"}, {"method", "No fusion"}, {"ratio", 0.0}, {"share", "none"},
+             {"policy", ""}, {"wire", "-"}, {"ap30", alone[0] / n}, {"ap50", alone[1] / n},
+             {"ap70", alone[2] / n}, {"bytes_per_frame", 0.0}, {"seeds", seeds_done},
+             {"per_seed", per_seed}, {"agents", o.connected + 1}, {"frames", o.frames},
+             {"note", "each agent's own detections, from every run above"}});
   Emit(o, {{"suite", "detection"}, {"figure", "run"},
            {"wall_time_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count()},
-           {"not_run", {"Late fusion (boxes)", "Early fusion (points)", "CoSDH (needs the receiver's density)"}}});
+           {"seeds", o.seeds}, {"frames", o.frames}, {"agents", o.connected + 1}, {"quick", o.quick}});
 }
 
 }  // namespace
@@ -176,6 +254,7 @@ void AddDetectionSuite(CLI::App& bench) {
   CLI::App* cmd = bench.add_subcommand(
       "detection", "AP and bytes per frame per method on the simulated scene, through DDS");
   cmd->add_flag("--json", o->json, "One JSON object per line");
+  cmd->add_flag("--quick", o->quick, "One seed, ratio 1 % only, at most 30 frames");
   cmd->add_option("--seeds", o->seeds, "Scene seeds")->capture_default_str();
   cmd->add_option("--ratios", o->ratios, "Ratios for the sparse methods")->capture_default_str();
   cmd->add_option("--frames", o->frames, "Frames per run")->capture_default_str();

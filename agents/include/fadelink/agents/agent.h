@@ -31,6 +31,7 @@
 #include "fadelink/core/bev_grid.h"
 #include "fadelink/agents/lidar.h"
 #include "fadelink/agents/scene.h"
+#include "fadelink/agents/sharing.h"
 #include "fadelink/codec/wire_format.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
@@ -57,6 +58,9 @@ struct AgentConfig {
   // A received message is stale (dropped, counted by cause) when, by the receiver's clock, its
   // stamp is more than deadline_ms old on arrival or more than this far in the future.
   double stamp_tolerance_ms = 20.0;
+  // What is shared (sharing.h): BEV features (the codec policy below), boxes (late fusion) or
+  // LiDAR points (early fusion); boxes and points are also sized to the share.
+  ShareMode share = ShareMode::kIntermediate;
   codec::Policy policy = codec::Policy::kFadeLead;
   float ratio = 0.01f;
   codec::Quant quant = codec::Quant::kFp16;
