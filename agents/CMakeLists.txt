@@ -9,6 +9,7 @@ fadelink_add_layer(agents STATIC
   src/image.cc
   src/feature_source.cc
   src/sharing.cc
+  src/inbox.cc
   src/agent.cc
   src/demo.cc
   src/inject.cc

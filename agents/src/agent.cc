@@ -1,6 +1,7 @@
 #include "fadelink/agents/agent.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -21,6 +22,7 @@
 #include "fadelink/agents/feature_source.h"
 #include "fadelink/agents/ground_truth.h"
 #include "fadelink/agents/image.h"
+#include "fadelink/agents/inbox.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/compressor.h"
 #include "fadelink/core/confidence.h"
@@ -29,6 +31,7 @@
 #include "fadelink/core/fusion.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/safetensors.h"
+#include "fadelink/core/sparse_map.h"
 #include "fadelink/transport/clock.h"
 #include "fadelink/transport/participant.h"
 #include "random.h"
@@ -43,99 +46,11 @@ double MsSince(SteadyClock::time_point t0) {
   return std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
 }
 
-// A neighbour's message waiting for its frame.
-struct Inbound {
-  std::vector<uint8_t> payload;
-  int64_t stamp_ns = 0;
-  int64_t delivered_ns = 0;
-};
-
-// Why a neighbour's message was dropped unfused.
-struct StaleCounts {
-  uint64_t late_by_sequence = 0;  // its frame was already fused
-  uint64_t stamp_too_old = 0;     // older than a frame deadline when it arrived
-  uint64_t stamp_in_future = 0;   // stamped later than the receiver's clock + tolerance
-  uint64_t total() const { return late_by_sequence + stamp_too_old + stamp_in_future; }
-  Json ToJson() const {
-    return {{"late_by_sequence", late_by_sequence},
-            {"stamp_too_old", stamp_too_old},
-            {"stamp_in_future", stamp_in_future}};
-  }
-};
-
-// Filled by the participant's callback thread, drained by the frame loop.
-class Inbox {
- public:
-  // `max_age_ns`: a message whose stamp is older than this on arrival is stale; `future_ns`: one
-  // stamped more than this ahead of the receiver's clock is stale too (the sender's clock is off).
-  Inbox(int64_t max_age_ns, int64_t future_ns) : max_age_ns_(max_age_ns), future_ns_(future_ns) {}
-
-  // Keeps the message for its frame, or counts it stale. `now_ns` is the receiver's clock.
-  void Put(uint32_t sender, uint32_t sequence, Inbound msg, int64_t now_ns) {
-    std::lock_guard<std::mutex> lock(mu_);
-    // The stamp is checked first: it is what tells a skewed clock from a slow link.
-    if (msg.stamp_ns > now_ns + future_ns_) {
-      ++stale_.stamp_in_future;
-    } else if (now_ns - msg.stamp_ns > max_age_ns_) {
-      ++stale_.stamp_too_old;
-    } else if (static_cast<int64_t>(sequence) < next_frame_) {
-      ++stale_.late_by_sequence;
-    } else {
-      messages_[sender][sequence] = std::move(msg);
-      cv_.notify_all();
-    }
-  }
-  // Waits until `count` senders have frame f or the deadline passes.
-  void WaitFor(int frame, size_t count, int64_t deadline_ns, const transport::Clock& clock) {
-    std::unique_lock<std::mutex> lock(mu_);
-    while (true) {
-      size_t have = 0;
-      for (const auto& [sender, by_seq] : messages_) have += by_seq.count(frame);
-      const int64_t now = clock.NowNs();
-      if (have >= count || now >= deadline_ns) return;
-      cv_.wait_for(lock, std::chrono::nanoseconds(std::min<int64_t>(deadline_ns - now, 5'000'000)));
-    }
-  }
-  // Takes frame f's messages; everything older is stale (it missed its deadline).
-  std::map<uint32_t, Inbound> Take(int frame) {
-    std::lock_guard<std::mutex> lock(mu_);
-    std::map<uint32_t, Inbound> out;
-    for (auto& [sender, by_seq] : messages_) {
-      for (auto it = by_seq.begin(); it != by_seq.end() && static_cast<int>(it->first) <= frame;) {
-        if (static_cast<int>(it->first) == frame) {
-          out[sender] = std::move(it->second);
-        } else {
-          ++stale_.late_by_sequence;
-        }
-        it = by_seq.erase(it);
-      }
-    }
-    next_frame_ = frame + 1;
-    return out;
-  }
-  StaleCounts stale() const {
-    std::lock_guard<std::mutex> lock(mu_);
-    return stale_;
-  }
-
- private:
-  const int64_t max_age_ns_, future_ns_;
-  mutable std::mutex mu_;
-  std::condition_variable cv_;
-  std::map<uint32_t, std::map<uint32_t, Inbound>> messages_;
-  int64_t next_frame_ = 0;
-  StaleCounts stale_;
-};
-
-// This agent's clock: the system clock shifted by AgentConfig::clock_offset_ns (fault injection).
-class OffsetClock final : public transport::Clock {
- public:
-  explicit OffsetClock(int64_t offset_ns) : offset_ns_(offset_ns) {}
-  int64_t NowNs() const override { return transport::SystemClock::Instance()->NowNs() + offset_ns_; }
-
- private:
-  const int64_t offset_ns_;
-};
+Json StaleJson(const StaleCounts& s) {
+  return {{"late_by_sequence", s.late_by_sequence},
+          {"stamp_too_old", s.stamp_too_old},
+          {"stamp_in_future", s.stamp_in_future}};
+}
 
 struct Timings {
   double lidar = 0, bev = 0, encode = 0, publish = 0, decode_warp = 0, fuse = 0, detect = 0,
@@ -195,38 +110,62 @@ void WarpIntoEgo(core::ConstTensorView neighbour_map, const Eigen::Matrix4d& ego
   core::WarpAffine(neighbour_map, m, cell_size, out);
 }
 
+namespace {
+
+// Where the centre of sub-cell s of neighbour cell (x, y) lands in the ego grid.
+class SubcellMapper {
+ public:
+  SubcellMapper(const Eigen::Matrix4d& ego_pose, const Eigen::Matrix4d& neighbour_pose,
+                const core::BevGrid& grid)
+      : grid_(grid), sub_(grid.cell_size() / bev::kSub) {
+    const Eigen::Matrix4d to_ego = ego_pose.inverse() * neighbour_pose;  // neighbour -> ego
+    r00_ = to_ego(0, 0), r01_ = to_ego(0, 1), r10_ = to_ego(1, 0), r11_ = to_ego(1, 1);
+    tx_ = to_ego(0, 3), ty_ = to_ego(1, 3);
+  }
+  // False when it falls outside the ego grid.
+  bool Map(int x, int y, int s, int64_t* cell, int* sub) const {
+    constexpr int kS = bev::kSub;
+    const int hh = grid_.height(), ww = grid_.width();
+    const double px = grid_.x_min + (x * kS + s % kS + 0.5) * sub_;
+    const double py = grid_.y_min + (y * kS + s / kS + 0.5) * sub_;
+    const double ex = r00_ * px + r01_ * py + tx_, ey = r10_ * px + r11_ * py + ty_;
+    const int sx = static_cast<int>(std::floor((ex - grid_.x_min) / sub_));
+    const int sy = static_cast<int>(std::floor((ey - grid_.y_min) / sub_));
+    if (sx < 0 || sy < 0 || sx >= ww * kS || sy >= hh * kS) return false;
+    *cell = int64_t{sy / kS} * ww + sx / kS;
+    *sub = (sy % kS) * kS + sx % kS;
+    return true;
+  }
+
+ private:
+  const core::BevGrid& grid_;
+  const float sub_;
+  double r00_, r01_, r10_, r11_, tx_, ty_;
+};
+
+}  // namespace
+
 void RegridSubcells(core::ConstTensorView nb, const Eigen::Matrix4d& ego_pose,
                     const Eigen::Matrix4d& neighbour_pose, const core::BevGrid& grid,
                     core::Tensor* warped) {
   FADELINK_CHECK(nb.channels() >= bev::kGeometric && warped->shape() == nb.shape(),
                  "RegridSubcells needs two BevEncoder maps of one shape");
-  constexpr int kS = bev::kSub;
   const int hh = nb.height(), ww = nb.width();
   const int64_t cells = int64_t{hh} * ww;
   float* out = warped->data();
   std::fill(out, out + int64_t{bev::kLogCount} * cells, 0.0f);  // channels 0..47
-  // neighbour sensor frame -> ego sensor frame
-  const Eigen::Matrix4d to_ego = ego_pose.inverse() * neighbour_pose;
-  const double r00 = to_ego(0, 0), r01 = to_ego(0, 1), r10 = to_ego(1, 0), r11 = to_ego(1, 1);
-  const double tx = to_ego(0, 3), ty = to_ego(1, 3);
-  const float sub = grid.cell_size() / kS;
+  const SubcellMapper mapper(ego_pose, neighbour_pose, grid);
   const float* in = nb.data();
   for (int y = 0; y < hh; ++y)
     for (int x = 0; x < ww; ++x) {
       const int64_t c = int64_t{y} * ww + x;
       if (in[bev::kSeen * cells + c] <= 0.0f) continue;  // nothing sent or seen here
-      for (int s = 0; s < kS * kS; ++s) {
+      for (int s = 0; s < bev::kSub * bev::kSub; ++s) {
         const float occ = in[(bev::kOccupancy + s) * cells + c];
         const float ground = in[(bev::kSubGround + s) * cells + c];
-        if (occ <= 0.5f && ground <= 0.5f) continue;
-        const double px = grid.x_min + (x * kS + s % kS + 0.5) * sub;
-        const double py = grid.y_min + (y * kS + s / kS + 0.5) * sub;
-        const double ex = r00 * px + r01 * py + tx, ey = r10 * px + r11 * py + ty;
-        const int sx = static_cast<int>(std::floor((ex - grid.x_min) / sub));
-        const int sy = static_cast<int>(std::floor((ey - grid.y_min) / sub));
-        if (sx < 0 || sy < 0 || sx >= ww * kS || sy >= hh * kS) continue;
-        const int64_t tc = int64_t{sy / kS} * ww + sx / kS;
-        const int ts = (sy % kS) * kS + sx % kS;
+        int64_t tc;
+        int ts;
+        if ((occ <= 0.5f && ground <= 0.5f) || !mapper.Map(x, y, s, &tc, &ts)) continue;
         if (occ > 0.5f) {
           out[(bev::kOccupancy + ts) * cells + tc] = 1.0f;
           float& h = out[(bev::kSubHeight + ts) * cells + tc];
@@ -235,6 +174,69 @@ void RegridSubcells(core::ConstTensorView nb, const Eigen::Matrix4d& ego_pose,
         if (ground > 0.5f) out[(bev::kSubGround + ts) * cells + tc] = 1.0f;
       }
     }
+}
+
+void SparseNeighbourWarp::Run(const core::SparseMapView& nb, const Eigen::Matrix4d& ego_pose,
+                              const Eigen::Matrix4d& neighbour_pose, const core::BevGrid& grid,
+                              bool regrid, core::SparseMap* out) {
+  std::array<float, 16> m;
+  PoseToRowMajor(EgoToNeighbour(ego_pose, neighbour_pose), m.data());
+  core::WarpAffineSparse(nb, m, grid.cell_size(), regrid ? &bilinear_ : out);
+  if (!regrid) return;
+  FADELINK_CHECK(nb.channels >= bev::kGeometric, "re-gridding needs the BevEncoder's channels");
+  // 1. The sub-cells that move (as RegridSubcells).
+  const SubcellMapper mapper(ego_pose, neighbour_pose, grid);
+  moved_.clear();
+  for (int64_t i = 0; i < nb.size(); ++i) {
+    const float* row = nb.row(i);
+    if (row[bev::kSeen] <= 0.0f) continue;
+    const int x = nb.cells[i] % nb.width, y = nb.cells[i] / nb.width;
+    for (int s = 0; s < bev::kSub * bev::kSub; ++s) {
+      const bool occ = row[bev::kOccupancy + s] > 0.5f, ground = row[bev::kSubGround + s] > 0.5f;
+      int64_t tc;
+      int ts;
+      if ((occ || ground) && mapper.Map(x, y, s, &tc, &ts))
+        moved_.push_back({static_cast<int32_t>(tc), ts, row[bev::kSubHeight + s], occ, ground});
+    }
+  }
+  // 2. Output cells: the bilinear footprint plus the cells only re-gridding reaches, in order.
+  slot_.assign(static_cast<size_t>(nb.height) * nb.width, -1);
+  for (int64_t i = 0; i < bilinear_.size(); ++i) slot_[bilinear_.cells()[i]] = 0;
+  extra_.clear();
+  for (const Moved& mv : moved_)
+    if (slot_[mv.cell] < 0) {
+      slot_[mv.cell] = 0;
+      extra_.push_back(mv.cell);
+    }
+  std::sort(extra_.begin(), extra_.end());
+  // 3. Merge; channels 0..47 come from the re-gridding only (as RegridSubcells overwrites them).
+  const int ch = nb.channels;
+  out->Reset(ch, nb.height, nb.width);
+  const std::span<const int32_t> warped_cells = bilinear_.cells();
+  size_t a = 0, b = 0;
+  while (a < warped_cells.size() || b < extra_.size()) {
+    const bool from_warp = b == extra_.size() || (a < warped_cells.size() && warped_cells[a] < extra_[b]);
+    const int32_t cell = from_warp ? warped_cells[a] : extra_[b];
+    float* row = out->Append(cell, from_warp ? bilinear_.mask()[a] : 0.0f);
+    std::fill(row, row + bev::kLogCount, 0.0f);
+    if (from_warp) {
+      std::copy(bilinear_.row(a) + bev::kLogCount, bilinear_.row(a) + ch, row + bev::kLogCount);
+      ++a;
+    } else {
+      std::fill(row + bev::kLogCount, row + ch, 0.0f);
+      ++b;
+    }
+    slot_[cell] = static_cast<int32_t>(out->size() - 1);
+  }
+  // 4. Write the moved sub-cells.
+  for (const Moved& mv : moved_) {
+    float* row = out->mutable_row(slot_[mv.cell]);
+    if (mv.occupied) {
+      row[bev::kOccupancy + mv.sub] = 1.0f;
+      row[bev::kSubHeight + mv.sub] = std::max(row[bev::kSubHeight + mv.sub], mv.height);
+    }
+    if (mv.ground) row[bev::kSubGround + mv.sub] = 1.0f;
+  }
 }
 
 namespace {
@@ -354,8 +356,10 @@ class AgentPipeline {
   size_t in_range_ = 0;
   std::map<uint32_t, Inbound> received_;
   // What the neighbours contributed this frame, in the ego frame: features and sent-cell masks.
-  codec::DenseMessage decoded_;
-  std::vector<core::Tensor> warped_, warped_masks_;
+  codec::SparseMessage decoded_;
+  SparseNeighbourWarp warper_;
+  std::vector<core::SparseMap> contributions_;  // one per fused neighbour (senders_)
+  core::Tensor scattered_, scattered_mask_;     // images only
   std::vector<uint32_t> senders_;
   std::vector<double> fused_latency_ms_;  // stamp -> delivery of each fused message (soak percentiles)
   core::Tensor fused_;
@@ -643,8 +647,7 @@ void AgentPipeline::Receive() {
 
 void AgentPipeline::Consume() {
   const auto t0 = SteadyClock::now();
-  warped_.resize(received_.size());
-  warped_masks_.resize(received_.size());
+  if (contributions_.size() < received_.size()) contributions_.resize(received_.size());
   senders_.clear();
   fused_latency_ms_.clear();
   shared_boxes_.clear();
@@ -663,13 +666,12 @@ void AgentPipeline::Consume() {
 }
 
 bool AgentPipeline::ConsumeFeatures(uint32_t, const Inbound& in) {
-  if (!decoder_->DecodeDense(in.payload, &decoded_).ok()) return false;
-  if (decoded_.features.shape() != bev_.features.shape()) return false;
-  const size_t slot = senders_.size();
+  // Sparse all the way: the sent cells are decoded, warped and fused without a dense plane.
+  if (!decoder_->DecodeSparse(in.payload, &decoded_, /*expand=*/true).ok()) return false;
+  if (decoded_.map().shape() != bev_.features.shape()) return false;
   const Eigen::Matrix4d neighbour_pose = PoseFromRowMajor(decoded_.header.meta.pose.data());
-  WarpIntoEgo(decoded_.features, ego_pose_, neighbour_pose, grid_.cell_size(), &warped_[slot]);
-  if (!source_) RegridSubcells(decoded_.features, ego_pose_, neighbour_pose, grid_, &warped_[slot]);
-  WarpIntoEgo(decoded_.mask, ego_pose_, neighbour_pose, grid_.cell_size(), &warped_masks_[slot]);
+  warper_.Run(decoded_.map(), ego_pose_, neighbour_pose, grid_, /*regrid=*/!source_,
+              &contributions_[senders_.size()]);
   return true;
 }
 
@@ -744,13 +746,10 @@ Status AgentPipeline::Fuse() {
     t_.fuse += MsSince(t0);
     return OkStatus();
   }
-  std::vector<core::ConstTensorView> shared, masks;
-  for (size_t i = 0; i < senders_.size(); ++i) {
-    shared.push_back(warped_[i]);
-    masks.push_back(warped_masks_[i]);
-  }
+  std::vector<core::SparseMapView> shared;
+  for (size_t i = 0; i < senders_.size(); ++i) shared.push_back(contributions_[i]);
   if (models_.faf) {
-    FADELINK_RETURN_IF_ERROR(models_.faf->Fuse(bev_.features, shared, masks, &fused_));
+    FADELINK_RETURN_IF_ERROR(models_.faf->Fuse(bev_.features, shared, &fused_));
   } else {
     FADELINK_RETURN_IF_ERROR(core::MaxFusion(bev_.features, shared, &fused_));
   }
@@ -796,8 +795,10 @@ Status AgentPipeline::Report(std::FILE* status_out) {
     RenderBev(bev_.features, &panels[0]);
     RenderBev(fused_, &panels[1]);
     RenderBev(bev_.features, &panels[2]);
-    for (size_t i = 0; config_.share == ShareMode::kIntermediate && i < senders_.size(); ++i)
-      TintCells(warped_masks_[i], kColours[senders_[i] % 6], 0.6f, &panels[2]);
+    for (size_t i = 0; config_.share == ShareMode::kIntermediate && i < senders_.size(); ++i) {
+      core::ScatterSparse(contributions_[i], &scattered_, &scattered_mask_);
+      TintCells(scattered_mask_, kColours[senders_[i] % 6], 0.6f, &panels[2]);
+    }
     RenderBev(fused_, &panels[3]);
     DrawBoxes(grid_, gt_, kGreen, &panels[3]);
     DrawBoxes(grid_, boxes_fused_, kRed, &panels[3]);
@@ -854,7 +855,7 @@ Status AgentPipeline::WriteSummary(std::FILE* status_out) {
                   {"bytes_per_frame", frames_done_ ? bytes_sent_ / frames_done_ : 0.0},
                   {"clock_offset_ms", config_.clock_offset_ns / 1e6},
                   {"stale_dropped", stale.total()},
-                  {"stale", stale.ToJson()},
+                  {"stale", StaleJson(stale)},
                   {"decode_rejected", decode_rejects_.load()},
                   {"publish_failures", publish_failures_},
                   {"encode_failures", encode_failures_},

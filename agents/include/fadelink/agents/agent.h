@@ -33,6 +33,7 @@
 #include "fadelink/agents/scene.h"
 #include "fadelink/agents/sharing.h"
 #include "fadelink/codec/wire_format.h"
+#include "fadelink/core/sparse_map.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
 
@@ -107,6 +108,31 @@ void WarpIntoEgo(core::ConstTensorView neighbour_map, const Eigen::Matrix4d& ego
 void RegridSubcells(core::ConstTensorView neighbour_map, const Eigen::Matrix4d& ego_pose,
                     const Eigen::Matrix4d& neighbour_pose, const core::BevGrid& grid,
                     core::Tensor* warped);
+
+// The sparse neighbour path: a neighbour's sent cells (codec::SparseMessage::map(), in its
+// frame) -> its contribution in the ego frame as listed cells. At every cell it equals the dense
+// path on the scattered map: WarpIntoEgo, then RegridSubcells when `regrid`, with the mask of
+// WarpIntoEgo of the sent-cell mask (0 at cells only the re-gridding reaches); unlisted cells are
+// 0 there. Cost grows with the cells sent, not with H x W x C. Reusable scratch: one per thread.
+class SparseNeighbourWarp {
+ public:
+  // REQUIRES: `neighbour` valid (core::ValidateSparseMap) on `grid`'s H x W; with `regrid`
+  // >= bev::kGeometric channels.
+  void Run(const core::SparseMapView& neighbour, const Eigen::Matrix4d& ego_pose,
+           const Eigen::Matrix4d& neighbour_pose, const core::BevGrid& grid, bool regrid,
+           core::SparseMap* out);
+
+ private:
+  struct Moved {  // one re-gridded sub-cell
+    int32_t cell;
+    int32_t sub;
+    float height;
+    bool occupied, ground;
+  };
+  core::SparseMap bilinear_;
+  std::vector<Moved> moved_;
+  std::vector<int32_t> slot_, extra_;
+};
 
 // Runs the agent to completion, or until `stop` becomes true (SIGTERM). Errors: bad
 // configuration or weight files (their codes), kUnavailable when DDS cannot start, kIoError
