@@ -6,6 +6,10 @@
 
 #include "warp_grid.h"
 
+#ifdef __AVX__
+#include <immintrin.h>
+#endif
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -344,18 +348,95 @@ namespace {
 
 using internal::WarpTap;
 
-// Applies the grid to kBlock channels per pass over the cells: the tap is loaded once per
-// block, and kBlock planes stay in cache together. Reads happen in plain scalar form on purpose:
-// AVX-512 gathers measured ~4x slower than scalar loads on this machine kind.
-template <int kBlock>
-void ApplyWarpBlock(const float* __restrict src, float* __restrict dst, const WarpTap* taps,
+// One channel per pass over the cells (the channels left over by the 8-channel blocks).
+// Reads happen in plain scalar form on purpose: AVX-512 gathers measured ~4x slower than
+// scalar loads on this machine kind.
+void ApplyWarpPlane(const float* __restrict src, float* __restrict dst, const WarpTap* taps,
                     int64_t hw, int wd) {
   for (int64_t k = 0; k < hw; ++k) {
-    const WarpTap t = taps[k];
-#pragma GCC unroll 8
-    for (int u = 0; u < kBlock; ++u) {
-      const float* p = src + u * hw + t.base;
-      dst[u * hw + k] = t.w[0] * p[0] + t.w[1] * p[1] + t.w[2] * p[wd] + t.w[3] * p[wd + 1];
+    const WarpTap& t = taps[k];
+    const float* p = src + t.base;
+    dst[k] = internal::WarpSum(t.w[0], t.w[1], t.w[2], t.w[3], p[0], p[1], p[wd], p[wd + 1]);
+  }
+}
+
+// Blocks of 8 channels are interleaved cell-major ([H*W][8], one 32-byte vector per cell), so
+// each bilinear tap is one contiguous 8-float load instead of 8 scalar loads from 8 planes.
+constexpr int kWarpBlock = 8;
+
+#ifdef __AVX__
+inline void Transpose8x8(__m256 r[8]) {
+  const __m256 t0 = _mm256_unpacklo_ps(r[0], r[1]), t1 = _mm256_unpackhi_ps(r[0], r[1]);
+  const __m256 t2 = _mm256_unpacklo_ps(r[2], r[3]), t3 = _mm256_unpackhi_ps(r[2], r[3]);
+  const __m256 t4 = _mm256_unpacklo_ps(r[4], r[5]), t5 = _mm256_unpackhi_ps(r[4], r[5]);
+  const __m256 t6 = _mm256_unpacklo_ps(r[6], r[7]), t7 = _mm256_unpackhi_ps(r[6], r[7]);
+  const __m256 s0 = _mm256_shuffle_ps(t0, t2, _MM_SHUFFLE(1, 0, 1, 0));
+  const __m256 s1 = _mm256_shuffle_ps(t0, t2, _MM_SHUFFLE(3, 2, 3, 2));
+  const __m256 s2 = _mm256_shuffle_ps(t1, t3, _MM_SHUFFLE(1, 0, 1, 0));
+  const __m256 s3 = _mm256_shuffle_ps(t1, t3, _MM_SHUFFLE(3, 2, 3, 2));
+  const __m256 s4 = _mm256_shuffle_ps(t4, t6, _MM_SHUFFLE(1, 0, 1, 0));
+  const __m256 s5 = _mm256_shuffle_ps(t4, t6, _MM_SHUFFLE(3, 2, 3, 2));
+  const __m256 s6 = _mm256_shuffle_ps(t5, t7, _MM_SHUFFLE(1, 0, 1, 0));
+  const __m256 s7 = _mm256_shuffle_ps(t5, t7, _MM_SHUFFLE(3, 2, 3, 2));
+  r[0] = _mm256_permute2f128_ps(s0, s4, 0x20);
+  r[1] = _mm256_permute2f128_ps(s1, s5, 0x20);
+  r[2] = _mm256_permute2f128_ps(s2, s6, 0x20);
+  r[3] = _mm256_permute2f128_ps(s3, s7, 0x20);
+  r[4] = _mm256_permute2f128_ps(s0, s4, 0x31);
+  r[5] = _mm256_permute2f128_ps(s1, s5, 0x31);
+  r[6] = _mm256_permute2f128_ps(s2, s6, 0x31);
+  r[7] = _mm256_permute2f128_ps(s3, s7, 0x31);
+}
+#endif
+
+// cells[k * 8 + u] = planes[u * hw + k] for u < 8.
+void InterleaveBlock(const float* __restrict planes, int64_t hw, float* __restrict cells) {
+  int64_t k = 0;
+#ifdef __AVX__
+  for (; k + 8 <= hw; k += 8) {
+    __m256 r[8];
+    for (int u = 0; u < 8; ++u) r[u] = _mm256_loadu_ps(planes + u * hw + k);
+    Transpose8x8(r);
+    for (int i = 0; i < 8; ++i) _mm256_storeu_ps(cells + (k + i) * 8, r[i]);
+  }
+#endif
+  for (; k < hw; ++k) {
+    for (int u = 0; u < 8; ++u) cells[k * 8 + u] = planes[u * hw + k];
+  }
+}
+
+// Applies the grid to one interleaved 8-channel block and writes the 8 output planes
+// (planes[u * hw + k]); with AVX + FMA 8 cells at a time are computed as vectors and transposed
+// in registers, the same WarpSum arithmetic as the scalar form.
+void ApplyWarpInterleaved(const float* __restrict in, const WarpTap* taps, int64_t hw, int wd,
+                          float* __restrict planes) {
+  const int64_t row = int64_t{wd} * kWarpBlock;
+  int64_t k = 0;
+#if defined(__AVX__) && defined(__FMA__)
+  for (; k + 8 <= hw; k += 8) {
+    __m256 r[8];
+    for (int i = 0; i < 8; ++i) {
+      const WarpTap& t = taps[k + i];
+      const float* p0 = in + int64_t{t.base} * kWarpBlock;
+      __m256 acc = _mm256_mul_ps(_mm256_set1_ps(t.w[0]), _mm256_loadu_ps(p0));
+      acc = _mm256_fmadd_ps(_mm256_set1_ps(t.w[1]), _mm256_loadu_ps(p0 + kWarpBlock), acc);
+      acc = _mm256_fmadd_ps(_mm256_set1_ps(t.w[2]), _mm256_loadu_ps(p0 + row), acc);
+      acc = _mm256_fmadd_ps(_mm256_set1_ps(t.w[3]), _mm256_loadu_ps(p0 + row + kWarpBlock), acc);
+      r[i] = acc;
+    }
+    Transpose8x8(r);
+    for (int u = 0; u < 8; ++u) _mm256_storeu_ps(planes + u * hw + k, r[u]);
+  }
+#endif
+  for (; k < hw; ++k) {
+    const WarpTap& t = taps[k];
+    const float* p0 = in + int64_t{t.base} * kWarpBlock;
+    const float* p1 = p0 + kWarpBlock;
+    const float* p2 = p0 + row;
+    const float* p3 = p2 + kWarpBlock;
+    for (int u = 0; u < kWarpBlock; ++u) {
+      planes[u * hw + k] =
+          internal::WarpSum(t.w[0], t.w[1], t.w[2], t.w[3], p0[u], p1[u], p2[u], p3[u]);
     }
   }
 }
@@ -394,13 +475,15 @@ void WarpAffine(ConstTensorView in, std::span<const float, 16> ego_to_neighbor, 
       grid[int64_t{i} * wd + j] = internal::MakeWarpTap(x, y, h, wd);
     }
   }
-  constexpr int kBlock = 8;
+  thread_local std::vector<float> cells;
+  if (cells.size() < static_cast<size_t>(hw) * kWarpBlock) cells.resize(hw * kWarpBlock);
   int ch = 0;
-  for (; ch + kBlock <= c; ch += kBlock) {
-    ApplyWarpBlock<kBlock>(in.channel_data(ch), out->channel_data(ch), grid.data(), hw, wd);
+  for (; ch + kWarpBlock <= c; ch += kWarpBlock) {
+    InterleaveBlock(in.channel_data(ch), hw, cells.data());
+    ApplyWarpInterleaved(cells.data(), grid.data(), hw, wd, out->channel_data(ch));
   }
   for (; ch < c; ++ch) {
-    ApplyWarpBlock<1>(in.channel_data(ch), out->channel_data(ch), grid.data(), hw, wd);
+    ApplyWarpPlane(in.channel_data(ch), out->channel_data(ch), grid.data(), hw, wd);
   }
 }
 

@@ -183,7 +183,7 @@ void WarpAffineSparse(const SparseMapView& in, std::span<const float, 16> ego_to
   }
   for (int32_t r = 0; r < k; ++r) s.row_of[in.cells[r]] = -1;
 
-  // The same expression as WarpAffine's channel loop, with a zero row for taps not sent.
+  // WarpAffine's sum (WarpSum), with a zero row for the taps that were not sent.
   s.zero_row.assign(c, 0.0f);
   for (const TouchedCell& t : s.touched) {
     const float* p[4];
@@ -192,12 +192,14 @@ void WarpAffineSparse(const SparseMapView& in, std::span<const float, 16> ego_to
       p[q] = t.row[q] >= 0 ? in.row(t.row[q]) : s.zero_row.data();
       m[q] = t.row[q] >= 0 ? in.mask_at(t.row[q]) : 0.0f;
     }
-    const float mask = t.w[0] * m[0] + t.w[1] * m[1] + t.w[2] * m[2] + t.w[3] * m[3];
+    const float mask = internal::WarpSum(t.w[0], t.w[1], t.w[2], t.w[3], m[0], m[1], m[2], m[3]);
     float* dst = out->Append(t.cell, mask);
     const float w0 = t.w[0], w1 = t.w[1], w2 = t.w[2], w3 = t.w[3];
     const float *__restrict p0 = p[0], *__restrict p1 = p[1], *__restrict p2 = p[2],
                 *__restrict p3 = p[3];
-    for (int ch = 0; ch < c; ++ch) dst[ch] = w0 * p0[ch] + w1 * p1[ch] + w2 * p2[ch] + w3 * p3[ch];
+    for (int ch = 0; ch < c; ++ch) {
+      dst[ch] = internal::WarpSum(w0, w1, w2, w3, p0[ch], p1[ch], p2[ch], p3[ch]);
+    }
   }
 }
 

@@ -38,4 +38,16 @@ struct WarpTap {
 
 WarpTap MakeWarpTap(double x, double y, int h, int wd);
 
+// The bilinear sum of one output value, in one fixed order with explicit fused multiply-adds
+// (when the target has them), so the dense and the sparse warp round identically whatever the
+// compiler's contraction choices.
+inline float WarpSum(float w0, float w1, float w2, float w3, float p0, float p1, float p2,
+                     float p3) {
+#ifdef __FMA__
+  return __builtin_fmaf(w3, p3, __builtin_fmaf(w2, p2, __builtin_fmaf(w1, p1, w0 * p0)));
+#else
+  return w3 * p3 + (w2 * p2 + (w1 * p1 + w0 * p0));
+#endif
+}
+
 }  // namespace fadelink::core::internal

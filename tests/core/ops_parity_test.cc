@@ -99,8 +99,8 @@ TEST_CASE("WarpAffineSparse matches the golden warps on all and on random cells"
     const std::vector<int32_t> some = testing::RandomCells(s.h, s.w, s.h * s.w / 10 + 1, rng);
     const testing::SparseWarpCheck check =
         testing::CompareSparseWarp(testing::SparseFromDense(golden.input, some), transform, cell);
-    CHECK(check.value_error <= 1e-5);
-    CHECK(check.mask_error <= 1e-5);
+    CHECK(check.value_error == 0.0);  // the same arithmetic (WarpSum)
+    CHECK(check.mask_error == 0.0);
     CHECK(check.nonzero_outside == 0);
   }
 }

@@ -273,21 +273,25 @@ TEST_CASE("WarpAffine: identity, whole-cell translation, 90 degree rotation", "[
 
 TEST_CASE("WarpAffine equals BilinearSample at every cell for a general transform", "[core][ops]") {
   std::mt19937 rng(10);
-  const int h = 12, w = 20;
   const float cell = 0.4f;
-  const Tensor in = RandomTensor({3, h, w}, rng);
-  const std::array<float, 16> m = Transform(23.0, 1.3, -0.7);
-  Tensor out;
-  WarpAffine(in, m, cell, &out);
-  // Metric position of each output cell centre, transformed, back to pixel coordinates.
-  float v[3];
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      const double px = (x + 0.5 - w / 2.0) * cell, py = (y + 0.5 - h / 2.0) * cell;
-      const double qx = m[0] * px + m[1] * py + m[3], qy = m[4] * px + m[5] * py + m[7];
-      BilinearSample(in, static_cast<float>(qx / cell + w / 2.0 - 0.5),
-                     static_cast<float>(qy / cell + h / 2.0 - 0.5), v);
-      for (int c = 0; c < 3; ++c) CHECK(out.at(c, y, x) == Approx(v[c]).margin(1e-5));
+  // 3 channels: the one-plane path only; 19 channels on 7 x 13: two 8-channel interleaved blocks,
+  // three leftover planes, and a cell count that is not a multiple of 8.
+  for (const Shape3 shape : {Shape3{3, 12, 20}, Shape3{19, 7, 13}}) {
+    const int h = shape.h, w = shape.w;
+    const Tensor in = RandomTensor(shape, rng);
+    const std::array<float, 16> m = Transform(23.0, 1.3, -0.7);
+    Tensor out;
+    WarpAffine(in, m, cell, &out);
+    // Metric position of each output cell centre, transformed, back to pixel coordinates.
+    std::vector<float> v(shape.c);
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const double px = (x + 0.5 - w / 2.0) * cell, py = (y + 0.5 - h / 2.0) * cell;
+        const double qx = m[0] * px + m[1] * py + m[3], qy = m[4] * px + m[5] * py + m[7];
+        BilinearSample(in, static_cast<float>(qx / cell + w / 2.0 - 0.5),
+                       static_cast<float>(qy / cell + h / 2.0 - 0.5), v.data());
+        for (int c = 0; c < shape.c; ++c) CHECK(out.at(c, y, x) == Approx(v[c]).margin(1e-5));
+      }
     }
   }
 }

@@ -95,8 +95,8 @@ TEST_CASE("WarpAffineSparse equals WarpAffine of the scattered map on random tra
       const testing::SparseWarpCheck check = CompareSparseWarp(map, t, cell);
       CAPTURE(s.c, s.h, s.w, s.k, trial, angle, tx, ty);
       CHECK(check.increasing);
-      CHECK(check.value_error <= 1e-5);
-      CHECK(check.mask_error <= 1e-5);
+      CHECK(check.value_error == 0.0);  // the same arithmetic (WarpSum)
+      CHECK(check.mask_error == 0.0);
       CHECK(check.nonzero_outside == 0);
     }
   }
@@ -129,13 +129,13 @@ TEST_CASE("WarpAffineSparse: identity, far translations, singular and degenerate
   std::array<float, 16> singular{};
   singular[1] = 1.0f, singular[5] = 1.0f, singular[15] = 1.0f;
   testing::SparseWarpCheck check = CompareSparseWarp(map, singular, cell);
-  CHECK(check.value_error <= 1e-5);
+  CHECK(check.value_error == 0.0);  // the same arithmetic (WarpSum)
   CHECK(check.nonzero_outside == 0);
   std::array<float, 16> tilted = Transform(15, 0.7, -1.1);
   tilted[2] = 0.3f, tilted[6] = -0.2f, tilted[8] = 0.1f, tilted[11] = 2.0f;
   check = CompareSparseWarp(map, tilted, cell);
   CHECK(check.touched > 0);
-  CHECK(check.value_error <= 1e-5);
+  CHECK(check.value_error == 0.0);  // the same arithmetic (WarpSum)
   CHECK(check.nonzero_outside == 0);
   // Maps one cell high or wide take WarpAffine's cell-by-cell path.
   for (const Shape3 shape : {Shape3{3, 1, 9}, Shape3{3, 7, 1}}) {
@@ -144,8 +144,8 @@ TEST_CASE("WarpAffineSparse: identity, far translations, singular and degenerate
     check = CompareSparseWarp(SparseFromDense(thin, few), Transform(20, 0.3, 0.2), cell);
     CAPTURE(shape.h, shape.w);
     CHECK(check.touched > 0);
-    CHECK(check.value_error <= 1e-5);
-    CHECK(check.mask_error <= 1e-5);
+    CHECK(check.value_error == 0.0);  // the same arithmetic (WarpSum)
+    CHECK(check.mask_error == 0.0);
     CHECK(check.nonzero_outside == 0);
   }
   // No cells: empty output of the same shape.

@@ -89,8 +89,9 @@ void ScatterSparse(const SparseMapView& map, Tensor* dense, Tensor* mask = nullp
 // WarpAffine (ops.h: the same transform, cell size and OpenCOOD affine_grid + grid_sample
 // bilinear with zero padding) of the sparse map `in`: `out` lists the ego cells whose bilinear
 // footprint touches a listed cell with non-zero weight, in increasing order, with the warped
-// features and the warped mask. At every listed output cell the values equal WarpAffine of the
-// scattered dense map (same arithmetic); every other cell is exactly 0 there. The cost is about
+// features and the warped mask. At every listed output cell the values are bit-identical to
+// WarpAffine of the scattered dense map (the same taps and the same fused sum); every other
+// cell is exactly 0 there. The cost is about
 // 16 tap evaluations and 4 C multiply-adds per touched cell, independent of H * W * C.
 // REQUIRES: `in` valid (ValidateSparseMap), cell_size > 0. Per-thread scratch of H * W ints.
 void WarpAffineSparse(const SparseMapView& in, std::span<const float, 16> ego_to_neighbor,
