@@ -331,6 +331,7 @@ class AgentPipeline {
   std::vector<codec::ObjectClass> classes_;
   std::vector<float> xyz_, xyz_in_;
   std::vector<core::Box3d> shared_boxes_;
+  core::Tensor demand_;  // CoSDH's predicted receiver demand
   PointCloud merged_cloud_;
   BevFrame merged_bev_;
   // The frame schedule and the stamps sent use this agent's (possibly offset) clock; the
@@ -615,6 +616,18 @@ Status AgentPipeline::EncodeFeatures(std::vector<uint8_t>* message, codec::Encod
   input.features = bev_.features;
   input.confidence = bev_.confidence;
   input.density = bev_.density;
+  if (config_.policy == codec::Policy::kCosdh) {
+    // Broadcast CoSDH: the receivers' demand predicted from this map (sharing.h).
+    std::vector<Eigen::Vector2d> receivers;
+    const Eigen::Matrix4d sensor_from_world = ego_pose_.inverse();
+    for (const auto& n : participant_->Neighbours()) {
+      if (!n.in_range) continue;
+      const Eigen::Vector4d p = sensor_from_world * Eigen::Vector4d(n.pose.x, n.pose.y, n.pose.z, 1.0);
+      receivers.emplace_back(p.x(), p.y());
+    }
+    PredictDemand(bev_.features, receivers, grid_, kCosdhDemandRange, &demand_);
+    input.receiver_density = demand_;
+  }
   return codec_encoder_->Encode(input, meta, message, stats);
 }
 

@@ -1,5 +1,6 @@
 #include "fadelink/agents/sharing.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -92,6 +93,44 @@ void AppendPointsInEgo(std::span<const float> xyz, const Eigen::Matrix4d& ego_po
 
 float AboveGroundZ(double sensor_height) {
   return static_cast<float>(bev::kGroundHeight - sensor_height);
+}
+
+void PredictDemand(core::ConstTensorView features, std::span<const Eigen::Vector2d> receivers,
+                   const core::BevGrid& grid, double range_m, core::Tensor* receiver_density) {
+  const int hh = grid.height(), ww = grid.width();
+  const int64_t cells = int64_t{hh} * ww;
+  if (receiver_density->shape() != core::Shape3{1, hh, ww}) *receiver_density = core::Tensor(1, hh, ww);
+  float* out = receiver_density->data();
+  std::fill(out, out + cells, kCosdhSupplied);
+  const bool geometry = features.channels() >= bev::kGeometric && features.height() == hh &&
+                        features.width() == ww;
+  const float* band = geometry ? features.data() + bev::kLogBand * cells : nullptr;
+  const float* tall = geometry ? features.data() + bev::kLogTall * cells : nullptr;
+  const double cell = grid.cell_size();
+  auto occupied = [&](double x, double y) {
+    const int cx = static_cast<int>(std::floor((x - grid.x_min) / cell));
+    const int cy = static_cast<int>(std::floor((y - grid.y_min) / cell));
+    if (cx < 0 || cy < 0 || cx >= ww || cy >= hh) return false;
+    const int64_t c = int64_t{cy} * ww + cx;
+    return band[c] > 0.0f || tall[c] > 0.0f;
+  };
+  for (int y = 0; y < hh; ++y)
+    for (int x = 0; x < ww; ++x) {
+      const double px = grid.x_min + (x + 0.5) * cell, py = grid.y_min + (y + 0.5) * cell;
+      bool demand = false;
+      for (const Eigen::Vector2d& r : receivers) {
+        const double dx = px - r.x(), dy = py - r.y(), d = std::hypot(dx, dy);
+        if (d > range_m) {
+          demand = true;
+        } else if (geometry) {
+          // March at half-cell steps from 3 m out to one cell short of the target.
+          for (double s = 3.0; s < d - cell && !demand; s += 0.5 * cell)
+            demand = occupied(r.x() + dx * s / d, r.y() + dy * s / d);
+        }
+        if (demand) break;
+      }
+      if (demand) out[int64_t{y} * ww + x] = 0.0f;
+    }
 }
 
 Status ValidateSharedPayload(uint32_t sender, uint32_t sequence, std::span<const uint8_t> payload) {

@@ -8,6 +8,7 @@
 #include <Eigen/LU>
 #include <catch2/catch.hpp>
 
+#include "fadelink/agents/bev_encoder.h"
 #include "fadelink/agents/scene.h"
 
 namespace fadelink::agents {
@@ -156,6 +157,26 @@ TEST_CASE("a neighbour's boxes through the object-list codec land on the ego's g
     }
     CHECK(best > 0.97);
   }
+}
+
+TEST_CASE("CoSDH demand is predicted beyond the receiver's range and behind occupied cells", "[agents]") {
+  core::BevGrid grid;  // 20 x 10 cells of 1.6 m around the sender
+  grid.x_min = -16, grid.x_max = 16, grid.y_min = -8, grid.y_max = 8;
+  core::Tensor features(bev::kGeometric, grid.height(), grid.width());
+  const int64_t cells = int64_t{grid.height()} * grid.width();
+  auto at = [&](int x, int y) { return int64_t{y} * grid.width() + x; };
+  features.data()[bev::kLogBand * cells + at(12, 5)] = 1.0f;  // a vehicle at x = 4, y = 0.8
+  const Eigen::Vector2d receiver[] = {{-4.0, 0.8}};
+  core::Tensor demand;
+  PredictDemand(features, receiver, grid, 13.0, &demand);
+  REQUIRE(demand.shape() == core::Shape3{1, grid.height(), grid.width()});
+  CHECK(demand.data()[at(15, 5)] == 0.0f);            // behind the vehicle seen from the receiver
+  CHECK(demand.data()[at(12, 5)] == kCosdhSupplied);  // the vehicle itself is visible
+  CHECK(demand.data()[at(8, 2)] == kCosdhSupplied);   // in the open, near the receiver
+  CHECK(demand.data()[at(0, 0)] == 0.0f);             // 13.8 m away: beyond the range
+  // No receivers: nothing is in demand.
+  PredictDemand(features, {}, grid, 13.0, &demand);
+  for (int64_t c = 0; c < cells; ++c) CHECK(demand.data()[c] == kCosdhSupplied);
 }
 
 }  // namespace

@@ -24,6 +24,7 @@
 #include "fadelink/core/bev_grid.h"
 #include "fadelink/core/detection.h"
 #include "fadelink/core/status.h"
+#include "fadelink/core/tensor.h"
 
 namespace fadelink::agents {
 
@@ -57,6 +58,20 @@ void AppendPointsInEgo(std::span<const float> xyz, const Eigen::Matrix4d& ego_po
 // The codec's priority height for a sensor `sensor_height` above the ground: points above the
 // BevEncoder's ground band go first (bev::kGroundHeight).
 float AboveGroundZ(double sensor_height);
+
+// CoSDH in broadcast. CoSDH's demand is the receiver's own point density (cells with fewer than
+// 4 points), which a broadcasting sender does not have, so the sender predicts it from its own
+// BEV map (`features`, BevEncoder layout) and the receivers' positions in its sensor frame: a
+// cell is in demand for a receiver when its centre is more than `range_m` from the receiver
+// (the simulated LiDAR's ground rings are 40 m and 80 m apart beyond 40 m: few returns there),
+// or when the straight line from the receiver to it crosses a cell the sender sees occupied
+// (vehicle-band or tall points; the first 3 m and the cell itself excepted). With fewer than
+// bev::kGeometric channels only the range test applies. Writes the codec's receiver-density
+// input (1 x H x W): 0 where any receiver demands the cell, kCosdhSupplied elsewhere.
+inline constexpr double kCosdhDemandRange = 40.0;
+inline constexpr float kCosdhSupplied = 1e6f;
+void PredictDemand(core::ConstTensorView features, std::span<const Eigen::Vector2d> receivers,
+                   const core::BevGrid& grid, double range_m, core::Tensor* receiver_density);
 
 // Receive-side check for any shared payload: the codec's header check for the payload's kind
 // (BEV PeekHeader, PeekObjectList, PointCloudDecoder::Peek), and the payload's sender and frame
