@@ -842,6 +842,10 @@ Status AgentPipeline::Report(std::FILE* status_out) {
   if (frame_ % 10 == 9 || frame_ + 1 == config_.frames) {
     line["ap50"] = ap_fused_.AveragePrecision(1);
     line["ap50_alone"] = ap_alone_.AveragePrecision(1);
+    line["history"] = {{"bev_unread", st.bev_history.reader_unread},
+                       {"bev_unread_peak", st.bev_history.reader_unread_peak},
+                       {"delivery_queue", st.delivery_queue},
+                       {"delivery_queue_peak", st.delivery_queue_peak}};
   }
   std::fprintf(status_out, "%s\n", line.dump().c_str());
   std::fflush(status_out);
