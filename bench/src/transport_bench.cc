@@ -2,9 +2,11 @@
 // same bytes (FadeLead 1 % and dense maps, receiver in a child process), end to end with
 // encode and decode, budget accuracy of rate control to the share, and the capacity table.
 // Figures only; nothing is asserted. --json prints one object per line.
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -32,6 +34,10 @@ struct Args {
   std::string kind = "fadelead1";
   int domain = 0, count = 0;
   bool flow = false;
+  bool samples = false;
+  bool control = false;  // A/A: a second bare writer instead of FadeLink
+  double rate = 0;       // latency runs: messages per second (0: 2 Hz dense, 20 Hz FadeLead)  // raw latency samples (ms) in the latency records
+  std::string only;      // one part: capacity, latency-fadelead, latency-dense, budget
 };
 
 // A message kind: what the sender encodes.
@@ -89,6 +95,12 @@ json Lat(const ft::LatencySummary& s) {
   return {{"n", s.count}, {"p50_ms", s.p50_ms}, {"p95_ms", s.p95_ms}, {"p99_ms", s.p99_ms}};
 }
 
+json SamplesMs(const ft::LatencyRecorder& r) {
+  json out = json::array();
+  for (int64_t v : r.samples()) out.push_back(std::round(v * 1e-3) / 1e3);
+  return out;
+}
+
 ft::ParticipantConfig LatencyConfig(uint32_t id, int domain, const Kind& k, bool flow) {
   ft::ParticipantConfig c;
   c.agent_id = id;
@@ -100,52 +112,89 @@ ft::ParticipantConfig LatencyConfig(uint32_t id, int domain, const Kind& k, bool
   return c;
 }
 
+// Messages sent before the measured ones and not recorded: the first samples of a topic pay
+// for Fast DDS's pool allocations and page faults (100-350 ms for dense maps).
+constexpr int kWarmupMessages = 3;
+
+double CpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + (u.ru_utime.tv_usec + u.ru_stime.tv_usec) * 1e-6;
+}
+
+// The measured side of a latency run: FadeLink's Participant, or (the A/A control) a second bare
+// endpoint, so the same harness shows how far two identical bare writers differ.
+struct SideA {
+  std::unique_ptr<ft::Participant> fadelink;
+  std::unique_ptr<ft::BareDdsEndpoint> bare;
+};
+
 // ---- child: receiver ----------------------------------------------------------------------------
 int RunReceiver(const Args& a) {
   const Kind k = KindByName(a.kind);
   std::mutex mu;
-  ft::LatencyRecorder bare_lat;
-  size_t bare_n = 0, decoded = 0, decode_errors = 0;
+  ft::LatencyRecorder a_lat, a_e2e, bare_lat;
+  size_t a_n = 0, bare_n = 0, decoded = 0, decode_errors = 0;
   fc::Decoder decoder;
   fc::SparseMessage sparse;
-  ft::ParticipantConfig cfg = LatencyConfig(2, a.domain, k, a.flow);
-  cfg.on_message = [&](const ft::ReceivedBev& r) {
-    // End to end: the latency recorded after this callback includes the decode.
-    if (decoder.DecodeSparse(r.payload, &sparse).ok()) ++decoded;
-    else ++decode_errors;
-  };
-  auto p = ft::Participant::Create(cfg);
-  ft::ParticipantConfig bcfg = LatencyConfig(2, a.domain + 1, k, false);
-  auto bare = ft::BareDdsEndpoint::Create(bcfg, [&](uint32_t, int64_t sent, int64_t taken, std::span<const uint8_t>) {
-    std::lock_guard<std::mutex> lock(mu);
-    bare_lat.Add(taken - sent);
-    ++bare_n;
-  });
-  if (!p.ok() || !bare.ok()) {
-    std::fprintf(stderr, "receiver: %s %s\n", p.status().ToString().c_str(), bare.status().ToString().c_str());
+  const double cpu0 = CpuSeconds();
+  SideA side;
+  Status created;
+  if (a.control) {
+    auto b = ft::BareDdsEndpoint::Create(LatencyConfig(2, a.domain, k, false),
+                                         [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
+                                           std::lock_guard<std::mutex> lock(mu);
+                                           ++a_n;
+                                           if (seq >= kWarmupMessages) a_lat.Add(taken - sent);
+                                         });
+    if (b.ok()) side.bare = std::move(b).value();
+    else created = b.status();
+  } else {
+    ft::ParticipantConfig cfg = LatencyConfig(2, a.domain, k, a.flow);
+    cfg.on_message = [&](const ft::ReceivedBev& r) {
+      const bool ok = decoder.DecodeSparse(r.payload, &sparse).ok();
+      const int64_t done = Now();
+      std::lock_guard<std::mutex> lock(mu);
+      ok ? ++decoded : ++decode_errors;
+      ++a_n;
+      if (r.header.sequence >= kWarmupMessages) {
+        // Transport: what the participant records (sent -> DDS take); e2e: encode start -> decoded.
+        a_lat.Add(r.dds_arrival_ns - r.header.sent_ns);
+        a_e2e.Add(done - r.header.stamp_ns);
+      }
+    };
+    auto p = ft::Participant::Create(cfg);
+    if (p.ok()) side.fadelink = std::move(p).value();
+    else created = p.status();
+  }
+  auto bare = ft::BareDdsEndpoint::Create(LatencyConfig(2, a.domain + 1, k, false),
+                                          [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
+                                            std::lock_guard<std::mutex> lock(mu);
+                                            ++bare_n;
+                                            if (seq >= kWarmupMessages) bare_lat.Add(taken - sent);
+                                          });
+  if (!created.ok() || !bare.ok()) {
+    std::fprintf(stderr, "receiver: %s %s\n", created.ToString().c_str(), bare.status().ToString().c_str());
     return 2;
   }
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(a.quick ? 40 : 90);
+  const size_t expected = static_cast<size_t>(a.count + kWarmupMessages);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(a.quick ? 40 : 120);
   while (std::chrono::steady_clock::now() < deadline) {
-    const auto s = (*p)->Stats();
-    size_t fl = 0;
-    for (auto& [id, l] : s.links) fl += l.delivered;
     {
       std::lock_guard<std::mutex> lock(mu);
-      if (fl >= static_cast<size_t>(a.count) && bare_n >= static_cast<size_t>(a.count)) break;
+      if (a_n >= expected && bare_n >= expected) break;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  (*p)->Drain(2'000'000'000);
-  const auto s = (*p)->Stats();
-  const auto total = s.Total();
-  json j = {{"fadelink_transport", Lat(total.transport_latency.Summary())},
-            {"fadelink_e2e", Lat(total.latency.Summary())},
-            {"decoded", decoded},
-            {"decode_errors", decode_errors}};
-  {
-    std::lock_guard<std::mutex> lock(mu);
-    j["bare"] = Lat(bare_lat.Summary());
+  if (side.fadelink) side.fadelink->Drain(2'000'000'000);
+  std::lock_guard<std::mutex> lock(mu);
+  json j = {{"a_transport", Lat(a_lat.Summary())}, {"a_received", a_n},       {"bare", Lat(bare_lat.Summary())},
+            {"bare_received", bare_n},             {"decoded", decoded},      {"decode_errors", decode_errors},
+            {"cpu_ms_per_message", (CpuSeconds() - cpu0) * 1e3 / static_cast<double>(std::max<size_t>(1, a_n + bare_n))}};
+  if (!a.control) j["a_e2e"] = Lat(a_e2e.Summary());
+  if (a.samples) {
+    j["bare"]["samples_ms"] = SamplesMs(bare_lat);
+    j["a_transport"]["samples_ms"] = SamplesMs(a_lat);
   }
   std::printf("%s\n", j.dump().c_str());
   std::fflush(stdout);
@@ -153,11 +202,14 @@ int RunReceiver(const Args& a) {
 }
 
 // ---- parent: latency ----------------------------------------------------------------------------
-json RunLatency(const Args& a, const std::string& kind_name, bool flow) {
+// One-way latency of side A (FadeLink, or a second bare writer with `control`) against a bare
+// Fast DDS writer of the same bytes, same QoS profile and publish mode, receiver in a child
+// process. The two send half a period apart, never overlapping, and swap order every message.
+json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool control = false) {
   const Kind k = KindByName(kind_name);
   const bool dense = k.name == "dense";
-  const int count = dense ? (a.quick ? 8 : 20) : (a.quick ? 100 : 300);
-  const double rate = dense ? 2.0 : 20.0;
+  const int count = dense ? (a.quick ? 8 : 30) : (a.quick ? 100 : 300);
+  const double rate = a.rate > 0 ? a.rate : dense ? 2.0 : 20.0;
   const int domain = 150 + static_cast<int>(getpid() % 40) * 2;
   char exe[4096];
   const ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
@@ -165,78 +217,127 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow) {
   exe[n] = '\0';
   const std::string cmd = std::string(exe) + " bench transport --role rx --kind " + k.name + " --domain " +
                           std::to_string(domain) + " --count " + std::to_string(count) +
-                          (flow ? " --flow" : "") + (a.quick ? " --quick" : "");
+                          (flow ? " --flow" : "") + (a.quick ? " --quick" : "") + (a.samples ? " --samples" : "") +
+                          (control ? " --control" : "");
   FILE* child = popen(cmd.c_str(), "r");
   if (child == nullptr) return {{"error", "could not start the receiver"}};
 
-  auto p = ft::Participant::Create(LatencyConfig(1, domain, k, flow));
-  auto bare = ft::BareDdsEndpoint::Create(LatencyConfig(1, domain + 1, k, false), nullptr);
-  json out = {{"suite", "transport"}, {"test", "latency"}, {"kind", k.name},
-              {"profile", dense ? "reliable" : "sensor"}, {"fadelink_publish", flow ? "async+flow" : "sync"}};
-  if (!p.ok() || !bare.ok()) {
+  json out = {{"suite", "transport"}, {"test", control ? "latency_control" : "latency"}, {"kind", k.name},
+              {"profile", dense ? "reliable" : "sensor"},
+              {"publish", flow ? "fadelink async+flow, bare sync" : "sync"},
+              {"side_a", control ? "bare_dds_2" : "fadelink"}};
+  auto bare_or = ft::BareDdsEndpoint::Create(LatencyConfig(1, domain + 1, k, false), nullptr);
+  SideA side;
+  Status created;
+  if (control) {
+    auto b = ft::BareDdsEndpoint::Create(LatencyConfig(1, domain, k, false), nullptr);
+    if (b.ok()) side.bare = std::move(b).value();
+    else created = b.status();
+  } else {
+    auto p = ft::Participant::Create(LatencyConfig(1, domain, k, flow));
+    if (p.ok()) side.fadelink = std::move(p).value();
+    else created = p.status();
+  }
+  if (!created.ok() || !bare_or.ok()) {
     pclose(child);
-    out["error"] = p.ok() ? bare.status().ToString() : p.status().ToString();
+    out["error"] = created.ok() ? bare_or.status().ToString() : created.ToString();
     return out;
   }
-  const bool matched = (*p)->WaitForNeighbours(1, 20'000'000'000LL);
-  for (int i = 0; i < 2000 && (*bare)->MatchedReaders() < 1; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  std::unique_ptr<ft::BareDdsEndpoint> bare = std::move(bare_or).value();
+  bool matched = true;
+  if (side.fadelink) {
+    matched = side.fadelink->WaitForNeighbours(1, 20'000'000'000LL);
+  } else {
+    for (int i = 0; i < 2000 && side.bare->MatchedReaders() < 1; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  for (int i = 0; i < 2000 && bare->MatchedReaders() < 1; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   Scene scene(k.channels, 7);
+  // Each side encodes its own copy right before it sends (same input and options: the same
+  // bytes), so both sends follow the same CPU and memory work and nothing runs on the sender
+  // while the other side's fragments drain. Encoding once and copying for the bare writer made
+  // whichever side sent first after the encode slower (A/A control: ~2x the loss repairs).
   auto enc = MakeEncoder(k);
-  std::vector<uint8_t> bytes;
+  auto bare_enc = MakeEncoder(k);
+  std::vector<uint8_t> bytes, bare_bytes;
   fc::MessageMeta meta;
   meta.sender_id = 1;
   meta.grid = scene.grid;
-  fc::Decoder peek;
   size_t message_bytes = 0;
   const int64_t period = static_cast<int64_t>(1e9 / rate);
+  const double cpu0 = CpuSeconds();
+  double encode_cpu = 0;
   int64_t tick = Now();
-  for (int i = 0; i < count; ++i) {
-    // The bare writer and FadeLink send half a period apart (never overlapping) and swap order
-    // every message; on odd messages the bare writer sends the previous encode (same size).
+  const int total = count + kWarmupMessages;
+  Status encode_error;
+  auto write_bare = [&](int i) {
+    fc::MessageMeta m = meta;
+    m.frame_seq = static_cast<uint32_t>(i);
+    m.timestamp_ns = Now();
+    const double e0 = CpuSeconds();
+    Status st = bare_enc->Encode(scene.Input(), m, &bare_bytes);
+    encode_cpu += CpuSeconds() - e0;
+    if (!st.ok()) encode_error = st;
+    else (void)bare->Write(static_cast<uint32_t>(i), bare_bytes);
+  };
+  for (int i = 0; i < total; ++i) {
     if (i % 2 == 1) {
-      (*bare)->Write(static_cast<uint32_t>(i), bytes).IgnoreError();
+      write_bare(i);
       std::this_thread::sleep_for(std::chrono::nanoseconds(period / 2));
     }
-    // FadeLink: stamp at encode start, encode, publish.
+    // Side A: stamp at encode start, encode, publish. Both sides then send the same bytes (the
+    // bare writer gets a copy of this encode, taken outside the measured interval).
     meta.frame_seq = static_cast<uint32_t>(i);
     meta.timestamp_ns = Now();
+    const double e0 = CpuSeconds();
     Status st = enc->Encode(scene.Input(), meta, &bytes);
+    encode_cpu += CpuSeconds() - e0;
     if (!st.ok()) {
       out["error"] = st.ToString();
       break;
     }
     message_bytes = bytes.size();
-    const auto h = fc::Decoder::PeekHeader(bytes);
-    (*p)->Publish(ft::HeaderFromCodec(*h), bytes).IgnoreError();
+    if (side.fadelink) {
+      const auto h = fc::Decoder::PeekHeader(bytes);
+      (void)side.fadelink->Publish(ft::HeaderFromCodec(*h), bytes);
+    } else {
+      (void)side.bare->Write(static_cast<uint32_t>(i), bytes);
+    }
     if (i % 2 == 0) {
       std::this_thread::sleep_for(std::chrono::nanoseconds(period / 2));
-      (*bare)->Write(static_cast<uint32_t>(i), bytes).IgnoreError();
+      write_bare(i);
     }
     tick += period;
     std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(0, tick - Now())));
   }
-  (*p)->Flush(10'000'000'000LL);
-  (*bare)->Flush(10'000'000'000LL);
+  if (side.fadelink) side.fadelink->Flush(10'000'000'000LL);
+  else side.bare->Flush(10'000'000'000LL);
+  bare->Flush(10'000'000'000LL);
+  const double sender_cpu = CpuSeconds() - cpu0;
   std::string line;
-  char buf[8192];
+  char buf[1 << 16];
   while (fgets(buf, sizeof buf, child) != nullptr) line += buf;
   pclose(child);
   out["matched"] = matched;
   out["bytes"] = message_bytes;
   out["messages"] = count;
+  out["warmup_messages"] = kWarmupMessages;
   out["rate_hz"] = rate;
+  if (!encode_error.ok()) out["error"] = encode_error.ToString();
+  out["sender_cpu_ms_per_message"] = (sender_cpu - encode_cpu) * 1e3 / (2.0 * total);
+  out["encode_cpu_ms"] = encode_cpu * 1e3 / total;
   const json rx = json::parse(line, nullptr, false);
   if (!rx.is_object()) {
     out["error"] = "receiver printed no result";
     return out;
   }
-  out["fadelink"] = rx["fadelink_transport"];
+  out[control ? "bare_dds_2" : "fadelink"] = rx["a_transport"];
   out["bare_dds"] = rx["bare"];
-  out["end_to_end"] = rx["fadelink_e2e"];
-  out["decoded"] = rx["decoded"];
+  if (!control) out["end_to_end"] = rx["a_e2e"], out["decoded"] = rx["decoded"];
+  out["received"] = {{"a", rx["a_received"]}, {"bare", rx["bare_received"]}};
+  out["receiver_cpu_ms_per_message"] = rx["cpu_ms_per_message"];
   const double bare_p50 = rx["bare"]["p50_ms"].get<double>();
-  out["p50_ratio"] = bare_p50 > 0 ? rx["fadelink_transport"]["p50_ms"].get<double>() / bare_p50 : 0.0;
+  out["p50_ratio"] = bare_p50 > 0 ? rx["a_transport"]["p50_ms"].get<double>() / bare_p50 : 0.0;
   return out;
 }
 
@@ -363,14 +464,24 @@ void Run(const Args& a) {
   if (a.role == "rx") {
     std::exit(RunReceiver(a));
   }
-  for (const char* kind : {"dense", "where2comm1", "where2comm5", "where2comm10", "fadelead1", "fadelead5", "fadelead10"}) {
-    Print(a, RunCapacity(kind));
+  auto part = [&a](const char* name) { return a.only.empty() || a.only == name; };
+  if (part("capacity")) {
+    for (const char* kind : {"dense", "where2comm1", "where2comm5", "where2comm10", "fadelead1", "fadelead5", "fadelead10"}) {
+      Print(a, RunCapacity(kind));
+    }
   }
-  Print(a, RunLatency(a, "fadelead1", false));
-  Print(a, RunLatency(a, "fadelead1", true));
-  Print(a, RunLatency(a, "dense", false));
-  Print(a, RunBudget(a, 2));
-  Print(a, RunBudget(a, 5));
+  if (part("latency-fadelead")) {
+    Print(a, RunLatency(a, "fadelead1", false));
+    Print(a, RunLatency(a, "fadelead1", true));
+  }
+  if (part("latency-dense")) {
+    Print(a, RunLatency(a, "dense", false));
+    Print(a, RunLatency(a, "dense", false, /*control=*/true));
+  }
+  if (part("budget")) {
+    Print(a, RunBudget(a, 2));
+    Print(a, RunBudget(a, 5));
+  }
 }
 
 }  // namespace
@@ -381,12 +492,17 @@ void AddTransportSuite(CLI::App& bench) {
       "Fast DDS transport: latency vs a bare writer, end to end, budget accuracy, capacity");
   cmd->add_flag("--json", args->json, "one JSON object per line");
   cmd->add_flag("--quick", args->quick, "fewer messages (smoke run)");
+  cmd->add_option("--only", args->only, "one part: capacity, latency-fadelead, latency-dense, budget")
+      ->check(CLI::IsMember({"capacity", "latency-fadelead", "latency-dense", "budget"}));
+  cmd->add_flag("--samples", args->samples, "raw latency samples (ms) in the latency records");
   // Internal: the receiver child process.
   cmd->add_option("--role", args->role)->group("");
   cmd->add_option("--kind", args->kind)->group("");
   cmd->add_option("--domain", args->domain)->group("");
   cmd->add_option("--count", args->count)->group("");
   cmd->add_flag("--flow", args->flow)->group("");
+  cmd->add_flag("--control", args->control)->group("");
+  cmd->add_option("--rate", args->rate, "latency runs: messages per second (default 2 dense, 20 FadeLead)");
   cmd->callback([args] { Run(*args); });
 }
 

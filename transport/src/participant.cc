@@ -454,7 +454,8 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
     if (reader == status_reader) return OnStatus();
     dds::SampleInfo info;
     for (int guard = 0; guard < 4096; ++guard) {
-      rx_sample.msg.payload().clear();
+      // No clear() before the take: Fast CDR resizes the payload to the sample's length, and a
+      // cleared 8.65 MB vector would be zero-filled before the copy (~1 ms in the measured path).
       const ReturnCode_t rc = bev_reader->take_next_sample(&rx_sample, &info);
       if (rc != ReturnCode_t::RETCODE_OK) break;
       if (!info.valid_data) continue;

@@ -24,6 +24,8 @@ class LatencyRecorder {
   LatencySummary Summary() const;
   void Merge(const LatencyRecorder& other);
   size_t size() const { return samples_.size(); }
+  // The kept samples in arrival order (for CDF plots and diagnostics).
+  const std::vector<int64_t>& samples() const { return samples_; }
 
  private:
   size_t max_samples_;
