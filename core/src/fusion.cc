@@ -123,6 +123,17 @@ StatusOr<Faf> Faf::Load(const SafetensorsFile& file, std::string_view prefix,
   FADELINK_ASSIGN_OR_RETURN(faf.proj_out_, LoadConv(file, p + "proj_out", 1, c, c));
   // LN of an all-zero vector is exactly beta, so F_r of an empty cell is a constant.
   faf.r_empty_ = faf.proj_r_.weight * faf.ln_r_.beta + faf.proj_r_.bias;
+  // proj_cat's F_r half applied to ln_cat of an empty cell's F_r = r_empty_ (see FuseGathered),
+  // in double: K = W_r (gamma_r * r_empty), G = W_r gamma_r, B = W_r beta_r + proj_cat.bias.
+  {
+    const Eigen::MatrixXd w_r = faf.proj_cat_.weight.rightCols(c).cast<double>();
+    const Eigen::VectorXd gamma_r = faf.ln_cat_.gamma.tail(c).cast<double>();
+    const Eigen::VectorXd beta_r = faf.ln_cat_.beta.tail(c).cast<double>();
+    faf.cat_empty_k_ = (w_r * gamma_r.cwiseProduct(faf.r_empty_.cast<double>())).cast<float>();
+    faf.cat_empty_g_ = (w_r * gamma_r).cast<float>();
+    faf.cat_empty_b_ =
+        (w_r * beta_r + faf.proj_cat_.bias.cast<double>()).cast<float>();
+  }
   return faf;
 }
 
@@ -355,10 +366,51 @@ void Faf::FuseGathered(ConstTensorView ego, Tensor* out) {
     }
   }
   LayerNormChannels(ConstTensorView(cat_.data(), {2 * c, 1, nd}), ln_cat_.gamma, ln_cat_.beta,
-                    ln_cat_.eps, &lnbuf_);
+                    ln_cat_.eps, &lnbuf_, &ln_mean_, &ln_inv_std_);
   x_.resize(c, nd);
-  x_.noalias() = proj_cat_.weight * lnbuf_.matrix();
-  x_.colwise() += proj_cat_.bias;
+  if (nz * 4 >= nd * 3) {  // mostly received: one GEMM over all of D
+    x_.noalias() = proj_cat_.weight * lnbuf_.matrix();
+    x_.colwise() += proj_cat_.bias;
+  } else {
+    // Where nothing was received F_r is the constant r_empty_, so the F_r half of ln_cat's
+    // output is gamma_r (r_empty_ - mu) s + beta_r with the column's mean mu and 1/std s, and its
+    // product with proj_cat's right half is s (K - mu G) + W_r beta_r (precomputed at load):
+    // those columns need only the C x C ego half of the GEMM.
+    empty_cols_.clear();
+    for (int k = 0; k < nd; ++k) {
+      if (!received_[k]) empty_cols_.push_back(k);
+    }
+    const int ne = static_cast<int>(empty_cols_.size());
+    const MatrixMap ln = lnbuf_.matrix();
+    split_in_.resize(2 * c, std::max(nz, ne));
+    for (int r = 0; r < 2 * c; ++r) {  // received columns, both halves
+      const float* src = ln.row(r).data();
+      float* dst = split_in_.row(r).data();
+      for (int i = 0; i < nz; ++i) dst[i] = src[dep_nonzero_[i]];
+    }
+    split_out_.noalias() = proj_cat_.weight * split_in_.leftCols(nz);
+    for (int ch = 0; ch < c; ++ch) {
+      const float* src = split_out_.row(ch).data();
+      float* dst = x_.row(ch).data();
+      const float bias = proj_cat_.bias[ch];
+      for (int i = 0; i < nz; ++i) dst[dep_nonzero_[i]] = src[i] + bias;
+    }
+    for (int r = 0; r < c; ++r) {  // empty columns, ego half
+      const float* src = ln.row(r).data();
+      float* dst = split_in_.row(r).data();
+      for (int i = 0; i < ne; ++i) dst[i] = src[empty_cols_[i]];
+    }
+    split_out_.noalias() = proj_cat_.weight.leftCols(c) * split_in_.topLeftCorner(c, ne);
+    for (int ch = 0; ch < c; ++ch) {
+      const float* src = split_out_.row(ch).data();
+      float* dst = x_.row(ch).data();
+      const float k_ch = cat_empty_k_[ch], g_ch = cat_empty_g_[ch], b_ch = cat_empty_b_[ch];
+      for (int i = 0; i < ne; ++i) {
+        const int col = empty_cols_[i];
+        dst[col] = src[i] + ln_inv_std_[col] * (k_ch - ln_mean_[col] * g_ch) + b_ch;
+      }
+    }
+  }
 
   // 3x3 conv at the active cells: im2col rows ordered (c_in, ky, kx) as PyTorch's weight; the
   // tap -> column table (-1: outside the map, the conv's zero padding) is shared by all channels.

@@ -162,7 +162,8 @@ void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out) 
 }
 
 void LayerNormChannels(ConstTensorView in, const Eigen::VectorXf& gamma,
-                       const Eigen::VectorXf& beta, float eps, Tensor* out) {
+                       const Eigen::VectorXf& beta, float eps, Tensor* out,
+                       Eigen::ArrayXf* mean_out, Eigen::ArrayXf* inv_std_out) {
   const int c = in.channels();
   FADELINK_CHECK(gamma.size() == c && beta.size() == c, "LayerNorm parameters != C");
   out->Resize(in.shape());
@@ -177,6 +178,8 @@ void LayerNormChannels(ConstTensorView in, const Eigen::VectorXf& gamma,
   inv_std.setZero();
   for (int i = 0; i < c; ++i) inv_std += (x.row(i).transpose().array() - mean).square();
   inv_std = (inv_std / float(c) + eps).rsqrt();
+  if (mean_out != nullptr) *mean_out = mean;
+  if (inv_std_out != nullptr) *inv_std_out = inv_std;
   MatrixMap y = out->matrix();
   for (int i = 0; i < c; ++i) {
     y.row(i).transpose().array() =

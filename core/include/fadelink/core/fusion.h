@@ -22,8 +22,13 @@
 // every shared map is exactly zero (nothing received) it is the constant proj_r(ln_r(0)) =
 // W_r beta_r + b_r, computed once. The result equals FuseDense within fp32 rounding for any
 // inputs (no assumption that F_sh_j vanishes outside M_j, unless FafOptions says so).
-// Cost: 2 C^2 |D| (proj_cat) + C^2 per received cell (proj_r) + 10 C^2 |A| (conv, proj_out)
+// Cost: 2 C^2 |D| (proj_cat; C^2 for the cells of D where nothing was received, whose F_r half
+// of proj_cat folds into precomputed vectors) + C^2 per received cell (proj_r) + 10 C^2 |A|
+// (conv, proj_out)
 // multiply-adds plus one pass writing F_ego + bias, against 13 C^2 H W dense.
+// Inputs: dense shared maps + masks (every map is read at the cells of D), or the shared maps
+// as sparse cells (sparse_map.h: the cells sent, or WarpAffineSparse's output), which reads
+// only the listed C-vectors; both give the same result.
 // Without weights the fusion is MaxFusion.
 #pragma once
 
@@ -102,6 +107,7 @@ class Faf {
   LayerNormWeights ln_r_, ln_cat_;
   ConvWeights proj_r_, proj_cat_, conv_, proj_out_;
   Eigen::VectorXf r_empty_;  // proj_r(ln_r(0)): F_r where nothing was received
+  Eigen::VectorXf cat_empty_k_, cat_empty_g_, cat_empty_b_;  // proj_cat's F_r half there
   // Sparse scratch.
   Tensor mask_;
   std::vector<int32_t> active_, dep_, dep_nonzero_, slot_, tap_col_;
@@ -109,6 +115,9 @@ class Faf {
   std::vector<int32_t> covered_;
   std::vector<int32_t> listed_count_;  // sparse input: maps listing a cell (H * W, kept zero)
   RowMatrixXf cell_major_;             // sparse input: max_j F_sh_j on D, one row per cell
+  std::vector<int32_t> empty_cols_;    // D columns where nothing was received
+  RowMatrixXf split_in_, split_out_;
+  Eigen::ArrayXf ln_mean_, ln_inv_std_;
   std::vector<std::vector<int32_t>> visit_;  // per map: the D columns where M_j != 0
   std::vector<float> start_;
   RowMatrixXf gathered_, normed_, projected_, cat_, x_, im2col_, merge_, gate_, delta_;

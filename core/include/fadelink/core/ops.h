@@ -42,9 +42,11 @@ void Conv1x1AtCells(ConstTensorView in, std::span<const int32_t> cells, const Co
 void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out);
 
 // LayerNorm over the channel dimension at every cell (as nn.LayerNorm(C) applied to the
-// channel-last tensor): gamma, beta of size C.
+// channel-last tensor): gamma, beta of size C. When given, `mean` and `inv_std` receive each
+// cell's statistics (1 / sqrt(var + eps)), resized to H * W.
 void LayerNormChannels(ConstTensorView in, const Eigen::VectorXf& gamma,
-                       const Eigen::VectorXf& beta, float eps, Tensor* out);
+                       const Eigen::VectorXf& beta, float eps, Tensor* out,
+                       Eigen::ArrayXf* mean_out = nullptr, Eigen::ArrayXf* inv_std_out = nullptr);
 // y = x W^T + b for a batch of rows: in [N, in], weight [out, in], out [N, out].
 void Linear(const Eigen::Ref<const RowMatrixXf>& in, const RowMatrixXf& weight,
             const Eigen::VectorXf& bias, RowMatrixXf* out);
