@@ -43,6 +43,15 @@ FafInputs ReadFafInputs(const SafetensorsFile& file) {
   return in;
 }
 
+// The shared maps as sparse cells (their non-zero cells and mask values).
+std::vector<SparseMap> SharedCells(const FafInputs& in) {
+  std::vector<SparseMap> cells;
+  for (size_t j = 0; j < in.shared.size(); ++j) {
+    cells.push_back(testing::SparseFromPlanes(in.shared[j], in.mask_views[j]));
+  }
+  return cells;
+}
+
 TEST_CASE("FAF sparse and dense evaluations match PyTorch", "[core][model]") {
   auto file = OpenGolden("faf.safetensors");
   auto faf = Faf::Load(*file);
@@ -64,10 +73,7 @@ TEST_CASE("FAF sparse and dense evaluations match PyTorch", "[core][model]") {
   CHECK(MaxRelativeError(sparse, dense) <= 2e-6);
 
   // The same maps as sparse cells.
-  std::vector<SparseMap> cells;
-  for (size_t j = 0; j < in.shared.size(); ++j) {
-    cells.push_back(testing::SparseFromPlanes(in.shared[j], in.mask_views[j]));
-  }
+  const std::vector<SparseMap> cells = SharedCells(in);
   const std::vector<SparseMapView> cell_views(cells.begin(), cells.end());
   Tensor from_cells;
   REQUIRE(faf->Fuse(in.ego, cell_views, &from_cells).ok());
@@ -92,11 +98,16 @@ TEST_CASE("FAF golden comparison detects a perturbed weight", "[core][model]") {
     auto faf = Faf::Load(**file);
     REQUIRE(faf.ok());
     const FafInputs in = ReadFafInputs(**file);
-    Tensor out;
+    Tensor out, from_cells;
     REQUIRE(faf->Fuse(in.ego, in.shared_views, in.mask_views, &out).ok());
-    const double err = MaxRelativeError(out, ReadGolden(**file, "output.fused"));
+    const Tensor want = ReadGolden(**file, "output.fused");
+    const double err = MaxRelativeError(out, want);
     CAPTURE(name, err);
     CHECK(err > kGoldenTolerance);
+    const std::vector<SparseMap> cells = SharedCells(in);
+    const std::vector<SparseMapView> cell_views(cells.begin(), cells.end());
+    REQUIRE(faf->Fuse(in.ego, cell_views, &from_cells).ok());
+    CHECK(MaxRelativeError(from_cells, want) > kGoldenTolerance);
   }
 }
 
