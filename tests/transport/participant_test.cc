@@ -10,6 +10,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cstdio>
@@ -357,4 +358,48 @@ TEST_CASE("agents in two network namespaces over a tbf 28 Mbit/s veth", "[transp
     const uint64_t sent = net.SentBytes(i == 0 ? net.a : net.b, i == 0 ? net.dev_a : net.dev_b);
     CHECK(sent >= U(results[i], "sent_payload_bytes"));
   }
+}
+
+// In-process: the delivery thread holds a message until a ManualClock reaches its modelled radio
+// arrival and releases it when the clock is moved there (woken by the clock, not by polling).
+TEST_CASE("a manual clock holds messages until it reaches their modelled arrival", "[transport][dds]") {
+  using namespace fadelink::transport;
+  ManualClock clock(1'000'000'000'000);
+  std::atomic<int64_t> delivered_at{0};
+  auto make = [&](uint32_t id, double x) {
+    ParticipantConfig c;
+    c.agent_id = id;
+    c.domain_id = TestDomain(8);
+    c.clock = &clock;
+    c.link.fading = false;
+    c.status_rate_hz = 5;
+    if (id == 2) c.on_message = [&](const ReceivedBev& r) { delivered_at = r.delivered_ns; };
+    auto p = Participant::Create(c);
+    REQUIRE(p.ok());
+    (*p)->SetPose({x, 0, 0, 0, 0, 0});
+    return std::move(p).value();
+  };
+  auto a = make(1, 0.0);
+  auto b = make(2, 10.0);
+  REQUIRE(a->WaitForNeighbours(1, 20'000'000'000LL));
+  REQUIRE(b->WaitForNeighbours(1, 20'000'000'000LL));
+  BevHeader h;
+  h.stamp_ns = clock.NowNs();
+  h.sequence = 0;
+  const std::vector<uint8_t> payload(3000, 0x5a);
+  REQUIRE(a->Publish(h, payload).ok());
+  const AirCost cost = a->CostOfPayload(payload.size());
+  auto link_of = [&] { return b->Stats().links[1]; };
+  for (int i = 0; i < 500 && link_of().received == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  REQUIRE(link_of().received == 1);
+  // Not before the airtime has passed on the clock.
+  clock.Advance(cost.airtime_ns / 2);
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  CHECK(link_of().delivered == 0);
+  CHECK(b->Stats().delivery_queue == 1);
+  clock.Advance(cost.airtime_ns + b->config().link.processing_ns);
+  REQUIRE(b->Drain(5'000'000'000LL));
+  CHECK(link_of().delivered == 1);
+  CHECK(delivered_at.load() == clock.NowNs());
+  CHECK(b->Stats().delivery_queue == 0);
 }

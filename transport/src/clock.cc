@@ -15,4 +15,21 @@ const SystemClock* SystemClock::Instance() {
   return clock;
 }
 
+uint64_t ManualClock::AddObserver(std::function<void()> on_change) const {
+  std::lock_guard<std::mutex> lock(observers_mu_);
+  const uint64_t id = next_observer_++;
+  observers_.emplace(id, std::move(on_change));
+  return id;
+}
+
+void ManualClock::RemoveObserver(uint64_t id) const {
+  std::lock_guard<std::mutex> lock(observers_mu_);
+  observers_.erase(id);
+}
+
+void ManualClock::Notify() const {
+  std::lock_guard<std::mutex> lock(observers_mu_);
+  for (const auto& [id, fn] : observers_) fn();
+}
+
 }  // namespace fadelink::transport

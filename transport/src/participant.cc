@@ -371,6 +371,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
   bool stop = false;
   std::thread delivery_thread;
   std::thread status_thread;
+  uint64_t clock_observer = 0;  // a ManualClock wakes the delivery thread when it moves
   std::mutex status_mu;
   std::condition_variable status_cv;
 
@@ -391,15 +392,18 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
       std::lock_guard<std::mutex> lock(mu);
       if (config.flow_controller && stats.sent > 0) flush_until = last_send_end_ns + 20'000'000;
     }
-    while (clock->NowNs() < flush_until) {
-      if (std::chrono::steady_clock::now() > deadline) return false;
-      std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    }
-    return true;
+    // The controller drains in real time whatever the participant's clock says.
+    const int64_t wait_ns = flush_until - clock->NowNs();
+    if (wait_ns <= 0) return true;
+    const auto until = std::chrono::steady_clock::now() + std::chrono::nanoseconds(wait_ns);
+    std::this_thread::sleep_until(std::min(until, deadline));
+    return until <= deadline;
   }
 
   void Shutdown() {
     Flush(3'000'000'000);
+    if (clock_observer != 0) clock->RemoveObserver(clock_observer);
+    clock_observer = 0;
     {
       std::lock_guard<std::mutex> l1(queue_mu);
       std::lock_guard<std::mutex> l2(status_mu);
@@ -559,14 +563,17 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
     std::unique_lock<std::mutex> lock(queue_mu);
     while (!stop) {
       if (queue.empty()) {
-        queue_cv.wait_for(lock, std::chrono::milliseconds(50));
+        queue_cv.wait(lock, [this] { return stop || !queue.empty(); });
         continue;
       }
       const int64_t now = clock->NowNs();
       const int64_t due = queue.top().due_ns;
       if (due > now) {
-        // Bounded waits so a ManualClock advanced by a test is noticed too.
-        queue_cv.wait_for(lock, std::chrono::nanoseconds(std::min<int64_t>(due - now, 2'000'000)));
+        // Woken by a new message, stop, or (manual clock) a clock move; a paced clock sleeps
+        // for the difference; only a manual clock without observers is polled.
+        if (clock->Paced()) queue_cv.wait_for(lock, std::chrono::nanoseconds(due - now));
+        else if (clock_observer != 0) queue_cv.wait(lock);
+        else queue_cv.wait_for(lock, std::chrono::nanoseconds(std::min<int64_t>(due - now, 2'000'000)));
         continue;
       }
       Pending p = std::move(const_cast<Pending&>(queue.top()));
@@ -707,6 +714,11 @@ Status Participant::Impl::Init() {
   if (!bev_writer || (config.subscribe_bev && !bev_reader) || !status_writer || !status_reader) {
     return Status(StatusCode::kUnavailable, "Fast DDS could not create the data writers/readers");
   }
+  clock_observer = clock->AddObserver([this] {
+    // Taking the lock orders the move before the delivery thread's next look at the clock.
+    { std::lock_guard<std::mutex> lock(queue_mu); }
+    queue_cv.notify_all();
+  });
   delivery_thread = std::thread([this] { DeliveryLoop(); });
   status_thread = std::thread([this] { StatusLoop(); });
   return OkStatus();
