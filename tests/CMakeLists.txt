@@ -62,6 +62,8 @@ add_executable(fadelink_agents_tests
   agents/bev_compressor_test.cc
   agents/detector_test.cc
   agents/agent_test.cc
+  agents/commands_test.cc
+  agents/inbox_test.cc
   agents/demo_test.cc
   agents/fault_test.cc
   agents/feature_source_test.cc

@@ -34,7 +34,12 @@ void AddShared(CLI::App* cmd, SharedOptions* o) {
   cmd->add_option("--seed", c.scene.seed, "Scene seed (every agent runs the same world)")->capture_default_str();
   cmd->add_option("--vehicles", c.scene.num_vehicles, "Vehicles in the scene (20..60)")->capture_default_str();
   cmd->add_option("--connected", c.scene.num_connected, "Connected vehicles (1..5)")->capture_default_str();
-  cmd->add_flag("--rsu,!--no-rsu", c.scene.roadside_unit, "Add a roadside unit on a pole at the corner");
+  // Two flags, not "--rsu,!--no-rsu": CLI11 would print "{false}" (what --no-rsu sets) as if it
+  // were the default.
+  cmd->add_flag("--rsu", c.scene.roadside_unit,
+                std::string("Add a roadside unit on a pole at the corner (default: ") +
+                    (c.scene.roadside_unit ? "on)" : "off)"));
+  cmd->add_flag_callback("--no-rsu", [&c] { c.scene.roadside_unit = false; }, "No roadside unit");
   cmd->add_flag("--pose-noise", c.scene.pose_noise, "Gaussian pose noise 0.2 m / 0.2 deg on sent poses");
   cmd->add_option("--frames", c.frames, "Frames to run (10 Hz)")->capture_default_str();
   cmd->add_option("--deadline-ms", c.deadline_ms, "Frame deadline: later messages are stale")->capture_default_str();
@@ -54,12 +59,12 @@ void AddShared(CLI::App* cmd, SharedOptions* o) {
                   "DDS-Security on, with identities from scripts/make-security.sh DIR (off by default)");
   cmd->add_option("--channels", c.bev.channels, "BEV channels: 64 or 256")->capture_default_str();
   cmd->add_option("--grid", o->grid, "BEV grid: opv2v, v2xr or dair")->capture_default_str();
-  cmd->add_option("--domain", c.domain_id, "DDS domain id")->capture_default_str();
+  cmd->add_option("--domain", c.domain_id, "DDS domain id")->capture_default_str();  // demo: see below
   cmd->add_option("--link-mbps", o->link_mbps, "Shared channel rate (Mbit/s)")->capture_default_str();
   cmd->add_option("--range", c.range_m, "Radio range (m)")->capture_default_str();
   cmd->add_flag("--no-link-model", o->no_link_model, "Deliver what DDS delivers (no DSRC model)");
   cmd->add_option("--gt-min-points", c.gt_min_points, "LiDAR hits that make a vehicle a target")->capture_default_str();
-  cmd->add_option("--images", o->images, "Comma-separated frames to render as PNG");
+  cmd->add_option("--images", o->images, "Comma-separated frames to render as PNG")->capture_default_str();
   cmd->add_option("--output", c.output_dir, "Output directory")->capture_default_str();
 }
 
@@ -94,7 +99,7 @@ void Finish(SharedOptions* o) {
 
 }  // namespace
 
-void AddAgentCommands(CLI::App& app) {
+void AddAgentCommands(CLI::App& app, AgentCommandRunners runners) {
   auto agent_opts = std::make_shared<SharedOptions>();
   CLI::App* agent = app.add_subcommand("agent", "Run one simulated agent (normally started by `demo`)");
   AddShared(agent, agent_opts.get());
@@ -106,12 +111,17 @@ void AddAgentCommands(CLI::App& app) {
   auto clock_offset_ms = std::make_shared<double>(0.0);
   agent->add_option("--clock-offset-ms", *clock_offset_ms,
                     "Fault injection: shift this agent's clock (frame schedule and stamps)")->capture_default_str();
-  agent->callback([agent_opts, clock_offset_ms] {
+  agent->callback([agent_opts, clock_offset_ms, run = runners.agent] {
     Finish(agent_opts.get());
     agent_opts->config.clock_offset_ns = static_cast<int64_t>(std::llround(*clock_offset_ms * 1e6));
-    std::signal(SIGTERM, OnStopSignal);
-    std::signal(SIGINT, OnStopSignal);
-    const Status s = RunAgent(agent_opts->config, stdout, &g_stop);
+    Status s;
+    if (run) {
+      s = run(agent_opts->config);
+    } else {
+      std::signal(SIGTERM, OnStopSignal);
+      std::signal(SIGINT, OnStopSignal);
+      s = RunAgent(agent_opts->config, stdout, &g_stop);
+    }
     if (!s.ok()) {
       std::fprintf(stderr, "fadelink agent: %s\n", s.ToString().c_str());
       throw CLI::RuntimeError(1);
@@ -127,6 +137,7 @@ void AddAgentCommands(CLI::App& app) {
   CLI::App* demo = app.add_subcommand(
       "demo", "Run the multi-process cooperative-perception demo (outputs in --output)");
   AddShared(demo, demo_opts.get());
+  demo->get_option("--domain")->description("DDS domain id (0: the demo picks 1 + its pid % 200)");
   demo->add_option("--kill-agent", demo_cfg->kill_agent, "Fault injection: SIGKILL this agent ...");
   demo->add_option("--kill-at-frame", demo_cfg->kill_at_frame, "... when the run reaches this frame");
   demo->add_option("--restart-agent", demo_cfg->restart_agent, "Fault injection: SIGKILL this agent and start it again ...");
@@ -140,14 +151,15 @@ void AddAgentCommands(CLI::App& app) {
   demo->add_option("--inject-bytes", demo_cfg->inject_bytes, "Bytes per garbage sample")->capture_default_str();
   demo->add_option("--inject-mode", demo_cfg->inject_mode, "Garbage kind: mixed, cdr or payload")->capture_default_str();
   demo->add_option("--startup", demo_cfg->startup_s, "Seconds between launch and frame 0")->capture_default_str();
-  demo->add_flag("!--no-table", demo_cfg->live_table, "Print progress lines instead of the live table");
-  demo->callback([demo_opts, demo_cfg] {
+  demo->add_flag_callback("--no-table", [demo_cfg] { demo_cfg->live_table = false; },
+                          "Print progress lines instead of the live table");
+  demo->callback([demo_opts, demo_cfg, run = runners.demo] {
     Finish(demo_opts.get());
     DemoConfig cfg = *demo_cfg;
     cfg.agent = demo_opts->config;
     if (!InjectModeFromName(cfg.inject_mode).ok())
       throw CLI::ValidationError("--inject-mode", InjectModeFromName(cfg.inject_mode).status().message());
-    const Status s = RunDemo(cfg);
+    const Status s = run ? run(cfg) : RunDemo(cfg);
     if (!s.ok()) {
       std::fprintf(stderr, "fadelink demo: %s\n", s.ToString().c_str());
       throw CLI::RuntimeError(s.code() == StatusCode::kFailedPrecondition ? 130 : 1);

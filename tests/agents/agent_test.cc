@@ -5,9 +5,13 @@
 
 #include <Eigen/LU>
 
+#include "fadelink/agents/bev_compressor.h"
 #include "fadelink/agents/bev_encoder.h"
 #include "fadelink/agents/detector.h"
 #include "fadelink/agents/ground_truth.h"
+#include "fadelink/codec/codec.h"
+#include "fadelink/core/fusion.h"
+#include "fadelink/core/sparse_map.h"
 
 namespace fadelink::agents {
 namespace {
@@ -88,6 +92,110 @@ TEST_CASE("the pairwise transform maps ego points into the neighbour frame", "[a
   const Eigen::Vector4d world = ego * p_ego;
   const Eigen::Vector4d p_nb = EgoToNeighbour(ego, nb) * p_ego;
   CHECK((nb * p_nb - world).norm() < 1e-9);
+}
+
+
+// One scene frame: the ego's BEV and each neighbour's message (FadeLead at `ratio`, fp32).
+struct SceneMessages {
+  BevFrame ego;
+  Eigen::Matrix4d ego_pose;
+  std::vector<std::vector<uint8_t>> messages;
+};
+
+SceneMessages EncodeSceneFrame(const core::ChannelCompressor* compressor, float ratio) {
+  SceneOptions so;
+  so.roadside_unit = true;
+  Scene scene = Scene::Create(so).value();
+  scene.AdvanceTo(40);
+  Lidar lidar(LidarOptions{});
+  BevEncoder enc = BevEncoder::Create({}).value();
+  std::vector<Obstacle> obstacles;
+  PointCloud cloud;
+  SceneMessages out;
+  codec::EncoderOptions eo;
+  eo.ratio = ratio;
+  eo.quant = codec::Quant::kFp32;
+  eo.compressor = compressor;
+  auto encoder = codec::Encoder::Create(eo).value();
+  for (const AgentState& a : scene.frame().agents) {
+    CollectObstacles(scene, a.vehicle_id, &obstacles);
+    lidar.Scan(a.world_from_sensor, obstacles, 11 + a.id, &cloud);
+    BevFrame bev;
+    REQUIRE(enc.Encode(cloud, a.sensor_height, &bev).ok());
+    if (a.id == 0) {
+      out.ego = std::move(bev);
+      out.ego_pose = a.reported_pose;
+      continue;
+    }
+    codec::MessageMeta meta;
+    meta.sender_id = a.id;
+    PoseToRowMajor(a.reported_pose, meta.pose.data());
+    meta.grid = enc.options().grid;
+    codec::EncodeInput in;
+    in.features = bev.features;
+    in.confidence = bev.confidence;
+    in.density = bev.density;
+    std::vector<uint8_t> msg;
+    codec::EncodeStats st;
+    REQUIRE(encoder->Encode(in, meta, &msg, &st).ok());
+    REQUIRE(st.k > 0);
+    out.messages.push_back(std::move(msg));
+  }
+  return out;
+}
+
+TEST_CASE("the sparse neighbour path fuses the same map as the dense path on a scene frame",
+          "[agents][agent][sparse]") {
+  const BevHeightCompressor bev16(bev::kWithContext);
+  for (const core::ChannelCompressor* compressor : {static_cast<const core::ChannelCompressor*>(nullptr),
+                                                    static_cast<const core::ChannelCompressor*>(&bev16)}) {
+    INFO((compressor ? "bev16" : "no compressor"));
+    const SceneMessages scene = EncodeSceneFrame(compressor, 0.05f);
+    REQUIRE(scene.messages.size() == 4);
+    const core::BevGrid grid = core::BevGrid::Opv2v();
+    codec::DecoderOptions dopt;
+    dopt.compressor = compressor;
+    codec::Decoder decoder(dopt);
+    std::vector<core::Tensor> dense(4), dense_masks(4);
+    std::vector<core::SparseMap> sparse(4);
+    SparseNeighbourWarp warp;
+    for (size_t i = 0; i < 4; ++i) {
+      codec::DenseMessage dm;
+      REQUIRE(decoder.DecodeDense(scene.messages[i], &dm).ok());
+      const Eigen::Matrix4d pose = PoseFromRowMajor(dm.header.meta.pose.data());
+      WarpIntoEgo(dm.features, scene.ego_pose, pose, grid.cell_size(), &dense[i]);
+      RegridSubcells(dm.features, scene.ego_pose, pose, grid, &dense[i]);
+      WarpIntoEgo(dm.mask, scene.ego_pose, pose, grid.cell_size(), &dense_masks[i]);
+      codec::SparseMessage sm;
+      REQUIRE(decoder.DecodeSparse(scene.messages[i], &sm, true).ok());
+      warp.Run(sm.map(), scene.ego_pose, pose, grid, true, &sparse[i]);
+      REQUIRE(core::ValidateSparseMap(sparse[i]).ok());
+      // Each contribution, scattered, is the dense one: features and mask.
+      core::Tensor scattered, mask;
+      core::ScatterSparse(sparse[i], &scattered, &mask);
+      REQUIRE(scattered.shape() == dense[i].shape());
+      int64_t feature_diffs = 0, mask_diffs = 0, occupied = 0;
+      for (int64_t j = 0; j < scattered.size(); ++j) feature_diffs += scattered.data()[j] != dense[i].data()[j];
+      for (int64_t j = 0; j < mask.size(); ++j) mask_diffs += mask.data()[j] != dense_masks[i].data()[j];
+      for (int64_t j = 0; j < 16 * int64_t{grid.height()} * grid.width(); ++j) occupied += dense[i].data()[j] > 0.5f;
+      CHECK(feature_diffs == 0);
+      CHECK(mask_diffs == 0);
+      CHECK(occupied > 10);
+    }
+    core::Tensor fused_dense, fused_sparse;
+    std::vector<core::ConstTensorView> dv(dense.begin(), dense.end());
+    std::vector<core::SparseMapView> sv(sparse.begin(), sparse.end());
+    REQUIRE(core::MaxFusion(scene.ego.features, dv, &fused_dense).ok());
+    REQUIRE(core::MaxFusion(scene.ego.features, sv, &fused_sparse).ok());
+    REQUIRE(fused_dense.shape() == fused_sparse.shape());
+    int64_t diffs = 0, gained = 0;
+    for (int64_t j = 0; j < fused_dense.size(); ++j) {
+      diffs += fused_dense.data()[j] != fused_sparse.data()[j];
+      gained += fused_sparse.data()[j] > scene.ego.features.data()[j];
+    }
+    CHECK(diffs == 0);
+    CHECK(gained > 100);  // the neighbours added something
+  }
 }
 
 }  // namespace
