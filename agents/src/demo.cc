@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <poll.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -48,6 +49,8 @@ struct Child {
   bool killed_by_us = false;
   int last_frame = -1;
   int restarts = 0, first_frame = 0;  // of the current incarnation
+  double cpu_s = 0;        // user + system CPU of all its lives (wait4), every thread
+  long max_rss_kb = 0;     // peak resident set of its lives
   Json last;     // latest frame line
   Json summary;  // its summary line
   std::ofstream frames_log;  // every frame line, across incarnations
@@ -168,7 +171,8 @@ void ReadLines(Child* c) {
     Json j = Json::parse(line, nullptr, false);
     if (j.is_discarded() || !j.is_object()) return;
     if (j.value("type", "") == "frame") {
-      if (c->frames_log) c->frames_log << line << "\n";
+      // With the launcher's clock when it read the line: the soak tells lag between agents by it.
+      if (c->frames_log) c->frames_log << "{\"wall_ns\":" << RealtimeNs() << "," << line.substr(1) << "\n";
       // Keep the last AP figures: they are only on every tenth line.
       for (const char* key : {"ap50", "ap50_alone"})
         if (!j.contains(key) && c->last.contains(key)) j[key] = c->last[key];
@@ -302,8 +306,10 @@ Status RunDemo(const DemoConfig& config) {
   bool interrupted = false, timed_out = false;
   bool restart_killed = false, restart_done = false;
   Json faults = Json::array();
-  auto reap = [&](Child& c, int status) {
+  auto reap = [&](Child& c, int status, const rusage& ru) {
     c.running = false;
+    c.cpu_s += ru.ru_utime.tv_sec + ru.ru_utime.tv_usec * 1e-6 + ru.ru_stime.tv_sec + ru.ru_stime.tv_usec * 1e-6;
+    c.max_rss_kb = std::max(c.max_rss_kb, ru.ru_maxrss);
     ReadLines(&c);
     close(c.fd);
     c.fd = -1;
@@ -345,8 +351,9 @@ Status RunDemo(const DemoConfig& config) {
     for (Child& c : children) {
       if (!c.running) continue;
       int status = 0;
-      if (waitpid(c.pid, &status, WNOHANG) != c.pid) continue;
-      reap(c, status);
+      rusage ru{};
+      if (wait4(c.pid, &status, WNOHANG, &ru) != c.pid) continue;
+      reap(c, status, ru);
       if ((c.signal || c.exit_code) && !c.killed_by_us)
         faults.push_back({{"agent", c.id},
                           {"event", c.signal ? "crashed (signal " + std::to_string(c.signal) + ")"
@@ -400,7 +407,8 @@ Status RunDemo(const DemoConfig& config) {
     for (Child& c : children) {
       if (!c.running) continue;
       int status = 0;
-      if (waitpid(c.pid, &status, WNOHANG) == c.pid) reap(c, status);
+      rusage ru{};
+      if (wait4(c.pid, &status, WNOHANG, &ru) == c.pid) reap(c, status, ru);
       else left = true;
     }
     if (injector.running) {
@@ -420,8 +428,9 @@ Status RunDemo(const DemoConfig& config) {
     if (c.running) {
       kill(c.pid, SIGKILL);
       int status = 0;
-      waitpid(c.pid, &status, 0);
-      reap(c, status);
+      rusage ru{};
+      wait4(c.pid, &status, 0, &ru);
+      reap(c, status, ru);
     }
   if (injector.running) {
     kill(injector.pid, SIGKILL);
@@ -449,6 +458,12 @@ Status RunDemo(const DemoConfig& config) {
     entry["signal"] = c.signal;
     entry["killed_by_launcher"] = c.killed_by_us;
     entry["restarts"] = c.restarts;
+    // CPU of the whole process (frame loop, DDS and delivery threads): load-independent, unlike
+    // the frame loop's wall-clock busy time.
+    entry["cpu_s"] = c.cpu_s;
+    const int frames_run = c.summary.is_object() ? c.summary.value("frames", 0) : c.last_frame + 1;
+    entry["cpu_ms_per_frame"] = frames_run > 0 ? c.cpu_s * 1e3 / frames_run : 0.0;
+    entry["max_rss_kb"] = c.max_rss_kb;
     if (c.restarts) entry["restarted_at_frame"] = c.first_frame;
     if (c.summary.is_object()) {
       ap_fused += c.summary["ap_fused"].value("ap50", 0.0);
@@ -471,6 +486,7 @@ Status RunDemo(const DemoConfig& config) {
                  {"range_m", base.range_m},
                  {"deadline_ms", base.deadline_ms},
                  {"domain", base.domain_id},
+                 {"start_ns", base.start_ns},
                  {"wall_time_s", elapsed},
                  {"interrupted", interrupted},
                  {"timed_out", timed_out},

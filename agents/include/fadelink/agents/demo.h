@@ -3,8 +3,8 @@
 // fused and alone, rejected and stale messages), and when all are done (or after Ctrl-C, or a
 // timeout) writes <output_dir>/report.json merging the agents' summaries with what the launcher
 // saw (exit codes, signals, the faults it injected, the injector's counts). Every agent's frame
-// lines are kept in <output_dir>/agent_<i>.frames.jsonl (the soak and the fault tests read
-// them). It cleans up its children and the Fast DDS
+// lines are kept in <output_dir>/agent_<i>.frames.jsonl, each with the launcher's CLOCK_REALTIME
+// when it read the line ("wall_ns"; the soak and the fault tests read them). It cleans up its children and the Fast DDS
 // shared-memory files (/dev/shm/fastrtps_*) that no live process still uses, on every exit
 // path. A child that crashes (or is killed by --kill-agent) is recorded; the others go on.
 #pragma once
