@@ -43,6 +43,7 @@ struct DetectionOptions {
   int frames = 100;
   int connected = 2;
   std::string output = "results/bench_detection";
+  std::string compressor;  // empty: the demo's default (bev16 for the built-in BEV)
 };
 
 void Emit(const DetectionOptions& o, const Json& j) {
@@ -123,6 +124,7 @@ bool RunOne(const DetectionOptions& o, const Method& m, uint64_t seed, RunTotals
   d.agent.share = m.share;
   d.agent.policy = m.policy;
   if (m.ratio > 0) d.agent.ratio = m.ratio;
+  if (!o.compressor.empty()) d.agent.compressor_path = o.compressor;
   d.agent.deadline_ms = 300;  // this suite measures accuracy, not timeliness
   d.agent.image_frames.clear();
   std::string tag = std::string(agents::ShareModeName(m.share));
@@ -234,7 +236,7 @@ void Run(DetectionOptions o) {
     n += a[3];
     seeds_done.push_back(seed);
     per_seed.push_back({{"seed", seed}, {"ap30", a[0] / a[3]}, {"ap50", a[1] / a[3]},
-                        {"ap70", a[2] / a[3]}, {"bytes_per_frame", 0.0}, {"agents", a[3]}});
+                        {"ap70", a[2] / a[3]}, {"bytes_per_frame", 0.0}, {"agent_runs", a[3]}});
   }
   if (n > 0)
     Emit(o, {{"suite", "detection"}, {"method", "No fusion"}, {"ratio", 0.0}, {"share", "none"},
@@ -260,6 +262,8 @@ void AddDetectionSuite(CLI::App& bench) {
   cmd->add_option("--frames", o->frames, "Frames per run")->capture_default_str();
   cmd->add_option("--connected", o->connected, "Connected vehicles (plus one RSU)")->capture_default_str();
   cmd->add_option("--output", o->output, "Where the runs' reports go")->capture_default_str();
+  cmd->add_option("--compressor", o->compressor,
+                  "Channel compressor for the intermediate rows (bev16, none, FILE; default: the demo's)");
   cmd->callback([o] { Run(*o); });
 }
 
