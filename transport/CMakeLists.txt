@@ -8,6 +8,7 @@ fadelink_add_layer(transport STATIC
   src/participant.cc
   src/codec_bridge.cc
   src/security.cc
+  src/dds_entities.cc
 )
 target_link_libraries(fadelink_transport
   PUBLIC fadelink::core fadelink::codec

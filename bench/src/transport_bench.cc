@@ -141,7 +141,7 @@ int RunReceiver(const Args& a) {
   SideA side;
   Status created;
   if (a.control) {
-    auto b = ft::BareDdsEndpoint::Create(LatencyConfig(2, a.domain, k, false),
+    auto b = ft::BareDdsEndpoint::Create(LatencyConfig(2, a.domain, k, a.flow),
                                          [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
                                            std::lock_guard<std::mutex> lock(mu);
                                            ++a_n;
@@ -167,7 +167,7 @@ int RunReceiver(const Args& a) {
     if (p.ok()) side.fadelink = std::move(p).value();
     else created = p.status();
   }
-  auto bare = ft::BareDdsEndpoint::Create(LatencyConfig(2, a.domain + 1, k, false),
+  auto bare = ft::BareDdsEndpoint::Create(LatencyConfig(2, a.domain + 1, k, a.flow),
                                           [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
                                             std::lock_guard<std::mutex> lock(mu);
                                             ++bare_n;
@@ -224,13 +224,13 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool con
 
   json out = {{"suite", "transport"}, {"test", control ? "latency_control" : "latency"}, {"kind", k.name},
               {"profile", dense ? "reliable" : "sensor"},
-              {"publish", flow ? "fadelink async+flow, bare sync" : "sync"},
+              {"publish", flow ? "async+flow" : "sync"},  // both sides alike
               {"side_a", control ? "bare_dds_2" : "fadelink"}};
-  auto bare_or = ft::BareDdsEndpoint::Create(LatencyConfig(1, domain + 1, k, false), nullptr);
+  auto bare_or = ft::BareDdsEndpoint::Create(LatencyConfig(1, domain + 1, k, flow), nullptr);
   SideA side;
   Status created;
   if (control) {
-    auto b = ft::BareDdsEndpoint::Create(LatencyConfig(1, domain, k, false), nullptr);
+    auto b = ft::BareDdsEndpoint::Create(LatencyConfig(1, domain, k, flow), nullptr);
     if (b.ok()) side.bare = std::move(b).value();
     else created = b.status();
   } else {

@@ -4,6 +4,7 @@
 // socket path as between processes and the tap sees every datagram.
 #include "fadelink/transport/security.h"
 
+#include "fadelink/transport/internal/dds_entities.h"
 #include "fadelink/transport/participant.h"  // the topic names the permissions grant
 
 #include <arpa/inet.h>
@@ -241,36 +242,26 @@ class Peer {
         eprosima::fastrtps::Duration_t(0, 200000000);
     apply_status_ = ApplySecurity(security, qos);
     if (!apply_status_.ok()) return;
-    participant_ = fdds::DomainParticipantFactory::get_instance()->create_participant(
-        TestDomain(), qos);
-    if (participant_ == nullptr) return;
-    bev_type_.register_type(participant_);
-    status_type_.register_type(participant_);
-    bev_topic_ = participant_->create_topic(kBevTopic, bev_type_.get_type_name(),
-                                            fdds::TOPIC_QOS_DEFAULT);
-    status_topic_ = participant_->create_topic(kStatusTopic, status_type_.get_type_name(),
-                                               fdds::TOPIC_QOS_DEFAULT);
-    publisher_ = participant_->create_publisher(fdds::PUBLISHER_QOS_DEFAULT);
-    subscriber_ = participant_->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
+    if (!entities_.Create(static_cast<int>(TestDomain()), qos, "a test peer").ok()) return;
+    bev_topic_ = entities_.MakeTopic(bev_type_, kBevTopic);
+    status_topic_ = entities_.MakeTopic(status_type_, kStatusTopic);
   }
   ~Peer() {
-    if (participant_ != nullptr) {
-      participant_->delete_contained_entities();
-      fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
-    }
+    const bool had_participant = entities_.participant() != nullptr;
+    entities_.Destroy();  // listeners detached before they are freed
     // A participant whose creation failed keeps its id inside Fast DDS: never reuse it.
-    if (participant_ != nullptr || !apply_status_.ok()) ParticipantIds::Release(participant_id_);
+    if (had_participant || !apply_status_.ok()) ParticipantIds::Release(participant_id_);
   }
   Peer(const Peer&) = delete;
   Peer& operator=(const Peer&) = delete;
 
-  bool created() const { return participant_ != nullptr; }
+  bool created() const { return entities_.participant() != nullptr; }
   const fadelink::Status& apply_status() const { return apply_status_; }
   WireTap& tap() { return *tap_; }
 
   // Reliable, keep-all: a sample lost (or rejected) on the way is repaired by retransmission.
   bool MakeBevWriter(bool reliable = true) {
-    if (participant_ == nullptr) return false;
+    if (entities_.participant() == nullptr) return false;
     fdds::DataWriterQos qos = fdds::DATAWRITER_QOS_DEFAULT;
     qos.reliability().kind =
         reliable ? fdds::RELIABLE_RELIABILITY_QOS : fdds::BEST_EFFORT_RELIABILITY_QOS;
@@ -279,11 +270,11 @@ class Peer {
         eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE;
     qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 50000000);
     qos.data_sharing().off();
-    bev_writer_ = publisher_->create_datawriter(bev_topic_, qos);
+    bev_writer_ = entities_.MakeWriter(bev_topic_, qos);
     return bev_writer_ != nullptr;
   }
   bool MakeBevReader(Received* out, bool reliable = true) {
-    if (participant_ == nullptr) return false;
+    if (entities_.participant() == nullptr) return false;
     bev_listener_ = std::make_unique<BevListener>(out);
     fdds::DataReaderQos qos = fdds::DATAREADER_QOS_DEFAULT;
     qos.reliability().kind =
@@ -292,22 +283,22 @@ class Peer {
     qos.endpoint().history_memory_policy =
         eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE;
     qos.data_sharing().off();
-    bev_reader_ = subscriber_->create_datareader(bev_topic_, qos, bev_listener_.get());
+    bev_reader_ = entities_.MakeReader(bev_topic_, qos, bev_listener_.get());
     return bev_reader_ != nullptr;
   }
   bool MakeStatusWriter() {
-    if (participant_ == nullptr) return false;
+    if (entities_.participant() == nullptr) return false;
     fdds::DataWriterQos qos = fdds::DATAWRITER_QOS_DEFAULT;
     qos.data_sharing().off();
-    status_writer_ = publisher_->create_datawriter(status_topic_, qos);
+    status_writer_ = entities_.MakeWriter(status_topic_, qos);
     return status_writer_ != nullptr;
   }
   bool MakeStatusReader() {
-    if (participant_ == nullptr) return false;
+    if (entities_.participant() == nullptr) return false;
     status_listener_ = std::make_unique<StatusListener>();
     fdds::DataReaderQos qos = fdds::DATAREADER_QOS_DEFAULT;
     qos.data_sharing().off();
-    status_reader_ = subscriber_->create_datareader(status_topic_, qos, status_listener_.get());
+    status_reader_ = entities_.MakeReader(status_topic_, qos, status_listener_.get());
     return status_reader_ != nullptr;
   }
 
@@ -344,13 +335,11 @@ class Peer {
   std::shared_ptr<WireTap> tap_;
   int participant_id_ = ParticipantIds::Acquire();
   fadelink::Status apply_status_;
-  fdds::DomainParticipant* participant_ = nullptr;
+  fadelink::transport::internal::DdsEntities entities_;
   fdds::TypeSupport bev_type_{new fadelink::msg::SparseBevPubSubType()};
   fdds::TypeSupport status_type_{new fadelink::msg::AgentStatusPubSubType()};
   fdds::Topic* bev_topic_ = nullptr;
   fdds::Topic* status_topic_ = nullptr;
-  fdds::Publisher* publisher_ = nullptr;
-  fdds::Subscriber* subscriber_ = nullptr;
   fdds::DataWriter* bev_writer_ = nullptr;
   fdds::DataReader* bev_reader_ = nullptr;
   fdds::DataWriter* status_writer_ = nullptr;

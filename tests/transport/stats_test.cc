@@ -28,6 +28,12 @@ TEST_CASE("late and too-late thresholds follow ros2-performance", "[transport]")
   CHECK(TooLateThresholdNs(10) == 50'000'000);   // min(100 ms, 50 ms)
   CHECK(LateThresholdNs(100) == 2'000'000);      // 20 % of 10 ms
   CHECK(TooLateThresholdNs(100) == 10'000'000);
+  // Exclusive categories, as ros2-performance counts them.
+  CHECK(ClassifyLatency(5'000'000, 10) == Lateness::kOnTime);
+  CHECK(ClassifyLatency(5'000'001, 10) == Lateness::kLate);
+  CHECK(ClassifyLatency(50'000'000, 10) == Lateness::kLate);
+  CHECK(ClassifyLatency(50'000'001, 10) == Lateness::kTooLate);
+  CHECK(ClassifyLatency(3'000'000, 100) == Lateness::kLate);
 }
 
 TEST_CASE("agent stats serialise to JSON with per-link entries", "[transport]") {

@@ -31,6 +31,7 @@
 
 #include "SparseBev.h"
 #include "SparseBevPubSubTypes.h"
+#include "fadelink/transport/internal/dds_entities.h"
 
 namespace fadelink::transport {
 
@@ -327,9 +328,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
   dds::TypeSupport bev_type{new BevType(&deserialize_failures)};
   dds::TypeSupport status_type{new fadelink::msg::AgentStatusPubSubType()};
 
-  dds::DomainParticipant* participant = nullptr;
-  dds::Publisher* publisher = nullptr;
-  dds::Subscriber* subscriber = nullptr;
+  internal::DdsEntities entities;
   dds::Topic* bev_topic = nullptr;
   dds::Topic* status_topic = nullptr;
   dds::DataWriter* bev_writer = nullptr;
@@ -381,7 +380,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
   // best effort behind a flow controller, for the time the controller needs (Fast DDS has no
   // flush for best-effort writers).
   bool Flush(int64_t timeout_ns) {
-    if (participant == nullptr || bev_writer == nullptr) return true;
+    if (entities.participant() == nullptr || bev_writer == nullptr) return true;
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::nanoseconds(timeout_ns);
     if (config.bev_profile == "reliable") {
       eprosima::fastrtps::Duration_t d(static_cast<double>(timeout_ns) * 1e-9);
@@ -413,13 +412,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
     status_cv.notify_all();
     if (delivery_thread.joinable()) delivery_thread.join();
     if (status_thread.joinable()) status_thread.join();
-    if (participant != nullptr) {
-      if (bev_reader) bev_reader->set_listener(nullptr);
-      if (bev_writer) bev_writer->set_listener(nullptr);
-      participant->delete_contained_entities();
-      dds::DomainParticipantFactory::get_instance()->delete_participant(participant);
-      participant = nullptr;
-    }
+    entities.Destroy();
   }
 
   // ---- budget -------------------------------------------------------------------------------
@@ -555,8 +548,11 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
     ++ls.delivered;
     ls.payload_bytes += payload.size();
     ls.latency.Add(latency);
-    if (latency > LateThresholdNs(config.budget.frame_rate_hz)) ++ls.late;
-    if (latency > TooLateThresholdNs(config.budget.frame_rate_hz)) ++ls.too_late;
+    switch (ClassifyLatency(latency, config.budget.frame_rate_hz)) {
+      case Lateness::kLate: ++ls.late; break;
+      case Lateness::kTooLate: ++ls.too_late; break;
+      case Lateness::kOnTime: break;
+    }
   }
 
   void DeliveryLoop() {
@@ -659,58 +655,38 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
 };
 
 Status Participant::Impl::Init() {
-  auto* factory = dds::DomainParticipantFactory::get_instance();
   FADELINK_RETURN_IF_ERROR(LoadQosProfiles(config));
   dds::DomainParticipantQos pqos;
   FADELINK_RETURN_IF_ERROR(BuildParticipantQos(config, &pqos));
   FADELINK_RETURN_IF_ERROR(ApplySecurity(config.security, pqos));
-  participant = factory->create_participant(config.domain_id, pqos);
-  if (participant == nullptr) {
-    return Status(StatusCode::kUnavailable,
-                  "Fast DDS could not create a participant on domain " +
-                      std::to_string(config.domain_id) +
-                      (config.security.enabled
-                           ? " (DDS-Security refused this agent's certificate, permissions or governance)"
-                           : ""));
+  if (Status st = entities.Create(config.domain_id, pqos, "FadeLink agent " + std::to_string(config.agent_id));
+      !st.ok()) {
+    return config.security.enabled
+               ? Status(st.code(), st.message() + " (DDS-Security refused this agent's certificate, permissions or governance)")
+               : st;
   }
-  own_prefix = participant->guid().guidPrefix;
-  if (bev_type.register_type(participant) != ReturnCode_t::RETCODE_OK ||
-      status_type.register_type(participant) != ReturnCode_t::RETCODE_OK) {
-    return Status(StatusCode::kInternal, "registering the FadeLink DDS types failed");
+  own_prefix = entities.participant()->guid().guidPrefix;
+  bev_topic = entities.MakeTopic(bev_type, kBevTopic);
+  status_topic = entities.MakeTopic(status_type, kStatusTopic);
+  if (!bev_topic || !status_topic) {
+    return Status(StatusCode::kUnavailable, "Fast DDS could not register the FadeLink types or create their topics");
   }
-  bev_topic = participant->create_topic(kBevTopic, bev_type.get_type_name(), dds::TOPIC_QOS_DEFAULT);
-  status_topic = participant->create_topic(kStatusTopic, status_type.get_type_name(), dds::TOPIC_QOS_DEFAULT);
-  publisher = participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
-  subscriber = participant->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
-  if (!bev_topic || !status_topic || !publisher || !subscriber) {
-    return Status(StatusCode::kUnavailable, "Fast DDS could not create topics or publisher/subscriber");
-  }
-  const std::string wprof = "fadelink_" + config.bev_profile + "_writer";
-  const std::string rprof = "fadelink_" + config.bev_profile + "_reader";
-  dds::DataWriterQos wqos;
-  dds::DataReaderQos rqos;
-  if (publisher->get_datawriter_qos_from_profile(wprof, wqos) != ReturnCode_t::RETCODE_OK ||
-      subscriber->get_datareader_qos_from_profile(rprof, rqos) != ReturnCode_t::RETCODE_OK) {
-    return Status(StatusCode::kNotFound, "QoS profiles " + wprof + " / " + rprof + " missing in " + g_xml_path);
-  }
+  dds::DataWriterQos wqos, swqos;
+  dds::DataReaderQos rqos, srqos;
+  FADELINK_RETURN_IF_ERROR(entities.ProfileQos(config.bev_profile, &wqos, &rqos));
+  FADELINK_RETURN_IF_ERROR(entities.ProfileQos("status", &swqos, &srqos));
   if (config.flow_controller) {
     wqos.publish_mode().kind = dds::ASYNCHRONOUS_PUBLISH_MODE;
     wqos.publish_mode().flow_controller_name = kFlowControllerName;
-  }
-  dds::DataWriterQos swqos;
-  dds::DataReaderQos srqos;
-  if (publisher->get_datawriter_qos_from_profile("fadelink_status_writer", swqos) != ReturnCode_t::RETCODE_OK ||
-      subscriber->get_datareader_qos_from_profile("fadelink_status_reader", srqos) != ReturnCode_t::RETCODE_OK) {
-    return Status(StatusCode::kNotFound, "status QoS profiles missing in " + g_xml_path);
   }
   bev_history_limits = HistoryLimits(wqos, rqos);
   status_history_limits = HistoryLimits(swqos, srqos);
   const dds::StatusMask mask = dds::StatusMask::data_available() << dds::StatusMask::subscription_matched()
                                << dds::StatusMask::publication_matched();
-  bev_writer = publisher->create_datawriter(bev_topic, wqos, this, mask);
-  if (config.subscribe_bev) bev_reader = subscriber->create_datareader(bev_topic, rqos, this, mask);
-  status_writer = publisher->create_datawriter(status_topic, swqos, nullptr);
-  status_reader = subscriber->create_datareader(status_topic, srqos, this, dds::StatusMask::data_available());
+  bev_writer = entities.MakeWriter(bev_topic, wqos, this, mask);
+  if (config.subscribe_bev) bev_reader = entities.MakeReader(bev_topic, rqos, this, mask);
+  status_writer = entities.MakeWriter(status_topic, swqos);
+  status_reader = entities.MakeReader(status_topic, srqos, this, dds::StatusMask::data_available());
   if (!bev_writer || (config.subscribe_bev && !bev_reader) || !status_writer || !status_reader) {
     return Status(StatusCode::kUnavailable, "Fast DDS could not create the data writers/readers");
   }
@@ -956,9 +932,7 @@ struct BareDdsEndpoint::Impl : public dds::DataReaderListener, public dds::DataW
   ParticipantConfig config;
   OnSample on_sample;
   dds::TypeSupport type{new fadelink::msg::SparseBevPubSubType()};
-  dds::DomainParticipant* participant = nullptr;
-  dds::Publisher* publisher = nullptr;
-  dds::Subscriber* subscriber = nullptr;
+  internal::DdsEntities entities;
   dds::Topic* topic = nullptr;
   dds::DataWriter* writer = nullptr;
   dds::DataReader* reader = nullptr;
@@ -966,13 +940,7 @@ struct BareDdsEndpoint::Impl : public dds::DataReaderListener, public dds::DataW
   fadelink::msg::SparseBev tx, rx;
   std::atomic<int> readers{0}, writers{0};  // remote endpoints only
 
-  ~Impl() override {
-    if (participant == nullptr) return;
-    if (reader) reader->set_listener(nullptr);
-    if (writer) writer->set_listener(nullptr);
-    participant->delete_contained_entities();
-    dds::DomainParticipantFactory::get_instance()->delete_participant(participant);
-  }
+  ~Impl() override { entities.Destroy(); }
 
   void on_data_available(dds::DataReader* r) override {
     dds::SampleInfo info;
@@ -998,33 +966,25 @@ StatusOr<std::unique_ptr<BareDdsEndpoint>> BareDdsEndpoint::Create(const Partici
                                                                    OnSample on_sample) {
   auto impl = std::make_unique<Impl>();
   impl->config = config;
-  impl->config.flow_controller = false;
   impl->on_sample = std::move(on_sample);
   FADELINK_RETURN_IF_ERROR(LoadQosProfiles(impl->config));
   dds::DomainParticipantQos pqos;
   FADELINK_RETURN_IF_ERROR(BuildParticipantQos(impl->config, &pqos));
-  auto* factory = dds::DomainParticipantFactory::get_instance();
-  impl->participant = factory->create_participant(config.domain_id, pqos);
-  if (impl->participant == nullptr) return Status(StatusCode::kUnavailable, "bare DDS: no participant");
-  impl->own_prefix = impl->participant->guid().guidPrefix;
-  impl->type.register_type(impl->participant);
-  impl->topic = impl->participant->create_topic("rt/fadelink/bare_baseline", impl->type.get_type_name(),
-                                                dds::TOPIC_QOS_DEFAULT);
-  impl->publisher = impl->participant->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
-  impl->subscriber = impl->participant->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+  FADELINK_RETURN_IF_ERROR(impl->entities.Create(config.domain_id, pqos, "the bare DDS baseline"));
+  impl->own_prefix = impl->entities.participant()->guid().guidPrefix;
+  impl->topic = impl->entities.MakeTopic(impl->type, "rt/fadelink/bare_baseline");
+  if (!impl->topic) return Status(StatusCode::kUnavailable, "bare DDS: no topic");
   dds::DataWriterQos wqos;
   dds::DataReaderQos rqos;
-  if (!impl->topic || !impl->publisher || !impl->subscriber ||
-      impl->publisher->get_datawriter_qos_from_profile("fadelink_" + config.bev_profile + "_writer", wqos) !=
-          ReturnCode_t::RETCODE_OK ||
-      impl->subscriber->get_datareader_qos_from_profile("fadelink_" + config.bev_profile + "_reader", rqos) !=
-          ReturnCode_t::RETCODE_OK) {
-    return Status(StatusCode::kUnavailable, "bare DDS: topic or profiles unavailable");
+  FADELINK_RETURN_IF_ERROR(impl->entities.ProfileQos(config.bev_profile, &wqos, &rqos));
+  if (config.flow_controller) {  // the same second line as a Participant's BEV writer
+    wqos.publish_mode().kind = dds::ASYNCHRONOUS_PUBLISH_MODE;
+    wqos.publish_mode().flow_controller_name = kFlowControllerName;
   }
   const dds::StatusMask mask = dds::StatusMask::data_available() << dds::StatusMask::subscription_matched()
                                << dds::StatusMask::publication_matched();
-  impl->writer = impl->publisher->create_datawriter(impl->topic, wqos, impl.get(), mask);
-  impl->reader = impl->subscriber->create_datareader(impl->topic, rqos, impl.get(), mask);
+  impl->writer = impl->entities.MakeWriter(impl->topic, wqos, impl.get(), mask);
+  impl->reader = impl->entities.MakeReader(impl->topic, rqos, impl.get(), mask);
   if (!impl->writer || !impl->reader) return Status(StatusCode::kUnavailable, "bare DDS: no writer/reader");
   return std::unique_ptr<BareDdsEndpoint>(new BareDdsEndpoint(std::move(impl)));
 }

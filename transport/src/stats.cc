@@ -57,6 +57,12 @@ int64_t TooLateThresholdNs(double frame_rate_hz) {
   return static_cast<int64_t>(std::min(period_ns, 50e6));
 }
 
+Lateness ClassifyLatency(int64_t latency_ns, double frame_rate_hz) {
+  if (latency_ns > TooLateThresholdNs(frame_rate_hz)) return Lateness::kTooLate;
+  if (latency_ns > LateThresholdNs(frame_rate_hz)) return Lateness::kLate;
+  return Lateness::kOnTime;
+}
+
 LinkStats AgentStats::Total() const {
   LinkStats t;
   for (const auto& [sender, l] : links) {

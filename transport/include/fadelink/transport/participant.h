@@ -187,9 +187,10 @@ class Participant {
 namespace fadelink::transport {
 
 // The benchmark's baseline: a plain Fast DDS writer and reader of the same SparseBev type with
-// the same network config and QoS profile as a Participant (config.domain_id, network, qos_file,
-// bev_profile; synchronous publishing), on its own topic, with none of FadeLink's logic (no link
-// model, budget, statistics or delivery thread). Not for production use.
+// the same network config, QoS profile and publish mode as a Participant (config.domain_id,
+// network, qos_file, bev_profile, flow_controller: ASYNCHRONOUS behind the same flow controller
+// when set, else synchronous), on its own topic, with none of FadeLink's logic (no link model,
+// budget, statistics or delivery thread). Not for production use.
 class BareDdsEndpoint {
  public:
   // Called on Fast DDS's receive thread for every sample: sequence, sent_ns, take time, payload.

@@ -40,6 +40,12 @@ int64_t Percentile(std::vector<int64_t>& values, double q);
 int64_t LateThresholdNs(double frame_rate_hz);
 int64_t TooLateThresholdNs(double frame_rate_hz);
 
+// ros2-performance's categories are exclusive: a message over the too-late threshold is too
+// late and not late (irobot-ros/ros2-performance Tracker::scan); both still count as received
+// and in the latency distribution.
+enum class Lateness { kOnTime, kLate, kTooLate };
+Lateness ClassifyLatency(int64_t latency_ns, double frame_rate_hz);
+
 struct LinkStats {
   uint32_t sender = 0;
   uint64_t received = 0;          // delivered by DDS and valid
@@ -47,7 +53,7 @@ struct LinkStats {
   uint64_t link_dropped = 0;      // dropped by the link model (range or fading)
   uint64_t lost = 0;              // sequence gaps at DDS level (never arrived)
   uint64_t reordered = 0;         // arrived with a sequence below the highest seen
-  uint64_t late = 0, too_late = 0;
+  uint64_t late = 0, too_late = 0;  // exclusive (ClassifyLatency), of the e2e latency
   uint64_t payload_bytes = 0;     // codec bytes delivered
   uint64_t on_air_bytes = 0;      // on-air bytes of everything received from this sender
   int64_t first_stamp_ns = 0, last_stamp_ns = 0;
