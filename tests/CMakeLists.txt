@@ -62,6 +62,7 @@ add_executable(fadelink_agents_tests
   agents/bev_compressor_test.cc
   agents/detector_test.cc
   agents/agent_test.cc
+  agents/ground_truth_test.cc
   agents/commands_test.cc
   agents/inbox_test.cc
   agents/demo_test.cc

@@ -14,6 +14,9 @@
 #include <string>
 #include <thread>
 
+#include <sys/resource.h>
+#include <time.h>
+
 #include <Eigen/LU>
 #include <nlohmann/json.hpp>
 
@@ -52,9 +55,25 @@ Json StaleJson(const StaleCounts& s) {
           {"stamp_in_future", s.stamp_in_future}};
 }
 
+// CPU time of the calling thread and of the whole process (every thread), in ms.
+double ThreadCpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
+}
+double ProcessCpuMs() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return (ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) * 1e3 +
+         (ru.ru_utime.tv_usec + ru.ru_stime.tv_usec) / 1e3;
+}
+
 struct Timings {
   double lidar = 0, bev = 0, encode = 0, publish = 0, decode_warp = 0, fuse = 0, detect = 0,
          ground_truth = 0, frame = 0;
+  // CPU, not wall: the frame loop's busy stages, and the process (DDS threads included) over
+  // the frames run; comparable on a loaded machine.
+  double busy_cpu = 0, process_cpu = 0;
   int frames = 0;
   Json ToJson() const {
     const double n = std::max(1, frames);
@@ -62,7 +81,9 @@ struct Timings {
             {"encode_ms", encode / n},       {"publish_ms", publish / n},
             {"decode_warp_ms", decode_warp / n}, {"fuse_ms", fuse / n},
             {"detect_ms", detect / n},       {"ground_truth_ms", ground_truth / n},
-            {"busy_ms_per_frame", frame / n}};
+            {"busy_ms_per_frame", frame / n},
+            {"busy_cpu_ms_per_frame", busy_cpu / n},
+            {"process_cpu_ms_per_frame", process_cpu / n}};
   }
 };
 
@@ -268,7 +289,7 @@ class AgentPipeline {
         encoder_(std::move(encoder)),
         detector_(std::move(detector)),
         lidar_(config.lidar),
-        gt_lidar_(VisibilityLidar(config.lidar)),
+        visibility_(VisibilityLidar(config.lidar)),
         clock_(config.clock_offset_ns),
         inbox_(static_cast<int64_t>(config.deadline_ms * 1e6),
                static_cast<int64_t>(config.stamp_tolerance_ms * 1e6)) {}
@@ -315,7 +336,8 @@ class AgentPipeline {
   Scene scene_;
   BevEncoder encoder_;
   HeuristicDetector detector_;
-  Lidar lidar_, gt_lidar_;
+  Lidar lidar_;
+  VisibilityCounter visibility_;
   std::unique_ptr<core::SafetensorsFile> compressor_file_;
   std::unique_ptr<core::ChannelCompressor> compressor_;
   Models models_;
@@ -348,7 +370,7 @@ class AgentPipeline {
   int64_t stamp_ns_ = 0;  // when this frame's sharing started (the e2e latency origin)
   const AgentState* ego_ = nullptr;
   Eigen::Matrix4d ego_pose_ = Eigen::Matrix4d::Identity();
-  PointCloud cloud_, other_cloud_;
+  PointCloud cloud_;
   std::vector<Obstacle> obstacles_;
   BevFrame bev_;
   std::vector<uint8_t> message_;
@@ -498,21 +520,27 @@ Status AgentPipeline::Run(std::FILE* status_out, const std::atomic<bool>* stop) 
     std::filesystem::create_directories(config_.output_dir, ec);
   }
   // A restarted agent rejoins the running schedule at first_frame.
+  const double process_cpu0 = ProcessCpuMs();
   for (frame_ = config_.first_frame; frame_ < config_.frames; ++frame_) {
     if (stop && stop->load()) break;
     WaitForFrameStart();
     const auto busy0 = SteadyClock::now();
+    double cpu0 = ThreadCpuMs();
     FADELINK_RETURN_IF_ERROR(Sense());
     FADELINK_RETURN_IF_ERROR(Share());
     Targets();
     t_.frame += MsSince(busy0);
+    t_.busy_cpu += ThreadCpuMs() - cpu0;
     Receive();  // waits: not busy time
     const auto busy1 = SteadyClock::now();
+    cpu0 = ThreadCpuMs();
     Consume();
     FADELINK_RETURN_IF_ERROR(Fuse());
     FADELINK_RETURN_IF_ERROR(Detect());
     Evaluate();
     t_.frame += MsSince(busy1);
+    t_.busy_cpu += ThreadCpuMs() - cpu0;
+    t_.process_cpu = ProcessCpuMs() - process_cpu0;
     ++t_.frames;
     ++frames_done_;
     FADELINK_RETURN_IF_ERROR(Report(status_out));
@@ -638,12 +666,7 @@ void AgentPipeline::Targets() {
   if (!source_) {
     hits_.assign(scene_.frame().vehicles.size() + 64, 0);
     CountVehicleHits(cloud_, &hits_);
-    for (const AgentState& other : scene_.frame().agents) {
-      if (other.id == config_.agent_id) continue;
-      CollectObstacles(scene_, other.vehicle_id, &obstacles_);
-      gt_lidar_.Scan(other.world_from_sensor, obstacles_, 0, &other_cloud_);
-      CountVehicleHits(other_cloud_, &hits_);
-    }
+    visibility_.AddOtherAgents(scene_, *ego_, grid_, config_.gt_min_points, &hits_);
     GroundTruthInSensorFrame(scene_.frame(), *ego_, grid_, hits_, config_.gt_min_points, &gt_);
   }
   t_.ground_truth += MsSince(t0);

@@ -185,7 +185,8 @@ void Lidar::Scan(const Eigen::Matrix4d& world_from_sensor, std::span<const Obsta
       if (best == kFInf) continue;
       const float range = best / beam_cos_[b];
       if (range > max_r || range < min_r) continue;
-      const float r = range + noise * static_cast<float>(rng.Normal());
+      // Without noise the draw is skipped: same ranges, and Box-Muller is most of a scan's cost.
+      const float r = noise > 0 ? range + noise * static_cast<float>(rng.Normal()) : range;
       const float h = r * beam_cos_[b];
       out->points.push_back({h * ux, h * uy, r * beam_sin_[b]});
       out->labels.push_back(label);

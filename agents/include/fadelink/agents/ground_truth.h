@@ -28,4 +28,40 @@ void GroundTruthInSensorFrame(const SceneFrame& frame, const AgentState& ego,
                               const core::BevGrid& range, const std::vector<int>& hits,
                               int min_points, std::vector<core::Box3d>* out);
 
+// The other agents' share of the visibility count, as cheap as the result allows. The result
+// equals adding CountVehicleHits of a full Scan (with `lidar`'s options) of every other agent's
+// sensor, in agent order, as far as GroundTruthInSensorFrame can tell: a vehicle whose centre is
+// in `range` of `ego` gets a count >= min_points exactly when the full counts would give it one
+// (other counts may stay lower). Exact because only rays that can hit a still-unseen candidate
+// matter:
+//   * once every candidate (vehicle in range, not the ego's carrier, below min_points) has
+//     enough hits, the remaining sensors are not scanned;
+//   * a sensor scans only the candidates and the boxes that could occlude one of them: boxes
+//     whose angular interval from that sensor overlaps a candidate's and that start nearer than
+//     the candidate ends. Any other box is never the first hit of a ray that would otherwise hit
+//     a candidate, so removing it changes no candidate's hits.
+// Thread safety: a reusable context (scratch, one Lidar); one per thread.
+class VisibilityCounter {
+ public:
+  explicit VisibilityCounter(const LidarOptions& lidar) : lidar_(lidar) {}
+
+  // `hits` already holds the ego's own scan (CountVehicleHits); the other agents' hits are added.
+  void AddOtherAgents(const Scene& scene, const AgentState& ego, const core::BevGrid& range,
+                      int min_points, std::vector<int>* hits);
+  // Sensors scanned by the last call (for the timings).
+  int last_scans() const { return last_scans_; }
+
+ private:
+  struct Arc {  // a box seen from the current sensor
+    double center_az, lo, hi;  // angular interval [center_az + lo, center_az + hi]
+    double near, far;          // distance bounds of its footprint
+  };
+  Lidar lidar_;
+  std::vector<Obstacle> kept_;
+  std::vector<Arc> candidate_arcs_;
+  std::vector<int32_t> candidates_;
+  PointCloud cloud_;
+  int last_scans_ = 0;
+};
+
 }  // namespace fadelink::agents
