@@ -323,6 +323,10 @@ class AgentPipeline {
   // and warped into the ego frame (false: rejected).
   Status EncodeFeatures(std::vector<uint8_t>* message, codec::EncodeStats* stats);
   bool ConsumeFeatures(uint32_t sender, const Inbound& in);
+  // The heuristic detector and the images read channels 0..63 only (bev_encoder.h), so without
+  // learned fusion or head the fused map keeps just those: the same detections for a quarter of
+  // the fusion's memory traffic.
+  bool GeometryOnly() const { return !models_.faf && !models_.head && !source_; }
   // Late / early fusion (sharing.h): this agent's boxes or points as a codec payload sized to
   // the share, one received payload moved into the ego frame (false: rejected), and the
   // fusion of what arrived.
@@ -382,6 +386,7 @@ class AgentPipeline {
   codec::SparseMessage decoded_;
   SparseNeighbourWarp warper_;
   std::vector<core::SparseMap> contributions_;  // one per fused neighbour (senders_)
+  std::vector<float> narrowed_;                 // a message's rows cut to channels 0..63
   core::Tensor scattered_, scattered_mask_;     // images only
   std::vector<uint32_t> senders_;
   std::vector<double> fused_latency_ms_;  // stamp -> delivery of each fused message (soak percentiles)
@@ -706,7 +711,15 @@ bool AgentPipeline::ConsumeFeatures(uint32_t, const Inbound& in) {
   if (!decoder_->DecodeSparse(in.payload, &decoded_, /*expand=*/true).ok()) return false;
   if (decoded_.map().shape() != bev_.features.shape()) return false;
   const Eigen::Matrix4d neighbour_pose = PoseFromRowMajor(decoded_.header.meta.pose.data());
-  warper_.Run(decoded_.map(), ego_pose_, neighbour_pose, grid_, /*regrid=*/!source_,
+  core::SparseMapView map = decoded_.map();
+  if (GeometryOnly()) {  // only channels 0..63 are read after fusion: warp and fuse just those
+    narrowed_.resize(decoded_.cells.size() * bev::kGeometric);
+    for (size_t i = 0; i < decoded_.cells.size(); ++i)
+      std::copy_n(map.row(static_cast<int64_t>(i)), bev::kGeometric, narrowed_.data() + i * bev::kGeometric);
+    map.channels = bev::kGeometric;
+    map.values = narrowed_.data();
+  }
+  warper_.Run(map, ego_pose_, neighbour_pose, grid_, /*regrid=*/!source_,
               &contributions_[senders_.size()]);
   return true;
 }
@@ -786,6 +799,10 @@ Status AgentPipeline::Fuse() {
   for (size_t i = 0; i < senders_.size(); ++i) shared.push_back(contributions_[i]);
   if (models_.faf) {
     FADELINK_RETURN_IF_ERROR(models_.faf->Fuse(bev_.features, shared, &fused_));
+  } else if (GeometryOnly()) {
+    const core::ConstTensorView geometry(bev_.features.data(),
+                                         {bev::kGeometric, grid_.height(), grid_.width()});
+    FADELINK_RETURN_IF_ERROR(core::MaxFusion(geometry, shared, &fused_));
   } else {
     FADELINK_RETURN_IF_ERROR(core::MaxFusion(bev_.features, shared, &fused_));
   }
