@@ -52,7 +52,8 @@ double MsSince(SteadyClock::time_point t0) {
 Json StaleJson(const StaleCounts& s) {
   return {{"late_by_sequence", s.late_by_sequence},
           {"stamp_too_old", s.stamp_too_old},
-          {"stamp_in_future", s.stamp_in_future}};
+          {"stamp_in_future", s.stamp_in_future},
+          {"ahead_of_receiver", s.ahead_of_receiver}};
 }
 
 // CPU time of the calling thread and of the whole process (every thread), in ms.
@@ -885,7 +886,8 @@ Status AgentPipeline::Report(std::FILE* status_out) {
     line["history"] = {{"bev_unread", st.bev_history.reader_unread},
                        {"bev_unread_peak", st.bev_history.reader_unread_peak},
                        {"delivery_queue", st.delivery_queue},
-                       {"delivery_queue_peak", st.delivery_queue_peak}};
+                       {"delivery_queue_peak", st.delivery_queue_peak},
+                       {"inbox_held", inbox_.held()}};
   }
   std::fprintf(status_out, "%s\n", line.dump().c_str());
   std::fflush(status_out);

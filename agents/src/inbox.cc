@@ -14,6 +14,8 @@ void Inbox::Put(uint32_t sender, uint32_t sequence, Inbound msg, int64_t now_ns)
     ++stale_.stamp_too_old;
   } else if (static_cast<int64_t>(sequence) < next_frame_) {
     ++stale_.late_by_sequence;
+  } else if (static_cast<int64_t>(sequence) > next_frame_ + max_ahead_frames_) {
+    ++stale_.ahead_of_receiver;
   } else {
     messages_[sender][sequence] = std::move(msg);
     cv_.notify_all();
@@ -52,6 +54,13 @@ std::map<uint32_t, Inbound> Inbox::Take(int frame) {
 StaleCounts Inbox::stale() const {
   std::lock_guard<std::mutex> lock(mu_);
   return stale_;
+}
+
+size_t Inbox::held() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  size_t n = 0;
+  for (const auto& [sender, by_seq] : messages_) n += by_seq.size();
+  return n;
 }
 
 }  // namespace fadelink::agents

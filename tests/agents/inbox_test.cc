@@ -46,6 +46,30 @@ TEST_CASE("inbox: stale by stamp (too old, in the future) and by sequence, each 
   CHECK(inbox.stale().late_by_sequence == 2);
 }
 
+TEST_CASE("inbox: frames too far ahead of the receiver are dropped and counted, so it holds a bounded number",
+          "[agents][inbox]") {
+  Inbox inbox(80 * kMs, 20 * kMs, /*max_ahead_frames=*/10);
+  const int64_t now = 1'000'000 * kMs;
+  // A receiver behind its senders: they deliver frames 0..99 while it has fused nothing.
+  for (uint32_t f = 0; f < 100; ++f)
+    for (uint32_t sender : {1u, 2u}) inbox.Put(sender, f, Stamped(now), now);
+  CHECK(inbox.held() == 2 * 11);  // frames 0..10 of each sender
+  CHECK(inbox.stale().ahead_of_receiver == 2 * 89);
+  CHECK(inbox.stale().total() == 2 * 89);
+  // A sender claiming a huge sequence number is not held either.
+  inbox.Put(3, 4'000'000'000u, Stamped(now), now);
+  CHECK(inbox.held() == 22);
+  CHECK(inbox.stale().ahead_of_receiver == 2 * 89 + 1);
+  // Once frames are fused the window moves with the receiver.
+  CHECK(inbox.Take(5).size() == 2);  // frames 0..4 stale by sequence, 5 taken
+  CHECK(inbox.held() == 2 * 5);      // 6..10
+  inbox.Put(1, 16, Stamped(now), now);  // next frame 6 + 10: inside the window
+  inbox.Put(1, 17, Stamped(now), now);  // outside
+  CHECK(inbox.held() == 11);
+  CHECK(inbox.stale().ahead_of_receiver == 2 * 89 + 2);
+  CHECK(inbox.stale().late_by_sequence == 2 * 5);
+}
+
 TEST_CASE("inbox: waits for the senders of a frame or until the deadline by the given clock",
           "[agents][inbox]") {
   Inbox inbox(80 * kMs, 20 * kMs);
