@@ -3,12 +3,18 @@
 // codec landing on the ego's ground truth.
 #include "fadelink/agents/sharing.h"
 
+#include <unistd.h>
+
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 
 #include <Eigen/LU>
 #include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
 
 #include "fadelink/agents/bev_encoder.h"
+#include "fadelink/agents/demo.h"
 #include "fadelink/agents/scene.h"
 
 namespace fadelink::agents {
@@ -177,6 +183,53 @@ TEST_CASE("CoSDH demand is predicted beyond the receiver's range and behind occu
   // No receivers: nothing is in demand.
   PredictDemand(features, {}, grid, 13.0, &demand);
   for (int64_t c = 0; c < cells; ++c) CHECK(demand.data()[c] == kCosdhSupplied);
+}
+
+// Multi-process: boxes and points go through real agent processes over Fast DDS.
+TEST_CASE("late and early fusion run through agent processes within the share", "[agents][demo][multiprocess]") {
+  for (ShareMode mode : {ShareMode::kLate, ShareMode::kEarly}) {
+    const std::string dir = (std::filesystem::temp_directory_path() /
+                             ("fadelink_share_" + std::string(ShareModeName(mode)) + "_" + std::to_string(getpid())))
+                                .string();
+    std::filesystem::remove_all(dir);
+    DemoConfig d;
+    d.binary = FADELINK_AGENT_RUNNER;
+    d.live_table = false;
+    d.startup_s = 2.5;
+    d.agent.scene.seed = 3;
+    d.agent.scene.num_vehicles = 30;
+    d.agent.scene.num_connected = 2;
+    d.agent.scene.roadside_unit = true;
+    d.agent.frames = 20;
+    d.agent.deadline_ms = 300;  // a loaded machine: see demo_test.cc
+    d.agent.share = mode;
+    d.agent.image_frames = {10};  // the image path must cope without feature masks
+    d.agent.output_dir = dir;
+    REQUIRE(RunDemo(d).ok());
+    std::ifstream in(dir + "/report.json");
+    REQUIRE(in.good());
+    const auto report = nlohmann::json::parse(in);
+    REQUIRE(report["agents"].size() == 3);
+    uint64_t fused_total = 0;
+    for (const auto& a : report["agents"]) {
+      INFO(a.dump());
+      CHECK(a["exit_code"] == 0);
+      CHECK(a["share"] == std::string(ShareModeName(mode)));
+      CHECK(a["encode_failures"] == 0);
+      CHECK(a["decode_rejected"] == 0);
+      CHECK(a["transport"]["malformed_rejected"] == 0);
+      const double bytes = a["bytes_per_frame"].get<double>();
+      CHECK(bytes > 0);
+      CHECK(bytes <= a["transport"]["share_bytes"].get<double>());
+      if (mode == ShareMode::kLate) CHECK(bytes < 80 + 16 * 60);  // at most the scene's vehicles
+      for (const auto& [id, n] : a["neighbours"].items()) fused_total += n["frames_fused"].get<uint64_t>();
+      CHECK(std::filesystem::exists(dir + "/agent_" + std::to_string(a["agent"].get<int>()) + "_frame_10.png"));
+    }
+    // Late fusion's few hundred bytes arrive in time on any machine; early fusion's ~100 kB per
+    // agent fill the channel and may all be stale under load, so only late is required to fuse.
+    if (mode == ShareMode::kLate) CHECK(fused_total >= 1);
+    std::filesystem::remove_all(dir);
+  }
 }
 
 }  // namespace
