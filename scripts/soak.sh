@@ -12,8 +12,9 @@
 #    (kB/min);
 #  - per minute of frames (600 frames), over all agents: end-to-end latency p50/p95/p99 of the
 #    messages fused (stamp -> delivery, from the agents' frame lines), frames behind real time,
-#    the largest lag between agents, the DDS BEV reader backlog and the link model's delivery
-#    queue (transport history stats); then first-minute vs last-minute per agent;
+#    the largest lag between agents, the DDS BEV reader backlog, the link model's delivery
+#    queue (transport history stats) and the messages the agents hold for future frames (their
+#    inbox); then first-minute vs last-minute per agent;
 #  - per link (sender -> receiver): frames sent, dropped by the link model (range, fading),
 #    fused, and missed beyond the link model (sent - link-dropped - fused; split into never
 #    received from DDS and received but stale), with the stale causes per receiver;
@@ -150,7 +151,7 @@ start_ns = report.get("start_ns")
 minutes = {}
 def bucket(m):
     return minutes.setdefault(m, {"lat": [], "lat_by_agent": {}, "behind": {}, "lag": 0, "sched_lag": 0,
-                                  "bev_unread": 0, "delivery_queue": 0, "frames": 0})
+                                  "bev_unread": 0, "delivery_queue": 0, "inbox": 0, "frames": 0})
 for agent, ls in lines.items():
     prev_behind = 0
     for l in ls:
@@ -164,6 +165,7 @@ for agent, ls in lines.items():
         if h:
             b["bev_unread"] = max(b["bev_unread"], h.get("bev_unread_peak", h.get("bev_unread", 0)))
             b["delivery_queue"] = max(b["delivery_queue"], h.get("delivery_queue_peak", h.get("delivery_queue", 0)))
+            b["inbox"] = max(b["inbox"], h.get("inbox_held", 0))
         if start_ns and "wall_ns" in l:
             b["sched_lag"] = max(b["sched_lag"], (l["wall_ns"] - start_ns) / 1e9 * rate - l["frame"])
 # Lag between agents: per wall-clock second, the spread of the frames they had reached.
@@ -177,20 +179,21 @@ for sec, frames in per_second.items():
         b = bucket(min(frames.values()) // FRAMES_PER_MIN)
         b["lag"] = max(b["lag"], max(frames.values()) - min(frames.values()))
 print("\nPer minute of frames (all agents): latency of fused messages (stamp -> delivery), frames behind real time,\n"
-      "largest lag between agents and behind the schedule (frames), peak BEV reader backlog and delivery queue")
+      "largest lag between agents and behind the schedule (frames), peak BEV reader backlog, delivery queue and\n"
+      "messages held for future frames (inbox)")
 print(f"{'min':>3} {'msgs':>6} {'p50 ms':>7} {'p95 ms':>7} {'p99 ms':>7} {'behind':>6} {'lag':>5} {'sched':>6} "
-      f"{'bev unread':>10} {'deliv q':>7}")
+      f"{'bev unread':>10} {'deliv q':>7} {'inbox':>5}")
 per_minute = []
 for m in sorted(minutes):
     b = minutes[m]
     row = {"minute": m, "messages": len(b["lat"]), "p50_ms": pct(b["lat"], .5), "p95_ms": pct(b["lat"], .95),
            "p99_ms": pct(b["lat"], .99), "frames_behind": sum(b["behind"].values()), "lag_between_agents": b["lag"],
            "behind_schedule": b["sched_lag"], "bev_unread_peak": b["bev_unread"],
-           "delivery_queue_peak": b["delivery_queue"]}
+           "delivery_queue_peak": b["delivery_queue"], "inbox_held_max": b["inbox"]}
     per_minute.append(row)
     print(f"{m:>3} {row['messages']:>6} {row['p50_ms']:>7.1f} {row['p95_ms']:>7.1f} {row['p99_ms']:>7.1f} "
           f"{row['frames_behind']:>6} {row['lag_between_agents']:>5} {row['behind_schedule']:>6.0f} "
-          f"{row['bev_unread_peak']:>10} {row['delivery_queue_peak']:>7}")
+          f"{row['bev_unread_peak']:>10} {row['delivery_queue_peak']:>7} {row['inbox_held_max']:>5}")
 summary["per_minute"] = per_minute
 if len(minutes) >= 2:
     first, last = min(minutes), max(minutes)
@@ -265,8 +268,10 @@ if len(per_minute) >= 2:
     f, l = per_minute[0], per_minute[-1]
     grew = lambda a, b: b > max(1.5 * a, a + 4)
     check("no growth of DDS histories (last-minute peaks <= max(1.5 x, +4) the first minute's)",
-          not grew(f["bev_unread_peak"], l["bev_unread_peak"]) and not grew(f["delivery_queue_peak"], l["delivery_queue_peak"]),
-          f"BEV unread {f['bev_unread_peak']} -> {l['bev_unread_peak']}, delivery queue {f['delivery_queue_peak']} -> {l['delivery_queue_peak']}")
+          not grew(f["bev_unread_peak"], l["bev_unread_peak"]) and not grew(f["delivery_queue_peak"], l["delivery_queue_peak"])
+          and not grew(f["inbox_held_max"], l["inbox_held_max"]),
+          f"BEV unread {f['bev_unread_peak']} -> {l['bev_unread_peak']}, delivery queue {f['delivery_queue_peak']} -> "
+          f"{l['delivery_queue_peak']}, inbox {f['inbox_held_max']} -> {l['inbox_held_max']}")
     if f["messages"] and l["messages"]:
         check("latency stable (last-minute p50 and p95 at most 25 % + 2 ms above the first minute's)",
               l["p50_ms"] <= 1.25 * f["p50_ms"] + 2 and l["p95_ms"] <= 1.25 * f["p95_ms"] + 2,
