@@ -10,13 +10,14 @@
 namespace fadelink::agents {
 namespace {
 
+// Typical size and largest width of a class (the scene's size ranges, scene.h).
 struct Prior {
-  float l, w;
+  float l, w, max_w;
 };
 Prior ClassPrior(float height) {
-  if (height < 1.85f) return {4.3f, 1.8f};   // car
-  if (height < 2.7f) return {5.3f, 2.0f};    // van
-  return {8.5f, 2.45f};                      // truck
+  if (height < 1.85f) return {4.3f, 1.8f, 1.95f};   // car
+  if (height < 2.7f) return {5.3f, 2.0f, 2.1f};     // van
+  return {8.5f, 2.45f, 2.55f};                      // truck
 }
 
 }  // namespace
@@ -172,6 +173,10 @@ Status HeuristicDetector::Detect(core::ConstTensorView features, double sensor_h
     };
     grow(&len, prior.l, ax, ay);
     grow(&wid, prior.w, -ay, ax);
+    // No wider than the class allows: a fused map holds two outlines of one vehicle, each
+    // staircased and re-gridded at 0.4 m, whose union overshoots on both sides (fused boxes
+    // came out 0.37 m too wide on average, which halved fused AP70).
+    wid = std::min(wid, double{prior.max_w});
 
     core::Box3d box;
     box.x = static_cast<float>(center_x);

@@ -15,6 +15,8 @@
 //      van 5.3 x 2.0, truck 8.5 x 2.45; class from the highest sub-cell, bev::kSubHeight) by
 //      growing it away from the ego sensor; a single short face (no longer than a vehicle's
 //      width + 1 m) is taken as the vehicle's front or back, so its length runs along the ray.
+//      A box wider than the class allows (car 1.95, van 2.1, truck 2.55 m) is narrowed to that
+//      about its centre: fused maps hold two staircased outlines of one vehicle.
 //   4. Rejected: fewer than `min_subcells`, lower than 0.8 m (kerbs), longer than `max_length`
 //      or wider than `max_width` (walls, merged clutter).
 //   5. Score = (1 - exp(-n / 6)) * (0.5 + 0.5 * c) with n the component's sub-cells and c the
