@@ -30,6 +30,10 @@ const char* InjectModeName(InjectMode mode) {
   return "mixed";
 }
 
+namespace {
+constexpr int64_t kCatchUpNs = 10'000'000;
+}  // namespace
+
 StatusOr<InjectStats> RunInject(const InjectConfig& config, const std::atomic<bool>* stop) {
   if (!(config.rate_bps > 0)) return Status(StatusCode::kInvalidArgument, "inject: rate must be > 0");
   if (config.message_bytes < 16 || config.message_bytes > transport::kMaxPayloadBytes)
@@ -70,8 +74,9 @@ StatusOr<InjectStats> RunInject(const InjectConfig& config, const std::atomic<bo
       std::this_thread::sleep_for(std::chrono::nanoseconds(next_ns - now));
       now = clock.NowNs();
     }
-    // Behind schedule (a loaded machine): send at once, never in a burst to catch up.
-    next_ns = std::max(next_ns + spacing_ns, now);
+    // Behind schedule (late wake-ups on a loaded machine): catch up on at most 10 ms of sends
+    // back to back, so the average holds the rate without long bursts.
+    next_ns = std::max(next_ns + spacing_ns, now - kCatchUpNs);
     for (size_t b = 0; b < bytes.size(); b += 8) {
       const uint64_t r = rng.Next();
       for (size_t k = 0; k < 8 && b + k < bytes.size(); ++k) bytes[b + k] = static_cast<uint8_t>(r >> (8 * k));
