@@ -63,7 +63,10 @@ uint64_t LinkCount(const Json& agent, int sender, const char* key) {
 
 TEST_CASE("faults: a restarted agent rejoins the schedule and is fused again", "[agents][faults][multiprocess]") {
   const std::string dir = TempDir("restart");
-  DemoConfig d = SmallDemo(dir, 50);
+  // 60 frames: the relaunch (process start, DDS discovery; slow under ASan) rejoins at about
+  // frame 26 and still overlaps the others by 3 s.
+  constexpr int kFrames = 60;
+  DemoConfig d = SmallDemo(dir, kFrames);
   d.restart_agent = 1;
   d.restart_at_frame = 10;
   REQUIRE(RunDemo(d).ok());
@@ -80,7 +83,7 @@ TEST_CASE("faults: a restarted agent rejoins the schedule and is fused again", "
   const int first = restarted["first_frame"].get<int>();
   // Relaunched on the running schedule, at least the restart margin after the kill.
   CHECK(first > killed["at_frame"].get<int>());
-  REQUIRE(first < 50);
+  REQUIRE(first < kFrames);
 
   const Json& victim = AgentEntry(report, 1);
   INFO(victim.dump());
@@ -88,7 +91,7 @@ TEST_CASE("faults: a restarted agent rejoins the schedule and is fused again", "
   CHECK(victim["restarted_at_frame"] == first);
   CHECK(victim["exit_code"] == 0);
   CHECK(victim["signal"] == 0);
-  CHECK(victim["frames"] == 50 - first);  // the second life ran exactly the rest of the schedule
+  CHECK(victim["frames"] == kFrames - first);  // the second life ran exactly the rest of the schedule
 
   // The others went on through the restart, and fused the restarted agent's messages again:
   // frames >= first with agent 1 among the senders fused (its first life ended before the kill).
@@ -97,7 +100,7 @@ TEST_CASE("faults: a restarted agent rejoins the schedule and is fused again", "
   for (int id : {0, 2}) {
     const Json& a = AgentEntry(report, id);
     INFO(a.dump());
-    CHECK(a["frames"] == 50);
+    CHECK(a["frames"] == kFrames);
     CHECK(a["exit_code"] == 0);
     std::ifstream lines(dir + "/agent_" + std::to_string(id) + ".frames.jsonl");
     int frames_seen = 0;
@@ -111,7 +114,7 @@ TEST_CASE("faults: a restarted agent rejoins the schedule and is fused again", "
         if (f["frame"].get<int>() > last_before + 1 && f["frame"].get<int>() < first) ++fused_between;
       }
     }
-    CHECK(frames_seen == 50);
+    CHECK(frames_seen == kFrames);
   }
   CHECK(fused_after > 0);
   CHECK(fused_between == 0);
