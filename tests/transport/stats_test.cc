@@ -23,6 +23,26 @@ TEST_CASE("percentiles are nearest-rank", "[transport]") {
   CHECK(s.max_ms == Approx(1000));
 }
 
+TEST_CASE("latency recorder stays bounded: percentiles over the recent window, count/mean/max over all",
+          "[transport]") {
+  LatencyRecorder r(100);
+  r.Add(5'000'000'000);  // one early outlier, later pushed out of the window
+  for (int i = 1; i <= 1000; ++i) r.Add(i * 1'000'000LL);
+  CHECK(r.size() == 100);
+  const LatencySummary s = r.Summary();
+  CHECK(s.count == 1001);
+  CHECK(s.max_ms == Approx(5000));
+  CHECK(s.mean_ms == Approx((5000.0 + 500.5 * 1000) / 1001));
+  CHECK(s.p50_ms == Approx(950));  // the window holds 901..1000 ms
+  CHECK(s.p99_ms == Approx(999));
+  LatencyRecorder total;
+  total.Merge(r);
+  total.Merge(r);
+  CHECK(total.Summary().count == 2002);
+  CHECK(total.Summary().max_ms == Approx(5000));
+  CHECK(total.Summary().mean_ms == Approx(s.mean_ms));
+}
+
 TEST_CASE("late and too-late thresholds follow ros2-performance", "[transport]") {
   CHECK(LateThresholdNs(10) == 5'000'000);       // min(20 ms, 5 ms)
   CHECK(TooLateThresholdNs(10) == 50'000'000);   // min(100 ms, 50 ms)

@@ -416,13 +416,19 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
   }
 
   // ---- budget -------------------------------------------------------------------------------
+  // Without the link model there is no radio range: every agent heard shares the channel (and
+  // counts for the budget and for the neighbours a receiver waits for).
+  bool InRange(double distance_m) const {
+    return !config.apply_link_model || distance_m <= config.link.range_m;
+  }
+
   uint64_t ShareLocked() const {
     const int64_t now = clock->NowNs();
     size_t in_range = 0;
     std::vector<uint32_t> counts;
     for (const auto& [id, n] : neighbours) {
       if (now - n.last_heard_ns > config.neighbour_timeout_ns) continue;
-      if (GroundDistance(pose, n.pose) > config.link.range_m) continue;
+      if (!InRange(GroundDistance(pose, n.pose))) continue;
       ++in_range;
       counts.push_back(n.heard_count);
     }
@@ -434,7 +440,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
     std::vector<uint32_t> heard;
     for (const auto& [id, n] : neighbours) {
       if (now - n.last_heard_ns > config.neighbour_timeout_ns) continue;
-      if (GroundDistance(pose, n.pose) > config.link.range_m) continue;
+      if (!InRange(GroundDistance(pose, n.pose))) continue;
       if (heard.size() < kMaxNeighboursHeard) heard.push_back(id);
     }
     return heard;
@@ -482,7 +488,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
       LinkStats& ls = stats.links[header.sender];
       ls.sender = header.sender;
       const double distance = GroundDistance(pose, header.pose);
-      const bool in_range = distance <= config.link.range_m;
+      const bool in_range = InRange(distance);
       ++ls.received;
       ls.on_air_bytes += cost.on_air_bytes;
       ls.transport_latency.Add(now - header.sent_ns);
@@ -852,7 +858,7 @@ std::vector<NeighbourInfo> Participant::Neighbours() const {
   for (const auto& [id, n] : d.neighbours) {
     if (now - n.last_heard_ns > d.config.neighbour_timeout_ns) continue;
     const double dist = GroundDistance(d.pose, n.pose);
-    out.push_back({id, n.pose, dist, dist <= d.config.link.range_m, n.heard_count, n.last_heard_ns});
+    out.push_back({id, n.pose, dist, d.InRange(dist), n.heard_count, n.last_heard_ns});
   }
   return out;
 }

@@ -7,17 +7,25 @@
 namespace fadelink::transport {
 
 void LatencyRecorder::Add(int64_t latency_ns) {
-  ++seen_;
+  sum_ns_ += static_cast<double>(latency_ns);
+  max_ns_ = seen_ == 0 ? latency_ns : std::max(max_ns_, latency_ns);
   if (samples_.size() < max_samples_) {
     samples_.push_back(latency_ns);
   } else {
-    // Past the cap keep a uniform stride, replacing in a round-robin way.
-    samples_[seen_ % max_samples_] = latency_ns;
+    samples_[seen_ % max_samples_] = latency_ns;  // overwrite the oldest
   }
+  ++seen_;
 }
 
 void LatencyRecorder::Merge(const LatencyRecorder& other) {
+  // The other's whole-run count, sum and max survive even when its ring has wrapped.
+  const uint64_t seen = seen_ + other.seen_;
+  const double sum = sum_ns_ + other.sum_ns_;
+  const int64_t mx = seen_ == 0 ? other.max_ns_ : (other.seen_ == 0 ? max_ns_ : std::max(max_ns_, other.max_ns_));
   for (int64_t v : other.samples_) Add(v);
+  seen_ = seen;
+  sum_ns_ = sum;
+  max_ns_ = mx;
 }
 
 int64_t Percentile(std::vector<int64_t>& values, double q) {
@@ -36,14 +44,8 @@ LatencySummary LatencyRecorder::Summary() const {
   s.p50_ms = Percentile(v, 0.50) * 1e-6;
   s.p95_ms = Percentile(v, 0.95) * 1e-6;
   s.p99_ms = Percentile(v, 0.99) * 1e-6;
-  double sum = 0;
-  int64_t mx = v.front();
-  for (int64_t x : v) {
-    sum += static_cast<double>(x);
-    mx = std::max(mx, x);
-  }
-  s.max_ms = mx * 1e-6;
-  s.mean_ms = sum / static_cast<double>(v.size()) * 1e-6;
+  s.max_ms = max_ns_ * 1e-6;
+  s.mean_ms = sum_ns_ / static_cast<double>(seen_) * 1e-6;
   return s;
 }
 

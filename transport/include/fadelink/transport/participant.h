@@ -96,6 +96,8 @@ struct ParticipantConfig {
   std::string bev_profile = "sensor";
   NetworkConfig network;
   LinkParams link;
+  // false: deliver what DDS delivers; then there is no radio range either (every neighbour heard
+  // is in range for the share, the budget and NeighbourInfo::in_range).
   bool apply_link_model = true;
   BudgetParams budget;
   // Refuse (kResourceExhausted) a message whose on-air cost exceeds the share.

@@ -16,20 +16,24 @@ struct LatencySummary {
   double p50_ms = 0, p95_ms = 0, p99_ms = 0, max_ms = 0, mean_ms = 0;
 };
 
-// Keeps every sample (bounded: beyond max_samples, keeps a uniform stride) and summarises.
+// Summarises a latency stream in bounded memory, so an agent that runs for hours neither grows
+// nor slows (the agents summarise every frame): count, mean and max cover every sample;
+// the percentiles cover the last `max_samples` (a ring: 16,384 = 27 minutes of one 10 Hz link).
 class LatencyRecorder {
  public:
-  explicit LatencyRecorder(size_t max_samples = 1 << 20) : max_samples_(max_samples) {}
+  explicit LatencyRecorder(size_t max_samples = 1 << 14) : max_samples_(max_samples) {}
   void Add(int64_t latency_ns);
   LatencySummary Summary() const;
   void Merge(const LatencyRecorder& other);
   size_t size() const { return samples_.size(); }
-  // The kept samples in arrival order (for CDF plots and diagnostics).
+  // The kept samples (arrival order until the ring wraps), for CDF plots and diagnostics.
   const std::vector<int64_t>& samples() const { return samples_; }
 
  private:
   size_t max_samples_;
   uint64_t seen_ = 0;
+  double sum_ns_ = 0;
+  int64_t max_ns_ = 0;
   std::vector<int64_t> samples_;
 };
 
