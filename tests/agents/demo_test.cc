@@ -8,34 +8,20 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "demo_testing.h"
+
 namespace fadelink::agents {
 namespace {
 
 namespace fs = std::filesystem;
 
 DemoConfig SmallDemo(const std::string& dir) {
-  DemoConfig d;
-  d.binary = FADELINK_AGENT_RUNNER;
-  d.live_table = false;
-  d.startup_s = 2.5;
-  d.agent.scene.seed = 3;
-  d.agent.scene.num_vehicles = 30;
-  d.agent.scene.num_connected = 2;
-  d.agent.scene.roadside_unit = true;
-  d.agent.frames = 30;
-  // Generous: the test must pass on a loaded machine, where agents fall behind real time and
-  // an 80 ms deadline leaves nothing to fuse.
-  d.agent.deadline_ms = 300;
+  DemoConfig d = testing::SmallDemo(dir, 30);
   d.agent.image_frames = {20};
-  d.agent.output_dir = dir;
   return d;
 }
 
-nlohmann::json ReadReport(const std::string& dir) {
-  std::ifstream in(dir + "/report.json");
-  REQUIRE(in.good());
-  return nlohmann::json::parse(in);
-}
+nlohmann::json ReadReport(const std::string& dir) { return testing::ReadJson(dir + "/report.json"); }
 
 TEST_CASE("demo: three agent processes share, fuse and report", "[agents][demo][multiprocess]") {
   const std::string dir = (fs::temp_directory_path() / ("fadelink_demo_" + std::to_string(getpid()))).string();

@@ -13,6 +13,7 @@
 
 #include "fadelink/agents/demo.h"
 #include "fadelink/agents/inject.h"
+#include "demo_testing.h"
 
 namespace fadelink::agents {
 namespace {
@@ -20,33 +21,9 @@ namespace {
 namespace fs = std::filesystem;
 using Json = nlohmann::json;
 
-std::string TempDir(const std::string& name) {
-  const std::string dir = (fs::temp_directory_path() / ("fadelink_fault_" + name + "_" + std::to_string(getpid()))).string();
-  fs::remove_all(dir);
-  return dir;
-}
-
-// Two connected vehicles and the roadside unit, as the demo tests.
-DemoConfig SmallDemo(const std::string& dir, int frames) {
-  DemoConfig d;
-  d.binary = FADELINK_AGENT_RUNNER;
-  d.live_table = false;
-  d.startup_s = 2.5;
-  d.agent.scene.seed = 3;
-  d.agent.scene.num_vehicles = 30;
-  d.agent.scene.num_connected = 2;
-  d.agent.scene.roadside_unit = true;
-  d.agent.frames = frames;
-  d.agent.deadline_ms = 300;  // generous: the run must work on a loaded machine
-  d.agent.output_dir = dir;
-  return d;
-}
-
-Json ReadJson(const std::string& path) {
-  std::ifstream in(path);
-  REQUIRE(in.good());
-  return Json::parse(in);
-}
+std::string TempDir(const std::string& name) { return testing::FreshTempDir("fault_" + name); }
+using testing::ReadJson;
+using testing::SmallDemo;
 
 const Json& AgentEntry(const Json& report, int id) {
   for (const Json& a : report["agents"])

@@ -16,6 +16,7 @@
 #include "fadelink/agents/bev_encoder.h"
 #include "fadelink/agents/demo.h"
 #include "fadelink/agents/scene.h"
+#include "demo_testing.h"
 
 namespace fadelink::agents {
 namespace {
@@ -188,27 +189,12 @@ TEST_CASE("CoSDH demand is predicted beyond the receiver's range and behind occu
 // Multi-process: boxes and points go through real agent processes over Fast DDS.
 TEST_CASE("late and early fusion run through agent processes within the share", "[agents][demo][multiprocess]") {
   for (ShareMode mode : {ShareMode::kLate, ShareMode::kEarly}) {
-    const std::string dir = (std::filesystem::temp_directory_path() /
-                             ("fadelink_share_" + std::string(ShareModeName(mode)) + "_" + std::to_string(getpid())))
-                                .string();
-    std::filesystem::remove_all(dir);
-    DemoConfig d;
-    d.binary = FADELINK_AGENT_RUNNER;
-    d.live_table = false;
-    d.startup_s = 2.5;
-    d.agent.scene.seed = 3;
-    d.agent.scene.num_vehicles = 30;
-    d.agent.scene.num_connected = 2;
-    d.agent.scene.roadside_unit = true;
-    d.agent.frames = 20;
-    d.agent.deadline_ms = 300;  // a loaded machine: see demo_test.cc
+    const std::string dir = testing::FreshTempDir("share_" + std::string(ShareModeName(mode)));
+    DemoConfig d = testing::SmallDemo(dir, 20);
     d.agent.share = mode;
     d.agent.image_frames = {10};  // the image path must cope without feature masks
-    d.agent.output_dir = dir;
     REQUIRE(RunDemo(d).ok());
-    std::ifstream in(dir + "/report.json");
-    REQUIRE(in.good());
-    const auto report = nlohmann::json::parse(in);
+    const auto report = testing::ReadJson(dir + "/report.json");
     REQUIRE(report["agents"].size() == 3);
     uint64_t fused_total = 0;
     for (const auto& a : report["agents"]) {
