@@ -1,6 +1,8 @@
-// GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics
-// (_mm512_undefined_ps) when Eigen's packet math is inlined here.
+// GCC 12 reports a false -Wmaybe-uninitialized / -Wuninitialized inside its own AVX-512
+// intrinsics (_mm512_undefined_ps initialises __Y from itself) when Eigen's packet math
+// (ptranspose) is inlined here.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 
 #include "fadelink/core/ops.h"
 
