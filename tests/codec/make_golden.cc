@@ -1,6 +1,7 @@
-// Writes the golden format-v1 messages and their manifest (tests/testdata/codec). Not a test:
-// run it only to add messages for a new format version; the v1 files must stay as committed and
-// decode forever (golden_test.cc checks them).
+// Writes the golden format-v1 messages and their manifests (tests/testdata/codec): BEV
+// ("FLNK", golden_v1.json), object lists ("FLOB", golden_objects_v1.json) and point clouds
+// ("FLPC", golden_points_v1.json). Not a test: run it only to add messages for a new format
+// version; the v1 files must stay as committed and decode forever (golden_test.cc checks them).
 //   fadelink_codec_make_golden <output dir>
 #include <cstdio>
 #include <fstream>
@@ -11,6 +12,7 @@
 #include "codec_internal.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/compressor.h"
+#include "golden_payloads.h"
 #include "test_util.h"
 
 namespace fc = fadelink::codec;
@@ -49,12 +51,80 @@ nlohmann::json Describe(const std::string& file, const std::vector<uint8_t>& byt
   return j;
 }
 
-void Write(const std::string& dir, const std::string& file, const std::vector<uint8_t>& bytes,
-           nlohmann::json* manifest) {
+void Save(const std::string& dir, const std::string& file, const std::vector<uint8_t>& bytes) {
   std::ofstream(dir + "/" + file, std::ios::binary)
       .write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
-  manifest->push_back(Describe(file, bytes));
   std::printf("%-28s %6zu bytes\n", file.c_str(), bytes.size());
+}
+
+void Write(const std::string& dir, const std::string& file, const std::vector<uint8_t>& bytes,
+           nlohmann::json* manifest) {
+  Save(dir, file, bytes);
+  manifest->push_back(Describe(file, bytes));
+}
+
+void Fail(const std::string& file, const fadelink::Status& st) {
+  std::fprintf(stderr, "%s: %s\n", file.c_str(), st.ToString().c_str());
+  std::exit(1);
+}
+
+// Saves an object list or point cloud; its manifest entry starts with the file and sender.
+nlohmann::json SavePayload(const std::string& dir, const std::string& file,
+                           const std::vector<uint8_t>& bytes, const fc::SenderMeta& m) {
+  Save(dir, file, bytes);
+  return {{"file", file}, {"bytes", bytes.size()}, {"sender_id", m.sender_id},
+          {"frame_seq", m.frame_seq}, {"timestamp_ns", m.timestamp_ns}, {"pose", m.pose}};
+}
+
+// The object lists (golden_objects_v1.json): encoder stats and every decoded box.
+nlohmann::json WriteObjectLists(const std::string& dir) {
+  nlohmann::json manifest = nlohmann::json::array();
+  for (const auto& g : fadelink::codec::testing::GoldenObjectLists()) {
+    std::vector<uint8_t> bytes;
+    fc::ObjectListStats st;
+    fadelink::Status s = fc::EncodeObjectList(g.boxes, g.classes, g.meta, g.options, &bytes, &st);
+    fc::ObjectListMessage msg;
+    if (s.ok()) s = fc::DecodeObjectList(bytes, &msg);
+    if (!s.ok()) Fail(g.file, s);
+    nlohmann::json j = SavePayload(dir, g.file, bytes, msg.meta);
+    j["candidates"] = st.candidates;
+    j["budget_limited"] = st.budget_limited;
+    j["objects"] = nlohmann::json::array();
+    for (size_t i = 0; i < msg.boxes.size(); ++i) {
+      const fadelink::core::Box3d& b = msg.boxes[i];
+      j["objects"].push_back({{"x", b.x}, {"y", b.y}, {"z", b.z}, {"l", b.l}, {"w", b.w},
+                              {"h", b.h}, {"yaw", b.yaw}, {"score", b.score},
+                              {"class", fc::ObjectClassName(msg.classes[i])}});
+    }
+    manifest.push_back(std::move(j));
+  }
+  return manifest;
+}
+
+// The point clouds (golden_points_v1.json): header, encoder stats and the decoded points.
+nlohmann::json WritePointClouds(const std::string& dir) {
+  nlohmann::json manifest = nlohmann::json::array();
+  fc::PointCloudEncoder enc;
+  fc::PointCloudDecoder dec;
+  for (const auto& g : fadelink::codec::testing::GoldenPointClouds()) {
+    std::vector<uint8_t> bytes;
+    fc::PointCloudStats st;
+    fc::PointCloudHeader h;
+    std::vector<float> xyz;
+    fadelink::Status s = enc.Encode(g.xyz, g.meta, g.options, &bytes, &st);
+    if (s.ok()) s = dec.Decode(bytes, &h, &xyz);
+    if (!s.ok()) Fail(g.file, s);
+    nlohmann::json j = SavePayload(dir, g.file, bytes, h.meta);
+    j["zstd"] = h.zstd;
+    j["scan_points"] = h.scan_points;
+    j["points"] = h.points;
+    j["body_bytes"] = h.body_bytes;
+    j["unsendable"] = st.unsendable;
+    j["budget_limited"] = st.budget_limited;
+    j["xyz"] = xyz;  // float -> double is exact
+    manifest.push_back(std::move(j));
+  }
+  return manifest;
 }
 
 std::vector<uint8_t> Encode(const fc::EncoderOptions& o, const fc::EncodeInput& in,
@@ -170,5 +240,7 @@ int main(int argc, char** argv) {
     Write(dir, "v1_raw_u32.flnk", bytes, &manifest);
   }
   std::ofstream(dir + "/golden_v1.json") << manifest.dump(1) << "\n";
+  std::ofstream(dir + "/golden_objects_v1.json") << WriteObjectLists(dir).dump(1) << "\n";
+  std::ofstream(dir + "/golden_points_v1.json") << WritePointClouds(dir).dump(1) << "\n";
   return 0;
 }

@@ -23,21 +23,7 @@ SenderMeta Meta() {
   return m;
 }
 
-std::vector<core::Box3d> Boxes(int n, uint64_t seed = 3) {
-  testing::Lcg rng(seed);
-  std::vector<core::Box3d> boxes(n);
-  for (auto& b : boxes) {
-    b.x = 280.0f * rng.Uniform() - 140.0f;
-    b.y = 76.0f * rng.Uniform() - 38.0f;
-    b.z = -1.0f + rng.Uniform();
-    b.l = 3.5f + 5.0f * rng.Uniform();
-    b.w = 1.6f + rng.Uniform();
-    b.h = 1.4f + 2.0f * rng.Uniform();
-    b.yaw = 12.0f * rng.Uniform() - 6.0f;  // beyond +-pi: the encoder wraps
-    b.score = rng.Uniform();
-  }
-  return boxes;
-}
+std::vector<core::Box3d> Boxes(int n, uint64_t seed = 3) { return testing::RandomBoxes(n, seed); }
 
 double AngleDiff(double a, double b) { return std::fabs(std::remainder(a - b, 2 * M_PI)); }
 

@@ -24,19 +24,8 @@ SenderMeta Meta() {
   return m;
 }
 
-// A scan-like cloud: smooth in scan order (rings), ground at z = -1.9, some points above.
-std::vector<float> Cloud(size_t n, uint64_t seed = 5) {
-  testing::Lcg rng(seed);
-  std::vector<float> xyz(3 * n);
-  for (size_t i = 0; i < n; ++i) {
-    const double az = 2 * M_PI * static_cast<double>(i % 1800) / 1800.0;
-    const double r = 5.0 + 3.0 * static_cast<double>(i / 1800) + 0.02 * rng.Uniform();
-    xyz[3 * i] = static_cast<float>(r * std::cos(az));
-    xyz[3 * i + 1] = static_cast<float>(r * std::sin(az));
-    xyz[3 * i + 2] = (i % 7 == 0) ? 0.5f * rng.Uniform() : -1.9f + 0.02f * rng.Uniform();
-  }
-  return xyz;
-}
+// A scan-like cloud: rings of 1800 points, ground at z = -1.9, some points above.
+std::vector<float> Cloud(size_t n, uint64_t seed = 5) { return testing::RingCloud(n, seed, 1800); }
 
 void Reseal(std::vector<uint8_t>* m) {
   const size_t n = m->size() - kPayloadChecksumSize;

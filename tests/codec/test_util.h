@@ -3,11 +3,13 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
+#include "fadelink/core/detection.h"
 #include "fadelink/core/tensor.h"
 
 namespace fadelink::codec::testing {
@@ -70,6 +72,39 @@ inline MessageMeta MakeMeta(int h, int w) {
   meta.pose = {0.f, -1.f, 0.f, 10.5f, 1.f, 0.f, 0.f, -3.25f, 0.f, 0.f, 1.f, 1.5f, 0.f, 0.f, 0.f, 1.f};
   meta.grid = SmallGrid(h, w);
   return meta;
+}
+
+// Boxes of cars to trucks on a 280 x 76 m road, yaw beyond +-pi (the object list wraps it),
+// scores in [0, 1).
+inline std::vector<core::Box3d> RandomBoxes(int n, uint64_t seed) {
+  Lcg rng(seed);
+  std::vector<core::Box3d> boxes(n);
+  for (auto& b : boxes) {
+    b.x = 280.0f * rng.Uniform() - 140.0f;
+    b.y = 76.0f * rng.Uniform() - 38.0f;
+    b.z = -1.0f + rng.Uniform();
+    b.l = 3.5f + 5.0f * rng.Uniform();
+    b.w = 1.6f + rng.Uniform();
+    b.h = 1.4f + 2.0f * rng.Uniform();
+    b.yaw = 12.0f * rng.Uniform() - 6.0f;
+    b.score = rng.Uniform();
+  }
+  return boxes;
+}
+
+// A scan-like cloud of n points (x y z each): rings of `per_ring` points 3 m apart from 5 m out,
+// smooth in scan order; ground at z = -1.9 except every 7th point, which is up to 0.5 m high.
+inline std::vector<float> RingCloud(size_t n, uint64_t seed, size_t per_ring) {
+  Lcg rng(seed);
+  std::vector<float> xyz(3 * n);
+  for (size_t i = 0; i < n; ++i) {
+    const double az = 2 * M_PI * static_cast<double>(i % per_ring) / static_cast<double>(per_ring);
+    const double r = 5.0 + 3.0 * static_cast<double>(i / per_ring) + 0.02 * rng.Uniform();
+    xyz[3 * i] = static_cast<float>(r * std::cos(az));
+    xyz[3 * i + 1] = static_cast<float>(r * std::sin(az));
+    xyz[3 * i + 2] = (i % 7 == 0) ? 0.5f * rng.Uniform() : -1.9f + 0.02f * rng.Uniform();
+  }
+  return xyz;
 }
 
 // One random edit of a message for the payload mutation loops: flip a bit, overwrite a byte of
