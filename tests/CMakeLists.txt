@@ -83,7 +83,7 @@ catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABE
 
 # Transport: unit tests plus multi-process tests that spawn fadelink_transport_peer.
 add_executable(fadelink_transport_peer transport/peer_main.cc)
-target_link_libraries(fadelink_transport_peer PRIVATE fadelink::transport fadelink::options
+target_link_libraries(fadelink_transport_peer PRIVATE fadelink::transport fadelink::idl fadelink::options
   CLI11::CLI11 nlohmann_json::nlohmann_json)
 add_executable(fadelink_transport_tests
   transport/link_model_test.cc

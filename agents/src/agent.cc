@@ -93,7 +93,8 @@ Json ApJson(const core::ApEvaluator& ap) {
           {"ap50", ap.AveragePrecision(1)},
           {"ap70", ap.AveragePrecision(2)},
           {"ground_truth", ap.ground_truth_count()},
-          {"detections", ap.detection_count()}};
+          {"detections", ap.detection_count()},
+          {"score_bins", ap.score_bins()}};
 }
 
 transport::Pose ToTransportPose(const Eigen::Matrix4d& m) {
@@ -396,7 +397,10 @@ class AgentPipeline {
   std::vector<int> hits_;
 
   // The run.
-  core::ApEvaluator ap_fused_, ap_alone_;
+  // Score bins keep the run's AP in fixed memory (an agent may run for hours; the exact
+  // evaluator keeps 7 B per detection): bins 6e-5 wide, 256 KB per evaluator.
+  static constexpr int kApScoreBins = 1 << 14;
+  core::ApEvaluator ap_fused_{{0.3, 0.5, 0.7}, kApScoreBins}, ap_alone_{{0.3, 0.5, 0.7}, kApScoreBins};
   Timings t_;
   std::map<uint32_t, int> last_frame_from_;  // neighbour -> last frame fused from it
   std::map<uint32_t, uint64_t> fused_from_;  // neighbour -> frames fused

@@ -95,9 +95,9 @@ json Lat(const ft::LatencySummary& s) {
   return {{"n", s.count}, {"p50_ms", s.p50_ms}, {"p95_ms", s.p95_ms}, {"p99_ms", s.p99_ms}};
 }
 
-json SamplesMs(const ft::LatencyRecorder& r) {
+json SamplesMs(const std::vector<int64_t>& samples) {
   json out = json::array();
-  for (int64_t v : r.samples()) out.push_back(std::round(v * 1e-3) / 1e3);
+  for (int64_t v : samples) out.push_back(std::round(v * 1e-3) / 1e3);
   return out;
 }
 
@@ -133,7 +133,8 @@ struct SideA {
 int RunReceiver(const Args& a) {
   const Kind k = KindByName(a.kind);
   std::mutex mu;
-  ft::LatencyRecorder a_lat, a_e2e, bare_lat;
+  // Raw samples (a few hundred per run) for exact percentiles and the CDF plots.
+  std::vector<int64_t> a_lat, a_e2e, bare_lat;
   size_t a_n = 0, bare_n = 0, decoded = 0, decode_errors = 0;
   fc::Decoder decoder;
   fc::SparseMessage sparse;
@@ -145,7 +146,7 @@ int RunReceiver(const Args& a) {
                                          [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
                                            std::lock_guard<std::mutex> lock(mu);
                                            ++a_n;
-                                           if (seq >= kWarmupMessages) a_lat.Add(taken - sent);
+                                           if (seq >= kWarmupMessages) a_lat.push_back(taken - sent);
                                          });
     if (b.ok()) side.bare = std::move(b).value();
     else created = b.status();
@@ -159,8 +160,8 @@ int RunReceiver(const Args& a) {
       ++a_n;
       if (r.header.sequence >= kWarmupMessages) {
         // Transport: what the participant records (sent -> DDS take); e2e: encode start -> decoded.
-        a_lat.Add(r.dds_arrival_ns - r.header.sent_ns);
-        a_e2e.Add(done - r.header.stamp_ns);
+        a_lat.push_back(r.dds_arrival_ns - r.header.sent_ns);
+        a_e2e.push_back(done - r.header.stamp_ns);
       }
     };
     auto p = ft::Participant::Create(cfg);
@@ -171,7 +172,7 @@ int RunReceiver(const Args& a) {
                                           [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
                                             std::lock_guard<std::mutex> lock(mu);
                                             ++bare_n;
-                                            if (seq >= kWarmupMessages) bare_lat.Add(taken - sent);
+                                            if (seq >= kWarmupMessages) bare_lat.push_back(taken - sent);
                                           });
   if (!created.ok() || !bare.ok()) {
     std::fprintf(stderr, "receiver: %s %s\n", created.ToString().c_str(), bare.status().ToString().c_str());
@@ -188,10 +189,10 @@ int RunReceiver(const Args& a) {
   }
   if (side.fadelink) side.fadelink->Drain(2'000'000'000);
   std::lock_guard<std::mutex> lock(mu);
-  json j = {{"a_transport", Lat(a_lat.Summary())}, {"a_received", a_n},       {"bare", Lat(bare_lat.Summary())},
+  json j = {{"a_transport", Lat(ft::SummarizeSamples(a_lat))}, {"a_received", a_n},       {"bare", Lat(ft::SummarizeSamples(bare_lat))},
             {"bare_received", bare_n},             {"decoded", decoded},      {"decode_errors", decode_errors},
             {"cpu_ms_per_message", (CpuSeconds() - cpu0) * 1e3 / static_cast<double>(std::max<size_t>(1, a_n + bare_n))}};
-  if (!a.control) j["a_e2e"] = Lat(a_e2e.Summary());
+  if (!a.control) j["a_e2e"] = Lat(ft::SummarizeSamples(a_e2e));
   if (a.samples) {
     j["bare"]["samples_ms"] = SamplesMs(bare_lat);
     j["a_transport"]["samples_ms"] = SamplesMs(a_lat);

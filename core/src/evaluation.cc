@@ -1,18 +1,31 @@
 #include "fadelink/core/evaluation.h"
 
 #include <algorithm>
+#include <cmath>
 #include <numeric>
 #include <string>
 
 namespace fadelink::core {
 
-ApEvaluator::ApEvaluator(std::vector<double> iou_thresholds)
-    : thresholds_(std::move(iou_thresholds)), true_pos_(thresholds_.size()) {}
+ApEvaluator::ApEvaluator(std::vector<double> iou_thresholds, int score_bins)
+    : thresholds_(std::move(iou_thresholds)), score_bins_(std::max(score_bins, 0)) {
+  FADELINK_CHECK(score_bins >= 0, "score bins must be >= 0");
+  if (score_bins_ == 0) {
+    true_pos_.resize(thresholds_.size());
+  } else {
+    // Zero-filled now: the evaluator's resident memory does not change during the run.
+    bin_count_.assign(static_cast<size_t>(score_bins_), 0);
+    bin_true_pos_.assign(thresholds_.size(), std::vector<uint32_t>(static_cast<size_t>(score_bins_), 0));
+  }
+}
 
 void ApEvaluator::Reset() {
   scores_.clear();
   for (auto& tp : true_pos_) tp.clear();
+  std::fill(bin_count_.begin(), bin_count_.end(), 0);
+  for (auto& tp : bin_true_pos_) std::fill(tp.begin(), tp.end(), 0);
   gt_count_ = 0;
+  detection_count_ = 0;
 }
 
 void ApEvaluator::AddFrame(std::span<const Box3d> detections,
@@ -31,6 +44,14 @@ void ApEvaluator::AddFrame(std::span<const Box3d> detections,
       iou[r * g + k] = RotatedBevIou(detections[order[r]], ground_truth[k]);
     }
   }
+  std::vector<size_t> bins;
+  if (score_bins_ > 0) {
+    for (int i : order) {
+      const double b = std::floor(static_cast<double>(detections[i].score) * score_bins_);
+      bins.push_back(static_cast<size_t>(std::clamp(b, 0.0, static_cast<double>(score_bins_ - 1))));
+      ++bin_count_[bins.back()];
+    }
+  }
   for (size_t t = 0; t < thresholds_.size(); ++t) {
     std::vector<uint8_t> taken(g, 0);
     for (size_t r = 0; r < order.size(); ++r) {
@@ -42,15 +63,38 @@ void ApEvaluator::AddFrame(std::span<const Box3d> detections,
       }
       const bool tp = best >= 0 && !(iou[r * g + best] < thresholds_[t]);
       if (tp) taken[best] = 1;
-      true_pos_[t].push_back(tp ? 1 : 0);
+      if (score_bins_ > 0) bin_true_pos_[t][bins[r]] += tp ? 1 : 0;
+      else true_pos_[t].push_back(tp ? 1 : 0);
     }
   }
-  for (int i : order) scores_.push_back(detections[i].score);
+  if (score_bins_ == 0) {
+    for (int i : order) scores_.push_back(detections[i].score);
+  }
+  detection_count_ += static_cast<int64_t>(order.size());
+}
+
+double ApEvaluator::BinnedAveragePrecision(size_t i) const {
+  // VOC AP = sum over recall steps of step * (precision made monotone from the right). From
+  // the lowest bin up, the curve is walked from its end: the bins at and above b hold
+  // tp_above TPs of n_above detections, and a bin's step is tp_b / #GT.
+  const std::vector<uint32_t>& tp = bin_true_pos_[i];
+  int64_t tp_above = 0, n_above = 0;
+  for (size_t b = 0; b < bin_count_.size(); ++b) tp_above += tp[b], n_above += bin_count_[b];
+  double ap = 0.0, best_precision = 0.0;
+  for (size_t b = 0; b < bin_count_.size(); ++b) {
+    if (bin_count_[b] == 0) continue;
+    best_precision = std::max(best_precision, static_cast<double>(tp_above) / static_cast<double>(n_above));
+    ap += static_cast<double>(tp[b]) / static_cast<double>(gt_count_) * best_precision;
+    tp_above -= tp[b];
+    n_above -= bin_count_[b];
+  }
+  return ap;
 }
 
 double ApEvaluator::AveragePrecision(size_t i) const {
   FADELINK_CHECK(i < thresholds_.size(), "AP threshold index out of range");
   if (gt_count_ == 0) return 0.0;
+  if (score_bins_ > 0) return BinnedAveragePrecision(i);
   std::vector<int> order(scores_.size());
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(),

@@ -1,6 +1,8 @@
 #include "fadelink/core/evaluation.h"
 
 #include <catch2/catch.hpp>
+#include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "model_golden.h"
@@ -39,6 +41,69 @@ TEST_CASE("AP evaluator reproduces the Python VOC AP exactly", "[core][model]") 
   CHECK(want[0] > want[2]);  // the data is not degenerate
   CHECK(*eval.AveragePrecisionAt(0.5) == want[1]);
   CHECK(eval.AveragePrecisionAt(0.6).status().code() == StatusCode::kNotFound);
+}
+
+TEST_CASE("AP evaluator with score bins equals the exact AP when no two detections share a bin",
+          "[core][model]") {
+  auto file = testing::OpenGolden("ap.safetensors");
+  const int frames = std::stoi(file->metadata().at("frames"));
+  ApEvaluator exact, fine({0.3, 0.5, 0.7}, 1 << 20), coarse({0.3, 0.5, 0.7}, 4);
+  int serial = 0;
+  for (int f = 0; f < frames; ++f) {
+    const std::string p = "input.frame" + std::to_string(f) + ".";
+    std::vector<float> scores = testing::ReadValues(*file, p + "score");
+    // The reference data has deliberate score ties; separate them by more than a fine bin.
+    for (float& sc : scores) sc = std::min(1.0f, sc + static_cast<float>(++serial) * 2e-6f);
+    const auto det = Boxes(testing::ReadValues(*file, p + "det"), &scores);
+    const auto gt = Boxes(testing::ReadValues(*file, p + "gt"), nullptr);
+    for (ApEvaluator* e : {&exact, &fine, &coarse}) e->AddFrame(det, gt);
+  }
+  CHECK(fine.detection_count() == exact.detection_count());
+  CHECK(fine.ground_truth_count() == exact.ground_truth_count());
+  for (size_t i = 0; i < 3; ++i) {
+    CAPTURE(i, fine.AveragePrecision(i), coarse.AveragePrecision(i), exact.AveragePrecision(i));
+    CHECK(fine.AveragePrecision(i) == Approx(exact.AveragePrecision(i)).margin(1e-12));
+    // Four bins lump most detections together: still an AP, but not the exact one.
+    CHECK(coarse.AveragePrecision(i) >= 0.0);
+    CHECK(coarse.AveragePrecision(i) <= 1.0);
+  }
+  CHECK(std::abs(coarse.AveragePrecision(0) - exact.AveragePrecision(0)) > 1e-4);
+}
+
+TEST_CASE("AP evaluator with score bins treats a bin as tied scores", "[core][model]") {
+  const Box3d car{0, 0, -1, 4, 2, 1.5f, 0, 0};
+  Box3d other = car, tp = car, fp = car;
+  other.x = 20;
+  fp.x = 40;  // matches nothing
+  const Box3d gt[] = {car, other};
+  // FP at 0.61 above TP at 0.6: exact rec [0, 0.5], prec [0, 0.5] -> AP 0.25.
+  tp.score = 0.6f;
+  fp.score = 0.61f;
+  const Box3d dets[] = {tp, fp};
+  ApEvaluator exact, same_bin({0.5}, 10), own_bins({0.5}, 100);
+  for (ApEvaluator* e : {&exact, &same_bin, &own_bins}) e->AddFrame(dets, gt);
+  CHECK(exact.AveragePrecision(0) == Approx(0.25));
+  CHECK(own_bins.AveragePrecision(0) == Approx(0.25));
+  // One bin [0.6, 0.7): one step to recall 0.5 at precision 1/2.
+  CHECK(same_bin.AveragePrecision(0) == Approx(0.25));
+  // TP above FP in one bin: exact 0.5, binned the bin's precision 1/2 -> 0.25.
+  tp.score = 0.65f;
+  const Box3d dets2[] = {tp, fp};
+  ApEvaluator exact2, same_bin2({0.5}, 10);
+  exact2.AddFrame(dets2, gt);
+  same_bin2.AddFrame(dets2, gt);
+  CHECK(exact2.AveragePrecision(0) == Approx(0.5));
+  CHECK(same_bin2.AveragePrecision(0) == Approx(0.25));
+  // Scores outside [0, 1] land in the end bins; Reset empties the bins.
+  Box3d high = car;
+  high.score = 1.5f;
+  const Box3d one[] = {high};
+  same_bin2.Reset();
+  CHECK(same_bin2.detection_count() == 0);
+  CHECK(same_bin2.AveragePrecision(0) == 0.0);
+  same_bin2.AddFrame(one, gt);
+  CHECK(same_bin2.detection_count() == 1);
+  CHECK(same_bin2.AveragePrecision(0) == Approx(0.5));
 }
 
 TEST_CASE("AP evaluator on hand-made frames", "[core][model]") {

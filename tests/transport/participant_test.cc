@@ -258,6 +258,31 @@ TEST_CASE("garbage on the topic is rejected and counted while the receiver keeps
   CHECK(U(rx, "mismatches") == 0);
 }
 
+TEST_CASE("a flood of made-up sender ids is refused beyond the sender table and nothing real is lost",
+          "[transport][multiprocess]") {
+  ShmCleanup shm;
+  const int domain = TestDomain(9), frames = 10, spoofed = 100;
+  std::vector<Child> kids;
+  kids.push_back(Spawn(PeerArgs(1, domain, 2, frames, 0.0, {"--spoof-senders", std::to_string(spoofed)}), "s0"));
+  kids.push_back(Spawn(PeerArgs(2, domain, 2, frames, 5.0, {"--no-link-model"}), "s1"));
+  const auto results = Collect(kids, 40);
+  REQUIRE(results.size() == 2);
+  const json& rx = results[1];
+  INFO(rx.dump());
+  REQUIRE(rx.is_object());
+  CHECK(U(results[0], "garbage_sent") == static_cast<uint64_t>(spoofed));
+  // The table holds the real sender and 63 made-up ones; the rest were refused (a few of
+  // the best-effort samples may be lost on the way, none evicted: all were heard just now).
+  CHECK(rx["links"].size() == fadelink::transport::kMaxTrackedSenders);
+  CHECK(U(rx, "senders_refused") >= spoofed - 63 - 5);
+  CHECK(U(rx, "senders_refused") <= spoofed - 63);
+  CHECK(U(rx, "senders_evicted") == 0);
+  CHECK(U(rx, "malformed_rejected") == 0);
+  CHECK(rx["intact"]["1"].get<uint64_t>() == static_cast<uint64_t>(frames));
+  CHECK(rx["intact"].size() <= fadelink::transport::kMaxTrackedSenders);
+  CHECK(U(rx, "mismatches") == 0);
+}
+
 namespace {
 
 int Sh(const std::string& cmd) {

@@ -14,14 +14,18 @@
 #include "fadelink/codec/codec.h"
 #include "fadelink/transport/codec_bridge.h"
 #include "fadelink/transport/participant.h"
+#include "SparseBevPubSubTypes.h"
 #include "peer_payload.h"
 
 namespace ft = fadelink::transport;
 
+// Made-up senders (--spoof-senders) count from here; the real peers' ids are below.
+constexpr uint32_t kSpoofedSenderBase = 10000;
+
 int main(int argc, char** argv) {
   CLI::App app{"FadeLink transport test peer"};
   uint32_t id = 0;
-  int domain = 0, agents = 2, frames = 20, garbage = 0;
+  int domain = 0, agents = 2, frames = 20, garbage = 0, spoof_senders = 0;
   double rate = 10, x = 0, y = 0, fixed_bytes = 0, discovery_s = 15, linger_s = 5;
   std::string profile = "sensor";
   std::vector<std::string> interfaces = {"127.0.0.1"}, peers = {"127.0.0.1"};
@@ -38,6 +42,8 @@ int main(int argc, char** argv) {
   app.add_option("--interface", interfaces);
   app.add_option("--peer", peers);
   app.add_option("--garbage", garbage, "publish this many malformed samples before the frames");
+  app.add_option("--spoof-senders", spoof_senders,
+                 "publish one well-formed sample from each of this many made-up sender ids first");
   app.add_option("--discovery-timeout", discovery_s);
   app.add_option("--linger", linger_s);
   app.add_flag("--shm", shm);
@@ -103,6 +109,22 @@ int main(int argc, char** argv) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
 
+  // Valid samples (peer payloads) claiming sender ids kSpoofedSenderBase, + 1, ...
+  fadelink::msg::SparseBevPubSubType bev_type;
+  for (int i = 0; i < spoof_senders; ++i) {
+    fadelink::msg::SparseBev m;
+    m.sender(kSpoofedSenderBase + static_cast<uint32_t>(i));
+    std::vector<uint8_t> tagged;
+    fadelink::transport_test::MakePeerPayload(m.sender(), 0, 64, &tagged);
+    m.payload(tagged);
+    eprosima::fastrtps::rtps::SerializedPayload_t cdr(bev_type.m_typeSize);
+    if (bev_type.serialize(&m, &cdr) &&
+        p->PublishRawSampleForTesting(std::span<const uint8_t>(cdr.data, cdr.length)).ok()) {
+      ++garbage_sent;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+
   const int64_t period = static_cast<int64_t>(1e9 / rate);
   uint64_t refused = 0, failed = 0, max_budget = 0;
   const ft::Clock* clock = ft::SystemClock::Instance();
@@ -163,7 +185,9 @@ int main(int argc, char** argv) {
   while (std::chrono::steady_clock::now() < deadline) {
     auto s = p->Stats();
     uint64_t done = 0;
-    for (auto& [sender, l] : s.links) done += l.delivered + l.link_dropped;
+    for (auto& [sender, l] : s.links) {
+      if (sender < kSpoofedSenderBase) done += l.delivered + l.link_dropped;
+    }
     if (done >= static_cast<uint64_t>(frames) * (agents - 1)) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }

@@ -345,7 +345,8 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
   struct Neighbour {
     Pose pose;
     uint32_t heard_count = 0;
-    int64_t last_heard_ns = 0;
+    int64_t last_heard_ns = 0;   // last status sample
+    int64_t last_sample_ns = 0;  // last sample of either topic (TrackSender)
   };
   std::map<uint32_t, Neighbour> neighbours;
   std::set<rtps::GuidPrefix_t> bev_readers_matched, bev_writers_matched;
@@ -467,6 +468,28 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
     }
   }
 
+  // Per-sender state is bounded (sender ids come from the network; without security anyone
+  // can claim any): with kMaxTrackedSenders known, a new sender takes the place of the one
+  // silent longest if that one has been silent beyond the neighbour timeout (vehicles pass
+  // by for hours), else it is refused and counted. REQUIRES: mu held.
+  bool TrackSender(uint32_t sender, int64_t now) {
+    auto it = neighbours.find(sender);
+    if (it == neighbours.end() && neighbours.size() >= kMaxTrackedSenders) {
+      auto stalest = std::min_element(neighbours.begin(), neighbours.end(), [](const auto& a, const auto& b) {
+        return a.second.last_sample_ns < b.second.last_sample_ns;
+      });
+      if (now - stalest->second.last_sample_ns <= config.neighbour_timeout_ns) {
+        ++stats.senders_refused;
+        return false;
+      }
+      stats.links.erase(stalest->first);
+      neighbours.erase(stalest);
+      ++stats.senders_evicted;
+    }
+    neighbours[sender].last_sample_ns = now;
+    return true;
+  }
+
   void OnBev(fadelink::msg::SparseBev& m) {
     const int64_t now = clock->NowNs();
     BevHeader header;
@@ -483,6 +506,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
     Pending p;
     {
       std::lock_guard<std::mutex> lock(mu);
+      if (!TrackSender(header.sender, now)) return;
       auto& n = neighbours[header.sender];
       n.pose = header.pose;  // the freshest pose we have of this sender
       LinkStats& ls = stats.links[header.sender];
@@ -601,6 +625,7 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
         ++stats.malformed_rejected;
         continue;
       }
+      if (!TrackSender(s.sender(), clock->NowNs())) continue;
       ++stats.status_received;
       auto& n = neighbours[s.sender()];
       n.pose = FromIdl(s.pose());

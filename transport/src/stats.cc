@@ -6,26 +6,52 @@
 
 namespace fadelink::transport {
 
+LatencyRecorder::LatencyRecorder() : counts_(kBuckets, 0) {}
+
+size_t LatencyRecorder::BucketOf(int64_t latency_ns) {
+  if (latency_ns < kLowestNs) return 0;
+  const double b = std::floor(std::log(static_cast<double>(latency_ns) / kLowestNs) / std::log(kBucketRatio));
+  return std::min(static_cast<size_t>(b) + 1, kBuckets - 1);
+}
+
+int64_t LatencyRecorder::BucketValue(size_t bucket) const {
+  // Bucket b >= 1 holds [1 us * r^(b-1), 1 us * r^b): report its geometric midpoint.
+  const double mid = bucket == 0 ? 0.0
+                                 : kLowestNs * std::pow(kBucketRatio, static_cast<double>(bucket) - 0.5);
+  return std::clamp(static_cast<int64_t>(std::llround(mid)), min_ns_, max_ns_);
+}
+
 void LatencyRecorder::Add(int64_t latency_ns) {
   sum_ns_ += static_cast<double>(latency_ns);
-  max_ns_ = seen_ == 0 ? latency_ns : std::max(max_ns_, latency_ns);
-  if (samples_.size() < max_samples_) {
-    samples_.push_back(latency_ns);
-  } else {
-    samples_[seen_ % max_samples_] = latency_ns;  // overwrite the oldest
-  }
-  ++seen_;
+  min_ns_ = count_ == 0 ? latency_ns : std::min(min_ns_, latency_ns);
+  max_ns_ = count_ == 0 ? latency_ns : std::max(max_ns_, latency_ns);
+  uint32_t& c = counts_[BucketOf(latency_ns)];
+  if (c < UINT32_MAX) ++c;  // 4e9 samples of one bucket: over 13 years of one 10 Hz link
+  ++count_;
 }
 
 void LatencyRecorder::Merge(const LatencyRecorder& other) {
-  // The other's whole-run count, sum and max survive even when its ring has wrapped.
-  const uint64_t seen = seen_ + other.seen_;
-  const double sum = sum_ns_ + other.sum_ns_;
-  const int64_t mx = seen_ == 0 ? other.max_ns_ : (other.seen_ == 0 ? max_ns_ : std::max(max_ns_, other.max_ns_));
-  for (int64_t v : other.samples_) Add(v);
-  seen_ = seen;
-  sum_ns_ = sum;
-  max_ns_ = mx;
+  if (other.count_ == 0) return;
+  min_ns_ = count_ == 0 ? other.min_ns_ : std::min(min_ns_, other.min_ns_);
+  max_ns_ = count_ == 0 ? other.max_ns_ : std::max(max_ns_, other.max_ns_);
+  for (size_t b = 0; b < kBuckets; ++b) {
+    counts_[b] = static_cast<uint32_t>(std::min<uint64_t>(uint64_t{counts_[b]} + other.counts_[b], UINT32_MAX));
+  }
+  count_ += other.count_;
+  sum_ns_ += other.sum_ns_;
+}
+
+int64_t LatencyRecorder::Quantile(double q) const {
+  if (count_ == 0) return 0;
+  const double rank = std::clamp(std::ceil(q * static_cast<double>(count_)), 1.0, static_cast<double>(count_));
+  if (rank <= 1.0) return min_ns_;  // the extremes are kept exactly
+  if (rank >= static_cast<double>(count_)) return max_ns_;
+  uint64_t seen = 0;
+  for (size_t b = 0; b < kBuckets; ++b) {
+    seen += counts_[b];
+    if (static_cast<double>(seen) >= rank) return BucketValue(b);
+  }
+  return max_ns_;
 }
 
 int64_t Percentile(std::vector<int64_t>& values, double q) {
@@ -38,14 +64,27 @@ int64_t Percentile(std::vector<int64_t>& values, double q) {
 
 LatencySummary LatencyRecorder::Summary() const {
   LatencySummary s;
-  s.count = seen_;
-  if (samples_.empty()) return s;
-  std::vector<int64_t> v = samples_;
+  s.count = count_;
+  if (count_ == 0) return s;
+  s.p50_ms = Quantile(0.50) * 1e-6;
+  s.p95_ms = Quantile(0.95) * 1e-6;
+  s.p99_ms = Quantile(0.99) * 1e-6;
+  s.max_ms = max_ns_ * 1e-6;
+  s.mean_ms = sum_ns_ / static_cast<double>(count_) * 1e-6;
+  return s;
+}
+
+LatencySummary SummarizeSamples(std::vector<int64_t> v) {
+  LatencySummary s;
+  s.count = v.size();
+  if (v.empty()) return s;
+  double sum = 0;
+  for (int64_t x : v) sum += static_cast<double>(x);
+  s.mean_ms = sum / static_cast<double>(v.size()) * 1e-6;
+  s.max_ms = *std::max_element(v.begin(), v.end()) * 1e-6;
   s.p50_ms = Percentile(v, 0.50) * 1e-6;
   s.p95_ms = Percentile(v, 0.95) * 1e-6;
   s.p99_ms = Percentile(v, 0.99) * 1e-6;
-  s.max_ms = max_ns_ * 1e-6;
-  s.mean_ms = sum_ns_ / static_cast<double>(seen_) * 1e-6;
   return s;
 }
 
@@ -121,6 +160,8 @@ std::string AgentStatsJson(const AgentStats& s) {
                       {"status_sent", s.status_sent},
                       {"status_received", s.status_received},
                       {"malformed_rejected", s.malformed_rejected},
+                      {"senders_refused", s.senders_refused},
+                      {"senders_evicted", s.senders_evicted},
                       {"budget_violations", s.budget_violations},
                       {"peak_frame_on_air_bytes", s.peak_frame_on_air_bytes},
                       {"capacity_bytes", s.capacity_bytes},

@@ -7,6 +7,15 @@
 //   cumulative TP / FP, recall = TP / #GT, precision = TP / (TP + FP), VOC all-point AP
 //   (precision made monotone from the right, sum of recall steps times precision).
 // AP is 0 when no ground truth was added (OpenCOOD divides by zero there).
+//
+// Two ways to keep the run (the matching is the same):
+//  - exact (the default): score and TP flags of every detection (7 B each), the reference's
+//    AP to the last bit; memory grows with the run.
+//  - score bins (score_bins = B > 0): per bin of width 1/B over [0, 1] (scores clamped into
+//    it) the detections and the TPs per threshold, in memory fixed at construction, for
+//    agents that run for hours. A bin's detections count as tied: one recall step at the
+//    bin's precision; with at most one detection per bin it equals the exact AP, otherwise
+//    it differs by at most the bin's recall step times its precision spread.
 #pragma once
 
 #include <cstdint>
@@ -21,7 +30,7 @@ namespace fadelink::core {
 class ApEvaluator {
  public:
   // The paper's thresholds by default.
-  explicit ApEvaluator(std::vector<double> iou_thresholds = {0.3, 0.5, 0.7});
+  explicit ApEvaluator(std::vector<double> iou_thresholds = {0.3, 0.5, 0.7}, int score_bins = 0);
 
   // Matches one frame's detections (scores in Box3d::score) against its ground truth.
   void AddFrame(std::span<const Box3d> detections, std::span<const Box3d> ground_truth);
@@ -33,13 +42,22 @@ class ApEvaluator {
   StatusOr<double> AveragePrecisionAt(double iou_threshold) const;
 
   int64_t ground_truth_count() const { return gt_count_; }
-  int64_t detection_count() const { return static_cast<int64_t>(scores_.size()); }
+  int64_t detection_count() const { return detection_count_; }
+  int score_bins() const { return score_bins_; }
   void Reset();
 
  private:
+  double BinnedAveragePrecision(size_t i) const;
+
   std::vector<double> thresholds_;
-  std::vector<float> scores_;                   // every detection, in insertion order
-  std::vector<std::vector<uint8_t>> true_pos_;  // per threshold, parallel to scores_
+  int score_bins_ = 0;
+  int64_t detection_count_ = 0;
+  // Score bins: detections per bin, TPs per threshold and bin (bin b: scores [b/B, (b+1)/B)).
+  std::vector<uint32_t> bin_count_;
+  std::vector<std::vector<uint32_t>> bin_true_pos_;
+  // Exact: every detection, in insertion order; TP flags per threshold, parallel to scores_.
+  std::vector<float> scores_;
+  std::vector<std::vector<uint8_t>> true_pos_;
   int64_t gt_count_ = 0;
 };
 

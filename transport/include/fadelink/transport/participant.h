@@ -33,6 +33,10 @@ inline constexpr char kStatusTopic[] = "rt/fadelink/agent_status";
 // Bound of SparseBev.payload in idl/SparseBev.idl (9 MiB): a dense 256 x 48 x 176 fp32 map fits.
 inline constexpr uint32_t kMaxPayloadBytes = 9437184;
 inline constexpr uint32_t kMaxNeighboursHeard = 64;
+// Senders a participant keeps state for (neighbour table, per-link statistics). A new sender
+// replaces the one silent longest if that one is silent beyond the neighbour timeout
+// (AgentStats::senders_evicted); otherwise its samples are refused (senders_refused).
+inline constexpr size_t kMaxTrackedSenders = kMaxNeighboursHeard;
 
 // World pose of the sender: metres, radians.
 struct Pose {

@@ -16,26 +16,40 @@ struct LatencySummary {
   double p50_ms = 0, p95_ms = 0, p99_ms = 0, max_ms = 0, mean_ms = 0;
 };
 
-// Summarises a latency stream in bounded memory, so an agent that runs for hours neither grows
-// nor slows (the agents summarise every frame): count, mean and max cover every sample;
-// the percentiles cover the last `max_samples` (a ring: 16,384 = 27 minutes of one 10 Hz link).
+// Summarises a latency stream in fixed memory, so an agent that runs for hours neither grows
+// nor slows (the agents summarise every frame): a log-spaced histogram (HdrHistogram's idea)
+// with buckets 1 % wide from 1 us to 1,000 s, allocated whole at construction, so resident
+// memory is flat from the first sample. Count, mean, min and max are exact; a percentile is
+// its nearest-rank bucket's geometric midpoint (clamped to [min, max]), within 0.5 % of the
+// exact nearest-rank value; values below 1 us (and negative ones, from skewed clocks) share
+// the first bucket, values above 1,000 s the last.
 class LatencyRecorder {
  public:
-  explicit LatencyRecorder(size_t max_samples = 1 << 14) : max_samples_(max_samples) {}
+  static constexpr double kBucketRatio = 1.01;
+  static constexpr int64_t kLowestNs = 1'000;
+  static constexpr size_t kBuckets = 2'085;  // 1 us * 1.01^2083 > 1,000 s, plus under/overflow
+
+  LatencyRecorder();
   void Add(int64_t latency_ns);
   LatencySummary Summary() const;
+  // Nearest-rank quantile (0 < q <= 1), to the histogram's precision; 0 when empty.
+  int64_t Quantile(double q) const;
   void Merge(const LatencyRecorder& other);
-  size_t size() const { return samples_.size(); }
-  // The kept samples (arrival order until the ring wraps), for CDF plots and diagnostics.
-  const std::vector<int64_t>& samples() const { return samples_; }
+  uint64_t count() const { return count_; }
+
+  static size_t BucketOf(int64_t latency_ns);
 
  private:
-  size_t max_samples_;
-  uint64_t seen_ = 0;
+  int64_t BucketValue(size_t bucket) const;
+
+  uint64_t count_ = 0;
   double sum_ns_ = 0;
-  int64_t max_ns_ = 0;
-  std::vector<int64_t> samples_;
+  int64_t min_ns_ = 0, max_ns_ = 0;
+  std::vector<uint32_t> counts_;  // kBuckets, zero-filled (touched) up front
 };
+
+// Exact nearest-rank summary of a sample set (benchmarks, which keep their samples).
+LatencySummary SummarizeSamples(std::vector<int64_t> samples_ns);
 
 // Nearest-rank percentile of `values` (0 < q <= 1); 0 when empty. Reorders values.
 int64_t Percentile(std::vector<int64_t>& values, double q);
@@ -87,6 +101,8 @@ struct AgentStats {
   uint64_t over_share_refused = 0; // Publish refused because the message exceeded the share
   uint64_t status_sent = 0, status_received = 0;
   uint64_t malformed_rejected = 0; // undeserialisable samples + validation failures
+  uint64_t senders_refused = 0;    // samples refused: kMaxTrackedSenders known, none silent
+  uint64_t senders_evicted = 0;    // silent senders dropped from the table for a new one
   uint64_t budget_violations = 0;  // frames over capacity at this receiver
   uint64_t peak_frame_on_air_bytes = 0;
   uint64_t capacity_bytes = 0;     // per frame
