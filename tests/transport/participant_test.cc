@@ -118,6 +118,9 @@ std::vector<std::string> PeerArgs(int id, int domain, int agents, int frames, do
   return a;
 }
 
+// A child's log tag. (Not "a" + std::to_string(i): GCC 12 warns falsely on it, PR 105651.)
+std::string Tag(const char* prefix, int i) { return std::string(prefix).append(std::to_string(i)); }
+
 uint64_t U(const json& j, const char* key) { return j.contains(key) ? j[key].get<uint64_t>() : 0; }
 
 // Every agent discovered the others, sent every frame within budget, and every message that the
@@ -166,7 +169,7 @@ TEST_CASE("two agents on loopback exchange intact messages within budget", "[tra
   ShmCleanup shm;
   const int domain = TestDomain(1), frames = 20;
   std::vector<Child> kids;
-  for (int i = 0; i < 2; ++i) kids.push_back(Spawn(PeerArgs(i + 1, domain, 2, frames, 10.0 * i), "a" + std::to_string(i)));
+  for (int i = 0; i < 2; ++i) kids.push_back(Spawn(PeerArgs(i + 1, domain, 2, frames, 10.0 * i), Tag("a", i)));
   CheckRun(Collect(kids, 40), 2, frames, /*expect_no_link_loss=*/false);
 }
 
@@ -176,7 +179,7 @@ TEST_CASE("five agents on loopback share the channel within budget", "[transport
   std::vector<Child> kids;
   // 5 agents along 40 m, all within range of each other: share = capacity / 5 each.
   for (int i = 0; i < 5; ++i) {
-    kids.push_back(Spawn(PeerArgs(i + 1, domain, 5, frames, 10.0 * i), "b" + std::to_string(i)));
+    kids.push_back(Spawn(PeerArgs(i + 1, domain, 5, frames, 10.0 * i), Tag("b", i)));
   }
   const auto results = Collect(kids, 60);
   CheckRun(results, 5, frames, false);
@@ -198,7 +201,7 @@ TEST_CASE("receivers account the budget per sender frame: jitter passes, over-sh
     std::vector<Child> kids;
     for (int i = 0; i < 3; ++i) {
       kids.push_back(Spawn(PeerArgs(i + 1, TestDomain(6), 3, frames, 10.0 * i, {"--stamp-jitter"}),
-                           "j" + std::to_string(i)));
+                           Tag("j", i)));
     }
     CheckRun(Collect(kids, 40), 3, frames, false);
   }
@@ -225,7 +228,7 @@ TEST_CASE("five agents send codec messages sized to their share by rate control"
   const int domain = TestDomain(5), frames = 15;
   std::vector<Child> kids;
   for (int i = 0; i < 5; ++i) {
-    kids.push_back(Spawn(PeerArgs(i + 1, domain, 5, frames, 10.0 * i, {"--codec"}), "c" + std::to_string(i)));
+    kids.push_back(Spawn(PeerArgs(i + 1, domain, 5, frames, 10.0 * i, {"--codec"}), Tag("c", i)));
   }
   const auto results = Collect(kids, 60);
   CheckRun(results, 5, frames, false);
