@@ -91,7 +91,7 @@ add_executable(fadelink_transport_tests
   transport/stats_test.cc
   transport/participant_test.cc
 )
-target_link_libraries(fadelink_transport_tests PRIVATE fadelink::transport fadelink::options
+target_link_libraries(fadelink_transport_tests PRIVATE fadelink::transport fadelink::idl fadelink::options
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_transport_tests PRIVATE
   FADELINK_TRANSPORT_PEER="$<TARGET_FILE:fadelink_transport_peer>")

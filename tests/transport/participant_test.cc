@@ -23,6 +23,8 @@
 #include <thread>
 #include <vector>
 
+#include "peer_payload.h"
+
 extern char** environ;
 
 namespace {
@@ -431,4 +433,64 @@ TEST_CASE("a manual clock holds messages until it reaches their modelled arrival
   CHECK(link_of().delivered == 1);
   CHECK(delivered_at.load() == clock.NowNs());
   CHECK(b->Stats().delivery_queue == 0);
+}
+
+TEST_CASE("a full sender table makes room for a new sender by evicting one silent beyond the timeout",
+          "[transport][dds]") {
+  using namespace fadelink::transport;
+  ManualClock clock(1'000'000'000'000);
+  auto make = [&](uint32_t id) {
+    ParticipantConfig c;
+    c.agent_id = id;
+    c.domain_id = TestDomain(10);
+    c.clock = &clock;
+    c.apply_link_model = false;
+    c.status_rate_hz = 5;
+    auto p = Participant::Create(c);
+    REQUIRE(p.ok());
+    return std::move(p).value();
+  };
+  auto tx = make(1);
+  auto rx = make(2);
+  REQUIRE(tx->WaitForNeighbours(1, 20'000'000'000LL));
+  REQUIRE(rx->WaitForNeighbours(1, 20'000'000'000LL));
+  auto wait_for = [&](auto done) {
+    for (int i = 0; i < 500 && !done(rx->Stats()); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    return done(rx->Stats());
+  };
+  // Fill the table (the real sender 1 is in it already, from its status; it sends no BEV, so
+  // it has no link entry), one made-up id at a time.
+  for (uint32_t i = 0; i + 1 < kMaxTrackedSenders; ++i) {
+    REQUIRE(tx->PublishRawSampleForTesting(fadelink::transport_test::SpoofedSampleCdr(20000 + i)).ok());
+    REQUIRE(wait_for([&](const AgentStats& s) { return s.links.size() >= i + 1; }));
+  }
+  CHECK(rx->Stats().links.size() == kMaxTrackedSenders - 1);
+  // Full and everybody heard just now: a new id is refused.
+  REQUIRE(tx->PublishRawSampleForTesting(fadelink::transport_test::SpoofedSampleCdr(30000)).ok());
+  REQUIRE(wait_for([](const AgentStats& s) { return s.senders_refused == 1; }));
+  CHECK(rx->Stats().senders_evicted == 0);
+  CHECK(rx->Stats().links.count(30000) == 0);
+  // The clock passes the neighbour timeout; after it only sender 1 (its status, 5 Hz) and
+  // 20000 are heard: the new id takes the place of the one silent longest, 20001.
+  clock.Advance(rx->config().neighbour_timeout_ns + 1);
+  REQUIRE(tx->PublishRawSampleForTesting(fadelink::transport_test::SpoofedSampleCdr(20000)).ok());
+  REQUIRE(wait_for([](const AgentStats& s) { return s.links.at(20000).received == 2; }));
+  auto heard_after_advance = [&] {
+    for (const NeighbourInfo& n : rx->Neighbours()) {
+      if (n.agent == 1 && n.last_heard_ns == clock.NowNs()) return true;
+    }
+    return false;
+  };
+  for (int i = 0; i < 300 && !heard_after_advance(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  REQUIRE(heard_after_advance());
+  REQUIRE(tx->PublishRawSampleForTesting(fadelink::transport_test::SpoofedSampleCdr(30000)).ok());
+  REQUIRE(wait_for([](const AgentStats& s) { return s.links.count(30000) == 1; }));
+  const AgentStats s = rx->Stats();
+  CHECK(s.senders_evicted == 1);
+  CHECK(s.senders_refused == 1);
+  CHECK(s.links.size() == kMaxTrackedSenders - 1);
+  CHECK(s.links.count(20001) == 0);
+  CHECK(s.links.count(20000) == 1);
+  CHECK(s.links.count(20002) == 1);
+  CHECK(heard_after_advance());  // the real neighbour is still known
 }

@@ -14,7 +14,6 @@
 #include "fadelink/codec/codec.h"
 #include "fadelink/transport/codec_bridge.h"
 #include "fadelink/transport/participant.h"
-#include "SparseBevPubSubTypes.h"
 #include "peer_payload.h"
 
 namespace ft = fadelink::transport;
@@ -110,18 +109,9 @@ int main(int argc, char** argv) {
   }
 
   // Valid samples (peer payloads) claiming sender ids kSpoofedSenderBase, + 1, ...
-  fadelink::msg::SparseBevPubSubType bev_type;
   for (int i = 0; i < spoof_senders; ++i) {
-    fadelink::msg::SparseBev m;
-    m.sender(kSpoofedSenderBase + static_cast<uint32_t>(i));
-    std::vector<uint8_t> tagged;
-    fadelink::transport_test::MakePeerPayload(m.sender(), 0, 64, &tagged);
-    m.payload(tagged);
-    eprosima::fastrtps::rtps::SerializedPayload_t cdr(bev_type.m_typeSize);
-    if (bev_type.serialize(&m, &cdr) &&
-        p->PublishRawSampleForTesting(std::span<const uint8_t>(cdr.data, cdr.length)).ok()) {
-      ++garbage_sent;
-    }
+    const auto cdr = fadelink::transport_test::SpoofedSampleCdr(kSpoofedSenderBase + static_cast<uint32_t>(i));
+    if (!cdr.empty() && p->PublishRawSampleForTesting(cdr).ok()) ++garbage_sent;
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
 

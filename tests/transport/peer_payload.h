@@ -6,6 +6,7 @@
 #include <span>
 #include <vector>
 
+#include "SparseBevPubSubTypes.h"
 #include "fadelink/core/status.h"
 
 namespace fadelink::transport_test {
@@ -48,6 +49,20 @@ inline Status CheckPeerPayload(uint32_t sender, uint32_t seq, std::span<const ui
     }
   }
   return OkStatus();
+}
+
+// A valid SparseBev sample as CDR (for PublishRawSampleForTesting) claiming `sender`, with a
+// peer payload of 64 B for sequence 0: what a made-up sender would send.
+inline std::vector<uint8_t> SpoofedSampleCdr(uint32_t sender) {
+  fadelink::msg::SparseBev m;
+  m.sender(sender);
+  std::vector<uint8_t> tagged;
+  MakePeerPayload(sender, 0, 64, &tagged);
+  m.payload(tagged);
+  fadelink::msg::SparseBevPubSubType type;
+  eprosima::fastrtps::rtps::SerializedPayload_t cdr(type.m_typeSize);
+  if (!type.serialize(&m, &cdr)) return {};
+  return std::vector<uint8_t>(cdr.data, cdr.data + cdr.length);
 }
 
 // Bytes that are not a SparseBev sample: a CDR encapsulation then a length field pointing far
