@@ -26,6 +26,8 @@
 #                        [--domain D] [--interval S] [--warmup S] [-- extra demo options...]
 #        scripts/soak.sh --analyze DIR [--warmup S]   (report on a finished run again)
 #   e.g. scripts/soak.sh --binary build/release/bench/fadelink            (the 10-minute soak)
+#        scripts/soak.sh --link-model --domain 92 -- --range 600          (with the DSRC model, every
+#                                   agent in range: the road is 500 m; fading then drops most far links)
 #        scripts/soak.sh --frames 1500 --warmup 30                        (a short look)
 set -euo pipefail
 
@@ -45,7 +47,7 @@ while [[ $# -gt 0 ]]; do
     --analyze) out=$2; analyze_only=1; shift 2 ;;
     --link-model) link_model=1; shift ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,28p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
     *) die "unknown option $1" ;;
   esac
 done

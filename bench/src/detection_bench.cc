@@ -44,17 +44,20 @@ struct DetectionOptions {
   int connected = 2;
   std::string output = "results/bench_detection";
   std::string compressor;  // empty: the demo's default (bev16 for the built-in BEV)
+  // Later messages are stale. 300 ms by default: this suite measures accuracy, not
+  // timeliness; the demo's 80 ms shows what a real-time agent gets.
+  double deadline_ms = 300;
 };
 
 void Emit(const DetectionOptions& o, const Json& j) {
   if (o.json) {
     std::printf("%s\n", j.dump().c_str());
   } else if (j.contains("method")) {
-    std::printf("%-22s %5.2f  %-10s AP30 %.3f  AP50 %.3f  AP70 %.3f  bytes/frame %9.0f  (%.0f s)\n",
+    std::printf("%-22s %5.2f  %-10s AP30 %.3f  AP50 %.3f  AP70 %.3f  bytes/frame %9.0f  fused %5.1f %%  (%.0f s)\n",
                 j["method"].get<std::string>().c_str(), j["ratio"].get<double>(),
                 j.value("wire", std::string("")).c_str(), j["ap30"].get<double>(),
                 j["ap50"].get<double>(), j["ap70"].get<double>(), j["bytes_per_frame"].get<double>(),
-                j.value("run_time_s", 0.0));
+                100.0 * j.value("neighbour_frames_fused", 0.0), j.value("run_time_s", 0.0));
   } else {
     std::printf("%s\n", j.dump().c_str());
   }
@@ -108,6 +111,7 @@ struct Method {
 // Sums over the agents of one run.
 struct RunTotals {
   double ap[3] = {0, 0, 0}, alone[3] = {0, 0, 0}, bytes = 0;
+  double neighbour_frames_fused = 0, neighbour_frames = 0;  // fused of (frames x other agents)
   int agents = 0;
   Json wire;  // what the agents said went on the wire (first agent)
 };
@@ -125,7 +129,7 @@ bool RunOne(const DetectionOptions& o, const Method& m, uint64_t seed, RunTotals
   d.agent.policy = m.policy;
   if (m.ratio > 0) d.agent.ratio = m.ratio;
   if (!o.compressor.empty()) d.agent.compressor_path = o.compressor;
-  d.agent.deadline_ms = 300;  // this suite measures accuracy, not timeliness
+  d.agent.deadline_ms = o.deadline_ms;
   d.agent.image_frames.clear();
   std::string tag = std::string(agents::ShareModeName(m.share));
   if (m.share == agents::ShareMode::kIntermediate)
@@ -157,6 +161,10 @@ bool RunOne(const DetectionOptions& o, const Method& m, uint64_t seed, RunTotals
       t->alone[i] += a["ap_alone"][keys[i]].get<double>();
     }
     t->bytes += a["bytes_per_frame"].get<double>();
+    if (a.contains("neighbours")) {
+      for (const auto& [id, n] : a["neighbours"].items()) t->neighbour_frames_fused += n.value("frames_fused", 0.0);
+    }
+    t->neighbour_frames += static_cast<double>(o.frames) * o.connected;  // the other agents of connected + RSU
     if (t->agents == 0) {
       for (const char* k : {"share", "quant", "coded_channels", "channels", "compressor"})
         if (a.contains(k)) t->wire[k] = a[k];
@@ -198,7 +206,7 @@ void Run(DetectionOptions o) {
   std::map<uint64_t, std::array<double, 4>> alone_by_seed;  // ap30, ap50, ap70, agents
   for (const Method& m : methods) {
     const auto t0 = std::chrono::steady_clock::now();
-    double ap[3] = {0, 0, 0}, bytes = 0;
+    double ap[3] = {0, 0, 0}, bytes = 0, fused = 0, fusable = 0;
     int agents_total = 0;
     Json per_seed = Json::array();
     Json wire = Json::object();
@@ -208,6 +216,8 @@ void Run(DetectionOptions o) {
       if (!RunOne(o, m, seed, &t)) continue;
       for (int i = 0; i < 3; ++i) ap[i] += t.ap[i];
       bytes += t.bytes;
+      fused += t.neighbour_frames_fused;
+      fusable += t.neighbour_frames;
       agents_total += t.agents;
       auto& a = alone_by_seed[seed];
       for (int i = 0; i < 3; ++i) a[i] += t.alone[i];
@@ -225,6 +235,7 @@ void Run(DetectionOptions o) {
              {"wire", WireLabel(m, wire)}, {"wire_detail", wire},
              {"ap30", ap[0] / agents_total}, {"ap50", ap[1] / agents_total}, {"ap70", ap[2] / agents_total},
              {"bytes_per_frame", bytes / agents_total}, {"seeds", seeds_done}, {"per_seed", per_seed},
+             {"neighbour_frames_fused", fusable > 0 ? fused / fusable : 0.0}, {"deadline_ms", o.deadline_ms},
              {"agents", o.connected + 1}, {"frames", o.frames},
              {"run_time_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()}});
   }
@@ -246,7 +257,8 @@ void Run(DetectionOptions o) {
              {"note", "each agent's own detections, from every run above"}});
   Emit(o, {{"suite", "detection"}, {"figure", "run"},
            {"wall_time_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count()},
-           {"seeds", o.seeds}, {"frames", o.frames}, {"agents", o.connected + 1}, {"quick", o.quick}});
+           {"seeds", o.seeds}, {"frames", o.frames}, {"agents", o.connected + 1}, {"quick", o.quick},
+           {"deadline_ms", o.deadline_ms}});
 }
 
 }  // namespace
@@ -262,6 +274,8 @@ void AddDetectionSuite(CLI::App& bench) {
   cmd->add_option("--frames", o->frames, "Frames per run")->capture_default_str();
   cmd->add_option("--connected", o->connected, "Connected vehicles (plus one RSU)")->capture_default_str();
   cmd->add_option("--output", o->output, "Where the runs' reports go")->capture_default_str();
+  cmd->add_option("--deadline-ms", o->deadline_ms,
+                  "Frame deadline of the agents (the demo's is 80 ms)")->capture_default_str()->check(CLI::Range(1.0, 10000.0));
   cmd->add_option("--compressor", o->compressor,
                   "Channel compressor for the intermediate rows (bev16, none, FILE; default: the demo's)");
   cmd->callback([o] { Run(*o); });
