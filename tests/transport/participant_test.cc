@@ -243,18 +243,30 @@ TEST_CASE("five agents send codec messages sized to their share by rate control"
   }
 }
 
+namespace {
+
+// Peer 1 (with `sender_extra`) sends to peer 2, which runs without the link model; both
+// results, the receiver's an object.
+std::vector<json> SenderAndReceiver(int domain, int frames, const std::vector<std::string>& sender_extra,
+                                    const char* tag) {
+  std::vector<Child> kids;
+  kids.push_back(Spawn(PeerArgs(1, domain, 2, frames, 0.0, sender_extra), Tag(tag, 0)));
+  kids.push_back(Spawn(PeerArgs(2, domain, 2, frames, 5.0, {"--no-link-model"}), Tag(tag, 1)));
+  std::vector<json> results = Collect(kids, 40);
+  REQUIRE(results.size() == 2);
+  REQUIRE(results[1].is_object());
+  return results;
+}
+
+}  // namespace
+
 TEST_CASE("garbage on the topic is rejected and counted while the receiver keeps working",
           "[transport][multiprocess]") {
   ShmCleanup shm;
-  const int domain = TestDomain(3), frames = 10, garbage = 8;
-  std::vector<Child> kids;
-  kids.push_back(Spawn(PeerArgs(1, domain, 2, frames, 0.0, {"--garbage", std::to_string(garbage)}), "g0"));
-  kids.push_back(Spawn(PeerArgs(2, domain, 2, frames, 5.0, {"--no-link-model"}), "g1"));
-  const auto results = Collect(kids, 40);
-  REQUIRE(results.size() == 2);
+  const int frames = 10, garbage = 8;
+  const auto results = SenderAndReceiver(TestDomain(3), frames, {"--garbage", std::to_string(garbage)}, "g");
   const json& rx = results[1];
   INFO(rx.dump());
-  REQUIRE(rx.is_object());
   CHECK(U(results[0], "garbage_sent") == 2 * garbage);
   CHECK(U(rx, "malformed_rejected") == 2 * garbage);
   REQUIRE(rx["links"].size() == 1);
@@ -266,15 +278,10 @@ TEST_CASE("garbage on the topic is rejected and counted while the receiver keeps
 TEST_CASE("a flood of made-up sender ids is refused beyond the sender table and nothing real is lost",
           "[transport][multiprocess]") {
   ShmCleanup shm;
-  const int domain = TestDomain(9), frames = 10, spoofed = 100;
-  std::vector<Child> kids;
-  kids.push_back(Spawn(PeerArgs(1, domain, 2, frames, 0.0, {"--spoof-senders", std::to_string(spoofed)}), "s0"));
-  kids.push_back(Spawn(PeerArgs(2, domain, 2, frames, 5.0, {"--no-link-model"}), "s1"));
-  const auto results = Collect(kids, 40);
-  REQUIRE(results.size() == 2);
+  const int frames = 10, spoofed = 100;
+  const auto results = SenderAndReceiver(TestDomain(9), frames, {"--spoof-senders", std::to_string(spoofed)}, "s");
   const json& rx = results[1];
   INFO(rx.dump());
-  REQUIRE(rx.is_object());
   CHECK(U(results[0], "garbage_sent") == static_cast<uint64_t>(spoofed));
   // The table holds the real sender and 63 made-up ones; the rest were refused (a few of
   // the best-effort samples may be lost on the way, none evicted: all were heard just now).
