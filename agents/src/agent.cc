@@ -94,7 +94,12 @@ Json ApJson(const core::ApEvaluator& ap) {
           {"ap70", ap.AveragePrecision(2)},
           {"ground_truth", ap.ground_truth_count()},
           {"detections", ap.detection_count()},
-          {"score_bins", ap.score_bins()}};
+          {"score_bins", ap.score_bins()},
+          // Recall of the targets the ego's own LiDAR does not see (every detection counts).
+          {"unseen_targets", ap.marked_count()},
+          {"unseen_recall30", ap.MarkedRecall(0)},
+          {"unseen_recall50", ap.MarkedRecall(1)},
+          {"unseen_recall70", ap.MarkedRecall(2)}};
 }
 
 transport::Pose ToTransportPose(const Eigen::Matrix4d& m) {
@@ -394,7 +399,8 @@ class AgentPipeline {
   std::vector<double> fused_latency_ms_;  // stamp -> delivery of each fused message (soak percentiles)
   core::Tensor fused_;
   std::vector<core::Box3d> boxes_fused_, boxes_alone_, gt_;
-  std::vector<int> hits_;
+  std::vector<int> hits_, own_hits_, gt_ids_;  // LiDAR hits per vehicle id: all agents', the ego's
+  std::vector<uint8_t> unseen_;                // per target: the ego's own LiDAR misses it
 
   // The run.
   // Score bins keep the run's AP in fixed memory (an agent may run for hours; the exact
@@ -676,8 +682,16 @@ void AgentPipeline::Targets() {
   if (!source_) {
     hits_.assign(scene_.frame().vehicles.size() + 64, 0);
     CountVehicleHits(cloud_, &hits_);
+    own_hits_ = hits_;
     visibility_.AddOtherAgents(scene_, *ego_, grid_, config_.gt_min_points, &hits_);
-    GroundTruthInSensorFrame(scene_.frame(), *ego_, grid_, hits_, config_.gt_min_points, &gt_);
+    GroundTruthInSensorFrame(scene_.frame(), *ego_, grid_, hits_, config_.gt_min_points, &gt_, &gt_ids_);
+    // Targets the ego's own LiDAR does not see (occluded or beyond it): only a neighbour can
+    // give them; their recall is what cooperation adds.
+    unseen_.clear();
+    for (int id : gt_ids_) {
+      const int own = static_cast<size_t>(id) < own_hits_.size() ? own_hits_[id] : 0;
+      unseen_.push_back(own < config_.gt_min_points ? 1 : 0);
+    }
   }
   t_.ground_truth += MsSince(t0);
 }
@@ -838,8 +852,8 @@ Status AgentPipeline::Detect() {
 // User maps (--features) have no ground truth: nothing is evaluated.
 void AgentPipeline::Evaluate() {
   if (source_) return;
-  ap_fused_.AddFrame(boxes_fused_, gt_);
-  ap_alone_.AddFrame(boxes_alone_, gt_);
+  ap_fused_.AddFrame(boxes_fused_, gt_, unseen_);
+  ap_alone_.AddFrame(boxes_alone_, gt_, unseen_);
 }
 
 Status AgentPipeline::Report(std::FILE* status_out) {

@@ -451,6 +451,7 @@ Status RunDemo(const DemoConfig& config) {
   // The report.
   Json agents = Json::array();
   double ap_fused = 0, ap_alone = 0;
+  double unseen = 0, unseen_fused = 0, unseen_alone = 0;  // pooled over the agents
   int with_summary = 0;
   for (const Child& c : children) {
     Json entry = c.summary.is_object() ? c.summary : Json{{"agent", c.id}, {"frames", c.last_frame + 1}};
@@ -468,6 +469,10 @@ Status RunDemo(const DemoConfig& config) {
     if (c.summary.is_object()) {
       ap_fused += c.summary["ap_fused"].value("ap50", 0.0);
       ap_alone += c.summary["ap_alone"].value("ap50", 0.0);
+      const double n_unseen = c.summary["ap_fused"].value("unseen_targets", 0.0);
+      unseen += n_unseen;
+      unseen_fused += n_unseen * c.summary["ap_fused"].value("unseen_recall50", 0.0);
+      unseen_alone += n_unseen * c.summary["ap_alone"].value("unseen_recall50", 0.0);
       ++with_summary;
     }
     agents.push_back(entry);
@@ -494,6 +499,11 @@ Status RunDemo(const DemoConfig& config) {
                  {"shm_files_removed", shm_removed},
                  {"mean_ap50_fused", with_summary ? ap_fused / with_summary : 0.0},
                  {"mean_ap50_alone", with_summary ? ap_alone / with_summary : 0.0},
+                 // Targets the ego's own LiDAR misses, over all agents and frames, and the share
+                 // detected at IoU 0.5 (fused: thanks to the neighbours).
+                 {"unseen_targets", unseen},
+                 {"unseen_recall50_fused", unseen > 0 ? unseen_fused / unseen : 0.0},
+                 {"unseen_recall50_alone", unseen > 0 ? unseen_alone / unseen : 0.0},
                  {"agents", agents}};
   if (config.clock_offset_agent >= 0)
     report["clock_offset"] = {{"agent", config.clock_offset_agent}, {"offset_ms", config.clock_offset_ms}};
@@ -508,9 +518,11 @@ Status RunDemo(const DemoConfig& config) {
   out << report.dump(2) << "\n";
   out.close();
   if (!out) return Status(StatusCode::kIoError, "demo: cannot write " + path);
-  std::printf("\nreport: %s  (mean AP50 fused %.3f, alone %.3f over %d agents; %.1f s)\n",
-              path.c_str(), report["mean_ap50_fused"].get<double>(),
-              report["mean_ap50_alone"].get<double>(), with_summary, elapsed);
+  std::printf("\nreport: %s  (mean AP50 fused %.3f, alone %.3f over %d agents; targets the ego's own "
+              "LiDAR misses: %.0f, recall50 fused %.3f, alone %.3f; %.1f s)\n",
+              path.c_str(), report["mean_ap50_fused"].get<double>(), report["mean_ap50_alone"].get<double>(),
+              with_summary, unseen, report["unseen_recall50_fused"].get<double>(),
+              report["unseen_recall50_alone"].get<double>(), elapsed);
   if (!launch_error.ok()) return launch_error;
   if (interrupted) return Status(StatusCode::kFailedPrecondition, "interrupted");
   return OkStatus();

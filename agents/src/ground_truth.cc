@@ -30,8 +30,10 @@ void CountVehicleHits(const PointCloud& cloud, std::vector<int>* hits) {
 
 void GroundTruthInSensorFrame(const SceneFrame& frame, const AgentState& ego,
                               const core::BevGrid& range, const std::vector<int>& hits,
-                              int min_points, std::vector<core::Box3d>* out) {
+                              int min_points, std::vector<core::Box3d>* out,
+                              std::vector<int>* vehicle_ids) {
   out->clear();
+  if (vehicle_ids) vehicle_ids->clear();
   for (const Vehicle& v : frame.vehicles) {
     if (v.id == ego.vehicle_id) continue;
     const int n = static_cast<size_t>(v.id) < hits.size() ? hits[v.id] : 0;
@@ -40,6 +42,7 @@ void GroundTruthInSensorFrame(const SceneFrame& frame, const AgentState& ego,
     if (box.x < range.x_min || box.x >= range.x_max || box.y < range.y_min || box.y >= range.y_max)
       continue;
     out->push_back(box);
+    if (vehicle_ids) vehicle_ids->push_back(v.id);
   }
 }
 

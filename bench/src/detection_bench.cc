@@ -53,11 +53,13 @@ void Emit(const DetectionOptions& o, const Json& j) {
   if (o.json) {
     std::printf("%s\n", j.dump().c_str());
   } else if (j.contains("method")) {
-    std::printf("%-22s %5.2f  %-10s AP30 %.3f  AP50 %.3f  AP70 %.3f  bytes/frame %9.0f  fused %5.1f %%  (%.0f s)\n",
+    std::printf("%-22s %5.2f  %-10s AP30 %.3f  AP50 %.3f  AP70 %.3f  bytes/frame %9.0f  fused %5.1f %%  "
+                "unseen recall50 %.3f  (%.0f s)\n",
                 j["method"].get<std::string>().c_str(), j["ratio"].get<double>(),
                 j.value("wire", std::string("")).c_str(), j["ap30"].get<double>(),
                 j["ap50"].get<double>(), j["ap70"].get<double>(), j["bytes_per_frame"].get<double>(),
-                100.0 * j.value("neighbour_frames_fused", 0.0), j.value("run_time_s", 0.0));
+                100.0 * j.value("neighbour_frames_fused", 0.0), j.value("unseen_recall50", 0.0),
+                j.value("run_time_s", 0.0));
   } else {
     std::printf("%s\n", j.dump().c_str());
   }
@@ -112,6 +114,8 @@ struct Method {
 struct RunTotals {
   double ap[3] = {0, 0, 0}, alone[3] = {0, 0, 0}, bytes = 0;
   double neighbour_frames_fused = 0, neighbour_frames = 0;  // fused of (frames x other agents)
+  // Targets the ego's own LiDAR misses, and how many of them were detected at IoU 0.5.
+  double unseen = 0, unseen_fused = 0, unseen_alone = 0;
   int agents = 0;
   Json wire;  // what the agents said went on the wire (first agent)
 };
@@ -161,6 +165,10 @@ bool RunOne(const DetectionOptions& o, const Method& m, uint64_t seed, RunTotals
       t->alone[i] += a["ap_alone"][keys[i]].get<double>();
     }
     t->bytes += a["bytes_per_frame"].get<double>();
+    const double n_unseen = a["ap_fused"].value("unseen_targets", 0.0);
+    t->unseen += n_unseen;
+    t->unseen_fused += n_unseen * a["ap_fused"].value("unseen_recall50", 0.0);
+    t->unseen_alone += n_unseen * a["ap_alone"].value("unseen_recall50", 0.0);
     if (a.contains("neighbours")) {
       for (const auto& [id, n] : a["neighbours"].items()) t->neighbour_frames_fused += n.value("frames_fused", 0.0);
     }
@@ -203,10 +211,11 @@ void Run(DetectionOptions o) {
   }
   const auto t_start = std::chrono::steady_clock::now();
   // No fusion: every agent's own detections in every run (they do not depend on the method).
-  std::map<uint64_t, std::array<double, 4>> alone_by_seed;  // ap30, ap50, ap70, agents
+  // ap30, ap50, ap70, agents, unseen targets, of them detected at IoU 0.5
+  std::map<uint64_t, std::array<double, 6>> alone_by_seed;
   for (const Method& m : methods) {
     const auto t0 = std::chrono::steady_clock::now();
-    double ap[3] = {0, 0, 0}, bytes = 0, fused = 0, fusable = 0;
+    double ap[3] = {0, 0, 0}, bytes = 0, fused = 0, fusable = 0, unseen = 0, unseen_found = 0;
     int agents_total = 0;
     Json per_seed = Json::array();
     Json wire = Json::object();
@@ -217,11 +226,15 @@ void Run(DetectionOptions o) {
       for (int i = 0; i < 3; ++i) ap[i] += t.ap[i];
       bytes += t.bytes;
       fused += t.neighbour_frames_fused;
+      unseen += t.unseen;
+      unseen_found += t.unseen_fused;
       fusable += t.neighbour_frames;
       agents_total += t.agents;
       auto& a = alone_by_seed[seed];
       for (int i = 0; i < 3; ++i) a[i] += t.alone[i];
       a[3] += t.agents;
+      a[4] += t.unseen;
+      a[5] += t.unseen_alone;
       if (wire.empty()) wire = t.wire;
       seeds_done.push_back(seed);
       per_seed.push_back({{"seed", seed}, {"ap30", t.ap[0] / t.agents}, {"ap50", t.ap[1] / t.agents},
@@ -236,15 +249,18 @@ void Run(DetectionOptions o) {
              {"ap30", ap[0] / agents_total}, {"ap50", ap[1] / agents_total}, {"ap70", ap[2] / agents_total},
              {"bytes_per_frame", bytes / agents_total}, {"seeds", seeds_done}, {"per_seed", per_seed},
              {"neighbour_frames_fused", fusable > 0 ? fused / fusable : 0.0}, {"deadline_ms", o.deadline_ms},
+             {"unseen_targets", unseen}, {"unseen_recall50", unseen > 0 ? unseen_found / unseen : 0.0},
              {"agents", o.connected + 1}, {"frames", o.frames},
              {"run_time_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()}});
   }
-  double alone[3] = {0, 0, 0}, n = 0;
+  double alone[3] = {0, 0, 0}, n = 0, unseen = 0, unseen_found = 0;
   Json per_seed = Json::array();
   std::vector<uint64_t> seeds_done;
   for (const auto& [seed, a] : alone_by_seed) {
     for (int i = 0; i < 3; ++i) alone[i] += a[i];
     n += a[3];
+    unseen += a[4];
+    unseen_found += a[5];
     seeds_done.push_back(seed);
     per_seed.push_back({{"seed", seed}, {"ap30", a[0] / a[3]}, {"ap50", a[1] / a[3]},
                         {"ap70", a[2] / a[3]}, {"bytes_per_frame", 0.0}, {"agent_runs", a[3]}});
@@ -253,6 +269,7 @@ void Run(DetectionOptions o) {
     Emit(o, {{"suite", "detection"}, {"method", "No fusion"}, {"ratio", 0.0}, {"share", "none"},
              {"policy", ""}, {"wire", "-"}, {"ap30", alone[0] / n}, {"ap50", alone[1] / n},
              {"ap70", alone[2] / n}, {"bytes_per_frame", 0.0}, {"seeds", seeds_done},
+             {"unseen_targets", unseen}, {"unseen_recall50", unseen > 0 ? unseen_found / unseen : 0.0},
              {"per_seed", per_seed}, {"agents", o.connected + 1}, {"frames", o.frames},
              {"note", "each agent's own detections, from every run above"}});
   Emit(o, {{"suite", "detection"}, {"figure", "run"},

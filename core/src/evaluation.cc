@@ -8,7 +8,9 @@
 namespace fadelink::core {
 
 ApEvaluator::ApEvaluator(std::vector<double> iou_thresholds, int score_bins)
-    : thresholds_(std::move(iou_thresholds)), score_bins_(std::max(score_bins, 0)) {
+    : thresholds_(std::move(iou_thresholds)),
+      score_bins_(std::max(score_bins, 0)),
+      marked_matched_(thresholds_.size(), 0) {
   FADELINK_CHECK(score_bins >= 0, "score bins must be >= 0");
   if (score_bins_ == 0) {
     true_pos_.resize(thresholds_.size());
@@ -26,11 +28,16 @@ void ApEvaluator::Reset() {
   for (auto& tp : bin_true_pos_) std::fill(tp.begin(), tp.end(), 0);
   gt_count_ = 0;
   detection_count_ = 0;
+  marked_count_ = 0;
+  std::fill(marked_matched_.begin(), marked_matched_.end(), 0);
 }
 
-void ApEvaluator::AddFrame(std::span<const Box3d> detections,
-                           std::span<const Box3d> ground_truth) {
+void ApEvaluator::AddFrame(std::span<const Box3d> detections, std::span<const Box3d> ground_truth,
+                           std::span<const uint8_t> marked) {
+  FADELINK_CHECK(marked.empty() || marked.size() == ground_truth.size(),
+                 "marked must be empty or have one flag per ground-truth box");
   gt_count_ += static_cast<int64_t>(ground_truth.size());
+  for (uint8_t m : marked) marked_count_ += m ? 1 : 0;
   std::vector<int> order(detections.size());
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](int i, int j) {
@@ -62,7 +69,10 @@ void ApEvaluator::AddFrame(std::span<const Box3d> detections,
         if (!taken[k] && (best < 0 || iou[r * g + k] > iou[r * g + best])) best = int(k);
       }
       const bool tp = best >= 0 && !(iou[r * g + best] < thresholds_[t]);
-      if (tp) taken[best] = 1;
+      if (tp) {
+        taken[best] = 1;
+        if (!marked.empty() && marked[best]) ++marked_matched_[t];
+      }
       if (score_bins_ > 0) bin_true_pos_[t][bins[r]] += tp ? 1 : 0;
       else true_pos_[t].push_back(tp ? 1 : 0);
     }
@@ -115,6 +125,12 @@ double ApEvaluator::AveragePrecision(size_t i) const {
     if (mrec[k] != mrec[k - 1]) ap += (mrec[k] - mrec[k - 1]) * mpre[k];
   }
   return ap;
+}
+
+double ApEvaluator::MarkedRecall(size_t i) const {
+  FADELINK_CHECK(i < thresholds_.size(), "recall threshold index out of range");
+  if (marked_count_ == 0) return 0.0;
+  return static_cast<double>(marked_matched_[i]) / static_cast<double>(marked_count_);
 }
 
 StatusOr<double> ApEvaluator::AveragePrecisionAt(double iou_threshold) const {

@@ -45,9 +45,16 @@ TEST_CASE("demo: three agent processes share, fuse and report", "[agents][demo][
     CHECK(received >= 1);
     for (const auto& [id, n] : a["neighbours"].items()) fused_total += n["frames_fused"].get<uint64_t>();
     CHECK(a["ap_fused"]["ground_truth"].get<int64_t>() > 0);
+    // Targets the ego's own LiDAR misses are the same for both evaluations, and alone it
+    // cannot detect one of them (if the marks were wrong, it would).
+    CHECK(a["ap_fused"]["unseen_targets"] == a["ap_alone"]["unseen_targets"]);
+    CHECK(a["ap_fused"]["unseen_targets"].get<int64_t>() < a["ap_fused"]["ground_truth"].get<int64_t>());
+    CHECK(a["ap_alone"]["unseen_recall50"].get<double>() == 0.0);
     CHECK(fs::exists(dir + "/agent_" + std::to_string(a["agent"].get<int>()) + "_frame_20.png"));
   }
   CHECK(fused_total >= 1);
+  CHECK(report["unseen_targets"].get<double>() > 0);  // the scene occludes vehicles from each agent
+  CHECK(report["unseen_recall50_alone"].get<double>() == 0.0);
   fs::remove_all(dir);
 }
 

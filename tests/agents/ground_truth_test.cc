@@ -1,5 +1,6 @@
 #include "fadelink/agents/ground_truth.h"
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 
 namespace fadelink::agents {
@@ -22,6 +23,30 @@ std::vector<core::Box3d> FullTargets(const Scene& scene, const AgentState& ego, 
   std::vector<core::Box3d> out;
   GroundTruthInSensorFrame(scene.frame(), ego, core::BevGrid::Opv2v(), hits, min_points, &out);
   return out;
+}
+
+TEST_CASE("targets come with their vehicle ids, hits decide who is a target", "[agents][ground_truth]") {
+  auto scene = Scene::Create(SceneOptions{});
+  REQUIRE(scene.ok());
+  const AgentState& ego = scene->frame().agents[0];
+  const core::BevGrid grid = core::BevGrid::Opv2v();
+  std::vector<int> hits(scene->frame().vehicles.size() + 64, 0);
+  for (const Vehicle& v : scene->frame().vehicles) hits[v.id] = v.id % 2 == 0 ? 5 : 1;
+  std::vector<core::Box3d> out;
+  std::vector<int> ids = {99, 98};  // cleared first
+  GroundTruthInSensorFrame(scene->frame(), ego, grid, hits, 3, &out, &ids);
+  REQUIRE(ids.size() == out.size());
+  REQUIRE(!ids.empty());
+  for (size_t i = 0; i < ids.size(); ++i) {
+    CHECK(ids[i] % 2 == 0);  // 1 hit < min_points 3: not a target
+    CHECK(ids[i] != ego.vehicle_id);
+    const auto it = std::find_if(scene->frame().vehicles.begin(), scene->frame().vehicles.end(),
+                                 [&](const Vehicle& v) { return v.id == ids[i]; });
+    REQUIRE(it != scene->frame().vehicles.end());
+    const core::Box3d b = BoxInSensorFrame(it->box, ego.world_from_sensor);
+    CHECK(b.x == out[i].x);
+    CHECK(b.y == out[i].y);
+  }
 }
 
 TEST_CASE("visibility with pruned scans gives the targets of full scans", "[agents][ground_truth]") {

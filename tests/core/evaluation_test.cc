@@ -150,5 +150,37 @@ TEST_CASE("AP evaluator on hand-made frames", "[core][model]") {
   }
 }
 
+TEST_CASE("AP evaluator counts the recall of marked targets with the same matching", "[core][model]") {
+  const Box3d car{0, 0, -1, 4, 2, 1.5f, 0, 0};
+  Box3d hidden = car, far = car;
+  hidden.x = 20;
+  far.x = 40;
+  const Box3d gt[] = {car, hidden, far};
+  const uint8_t marked[] = {0, 1, 1};  // hidden and far are marked (the ego does not see them)
+  Box3d d_car = car, d_hidden = hidden, d_dup = car;
+  d_car.score = 0.9f;
+  d_hidden.score = 0.4f;
+  d_hidden.x += 1.5f;  // IoU 5 / 11 = 0.45 with its target: a TP at 0.3 only
+  d_dup.score = 0.95f;
+  d_dup.y = 0.1f;
+  for (int bins : {0, 1 << 14}) {
+    ApEvaluator eval({0.3, 0.5}, bins);
+    CHECK(eval.MarkedRecall(0) == 0.0);  // nothing marked yet
+    const Box3d dets[] = {d_car, d_hidden, d_dup};
+    eval.AddFrame(dets, gt, marked);
+    CHECK(eval.marked_count() == 2);
+    CHECK(eval.MarkedRecall(0) == Approx(0.5));  // hidden matched at IoU 0.3; far missed
+    CHECK(eval.MarkedRecall(1) == 0.0);
+    // Frames without marks add targets but no marked ones.
+    const Box3d hidden_det[] = {hidden};
+    eval.AddFrame(hidden_det, std::span<const Box3d>(gt + 1, 1));
+    CHECK(eval.marked_count() == 2);
+    CHECK(eval.ground_truth_count() == 4);
+    eval.Reset();
+    CHECK(eval.marked_count() == 0);
+    CHECK(eval.MarkedRecall(0) == 0.0);
+  }
+}
+
 }  // namespace
 }  // namespace fadelink::core

@@ -23,10 +23,12 @@ core::Box3d BoxInSensorFrame(const Box3& world_box, const Eigen::Matrix4d& world
 // Adds one cloud's vehicle hits to `hits` (indexed by vehicle id, grown as needed).
 void CountVehicleHits(const PointCloud& cloud, std::vector<int>* hits);
 
-// The targets of `ego` (see above) in its true sensor frame.
+// The targets of `ego` (see above) in its true sensor frame; `vehicle_ids` (optional) gets
+// each target's vehicle id, parallel to `out`.
 void GroundTruthInSensorFrame(const SceneFrame& frame, const AgentState& ego,
                               const core::BevGrid& range, const std::vector<int>& hits,
-                              int min_points, std::vector<core::Box3d>* out);
+                              int min_points, std::vector<core::Box3d>* out,
+                              std::vector<int>* vehicle_ids = nullptr);
 
 // The other agents' share of the visibility count, as cheap as the result allows. The result
 // equals adding CountVehicleHits of a full Scan (with `lidar`'s options) of every other agent's

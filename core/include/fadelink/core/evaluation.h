@@ -33,13 +33,21 @@ class ApEvaluator {
   explicit ApEvaluator(std::vector<double> iou_thresholds = {0.3, 0.5, 0.7}, int score_bins = 0);
 
   // Matches one frame's detections (scores in Box3d::score) against its ground truth.
-  void AddFrame(std::span<const Box3d> detections, std::span<const Box3d> ground_truth);
+  // `marked` (empty, or one flag per ground-truth box) picks a subset of the targets - the
+  // agents mark those the ego's own sensor does not see - whose recall MarkedRecall reports:
+  // the share of marked targets that some detection (any score) matched as a TP.
+  void AddFrame(std::span<const Box3d> detections, std::span<const Box3d> ground_truth,
+                std::span<const uint8_t> marked = {});
 
   const std::vector<double>& thresholds() const { return thresholds_; }
   // AP at thresholds()[i] (REQUIRES: i < thresholds().size()), in [0, 1].
   double AveragePrecision(size_t i) const;
   // AP at a threshold given to the constructor; kNotFound for any other value.
   StatusOr<double> AveragePrecisionAt(double iou_threshold) const;
+
+  // Recall of the marked targets at thresholds()[i]; 0 when none was marked.
+  double MarkedRecall(size_t i) const;
+  int64_t marked_count() const { return marked_count_; }
 
   int64_t ground_truth_count() const { return gt_count_; }
   int64_t detection_count() const { return detection_count_; }
@@ -59,6 +67,8 @@ class ApEvaluator {
   std::vector<float> scores_;
   std::vector<std::vector<uint8_t>> true_pos_;
   int64_t gt_count_ = 0;
+  int64_t marked_count_ = 0;
+  std::vector<int64_t> marked_matched_;  // per threshold
 };
 
 }  // namespace fadelink::core
