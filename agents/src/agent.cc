@@ -415,6 +415,16 @@ class AgentPipeline {
   int frames_done_ = 0;
 };
 
+}  // namespace
+
+bool NeedsBevContext(const AgentConfig& config) {
+  const bool bev16 = config.compressor_path.empty() || config.compressor_path == kBuiltinCompressor;
+  const bool cbp = config.share == ShareMode::kIntermediate && config.policy == codec::Policy::kCbp;
+  return !config.weights_path.empty() || !config.features_dir.empty() || !bev16 || cbp;
+}
+
+namespace {
+
 StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig& config) {
   const std::string where = "agent " + std::to_string(config.agent_id) + ": ";
   FADELINK_ASSIGN_OR_RETURN(Scene scene, Scene::Create(config.scene));
@@ -426,7 +436,9 @@ StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig
     return Status(StatusCode::kInvalidArgument, where + "first frame " + std::to_string(config.first_frame) +
                                                     " outside 0.." + std::to_string(config.frames - 1));
   FADELINK_RETURN_IF_ERROR(config.lidar.Validate());
-  FADELINK_ASSIGN_OR_RETURN(BevEncoder encoder, BevEncoder::Create(config.bev));
+  BevEncoderOptions bev = config.bev;
+  bev.context = bev.context && NeedsBevContext(config);
+  FADELINK_ASSIGN_OR_RETURN(BevEncoder encoder, BevEncoder::Create(bev));
   FADELINK_ASSIGN_OR_RETURN(HeuristicDetector detector, HeuristicDetector::Create(config.bev.grid));
   std::unique_ptr<AgentPipeline> p(
       new AgentPipeline(config, std::move(scene), std::move(encoder), std::move(detector)));
@@ -944,6 +956,7 @@ Status AgentPipeline::WriteSummary(std::FILE* status_out) {
   summary["neighbours"] = neighbours;
   summary["share"] = std::string(ShareModeName(config_.share));
   summary["channels"] = bev_.features.channels();
+  summary["bev_context"] = encoder_.options().context;
   summary["coded_channels"] = compressor_ ? compressor_->out_channels() : bev_.features.channels();
   if (status_out) {
     std::fprintf(status_out, "%s\n", summary.dump().c_str());

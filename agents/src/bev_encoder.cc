@@ -46,6 +46,9 @@ Status BevEncoder::SetConfidenceGenerator(core::ConfidenceGenerator generator) {
     return Status(StatusCode::kShapeMismatch,
                   "bev encoder: confidence head expects " + std::to_string(generator.channels()) +
                       " channels, the encoder produces " + std::to_string(options_.channels));
+  if (options_.channels == kWithContext && !options_.context)
+    return Status(StatusCode::kFailedPrecondition,
+                  "bev encoder: a confidence head reads the context channels, which are off");
   generator_.emplace(std::move(generator));
   return OkStatus();
 }
@@ -140,7 +143,7 @@ Status BevEncoder::Encode(const PointCloud& cloud, double sensor_height, BevFram
       conf[c] = (1.0f - std::exp(-static_cast<float>(st.n_band) / 4.0f)) * body * (tall_near ? 0.1f : 1.0f);
       at(kConfidence, c) = conf[c];
     }
-  if (options_.channels == kWithContext) {
+  if (options_.channels == kWithContext && options_.context) {
     // 3 x 3 of the geometry, 5 x 5 = 3 x 3 of that, 9 x 9 = two more 3 x 3 passes.
     pool_tmp_.resize(2 * cells);
     float* tmp = pool_tmp_.data();

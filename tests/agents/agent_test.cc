@@ -30,6 +30,30 @@ Eigen::Vector2d OccupiedCentroid(const core::Tensor& f, const core::BevGrid& g) 
   return n > 0 ? Eigen::Vector2d(sum / n) : Eigen::Vector2d(1e9, 1e9);
 }
 
+TEST_CASE("the BEV context is computed only where something reads it", "[agents][agent]") {
+  AgentConfig c;
+  CHECK_FALSE(NeedsBevContext(c));  // the demo: bev16, FadeLead, heuristic detector
+  c.share = ShareMode::kLate;
+  CHECK_FALSE(NeedsBevContext(c));
+  c.policy = codec::Policy::kCbp;
+  CHECK_FALSE(NeedsBevContext(c));  // CBP is not used when boxes are shared
+  c.share = ShareMode::kIntermediate;
+  CHECK(NeedsBevContext(c));
+  c = AgentConfig{};
+  c.compressor_path = kBuiltinCompressor;
+  CHECK_FALSE(NeedsBevContext(c));
+  c.compressor_path = kNoCompressor;
+  CHECK(NeedsBevContext(c));  // the message carries all 256 channels
+  c.compressor_path = "pca.safetensors";
+  CHECK(NeedsBevContext(c));
+  c = AgentConfig{};
+  c.weights_path = "model.safetensors";
+  CHECK(NeedsBevContext(c));
+  c = AgentConfig{};
+  c.features_dir = "maps";
+  CHECK(NeedsBevContext(c));
+}
+
 TEST_CASE("a neighbour's map warped into the ego frame lines up with the ego's", "[agents][agent]") {
   const Box3 truck{10, 20, 1.5, 8, 2.5, 3, 0.4};
   const std::vector<Obstacle> world = {{truck, 3}};

@@ -11,7 +11,7 @@ namespace fadelink::agents {
 namespace {
 
 // A BEV frame of a few vehicles and a building, as the agent encodes it.
-BevFrame EncodedScene(int channels) {
+BevFrame EncodedScene(int channels, bool context = true) {
   const std::vector<Obstacle> world = {{{12, 3, 0.8, 4.5, 1.8, 1.6, 0.3}, 1},
                                        {{-8, -6, 1.2, 5.2, 2.0, 2.4, 1.2}, 2},
                                        {{25, -10, 1.6, 9.0, 2.5, 3.2, -0.2}, 3},
@@ -21,6 +21,7 @@ BevFrame EncodedScene(int channels) {
   lidar.Scan(LevelPose(0, 0, 1.8, 0.0), world, 7, &cloud);
   BevEncoderOptions o;
   o.channels = channels;
+  o.context = context;
   BevEncoder enc = BevEncoder::Create(o).value();
   BevFrame bev;
   REQUIRE(enc.Encode(cloud, 1.8, &bev).ok());
@@ -64,6 +65,35 @@ TEST_CASE("bev16 keeps occupancy and heights exactly at every non-wall cell", "[
     CHECK(vehicle_cells > 10);
     CHECK(wall_cells > 3);
   }
+}
+
+TEST_CASE("bev16 messages do not depend on the context channels, except CBP's", "[agents][bev_compressor]") {
+  const BevFrame with = EncodedScene(bev::kWithContext), without = EncodedScene(bev::kWithContext, false);
+  const BevHeightCompressor comp(bev::kWithContext);
+  auto message = [&](const BevFrame& bev, codec::Policy policy) {
+    codec::EncoderOptions eo;
+    eo.policy = policy;
+    eo.ratio = 0.01f;
+    eo.compressor = &comp;
+    auto enc = codec::Encoder::Create(eo);
+    REQUIRE(enc.ok());
+    codec::MessageMeta meta;
+    meta.grid = core::BevGrid::Opv2v();
+    codec::EncodeInput in;
+    in.features = bev.features;
+    in.confidence = bev.confidence;
+    in.density = bev.density;
+    std::vector<uint8_t> msg;
+    REQUIRE((*enc)->Encode(in, meta, &msg, nullptr).ok());
+    return msg;
+  };
+  for (codec::Policy p : {codec::Policy::kFadeLead, codec::Policy::kTopK, codec::Policy::kWhere2comm,
+                          codec::Policy::kThreshold}) {
+    INFO(codec::PolicyName(p));
+    CHECK(message(with, p) == message(without, p));
+  }
+  // CBP mines background cells by their similarity over all C channels (NeedsBevContext).
+  CHECK(message(with, codec::Policy::kCbp) != message(without, codec::Policy::kCbp));
 }
 
 TEST_CASE("bev16 through the codec: the cells sent decode to the same occupancy and heights", "[agents][bev_compressor]") {

@@ -1,7 +1,10 @@
 #include "fadelink/agents/bev_encoder.h"
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
+
+#include "fadelink/core/safetensors.h"
 
 namespace fadelink::agents {
 namespace {
@@ -115,6 +118,43 @@ TEST_CASE("encoder options are validated", "[agents][bev]") {
   o.channels = 64;
   o.grid.voxel_size = 0;
   CHECK(BevEncoder::Create(o).status().code() == StatusCode::kInvalidArgument);
+}
+
+TEST_CASE("without the context the geometry is the same and channels 64..255 stay zero", "[agents][bev]") {
+  PointCloud cloud;
+  for (int i = 0; i < 400; ++i) {
+    cloud.points.push_back(At(10.0f + 0.01f * i, -3.0f + 0.005f * i, 0.5f + 0.003f * i));  // a car-like blob
+    cloud.points.push_back(At(-20.0f + 0.1f * i, 5.0f, 0.1f));                               // ground
+    cloud.points.push_back(At(30.0f, 12.0f + 0.02f * i, 6.0f));                              // a wall
+  }
+  BevEncoderOptions o;
+  BevEncoder with = BevEncoder::Create(o).value();
+  o.context = false;
+  BevEncoder without = BevEncoder::Create(o).value();
+  BevFrame a, b;
+  REQUIRE(with.Encode(cloud, 2.0, &a).ok());
+  REQUIRE(without.Encode(cloud, 2.0, &b).ok());
+  REQUIRE(b.features.channels() == kWithContext);
+  const int64_t cells = int64_t{a.features.height()} * a.features.width();
+  const float* fa = a.features.data();
+  const float* fb = b.features.data();
+  CHECK(std::equal(fa, fa + kGeometric * cells, fb));
+  CHECK(std::all_of(fb + kGeometric * cells, fb + kWithContext * cells, [](float v) { return v == 0.0f; }));
+  CHECK(std::any_of(fa + kGeometric * cells, fa + kWithContext * cells, [](float v) { return v > 0.0f; }));
+  CHECK(std::equal(a.confidence.data(), a.confidence.data() + cells, b.confidence.data()));
+  CHECK(std::equal(a.density.data(), a.density.data() + cells, b.density.data()));
+  // A learned confidence head reads the context: refused without it.
+  core::SafetensorsWriter w;
+  const std::vector<float> weight(2 * kWithContext, 0.0f), bias(2, 0.0f);
+  REQUIRE(w.AddFloat("conv.weight", {2, kWithContext, 1, 1}, weight).ok());
+  REQUIRE(w.AddFloat("conv.bias", {2}, bias).ok());
+  const std::vector<uint8_t> bytes = w.Serialize();
+  auto file = core::SafetensorsFile::FromBuffer(bytes);
+  REQUIRE(file.ok());
+  auto head = core::ConfidenceGenerator::Load(**file);
+  REQUIRE(head.ok());
+  CHECK(without.SetConfidenceGenerator(*head).code() == StatusCode::kFailedPrecondition);
+  CHECK(with.SetConfidenceGenerator(*head).ok());
 }
 
 }  // namespace

@@ -134,6 +134,11 @@ class SparseNeighbourWarp {
   std::vector<int32_t> slot_, extra_;
 };
 
+// Whether the agent reads the BEV encoder's context channels (64..255): with learned modules
+// (--weights), a user's maps (--features), a compressor other than bev16 (the message carries
+// them) or CBP (its background mining compares all channels). Otherwise the encoder skips them.
+bool NeedsBevContext(const AgentConfig& config);
+
 // Runs the agent to completion, or until `stop` becomes true (SIGTERM). Errors: bad
 // configuration or weight files (their codes), kUnavailable when DDS cannot start, kIoError
 // when the report cannot be written.

@@ -81,6 +81,10 @@ inline constexpr float kTallScale = 20.0f;  // channel 53's scale
 struct BevEncoderOptions {
   core::BevGrid grid = core::BevGrid::Opv2v();
   int channels = bev::kWithContext;  // 64 or 256
+  // With 256 channels: compute the context (64..255). False leaves them 0 - for pipelines that
+  // read only the geometry (the bev16 compressor, the heuristic detector, max fusion, images):
+  // the pooling is about 0.7 ms of a sweep. A learned confidence head needs them.
+  bool context = true;
 };
 
 struct BevFrame {
@@ -98,7 +102,8 @@ class BevEncoder {
   int channels() const { return options_.channels; }
 
   // With a generator the confidence output is its Run() on the features (channel 62 keeps the
-  // heuristic). kShapeMismatch when its C differs from channels().
+  // heuristic). kShapeMismatch when its C differs from channels(); kFailedPrecondition when
+  // the context is off (the head would read zeros).
   Status SetConfidenceGenerator(core::ConfidenceGenerator generator);
 
   // Encodes one sweep (sensor frame) of a sensor `sensor_height` metres above the ground.
