@@ -28,6 +28,27 @@ BevFrame EncodedScene(int channels, bool context = true) {
   return bev;
 }
 
+// One codec message of `bev` with the bev16 compressor at 1 %.
+std::vector<uint8_t> Bev16Message(const BevFrame& bev, const BevHeightCompressor& comp, codec::Policy policy,
+                                  codec::Quant quant = codec::Quant::kFp16, codec::EncodeStats* stats = nullptr) {
+  codec::EncoderOptions eo;
+  eo.policy = policy;
+  eo.ratio = 0.01f;
+  eo.quant = quant;
+  eo.compressor = &comp;
+  auto enc = codec::Encoder::Create(eo);
+  REQUIRE(enc.ok());
+  codec::MessageMeta meta;
+  meta.grid = core::BevGrid::Opv2v();
+  codec::EncodeInput in;
+  in.features = bev.features;
+  in.confidence = bev.confidence;
+  in.density = bev.density;
+  std::vector<uint8_t> msg;
+  REQUIRE((*enc)->Encode(in, meta, &msg, stats).ok());
+  return msg;
+}
+
 TEST_CASE("bev16 keeps occupancy and heights exactly at every non-wall cell", "[agents][bev_compressor]") {
   for (int channels : {bev::kGeometric, bev::kWithContext}) {
     const BevFrame bev = EncodedScene(channels);
@@ -70,23 +91,7 @@ TEST_CASE("bev16 keeps occupancy and heights exactly at every non-wall cell", "[
 TEST_CASE("bev16 messages do not depend on the context channels, except CBP's", "[agents][bev_compressor]") {
   const BevFrame with = EncodedScene(bev::kWithContext), without = EncodedScene(bev::kWithContext, false);
   const BevHeightCompressor comp(bev::kWithContext);
-  auto message = [&](const BevFrame& bev, codec::Policy policy) {
-    codec::EncoderOptions eo;
-    eo.policy = policy;
-    eo.ratio = 0.01f;
-    eo.compressor = &comp;
-    auto enc = codec::Encoder::Create(eo);
-    REQUIRE(enc.ok());
-    codec::MessageMeta meta;
-    meta.grid = core::BevGrid::Opv2v();
-    codec::EncodeInput in;
-    in.features = bev.features;
-    in.confidence = bev.confidence;
-    in.density = bev.density;
-    std::vector<uint8_t> msg;
-    REQUIRE((*enc)->Encode(in, meta, &msg, nullptr).ok());
-    return msg;
-  };
+  auto message = [&](const BevFrame& bev, codec::Policy policy) { return Bev16Message(bev, comp, policy); };
   for (codec::Policy p : {codec::Policy::kFadeLead, codec::Policy::kTopK, codec::Policy::kWhere2comm,
                           codec::Policy::kThreshold}) {
     INFO(codec::PolicyName(p));
@@ -99,22 +104,8 @@ TEST_CASE("bev16 messages do not depend on the context channels, except CBP's", 
 TEST_CASE("bev16 through the codec: the cells sent decode to the same occupancy and heights", "[agents][bev_compressor]") {
   const BevFrame bev = EncodedScene(bev::kWithContext);
   const BevHeightCompressor comp(bev::kWithContext);
-  codec::EncoderOptions eo;
-  eo.policy = codec::Policy::kFadeLead;
-  eo.ratio = 0.01f;
-  eo.quant = codec::Quant::kFp32;
-  eo.compressor = &comp;
-  auto enc = codec::Encoder::Create(eo);
-  REQUIRE(enc.ok());
-  codec::MessageMeta meta;
-  meta.grid = core::BevGrid::Opv2v();
-  codec::EncodeInput in;
-  in.features = bev.features;
-  in.confidence = bev.confidence;
-  in.density = bev.density;
-  std::vector<uint8_t> msg;
   codec::EncodeStats st;
-  REQUIRE((*enc)->Encode(in, meta, &msg, &st).ok());
+  const std::vector<uint8_t> msg = Bev16Message(bev, comp, codec::Policy::kFadeLead, codec::Quant::kFp32, &st);
   REQUIRE(st.k > 10);
   codec::DecoderOptions dopt;
   dopt.compressor = &comp;
@@ -138,10 +129,8 @@ TEST_CASE("bev16 through the codec: the cells sent decode to the same occupancy 
   }
   CHECK(occupied > 20);
   // fp16 on the wire: heights within half an fp16 step, occupancy still exact.
-  eo.quant = codec::Quant::kFp16;
-  REQUIRE((*enc)->SetOptions(eo).ok());
-  REQUIRE((*enc)->Encode(in, meta, &msg, &st).ok());
-  REQUIRE(dec.DecodeSparse(msg, &sm, true).ok());
+  const std::vector<uint8_t> msg16 = Bev16Message(bev, comp, codec::Policy::kFadeLead, codec::Quant::kFp16);
+  REQUIRE(dec.DecodeSparse(msg16, &sm, true).ok());
   for (size_t i = 0; i < sm.cells.size(); ++i) {
     const int64_t c = sm.cells[i];
     const bool wall = bev.features.data()[bev::kLogTall * cells + c] > 0;
