@@ -157,6 +157,10 @@ bool RunOne(const DetectionOptions& o, const Method& m, uint64_t seed, RunTotals
   std::ifstream in(d.agent.output_dir + "/report.json");
   const Json report = Json::parse(in, nullptr, false);
   if (report.is_discarded() || !report.contains("agents")) return false;
+  // The demo pools the unseen targets' recall over its agents.
+  t->unseen = report.value("unseen_targets", 0.0);
+  t->unseen_fused = t->unseen * report.value("unseen_recall50_fused", 0.0);
+  t->unseen_alone = t->unseen * report.value("unseen_recall50_alone", 0.0);
   for (const auto& a : report["agents"]) {
     if (!a.contains("ap_fused")) continue;
     const char* keys[3] = {"ap30", "ap50", "ap70"};
@@ -165,10 +169,6 @@ bool RunOne(const DetectionOptions& o, const Method& m, uint64_t seed, RunTotals
       t->alone[i] += a["ap_alone"][keys[i]].get<double>();
     }
     t->bytes += a["bytes_per_frame"].get<double>();
-    const double n_unseen = a["ap_fused"].value("unseen_targets", 0.0);
-    t->unseen += n_unseen;
-    t->unseen_fused += n_unseen * a["ap_fused"].value("unseen_recall50", 0.0);
-    t->unseen_alone += n_unseen * a["ap_alone"].value("unseen_recall50", 0.0);
     if (a.contains("neighbours")) {
       for (const auto& [id, n] : a["neighbours"].items()) t->neighbour_frames_fused += n.value("frames_fused", 0.0);
     }

@@ -9,7 +9,7 @@ namespace fadelink::core {
 
 ApEvaluator::ApEvaluator(std::vector<double> iou_thresholds, int score_bins)
     : thresholds_(std::move(iou_thresholds)),
-      score_bins_(std::max(score_bins, 0)),
+      score_bins_(score_bins),
       marked_matched_(thresholds_.size(), 0) {
   FADELINK_CHECK(score_bins >= 0, "score bins must be >= 0");
   if (score_bins_ == 0) {

@@ -471,23 +471,24 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
   // Per-sender state is bounded (sender ids come from the network; without security anyone
   // can claim any): with kMaxTrackedSenders known, a new sender takes the place of the one
   // silent longest if that one has been silent beyond the neighbour timeout (vehicles pass
-  // by for hours), else it is refused and counted. REQUIRES: mu held.
-  bool TrackSender(uint32_t sender, int64_t now) {
-    auto it = neighbours.find(sender);
-    if (it == neighbours.end() && neighbours.size() >= kMaxTrackedSenders) {
+  // by for hours), else it is refused and counted. Returns the sender's entry, null when
+  // refused. REQUIRES: mu held.
+  Neighbour* TrackSender(uint32_t sender, int64_t now) {
+    if (!neighbours.contains(sender) && neighbours.size() >= kMaxTrackedSenders) {
       auto stalest = std::min_element(neighbours.begin(), neighbours.end(), [](const auto& a, const auto& b) {
         return a.second.last_sample_ns < b.second.last_sample_ns;
       });
       if (now - stalest->second.last_sample_ns <= config.neighbour_timeout_ns) {
         ++stats.senders_refused;
-        return false;
+        return nullptr;
       }
       stats.links.erase(stalest->first);
       neighbours.erase(stalest);
       ++stats.senders_evicted;
     }
-    neighbours[sender].last_sample_ns = now;
-    return true;
+    Neighbour& n = neighbours[sender];
+    n.last_sample_ns = now;
+    return &n;
   }
 
   void OnBev(fadelink::msg::SparseBev& m) {
@@ -506,9 +507,9 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
     Pending p;
     {
       std::lock_guard<std::mutex> lock(mu);
-      if (!TrackSender(header.sender, now)) return;
-      auto& n = neighbours[header.sender];
-      n.pose = header.pose;  // the freshest pose we have of this sender
+      Neighbour* n = TrackSender(header.sender, now);
+      if (n == nullptr) return;
+      n->pose = header.pose;  // the freshest pose we have of this sender
       LinkStats& ls = stats.links[header.sender];
       ls.sender = header.sender;
       const double distance = GroundDistance(pose, header.pose);
@@ -625,12 +626,13 @@ struct Participant::Impl : public dds::DataReaderListener, public dds::DataWrite
         ++stats.malformed_rejected;
         continue;
       }
-      if (!TrackSender(s.sender(), clock->NowNs())) continue;
+      const int64_t now = clock->NowNs();
+      Neighbour* n = TrackSender(s.sender(), now);
+      if (n == nullptr) continue;
       ++stats.status_received;
-      auto& n = neighbours[s.sender()];
-      n.pose = FromIdl(s.pose());
-      n.heard_count = static_cast<uint32_t>(s.neighbours_heard().size());
-      n.last_heard_ns = clock->NowNs();
+      n->pose = FromIdl(s.pose());
+      n->heard_count = static_cast<uint32_t>(s.neighbours_heard().size());
+      n->last_heard_ns = now;
     }
   }
 
