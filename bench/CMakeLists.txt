@@ -1,7 +1,10 @@
-# The fadelink CLI sits at the top of the layer stack: it registers the agents' commands and
-# every benchmark suite.
+# The fadelink CLI sits at the top of the layer stack: it registers the agents' commands, the
+# codec tools and every benchmark suite. It is the one target that links CLI11; cli/ holds its
+# main and the commands' parsing and printing.
 add_executable(fadelink
-  src/fadelink_main.cc
+  cli/main.cc
+  cli/agent_commands.cc
+  cli/codec_commands.cc
   src/core_bench.cc
   src/security_bench.cc
   src/codec_bench.cc
@@ -11,7 +14,7 @@ add_executable(fadelink
   src/bandwidth_bench.cc
   src/all_bench.cc
 )
-target_include_directories(fadelink PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_include_directories(fadelink PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/cli)
 target_link_libraries(fadelink PRIVATE fadelink::core fadelink::options CLI11::CLI11
   nlohmann_json::nlohmann_json)
 # bench codec and the codec commands (encode, decode, inspect, fit).

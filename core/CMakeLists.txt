@@ -1,6 +1,7 @@
 fadelink_add_layer(core SHARED
   src/status.cc
   src/bev_grid.cc
+  src/pose.cc
   src/half.cc
   src/file_io.cc
   src/safetensors.cc

@@ -5,6 +5,7 @@ include(Catch)
 add_executable(fadelink_core_tests
   core/status_test.cc
   core/bev_grid_test.cc
+  core/pose_test.cc
   core/safetensors_test.cc
   core/npy_test.cc
   core/half_test.cc
@@ -55,25 +56,32 @@ target_link_libraries(fadelink_codec_alloc_tests PRIVATE fadelink::codec fadelin
 catch_discover_tests(fadelink_codec_alloc_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
 
 add_executable(fadelink_agents_tests
-  agents/codec_commands_test.cc
-  agents/scene_test.cc
-  agents/lidar_test.cc
-  agents/bev_encoder_test.cc
-  agents/bev_compressor_test.cc
-  agents/detector_test.cc
-  agents/agent_test.cc
-  agents/ground_truth_test.cc
-  agents/commands_test.cc
-  agents/inbox_test.cc
-  agents/demo_test.cc
-  agents/fault_test.cc
-  agents/feature_source_test.cc
-  agents/sharing_test.cc
+  agents/sim/scene_test.cc
+  agents/sim/lidar_test.cc
+  agents/sim/ground_truth_test.cc
+  agents/perception/bev_encoder_test.cc
+  agents/perception/bev_compressor_test.cc
+  agents/perception/detector_test.cc
+  agents/perception/warp_test.cc
+  agents/pipeline/agent_test.cc
+  agents/pipeline/inbox_test.cc
+  agents/pipeline/feature_source_test.cc
+  agents/pipeline/sharing_test.cc
+  agents/launcher/demo_test.cc
+  agents/launcher/fault_test.cc
+  agents/tools/codec_files_test.cc
+  # The agents' commands of bench/cli/, parsed as the fadelink executable parses them.
+  bench/cli/agent_commands_test.cc
+  ${PROJECT_SOURCE_DIR}/bench/cli/agent_commands.cc
 )
-target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options
+target_include_directories(fadelink_agents_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/agents
+  ${PROJECT_SOURCE_DIR}/bench/cli)
+target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options CLI11::CLI11
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
 # The agents' CLI alone, started as child processes by the demo tests.
-add_executable(fadelink_agent_runner agents/agent_runner_main.cc)
+add_executable(fadelink_agent_runner bench/cli/agent_runner_main.cc
+  ${PROJECT_SOURCE_DIR}/bench/cli/agent_commands.cc)
+target_include_directories(fadelink_agent_runner PRIVATE ${PROJECT_SOURCE_DIR}/bench/cli)
 target_link_libraries(fadelink_agent_runner PRIVATE fadelink::agents fadelink::options CLI11::CLI11)
 target_compile_definitions(fadelink_agents_tests PRIVATE
   FADELINK_AGENT_RUNNER="$<TARGET_FILE:fadelink_agent_runner>")

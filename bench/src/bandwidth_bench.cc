@@ -4,23 +4,22 @@
 // ordering V2VNet = V2XViT = AttFuse > When2Com > Early > 28 Mbit/s > Where2Comm = CORE > CoSDH
 // = FadeLead > Late (REFERENCE §1) checked per shape and ratio. What each method sends is stated
 // in kMethods below and in docs/benchmarks.md.
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
-
 #include "bench_suites.h"
-#include "fadelink/agents/bev_encoder.h"
-#include "fadelink/agents/ground_truth.h"
-#include "fadelink/agents/lidar.h"
-#include "fadelink/agents/scene.h"
+#include "fadelink/agents/perception/bev_encoder.h"
+#include "fadelink/agents/sim/ground_truth.h"
+#include "fadelink/agents/sim/lidar.h"
+#include "fadelink/agents/sim/scene.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/compressor.h"
 #include "fadelink/transport/budget.h"
@@ -125,12 +124,13 @@ struct AgentView {
 };
 
 Status Sense(const agents::Scene& scene, const agents::AgentState& agent, const core::BevGrid& grid,
-             agents::Lidar* lidar, agents::BevEncoder* encoder, uint64_t noise_seed, AgentView* out) {
+             agents::Lidar* lidar, agents::BevEncoder* encoder, uint64_t noise_seed,
+             AgentView* out) {
   std::vector<agents::Obstacle> obstacles;
   agents::CollectObstacles(scene, agent.vehicle_id, &obstacles);
   lidar->Scan(agent.world_from_sensor, obstacles, noise_seed, &out->cloud);
   FADELINK_RETURN_IF_ERROR(encoder->Encode(out->cloud, agent.sensor_height, &out->bev));
-  agents::PoseToRowMajor(agent.reported_pose, out->pose.data());
+  core::PoseToRowMajor(agent.reported_pose, out->pose.data());
   // Late fusion sends the boxes of what the sender itself sees (an ideal detector on its scan).
   std::vector<int> hits;
   agents::CountVehicleHits(out->cloud, &hits);
@@ -151,7 +151,8 @@ void HalfResolution(const core::Tensor& in, core::Tensor* out) {
         float sum = 0;
         int n = 0;
         for (int dy = 0; dy < 2 && 2 * y + dy < h; ++dy) {
-          for (int dx = 0; dx < 2 && 2 * x + dx < w; ++dx, ++n) sum += in.at(ch, 2 * y + dy, 2 * x + dx);
+          for (int dx = 0; dx < 2 && 2 * x + dx < w; ++dx, ++n)
+            sum += in.at(ch, 2 * y + dy, 2 * x + dx);
         }
         out->at(ch, y, x) = sum / static_cast<float>(n);
       }
@@ -248,7 +249,8 @@ Status MeasureDataset(const Dataset& ds, const Options& opt, Encoders* enc, Accu
     meta.timestamp_ns = static_cast<int64_t>(scene.frame().time * 1e9);
     meta.pose = sender.pose;
     meta.grid = ds.grid;
-    // The receiver's maps stand in for their warp into the sender's frame: sizes do not depend on it.
+    // The receiver's maps stand in for their warp into the sender's frame: sizes do not depend on
+    // it.
     codec::EncodeInput in{sender.bev.features, sender.bev.confidence, sender.bev.density,
                           receiver.bev.confidence, receiver.bev.density};
 
@@ -270,12 +272,14 @@ Status MeasureDataset(const Dataset& ds, const Options& opt, Encoders* enc, Accu
              "assumed: 32-d query + 1024-d key (fp32) + the C x H/2 x W/2 map, fp32");
     // Early fusion: the raw point cloud.
     const size_t points = sender.cloud.points.size();
-    acc->Add(dataset, "Early", 0, kPackedHeader + kPointBytes * points, static_cast<int64_t>(points), 4,
-             "fp32", "raw LiDAR points of the simulated 32-beam scan, x y z intensity f32");
+    acc->Add(dataset, "Early", 0, kPackedHeader + kPointBytes * points,
+             static_cast<int64_t>(points), 4, "fp32",
+             "raw LiDAR points of the simulated 32-beam scan, x y z intensity f32");
     // Late fusion: boxes.
     acc->Add(dataset, "Late", 0, kPackedHeader + kBoxBytes * sender.late_boxes,
              static_cast<int64_t>(sender.late_boxes), 8, "fp32",
-             "boxes of the vehicles the sender sees: 7 f32 + score (ETSI CPM: tens of bytes per object)");
+             "boxes of the vehicles the sender sees: 7 f32 + score (ETSI CPM: tens of bytes per "
+             "object)");
 
     for (float r : kRatios) {
       FADELINK_RETURN_IF_ERROR(SetRatio(enc->where2comm.get(), r));
@@ -288,7 +292,8 @@ Status MeasureDataset(const Dataset& ds, const Options& opt, Encoders* enc, Accu
       FADELINK_RETURN_IF_ERROR(enc->core->Encode(in, meta, &msg, &stats));
       // Activation sampling keeps ceil(0.8 k C') values plus a k C'-bit mask of which.
       const uint64_t values = static_cast<uint64_t>(stats.k) * kCoreChannels;
-      const uint64_t kept = static_cast<uint64_t>(std::ceil(kCoreKeep * static_cast<double>(values)));
+      const uint64_t kept =
+          static_cast<uint64_t>(std::ceil(kCoreKeep * static_cast<double>(values)));
       const uint64_t core_bytes = msg.size() - stats.payload_bytes + 4 * kept + (values + 7) / 8;
       acc->Add(dataset, "CORE", r, core_bytes, stats.k, kCoreChannels, "fp32",
                "assumed: request-aware top-k cells, autoencoder 256->32 ch, top-80% activations "
@@ -315,9 +320,9 @@ struct Link {
   const char* right;
 };
 constexpr Link kChain[] = {
-    {"V2VNet", "=", "V2XViT"},     {"V2XViT", "=", "AttFuse"},   {"AttFuse", ">", "When2Com"},
-    {"When2Com", ">", "Early"},    {"Early", ">", "28 Mbit/s"},  {"28 Mbit/s", ">", "Where2Comm"},
-    {"Where2Comm", "=", "CORE"},   {"CORE", ">", "CoSDH"},       {"CoSDH", "=", "FadeLead"},
+    {"V2VNet", "=", "V2XViT"},   {"V2XViT", "=", "AttFuse"},  {"AttFuse", ">", "When2Com"},
+    {"When2Com", ">", "Early"},  {"Early", ">", "28 Mbit/s"}, {"28 Mbit/s", ">", "Where2Comm"},
+    {"Where2Comm", "=", "CORE"}, {"CORE", ">", "CoSDH"},      {"CoSDH", "=", "FadeLead"},
     {"FadeLead", ">", "Late"},
 };
 // "=" within this factor counts as approximately equal.
@@ -346,10 +351,16 @@ std::vector<json> CheckChain(Accumulator* acc, const std::string& dataset, doubl
   std::vector<json> out;
   for (const Link& link : kChain) {
     const double l = bytes_of(link.left), r = bytes_of(link.right);
-    json j = {{"suite", "bandwidth"}, {"kind", "relation"}, {"dataset", dataset}, {"ratio", ratio},
+    json j = {{"suite", "bandwidth"},
+              {"kind", "relation"},
+              {"dataset", dataset},
+              {"ratio", ratio},
               {"link", std::string(link.left) + " " + link.op + " " + link.right},
-              {"left", link.left}, {"op", link.op}, {"right", link.right},
-              {"left_bytes", l}, {"right_bytes", r}};
+              {"left", link.left},
+              {"op", link.op},
+              {"right", link.right},
+              {"left_bytes", l},
+              {"right_bytes", r}};
     const double hi = std::max(l, r), lo = std::min(l, r);
     const double factor = lo > 0 ? hi / lo : 0.0;
     j["factor"] = factor;
@@ -359,7 +370,8 @@ std::vector<json> CheckChain(Accumulator* acc, const std::string& dataset, doubl
       why = "a method was not measured";
     } else if (std::string(link.op) == ">") {
       verdict = l > r ? "holds" : "fails";
-      why = Human(l) + (l > r ? " > " : " <= ") + Human(r) + " (x" + std::to_string(factor).substr(0, 5) + ")";
+      why = Human(l) + (l > r ? " > " : " <= ") + Human(r) + " (x" +
+            std::to_string(factor).substr(0, 5) + ")";
     } else if (l == r) {
       verdict = "holds exactly";
       why = "both send " + Human(l);
@@ -380,30 +392,40 @@ std::vector<json> CheckChain(Accumulator* acc, const std::string& dataset, doubl
 
 // Why a failing link fails, for the text table (the methods' definitions explain it).
 std::string Explain(const std::string& left, const std::string& right) {
-  if (right == "Where2Comm") return "Where2Comm sends 256 fp32 channels: 1 kB per cell, so above ~340 cells (about 4% of OPV2V) it exceeds a DSRC frame";
-  if (left == "Where2Comm" && right == "CORE") return "CORE sends 32 channels x 80% of activations per cell vs Where2Comm's 256: about 10x fewer bytes at the same ratio";
-  if (left == "When2Com") return "When2Com's half-resolution map vs a 32-beam point cloud: depends on the LiDAR's point count";
+  if (right == "Where2Comm")
+    return "Where2Comm sends 256 fp32 channels: 1 kB per cell, so above ~340 cells (about 4% of "
+           "OPV2V) it exceeds a DSRC frame";
+  if (left == "Where2Comm" && right == "CORE")
+    return "CORE sends 32 channels x 80% of activations per cell vs Where2Comm's 256: about 10x "
+           "fewer bytes at the same ratio";
+  if (left == "When2Com")
+    return "When2Com's half-resolution map vs a 32-beam point cloud: depends on the LiDAR's point "
+           "count";
   if (left == "Early") return "the simulated scan's points x 16 B vs the 350 kB frame budget";
   return "";
 }
 
 void PrintText(const std::vector<Dataset>& datasets, Accumulator* acc, const AirCounter& air,
                const std::vector<json>& relations) {
-  std::printf("Bytes per frame per method (mean over frames), on-air from %s\n", air.Source().c_str());
+  std::printf("Bytes per frame per method (mean over frames), on-air from %s\n",
+              air.Source().c_str());
   std::printf("28 Mbit/s DSRC line: %llu bytes per 100 ms frame\n\n",
               static_cast<unsigned long long>(kDsrcFrameBytes));
   for (const Dataset& ds : datasets) {
     std::printf("%s (%d x %d x %d)\n", ds.name, 256, ds.grid.height(), ds.grid.width());
-    std::printf("  %-11s %6s %14s %14s %8s\n", "method", "ratio", "payload B", "on-air B", "frames");
+    std::printf("  %-11s %6s %14s %14s %8s\n", "method", "ratio", "payload B", "on-air B",
+                "frames");
     for (const Measure& m : acc->rows()) {
       if (m.dataset != ds.key) continue;
-      const std::string ratio = m.ratio > 0 ? std::to_string(static_cast<int>(std::lround(m.ratio * 100))) + "%" : "-";
-      std::printf("  %-11s %6s %14.0f %14.0f %8.0f\n", m.method.c_str(), ratio.c_str(), m.payload_bytes,
-                  m.on_air_bytes, m.radio_frames);
+      const std::string ratio =
+          m.ratio > 0 ? std::to_string(static_cast<int>(std::lround(m.ratio * 100))) + "%" : "-";
+      std::printf("  %-11s %6s %14.0f %14.0f %8.0f\n", m.method.c_str(), ratio.c_str(),
+                  m.payload_bytes, m.on_air_bytes, m.radio_frames);
     }
     std::printf("\n");
   }
-  std::printf("The paper's relation, on on-air bytes (\"=\" holds approximately within x%.2f):\n", kApproxFactor);
+  std::printf("The paper's relation, on on-air bytes (\"=\" holds approximately within x%.2f):\n",
+              kApproxFactor);
   std::printf("| dataset | ratio | link | verdict | bytes |\n|---|---|---|---|---|\n");
   for (const json& j : relations) {
     std::printf("| %s | %.0f%% | %s | %s | %s |\n", j["dataset"].get<std::string>().c_str(),
@@ -430,10 +452,13 @@ int Run(const Options& opt) {
     return true;
   };
   if (!check(MakeEncoder(codec::Policy::kDense, codec::Quant::kFp32, nullptr), &enc.dense) ||
-      !check(MakeEncoder(codec::Policy::kWhere2comm, codec::Quant::kFp32, nullptr), &enc.where2comm) ||
-      !check(MakeEncoder(codec::Policy::kWhere2comm, codec::Quant::kFp32, enc.to32.get()), &enc.core) ||
+      !check(MakeEncoder(codec::Policy::kWhere2comm, codec::Quant::kFp32, nullptr),
+             &enc.where2comm) ||
+      !check(MakeEncoder(codec::Policy::kWhere2comm, codec::Quant::kFp32, enc.to32.get()),
+             &enc.core) ||
       !check(MakeEncoder(codec::Policy::kCosdh, codec::Quant::kFp16, enc.to16.get()), &enc.cosdh) ||
-      !check(MakeEncoder(codec::Policy::kFadeLead, codec::Quant::kFp16, enc.to16.get()), &enc.fadelead)) {
+      !check(MakeEncoder(codec::Policy::kFadeLead, codec::Quant::kFp16, enc.to16.get()),
+             &enc.fadelead)) {
     return 1;
   }
   const AirCounter air;
@@ -458,20 +483,36 @@ int Run(const Options& opt) {
     PrintText(datasets, &acc, air, relations);
     return 0;
   }
-  std::printf("%s\n", json({{"suite", "bandwidth"}, {"kind", "limit"}, {"name", "28 Mbit/s"},
-                            {"bytes", kDsrcFrameBytes}, {"rate_bps", 28e6}, {"frame_rate_hz", 10},
-                            {"on_air_source", air.Source()}, {"frames", opt.frames}, {"seed", opt.seed}})
-                          .dump().c_str());
+  std::printf("%s\n", json({{"suite", "bandwidth"},
+                            {"kind", "limit"},
+                            {"name", "28 Mbit/s"},
+                            {"bytes", kDsrcFrameBytes},
+                            {"rate_bps", 28e6},
+                            {"frame_rate_hz", 10},
+                            {"on_air_source", air.Source()},
+                            {"frames", opt.frames},
+                            {"seed", opt.seed}})
+                          .dump()
+                          .c_str());
   for (const Dataset& ds : datasets) {
     for (const Measure& m : acc.rows()) {
       if (m.dataset != ds.key) continue;
-      json j = {{"suite", "bandwidth"}, {"kind", "method"}, {"dataset", m.dataset},
+      json j = {{"suite", "bandwidth"},
+                {"kind", "method"},
+                {"dataset", m.dataset},
                 {"dataset_name", ds.name},
-                {"shape", "256x" + std::to_string(ds.grid.height()) + "x" + std::to_string(ds.grid.width())},
-                {"method", m.method}, {"ratio", m.ratio}, {"payload_bytes", m.payload_bytes},
-                {"on_air_bytes", m.on_air_bytes}, {"radio_frames", m.radio_frames},
-                {"airtime_us", m.airtime_us}, {"k", m.k}, {"channels", m.channels},
-                {"quant", m.quant}, {"what", m.what}};
+                {"shape",
+                 "256x" + std::to_string(ds.grid.height()) + "x" + std::to_string(ds.grid.width())},
+                {"method", m.method},
+                {"ratio", m.ratio},
+                {"payload_bytes", m.payload_bytes},
+                {"on_air_bytes", m.on_air_bytes},
+                {"radio_frames", m.radio_frames},
+                {"airtime_us", m.airtime_us},
+                {"k", m.k},
+                {"channels", m.channels},
+                {"quant", m.quant},
+                {"what", m.what}};
       std::printf("%s\n", j.dump().c_str());
     }
   }
@@ -484,11 +525,13 @@ int Run(const Options& opt) {
 void AddBandwidthSuite(CLI::App& bench) {
   auto opt = std::make_shared<Options>();
   CLI::App* cmd = bench.add_subcommand(
-      "bandwidth", "Bytes per frame per method (OPV2V, V2X-R, DAIR-V2X shapes) and the paper's relation");
+      "bandwidth",
+      "Bytes per frame per method (OPV2V, V2X-R, DAIR-V2X shapes) and the paper's relation");
   cmd->add_flag("--json", opt->json, "One JSON object per line");
   cmd->add_flag("--quick", opt->quick, "Fewer frames (2)");
   cmd->add_option("--seed", opt->seed, "Scene seed");
-  cmd->add_option("--frames", opt->frames, "Frames averaged per dataset")->check(CLI::Range(1, 100));
+  cmd->add_option("--frames", opt->frames, "Frames averaged per dataset")
+      ->check(CLI::Range(1, 100));
   cmd->callback([opt] {
     Options o = *opt;
     if (o.quick) o.frames = std::min(o.frames, 2);

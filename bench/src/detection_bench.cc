@@ -18,17 +18,16 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
 #include "bench_suites.h"
-#include "fadelink/agents/bev_encoder.h"
-#include "fadelink/agents/demo.h"
-#include "fadelink/agents/lidar.h"
-#include "fadelink/agents/scene.h"
-#include "fadelink/agents/sharing.h"
+#include "fadelink/agents/launcher/demo.h"
+#include "fadelink/agents/perception/bev_encoder.h"
+#include "fadelink/agents/pipeline/sharing.h"
+#include "fadelink/agents/sim/lidar.h"
+#include "fadelink/agents/sim/scene.h"
 
 namespace fadelink::bench {
 namespace {
@@ -53,13 +52,14 @@ void Emit(const DetectionOptions& o, const Json& j) {
   if (o.json) {
     std::printf("%s\n", j.dump().c_str());
   } else if (j.contains("method")) {
-    std::printf("%-22s %5.2f  %-10s AP30 %.3f  AP50 %.3f  AP70 %.3f  bytes/frame %9.0f  fused %5.1f %%  "
-                "unseen recall50 %.3f  (%.0f s)\n",
-                j["method"].get<std::string>().c_str(), j["ratio"].get<double>(),
-                j.value("wire", std::string("")).c_str(), j["ap30"].get<double>(),
-                j["ap50"].get<double>(), j["ap70"].get<double>(), j["bytes_per_frame"].get<double>(),
-                100.0 * j.value("neighbour_frames_fused", 0.0), j.value("unseen_recall50", 0.0),
-                j.value("run_time_s", 0.0));
+    std::printf(
+        "%-22s %5.2f  %-10s AP30 %.3f  AP50 %.3f  AP70 %.3f  bytes/frame %9.0f  fused %5.1f %%  "
+        "unseen recall50 %.3f  (%.0f s)\n",
+        j["method"].get<std::string>().c_str(), j["ratio"].get<double>(),
+        j.value("wire", std::string("")).c_str(), j["ap30"].get<double>(), j["ap50"].get<double>(),
+        j["ap70"].get<double>(), j["bytes_per_frame"].get<double>(),
+        100.0 * j.value("neighbour_frames_fused", 0.0), j.value("unseen_recall50", 0.0),
+        j.value("run_time_s", 0.0));
   } else {
     std::printf("%s\n", j.dump().c_str());
   }
@@ -98,9 +98,13 @@ void SensorFigures(const DetectionOptions& o) {
     }
     scene->Step();
   }
-  Emit(o, {{"suite", "detection"}, {"figure", "sensors"}, {"lidar_ms_per_scan", lidar_ms / n},
-           {"bev_encode_ms", bev_ms / n}, {"points_per_scan", points / n},
-           {"rays_per_scan", 32 * 1800}, {"scans", n}});
+  Emit(o, {{"suite", "detection"},
+           {"figure", "sensors"},
+           {"lidar_ms_per_scan", lidar_ms / n},
+           {"bev_encode_ms", bev_ms / n},
+           {"points_per_scan", points / n},
+           {"rays_per_scan", 32 * 1800},
+           {"scans", n}});
 }
 
 struct Method {
@@ -170,9 +174,11 @@ bool RunOne(const DetectionOptions& o, const Method& m, uint64_t seed, RunTotals
     }
     t->bytes += a["bytes_per_frame"].get<double>();
     if (a.contains("neighbours")) {
-      for (const auto& [id, n] : a["neighbours"].items()) t->neighbour_frames_fused += n.value("frames_fused", 0.0);
+      for (const auto& [id, n] : a["neighbours"].items())
+        t->neighbour_frames_fused += n.value("frames_fused", 0.0);
     }
-    t->neighbour_frames += static_cast<double>(o.frames) * o.connected;  // the other agents of connected + RSU
+    t->neighbour_frames +=
+        static_cast<double>(o.frames) * o.connected;  // the other agents of connected + RSU
     if (t->agents == 0) {
       for (const char* k : {"share", "quant", "coded_channels", "channels", "compressor"})
         if (a.contains(k)) t->wire[k] = a[k];
@@ -187,9 +193,12 @@ std::string WireLabel(const Method& m, const Json& wire) {
   if (m.share == agents::ShareMode::kLate) return "boxes";
   if (m.share == agents::ShareMode::kEarly) return "points";
   std::string label;
-  if (wire.contains("coded_channels")) label += "C'=" + wire["coded_channels"].dump();
-  else if (wire.contains("channels")) label += "C'=" + wire["channels"].dump();
-  if (wire.contains("quant")) label += (label.empty() ? "" : " ") + wire["quant"].get<std::string>();
+  if (wire.contains("coded_channels"))
+    label += "C'=" + wire["coded_channels"].dump();
+  else if (wire.contains("channels"))
+    label += "C'=" + wire["channels"].dump();
+  if (wire.contains("quant"))
+    label += (label.empty() ? "" : " ") + wire["quant"].get<std::string>();
   return label;
 }
 
@@ -205,7 +214,8 @@ void Run(DetectionOptions o) {
       {"Early fusion (points)", agents::ShareMode::kEarly, codec::Policy::kNone, 0.0f},
       {"Dense intermediate", agents::ShareMode::kIntermediate, codec::Policy::kDense, 1.0f}};
   for (float r : o.ratios) {
-    methods.push_back({"Where2Comm", agents::ShareMode::kIntermediate, codec::Policy::kWhere2comm, r});
+    methods.push_back(
+        {"Where2Comm", agents::ShareMode::kIntermediate, codec::Policy::kWhere2comm, r});
     methods.push_back({"CoSDH", agents::ShareMode::kIntermediate, codec::Policy::kCosdh, r});
     methods.push_back({"FadeLead", agents::ShareMode::kIntermediate, codec::Policy::kFadeLead, r});
   }
@@ -237,21 +247,37 @@ void Run(DetectionOptions o) {
       a[5] += t.unseen_alone;
       if (wire.empty()) wire = t.wire;
       seeds_done.push_back(seed);
-      per_seed.push_back({{"seed", seed}, {"ap30", t.ap[0] / t.agents}, {"ap50", t.ap[1] / t.agents},
-                          {"ap70", t.ap[2] / t.agents}, {"bytes_per_frame", t.bytes / t.agents},
+      per_seed.push_back({{"seed", seed},
+                          {"ap30", t.ap[0] / t.agents},
+                          {"ap50", t.ap[1] / t.agents},
+                          {"ap70", t.ap[2] / t.agents},
+                          {"bytes_per_frame", t.bytes / t.agents},
                           {"agents", t.agents}});
     }
     if (agents_total == 0) continue;
-    Emit(o, {{"suite", "detection"}, {"method", m.name}, {"ratio", m.ratio},
+    Emit(o, {{"suite", "detection"},
+             {"method", m.name},
+             {"ratio", m.ratio},
              {"share", std::string(agents::ShareModeName(m.share))},
-             {"policy", m.share == agents::ShareMode::kIntermediate ? std::string(codec::PolicyName(m.policy)) : ""},
-             {"wire", WireLabel(m, wire)}, {"wire_detail", wire},
-             {"ap30", ap[0] / agents_total}, {"ap50", ap[1] / agents_total}, {"ap70", ap[2] / agents_total},
-             {"bytes_per_frame", bytes / agents_total}, {"seeds", seeds_done}, {"per_seed", per_seed},
-             {"neighbour_frames_fused", fusable > 0 ? fused / fusable : 0.0}, {"deadline_ms", o.deadline_ms},
-             {"unseen_targets", unseen}, {"unseen_recall50", unseen > 0 ? unseen_found / unseen : 0.0},
-             {"agents", o.connected + 1}, {"frames", o.frames},
-             {"run_time_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()}});
+             {"policy", m.share == agents::ShareMode::kIntermediate
+                            ? std::string(codec::PolicyName(m.policy))
+                            : ""},
+             {"wire", WireLabel(m, wire)},
+             {"wire_detail", wire},
+             {"ap30", ap[0] / agents_total},
+             {"ap50", ap[1] / agents_total},
+             {"ap70", ap[2] / agents_total},
+             {"bytes_per_frame", bytes / agents_total},
+             {"seeds", seeds_done},
+             {"per_seed", per_seed},
+             {"neighbour_frames_fused", fusable > 0 ? fused / fusable : 0.0},
+             {"deadline_ms", o.deadline_ms},
+             {"unseen_targets", unseen},
+             {"unseen_recall50", unseen > 0 ? unseen_found / unseen : 0.0},
+             {"agents", o.connected + 1},
+             {"frames", o.frames},
+             {"run_time_s",
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()}});
   }
   double alone[3] = {0, 0, 0}, n = 0, unseen = 0, unseen_found = 0;
   Json per_seed = Json::array();
@@ -262,19 +288,39 @@ void Run(DetectionOptions o) {
     unseen += a[4];
     unseen_found += a[5];
     seeds_done.push_back(seed);
-    per_seed.push_back({{"seed", seed}, {"ap30", a[0] / a[3]}, {"ap50", a[1] / a[3]},
-                        {"ap70", a[2] / a[3]}, {"bytes_per_frame", 0.0}, {"agent_runs", a[3]}});
+    per_seed.push_back({{"seed", seed},
+                        {"ap30", a[0] / a[3]},
+                        {"ap50", a[1] / a[3]},
+                        {"ap70", a[2] / a[3]},
+                        {"bytes_per_frame", 0.0},
+                        {"agent_runs", a[3]}});
   }
   if (n > 0)
-    Emit(o, {{"suite", "detection"}, {"method", "No fusion"}, {"ratio", 0.0}, {"share", "none"},
-             {"policy", ""}, {"wire", "-"}, {"ap30", alone[0] / n}, {"ap50", alone[1] / n},
-             {"ap70", alone[2] / n}, {"bytes_per_frame", 0.0}, {"seeds", seeds_done},
-             {"unseen_targets", unseen}, {"unseen_recall50", unseen > 0 ? unseen_found / unseen : 0.0},
-             {"per_seed", per_seed}, {"agents", o.connected + 1}, {"frames", o.frames},
+    Emit(o, {{"suite", "detection"},
+             {"method", "No fusion"},
+             {"ratio", 0.0},
+             {"share", "none"},
+             {"policy", ""},
+             {"wire", "-"},
+             {"ap30", alone[0] / n},
+             {"ap50", alone[1] / n},
+             {"ap70", alone[2] / n},
+             {"bytes_per_frame", 0.0},
+             {"seeds", seeds_done},
+             {"unseen_targets", unseen},
+             {"unseen_recall50", unseen > 0 ? unseen_found / unseen : 0.0},
+             {"per_seed", per_seed},
+             {"agents", o.connected + 1},
+             {"frames", o.frames},
              {"note", "each agent's own detections, from every run above"}});
-  Emit(o, {{"suite", "detection"}, {"figure", "run"},
-           {"wall_time_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count()},
-           {"seeds", o.seeds}, {"frames", o.frames}, {"agents", o.connected + 1}, {"quick", o.quick},
+  Emit(o, {{"suite", "detection"},
+           {"figure", "run"},
+           {"wall_time_s",
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count()},
+           {"seeds", o.seeds},
+           {"frames", o.frames},
+           {"agents", o.connected + 1},
+           {"quick", o.quick},
            {"deadline_ms", o.deadline_ms}});
 }
 
@@ -289,12 +335,16 @@ void AddDetectionSuite(CLI::App& bench) {
   cmd->add_option("--seeds", o->seeds, "Scene seeds")->capture_default_str();
   cmd->add_option("--ratios", o->ratios, "Ratios for the sparse methods")->capture_default_str();
   cmd->add_option("--frames", o->frames, "Frames per run")->capture_default_str();
-  cmd->add_option("--connected", o->connected, "Connected vehicles (plus one RSU)")->capture_default_str();
+  cmd->add_option("--connected", o->connected, "Connected vehicles (plus one RSU)")
+      ->capture_default_str();
   cmd->add_option("--output", o->output, "Where the runs' reports go")->capture_default_str();
   cmd->add_option("--deadline-ms", o->deadline_ms,
-                  "Frame deadline of the agents (the demo's is 80 ms)")->capture_default_str()->check(CLI::Range(1.0, 10000.0));
-  cmd->add_option("--compressor", o->compressor,
-                  "Channel compressor for the intermediate rows (bev16, none, FILE; default: the demo's)");
+                  "Frame deadline of the agents (the demo's is 80 ms)")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 10000.0));
+  cmd->add_option(
+      "--compressor", o->compressor,
+      "Channel compressor for the intermediate rows (bev16, none, FILE; default: the demo's)");
   cmd->callback([o] { Run(*o); });
 }
 

@@ -1,0 +1,90 @@
+#include "fadelink/agents/launcher/agent_flags.h"
+
+#include <cmath>
+#include <sstream>
+#include <type_traits>
+
+#include "fadelink/codec/codec.h"
+
+namespace fadelink::agents {
+namespace {
+
+// Appends each flag as the command line would spell it.
+struct ArgvWriter {
+  std::vector<std::string>* argv;
+  template <typename T>
+  void Option(const FlagSpec& spec, const T& value) {
+    if constexpr (std::is_same_v<T, std::string>) {
+      if (value.empty()) return;
+      argv->insert(argv->end(), {spec.name, value});
+    } else {
+      argv->insert(argv->end(), {spec.name, std::to_string(value)});
+    }
+  }
+  void Flag(const FlagSpec& spec, bool value) {
+    if (value) argv->push_back(spec.name);
+  }
+  void NegatedFlag(const FlagSpec& spec, bool value) {
+    if (!value) argv->push_back(spec.name);
+  }
+};
+
+}  // namespace
+
+AgentFlagValues AgentFlagValuesFor(const AgentConfig& config) {
+  AgentFlagValues v;
+  v.config = config;
+  v.policy = std::string(codec::PolicyName(config.policy));
+  v.share = std::string(ShareModeName(config.share));
+  v.quant = std::string(codec::QuantName(config.quant));
+  for (const char* name : {"opv2v", "v2xr", "dair"})
+    if (config.bev.grid == core::BevGrid::FromName(name).value()) v.grid = name;
+  v.images.clear();
+  for (int f : config.image_frames) {
+    if (!v.images.empty()) v.images += ',';
+    v.images += std::to_string(f);
+  }
+  v.link_mbps = config.rate_bps / 1e6;
+  v.clock_offset_ms = config.clock_offset_ns / 1e6;
+  return v;
+}
+
+Status FinishAgentFlags(AgentFlagValues* v) {
+  AgentConfig& c = v->config;
+  auto policy = codec::PolicyFromName(v->policy);
+  if (!policy.ok()) return policy.status().WithContext("--policy");
+  c.policy = *policy;
+  auto share = ShareModeFromName(v->share);
+  if (!share.ok()) return share.status().WithContext("--share");
+  c.share = *share;
+  auto quant = codec::QuantFromName(v->quant);
+  if (!quant.ok()) return quant.status().WithContext("--quant");
+  c.quant = *quant;
+  auto grid = core::BevGrid::FromName(v->grid);
+  if (!grid.ok()) return grid.status().WithContext("--grid");
+  c.bev.grid = *grid;
+  c.rate_bps = v->link_mbps * 1e6;
+  c.clock_offset_ns = static_cast<int64_t>(std::llround(v->clock_offset_ms * 1e6));
+  c.image_frames.clear();
+  std::stringstream ss(v->images);
+  for (std::string item; std::getline(ss, item, ',');) {
+    if (item.empty()) continue;
+    try {
+      c.image_frames.push_back(std::stoi(item));
+    } catch (const std::exception&) {
+      return Status(StatusCode::kInvalidArgument, "--images: not a frame number: " + item);
+    }
+  }
+  return OkStatus();
+}
+
+std::vector<std::string> AgentArguments(const AgentConfig& config) {
+  AgentFlagValues v = AgentFlagValuesFor(config);
+  std::vector<std::string> argv = {"agent"};
+  ArgvWriter writer{&argv};
+  VisitAgentFlags(v, writer);
+  VisitAgentProcessFlags(v, writer);
+  return argv;
+}
+
+}  // namespace fadelink::agents

@@ -1,0 +1,31 @@
+// The `fadelink` command: codec tools, agents, the demo and the benchmark suites. The one
+// program that links CLI11: every subcommand is registered here, in bench/cli/.
+#include <CLI/CLI.hpp>
+
+#include "agent_commands.h"
+#include "bench_suites.h"
+#include "codec_commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "FadeLink: foreground-aware sparse BEV feature sharing over DDS within a V2X budget"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "fadelink 0.1.0");
+
+  fadelink::cli::AddAgentCommands(app);
+  fadelink::cli::AddCodecCommands(app);
+
+  CLI::App* bench = app.add_subcommand("bench", "Run a benchmark suite and print its figures");
+  bench->require_subcommand(1);
+  fadelink::bench::AddCoreSuite(*bench);
+  fadelink::bench::AddSecuritySuite(*bench);
+  fadelink::bench::AddCodecSuite(*bench);
+  fadelink::bench::AddTransportSuite(*bench);
+  fadelink::bench::AddModelSuite(*bench);
+  fadelink::bench::AddDetectionSuite(*bench);
+  fadelink::bench::AddBandwidthSuite(*bench);
+  fadelink::bench::AddAllSuite(*bench);
+
+  CLI11_PARSE(app, argc, argv);
+  return 0;
+}
