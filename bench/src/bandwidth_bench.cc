@@ -22,6 +22,7 @@
 #include "fadelink/agents/sim/scene.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/compressor.h"
+#include "fadelink/core/pose.h"
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/participant.h"
 

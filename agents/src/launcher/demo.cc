@@ -1,3 +1,6 @@
+// The demo launcher: child processes (fork + exec, pipes, reaping), the live table, the faults
+// it injects and the report. Over 600 lines because one run's steps (DemoRun) share the children
+// and what the launcher saw of them.
 #include "fadelink/agents/launcher/demo.h"
 
 #include <fcntl.h>

@@ -57,7 +57,6 @@ Status BevEncoder::Encode(const PointCloud& cloud, double sensor_height, BevFram
   const core::BevGrid& g = options_.grid;
   const int hh = g.height(), ww = g.width();
   const int64_t cells = int64_t{hh} * ww;
-  const float cell = g.cell_size();
   out->features.Resize({options_.channels, hh, ww});
   out->features.SetZero();
   out->density.Resize({1, hh, ww});
@@ -66,9 +65,38 @@ Status BevEncoder::Encode(const PointCloud& cloud, double sensor_height, BevFram
   out->confidence.SetZero();
   constexpr float kInf = std::numeric_limits<float>::infinity();
   stats_.assign(cells, CellStats{0, 0, 0, 0, 0, 0, kInf, 0, 0, 0, 0, 0, 0, 0});
+  AccumulatePoints(cloud, sensor_height, out);
+  WriteCellFeatures(out);
+  WriteConfidence(out);
+  float* f = out->features.data();
+  if (options_.channels == kWithContext && options_.context) {
+    // 3 x 3 of the geometry, 5 x 5 = 3 x 3 of that, 9 x 9 = two more 3 x 3 passes.
+    pool_tmp_.resize(2 * cells);
+    float* tmp = pool_tmp_.data();
+    float* mid = pool_tmp_.data() + cells;
+    for (int ch = 0; ch < kGeometric; ++ch) {
+      const float* base = f + ch * cells;
+      float* p3 = f + (kGeometric + ch) * cells;
+      float* p5 = f + (2 * kGeometric + ch) * cells;
+      float* p9 = f + (3 * kGeometric + ch) * cells;
+      MaxPool3(base, hh, ww, tmp, p3);
+      MaxPool3(p3, hh, ww, tmp, p5);
+      MaxPool3(p5, hh, ww, tmp, mid);
+      MaxPool3(mid, hh, ww, tmp, p9);
+    }
+  }
+  if (generator_) return generator_->Run(out->features, &out->confidence);
+  return OkStatus();
+}
+
+// Per-cell statistics of the points (stats_) and the sub-cell channels.
+void BevEncoder::AccumulatePoints(const PointCloud& cloud, double sensor_height, BevFrame* out) {
+  const core::BevGrid& g = options_.grid;
+  const int ww = g.width();
+  const int64_t cells = int64_t{g.height()} * ww;
+  const float cell = g.cell_size();
   float* f = out->features.data();
   auto at = [f, cells](int ch, int64_t c) -> float& { return f[ch * cells + c]; };
-
   for (const LidarPoint& p : cloud.points) {
     int row, col;
     if (!g.CellOf(p.x, p.y, &row, &col)) continue;
@@ -100,7 +128,13 @@ Status BevEncoder::Encode(const PointCloud& cloud, double sensor_height, BevFram
       ++st.n_tall;
     }
   }
+}
 
+// The per-cell channels from stats_, and the density.
+void BevEncoder::WriteCellFeatures(BevFrame* out) {
+  const int64_t cells = int64_t{options_.grid.height()} * options_.grid.width();
+  float* f = out->features.data();
+  auto at = [f, cells](int ch, int64_t c) -> float& { return f[ch * cells + c]; };
   float* density = out->density.data();
   for (int64_t c = 0; c < cells; ++c) {
     const CellStats& st = stats_[c];
@@ -131,7 +165,14 @@ Status BevEncoder::Encode(const PointCloud& cloud, double sensor_height, BevFram
         denom > 1e-9f ? 0.5f * (1.0f + std::clamp((st.sum_xy / n - mx * my) / denom, -1.0f, 1.0f))
                       : 0.5f;
   }
-  // Heuristic vehicle confidence.
+}
+
+// Heuristic vehicle confidence: band points, a body at least 0.8 m high, no tall cell near.
+void BevEncoder::WriteConfidence(BevFrame* out) {
+  const int hh = options_.grid.height(), ww = options_.grid.width();
+  const int64_t cells = int64_t{hh} * ww;
+  float* f = out->features.data();
+  auto at = [f, cells](int ch, int64_t c) -> float& { return f[ch * cells + c]; };
   float* conf = out->confidence.data();
   for (int y = 0; y < hh; ++y)
     for (int x = 0; x < ww; ++x) {
@@ -147,24 +188,6 @@ Status BevEncoder::Encode(const PointCloud& cloud, double sensor_height, BevFram
                 (tall_near ? 0.1f : 1.0f);
       at(kConfidence, c) = conf[c];
     }
-  if (options_.channels == kWithContext && options_.context) {
-    // 3 x 3 of the geometry, 5 x 5 = 3 x 3 of that, 9 x 9 = two more 3 x 3 passes.
-    pool_tmp_.resize(2 * cells);
-    float* tmp = pool_tmp_.data();
-    float* mid = pool_tmp_.data() + cells;
-    for (int ch = 0; ch < kGeometric; ++ch) {
-      const float* base = f + ch * cells;
-      float* p3 = f + (kGeometric + ch) * cells;
-      float* p5 = f + (2 * kGeometric + ch) * cells;
-      float* p9 = f + (3 * kGeometric + ch) * cells;
-      MaxPool3(base, hh, ww, tmp, p3);
-      MaxPool3(p3, hh, ww, tmp, p5);
-      MaxPool3(p5, hh, ww, tmp, mid);
-      MaxPool3(mid, hh, ww, tmp, p9);
-    }
-  }
-  if (generator_) return generator_->Run(out->features, &out->confidence);
-  return OkStatus();
 }
 
 }  // namespace fadelink::agents

@@ -1,3 +1,6 @@
+// The agent's frame loop (AgentPipeline): set-up, the stages in frame order and the status and
+// summary it reports. Over 600 lines because the stages read best in one file, in the order
+// they run; what differs per share mode is in the sharers (sharer.h).
 #include "fadelink/agents/pipeline/agent.h"
 
 #include <sys/resource.h>
@@ -21,7 +24,6 @@
 
 #include "fadelink/agents/perception/bev_compressor.h"
 #include "fadelink/agents/perception/detector.h"
-#include "fadelink/agents/perception/warp.h"
 #include "fadelink/agents/pipeline/feature_source.h"
 #include "fadelink/agents/pipeline/inbox.h"
 #include "fadelink/agents/render/image.h"

@@ -55,7 +55,7 @@ struct SharerContext {
   const AgentConfig* config = nullptr;
   core::BevGrid grid;
   const core::ChannelCompressor* compressor = nullptr;  // null: all C channels coded
-  core::Faf* faf = nullptr;                       // null: max fusion
+  core::Faf* faf = nullptr;                             // null: max fusion
   BevEncoder* encoder = nullptr;                        // early fusion re-encodes the merged cloud
   MapDetector detector;
   // The heuristic detector and the images read channels 0..63 only (bev_encoder.h), so without

@@ -1,9 +1,10 @@
+#include "fadelink/agents/sim/lidar.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <string>
 
-#include "fadelink/agents/sim/lidar.h"
 #include "fadelink/core/pose.h"
 #include "sim/random.h"
 
@@ -17,6 +18,52 @@ struct Span {
   float s_in, s_out, z_lo, z_hi;
   int32_t label;
 };
+
+// The 1-D height test of every beam of one column against its spans (and the ground); the
+// nearest return within range, with range noise drawn from `rng`, into `out`.
+struct BeamCaster {
+  const float *beam_tan, *beam_cos, *beam_sin;  // per beam
+  int nb;
+  float ground_z, max_r, min_r, noise;
+
+  void Cast(const std::vector<Span>& spans, float ux, float uy, internal::Rng& rng,
+            PointCloud* out) const {
+    for (int b = 0; b < nb; ++b) {
+      const float tan_e = beam_tan[b];
+      float best = kFInf;
+      int32_t label = kLabelGround;
+      if (tan_e < 0) best = ground_z / tan_e;
+      for (const Span& sp : spans) {
+        float v_lo, v_hi;
+        if (tan_e > 0) {
+          v_lo = sp.z_lo / tan_e;
+          v_hi = sp.z_hi / tan_e;
+        } else if (tan_e < 0) {
+          v_lo = sp.z_hi / tan_e;
+          v_hi = sp.z_lo / tan_e;
+        } else {
+          if (sp.z_lo > 0 || sp.z_hi < 0) continue;
+          v_lo = 0;
+          v_hi = kFInf;
+        }
+        const float lo = std::max(sp.s_in, v_lo), hi = std::min(sp.s_out, v_hi);
+        if (lo <= hi && lo < best) {
+          best = lo;
+          label = sp.label;
+        }
+      }
+      if (best == kFInf) continue;
+      const float range = best / beam_cos[b];
+      if (range > max_r || range < min_r) continue;
+      // Without noise the draw is skipped: same ranges, and Box-Muller is most of a scan's cost.
+      const float r = noise > 0 ? range + noise * static_cast<float>(rng.Normal()) : range;
+      const float h = r * beam_cos[b];
+      out->points.push_back({h * ux, h * uy, r * beam_sin[b]});
+      out->labels.push_back(label);
+    }
+  }
+};
+
 }  // namespace
 
 Status LidarOptions::Validate() const {
@@ -71,13 +118,62 @@ void Lidar::Scan(const Eigen::Matrix4d& world_from_sensor, std::span<const Obsta
   out->Clear();
   const int nc = options_.columns();
   const int nb = options_.beams;
+  const double sz = world_from_sensor(2, 3);
+  CollectCandidates(world_from_sensor, obstacles);
+  BuildColumnLists();
+
+  // 3. Per column: 2-D slab per candidate, then the 1-D height test per beam.
+  internal::Rng rng(noise_seed);
+  BeamCaster caster{beam_tan_.data(),
+                    beam_cos_.data(),
+                    beam_sin_.data(),
+                    nb,
+                    static_cast<float>(-sz),
+                    static_cast<float>(options_.max_range),
+                    static_cast<float>(options_.min_range),
+                    static_cast<float>(options_.range_noise)};
+  std::vector<Span> spans;
+  spans.reserve(64);
+  out->points.reserve(static_cast<size_t>(nc) * nb);
+  out->labels.reserve(static_cast<size_t>(nc) * nb);
+  for (int k = 0; k < nc; ++k) {
+    const float ux = col_cos_[k], uy = col_sin_[k];
+    spans.clear();
+    for (int32_t idx = col_start_[k]; idx < col_start_[k + 1]; ++idx) {
+      const Candidate& c = candidates_[col_items_[idx]];
+      // Ray origin and direction in the box's frame.
+      const float ox = -(c.cos_yaw * c.cx + c.sin_yaw * c.cy);
+      const float oy = -(-c.sin_yaw * c.cx + c.cos_yaw * c.cy);
+      const float dx = c.cos_yaw * ux + c.sin_yaw * uy;
+      const float dy = -c.sin_yaw * ux + c.cos_yaw * uy;
+      float t_in = 0, t_out = kFInf;
+      auto slab = [&](float o, float d, float half) {
+        if (std::fabs(d) < 1e-9f) {
+          if (std::fabs(o) > half) t_out = -1;
+          return;
+        }
+        float t1 = (-half - o) / d, t2 = (half - o) / d;
+        if (t1 > t2) std::swap(t1, t2);
+        t_in = std::max(t_in, t1);
+        t_out = std::min(t_out, t2);
+      };
+      slab(ox, dx, c.half_l);
+      slab(oy, dy, c.half_w);
+      if (t_out >= t_in) spans.push_back({t_in, t_out, c.z_lo, c.z_hi, c.label});
+    }
+    caster.Cast(spans, ux, uy, rng, out);
+  }
+}
+
+// 1. Boxes within range, in the sensor frame, with the column interval each one covers.
+void Lidar::CollectCandidates(const Eigen::Matrix4d& world_from_sensor,
+                              std::span<const Obstacle> obstacles) {
+  const int nc = options_.columns();
   const double sx = world_from_sensor(0, 3), sy = world_from_sensor(1, 3),
                sz = world_from_sensor(2, 3);
   const double yaw = core::PoseYaw(world_from_sensor);
   const double cy = std::cos(yaw), syaw = std::sin(yaw);
   const double step = 2.0 * M_PI / nc;
-
-  // 1. Boxes within range, in the sensor frame, with the column interval each one covers.
   candidates_.clear();
   std::vector<std::pair<int, int>>& cols = col_ranges_;
   cols.clear();
@@ -118,7 +214,12 @@ void Lidar::Scan(const Eigen::Matrix4d& world_from_sensor, std::span<const Obsta
     candidates_.push_back(c);
     cols.emplace_back(k_lo, std::min(k_hi - k_lo + 1, nc));
   }
-  // 2. CSR lists of candidates per column.
+}
+
+// 2. CSR lists of candidates per column.
+void Lidar::BuildColumnLists() {
+  const int nc = options_.columns();
+  const std::vector<std::pair<int, int>>& cols = col_ranges_;
   col_start_.assign(nc + 1, 0);
   for (const auto& [first, count] : cols)
     for (int i = 0; i < count; ++i) ++col_start_[((first + i) % nc + nc) % nc + 1];
@@ -128,76 +229,6 @@ void Lidar::Scan(const Eigen::Matrix4d& world_from_sensor, std::span<const Obsta
   for (size_t ci = 0; ci < cols.size(); ++ci)
     for (int i = 0; i < cols[ci].second; ++i)
       col_items_[col_fill_[((cols[ci].first + i) % nc + nc) % nc]++] = static_cast<int32_t>(ci);
-
-  // 3. Per column: 2-D slab per candidate, then the 1-D height test per beam.
-  internal::Rng rng(noise_seed);
-  const float ground_z = static_cast<float>(-sz);
-  const float max_r = static_cast<float>(options_.max_range),
-              min_r = static_cast<float>(options_.min_range);
-  const float noise = static_cast<float>(options_.range_noise);
-  std::vector<Span> spans;
-  spans.reserve(64);
-  out->points.reserve(static_cast<size_t>(nc) * nb);
-  out->labels.reserve(static_cast<size_t>(nc) * nb);
-  for (int k = 0; k < nc; ++k) {
-    const float ux = col_cos_[k], uy = col_sin_[k];
-    spans.clear();
-    for (int32_t idx = col_start_[k]; idx < col_start_[k + 1]; ++idx) {
-      const Candidate& c = candidates_[col_items_[idx]];
-      // Ray origin and direction in the box's frame.
-      const float ox = -(c.cos_yaw * c.cx + c.sin_yaw * c.cy);
-      const float oy = -(-c.sin_yaw * c.cx + c.cos_yaw * c.cy);
-      const float dx = c.cos_yaw * ux + c.sin_yaw * uy;
-      const float dy = -c.sin_yaw * ux + c.cos_yaw * uy;
-      float t_in = 0, t_out = kFInf;
-      auto slab = [&](float o, float d, float half) {
-        if (std::fabs(d) < 1e-9f) {
-          if (std::fabs(o) > half) t_out = -1;
-          return;
-        }
-        float t1 = (-half - o) / d, t2 = (half - o) / d;
-        if (t1 > t2) std::swap(t1, t2);
-        t_in = std::max(t_in, t1);
-        t_out = std::min(t_out, t2);
-      };
-      slab(ox, dx, c.half_l);
-      slab(oy, dy, c.half_w);
-      if (t_out >= t_in) spans.push_back({t_in, t_out, c.z_lo, c.z_hi, c.label});
-    }
-    for (int b = 0; b < nb; ++b) {
-      const float tan_e = beam_tan_[b];
-      float best = kFInf;
-      int32_t label = kLabelGround;
-      if (tan_e < 0) best = ground_z / tan_e;
-      for (const Span& sp : spans) {
-        float v_lo, v_hi;
-        if (tan_e > 0) {
-          v_lo = sp.z_lo / tan_e;
-          v_hi = sp.z_hi / tan_e;
-        } else if (tan_e < 0) {
-          v_lo = sp.z_hi / tan_e;
-          v_hi = sp.z_lo / tan_e;
-        } else {
-          if (sp.z_lo > 0 || sp.z_hi < 0) continue;
-          v_lo = 0;
-          v_hi = kFInf;
-        }
-        const float lo = std::max(sp.s_in, v_lo), hi = std::min(sp.s_out, v_hi);
-        if (lo <= hi && lo < best) {
-          best = lo;
-          label = sp.label;
-        }
-      }
-      if (best == kFInf) continue;
-      const float range = best / beam_cos_[b];
-      if (range > max_r || range < min_r) continue;
-      // Without noise the draw is skipped: same ranges, and Box-Muller is most of a scan's cost.
-      const float r = noise > 0 ? range + noise * static_cast<float>(rng.Normal()) : range;
-      const float h = r * beam_cos_[b];
-      out->points.push_back({h * ux, h * uy, r * beam_sin_[b]});
-      out->labels.push_back(label);
-    }
-  }
 }
 
 }  // namespace fadelink::agents

@@ -59,18 +59,6 @@ double WrapAngle(double a) { return std::remainder(a, 2.0 * M_PI); }
 
 }  // namespace
 
-std::string_view VehicleClassName(VehicleClass cls) {
-  switch (cls) {
-    case VehicleClass::kCar:
-      return "car";
-    case VehicleClass::kVan:
-      return "van";
-    case VehicleClass::kTruck:
-      return "truck";
-  }
-  return "unknown";
-}
-
 SizeRange ClassSizeRange(VehicleClass cls) {
   switch (cls) {
     case VehicleClass::kCar:

@@ -116,6 +116,10 @@ class BevEncoder {
     int n_all, n_band, n_ground, n_tall;
     float sum_h, sum_h2, min_h, max_h, max_all, sum_x, sum_y, sum_x2, sum_y2, sum_xy;
   };
+  // Encode's steps (bev_encoder.cc).
+  void AccumulatePoints(const PointCloud& cloud, double sensor_height, BevFrame* out);
+  void WriteCellFeatures(BevFrame* out);
+  void WriteConfidence(BevFrame* out);
   BevEncoderOptions options_;
   std::vector<CellStats> stats_;
   std::vector<float> pool_tmp_;

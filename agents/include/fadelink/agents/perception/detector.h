@@ -59,6 +59,16 @@ class HeuristicDetector {
  private:
   HeuristicDetector(const core::BevGrid& grid, const HeuristicDetectorOptions& options)
       : grid_(grid), options_(options) {}
+  // Detect's steps (detector.cc).
+  struct RectFit {
+    double theta, u0, u1, v0, v1;
+  };
+  void MarkOccupied(const float* features);
+  void FloodFill(int start, int label);
+  bool BoxFromComponent(const float* features, double sensor_height, core::Box3d* box);
+  RectFit FitRectangle(double cx, double cy);
+  bool ShapeBox(const RectFit& fit, double cx, double cy, float top, float conf, int n,
+                double sensor_height, core::Box3d* box);
   core::BevGrid grid_;
   HeuristicDetectorOptions options_;
   std::vector<uint8_t> occupied_;

@@ -83,6 +83,10 @@ class Lidar {
     float z_lo, z_hi;  // relative to the sensor
     int32_t label;
   };
+  // Scan's steps (lidar.cc).
+  void CollectCandidates(const Eigen::Matrix4d& world_from_sensor,
+                         std::span<const Obstacle> obstacles);
+  void BuildColumnLists();
   LidarOptions options_;
   std::vector<float> beam_tan_, beam_cos_, beam_sin_;
   std::vector<float> col_cos_, col_sin_;

@@ -18,7 +18,6 @@
 
 #include <Eigen/Core>
 #include <cstdint>
-#include <string_view>
 #include <vector>
 
 #include "fadelink/core/status.h"
@@ -26,7 +25,6 @@
 namespace fadelink::agents {
 
 enum class VehicleClass : uint8_t { kCar = 0, kVan = 1, kTruck = 2 };
-std::string_view VehicleClassName(VehicleClass cls);
 
 // Size ranges of each class (metres), inclusive; the scene draws sizes uniformly inside them.
 struct SizeRange {
