@@ -6,6 +6,7 @@ add_executable(fadelink
   src/security_bench.cc
   src/codec_bench.cc
   src/transport_bench.cc
+  src/bare_dds_endpoint.cc
   src/model_bench.cc
   src/detection_bench.cc
   src/bandwidth_bench.cc

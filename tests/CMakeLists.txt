@@ -90,6 +90,9 @@ add_executable(fadelink_transport_tests
   transport/budget_test.cc
   transport/stats_test.cc
   transport/participant_test.cc
+  transport/neighbour_table_test.cc
+  transport/delivery_queue_test.cc
+  transport/qos_test.cc
 )
 target_link_libraries(fadelink_transport_tests PRIVATE fadelink::transport fadelink::idl fadelink::options
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)

@@ -5,10 +5,19 @@ fadelink_add_layer(transport STATIC
   src/link_model.cc
   src/budget.cc
   src/stats.cc
+  src/qos.cc
+  src/dds_qos.cc
+  src/idl_conversion.cc
+  src/neighbour_table.cc
+  src/delivery_queue.cc
+  src/status_loop.cc
   src/participant.cc
+  src/receive.cc
   src/codec_bridge.cc
   src/security.cc
   src/dds_entities.cc
+  src/testing/raw_publisher.cc
+  src/testing/wire_tap.cc
 )
 target_link_libraries(fadelink_transport
   PUBLIC fadelink::core fadelink::codec

@@ -10,6 +10,7 @@
 
 #include "fadelink/transport/clock.h"
 #include "fadelink/transport/participant.h"
+#include "fadelink/transport/testing/raw_publisher.h"
 #include "random.h"
 
 namespace fadelink::agents {
@@ -55,6 +56,7 @@ StatusOr<InjectStats> RunInject(const InjectConfig& config, const std::atomic<bo
   auto participant_or = transport::Participant::Create(pc);
   if (!participant_or.ok()) return participant_or.status().WithContext("inject: starting DDS");
   std::unique_ptr<transport::Participant> participant = std::move(participant_or).value();
+  transport::RawPublisher raw(*participant);  // the undeserialisable samples
 
   const transport::Clock& clock = *transport::SystemClock::Instance();
   const transport::AirCost cost = participant->CostOfPayload(config.message_bytes);
@@ -88,7 +90,7 @@ StatusOr<InjectStats> RunInject(const InjectConfig& config, const std::atomic<bo
       bytes[0] = 0x00;
       bytes[1] = 0x01;
       bytes[2] = bytes[3] = 0x00;
-      st = participant->PublishRawSampleForTesting(bytes);
+      st = raw.Publish(bytes);
     } else {
       transport::BevHeader header;
       header.stamp_ns = now;

@@ -12,6 +12,16 @@
 //   p50/p99 us    one-way latency from write() to the reader's listener (one process, one clock)
 //   join ms/bytes participant creation to matched endpoints, and the discovery (+ handshake)
 //                 bytes this takes, once per pair of agents
+#include <fastdds/rtps/transport/TransportDescriptorInterface.h>
+#include <fastrtps/xmlparser/XMLProfileManager.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
@@ -24,16 +34,6 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
-#include <fastdds/rtps/transport/TransportDescriptorInterface.h>
-#include <fastrtps/xmlparser/XMLProfileManager.h>
-#include <unistd.h>
-
-#include <CLI/CLI.hpp>
-#include <algorithm>
-#include <atomic>
-#include <chrono>
-#include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <mutex>
@@ -47,15 +47,16 @@
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/participant.h"
 #include "fadelink/transport/security.h"
+#include "fadelink/transport/testing/wire_tap.h"
 
 namespace fadelink::bench {
 namespace {
 
 namespace fdds = eprosima::fastdds::dds;
 namespace frtps = eprosima::fastrtps::rtps;
+using nlohmann::json;
 using transport::SecurityConfig;
 using transport::WireTap;
-using nlohmann::json;
 
 struct Options {
   bool json = false;
@@ -152,8 +153,8 @@ class Endpoint {
   }
   bool Matched() const {
     fdds::PublicationMatchedStatus status;
-    return writer_ != nullptr && writer_->get_publication_matched_status(status) ==
-                                     ReturnCode_t::RETCODE_OK &&
+    return writer_ != nullptr &&
+           writer_->get_publication_matched_status(status) == ReturnCode_t::RETCODE_OK &&
            status.current_count > 0;
   }
   bool Write(fadelink::msg::SparseBev& sample) { return writer_->write(&sample); }
@@ -278,7 +279,8 @@ constexpr Size kSizes[] = {
     {"dense 256x48x176 fp32", 8'650'752, 20, 500'000'000},
 };
 
-int RunSuite(const Options& opt) {
+// Fast DDS process settings and the QoS profiles; false (after saying why) when refused.
+bool SetUpFastDds() {
   // Off, or Fast DDS hands samples between participants of one process without any socket.
   eprosima::fastrtps::LibrarySettingsAttributes library;
   library.intraprocess_delivery = eprosima::fastrtps::INTRAPROCESS_OFF;
@@ -289,25 +291,93 @@ int RunSuite(const Options& opt) {
       ReturnCode_t::RETCODE_OK) {
     std::fprintf(stderr, "bench security: Fast DDS refused the QoS profiles in %s\n",
                  qos_file.c_str());
-    return 1;
+    return false;
   }
+  return true;
+}
 
-  std::string dir = opt.identities;
-  std::filesystem::path temp;
-  if (dir.empty()) {
-    char tmpl[] = "/tmp/fadelink-bench-security-XXXXXX";
-    if (mkdtemp(tmpl) == nullptr) {
-      std::fprintf(stderr, "bench security: cannot create a temporary directory\n");
-      return 1;
-    }
-    temp = tmpl;
-    dir = temp.string();
-    const std::string cmd = "'" + opt.script + "' '" + dir + "' --vehicles 2 > /dev/null";
-    if (std::system(cmd.c_str()) != 0) {
-      std::fprintf(stderr, "bench security: %s failed\n", opt.script.c_str());
-      return 1;
-    }
+// The identities directory: --identities, else a temporary one made by the script (its path
+// in `*temp`, for the caller to remove). Empty (after saying why) on failure.
+std::string IdentitiesDir(const Options& opt, std::filesystem::path* temp) {
+  if (!opt.identities.empty()) return opt.identities;
+  char tmpl[] = "/tmp/fadelink-bench-security-XXXXXX";
+  if (mkdtemp(tmpl) == nullptr) {
+    std::fprintf(stderr, "bench security: cannot create a temporary directory\n");
+    return {};
   }
+  *temp = tmpl;
+  const std::string dir = temp->string();
+  const std::string cmd = "'" + opt.script + "' '" + dir + "' --vehicles 2 > /dev/null";
+  if (std::system(cmd.c_str()) != 0) {
+    std::fprintf(stderr, "bench security: %s failed\n", opt.script.c_str());
+    return {};
+  }
+  return dir;
+}
+
+// The model: kBytesPerDatagram on each DATA / DATA_FRAG datagram (WireModel's split); the
+// rest of the measured difference is the signed heartbeats and acknacks.
+double PredictedExtraBytes(uint32_t payload_bytes) {
+  fadelink::msg::SparseBev probe;
+  probe.payload().resize(payload_bytes);
+  const uint64_t serialized = fadelink::msg::SparseBev::getCdrSerializedSize(probe) + 4;
+  transport::WireModel secured_wire;
+  secured_wire.fragment_reserve_bytes += transport::SecurityOverhead::kFragmentReserveBytes;
+  return static_cast<double>(
+      transport::SecuredWireBytes(0, secured_wire.Datagrams(serialized).size()));
+}
+
+void PrintHeader() {
+  std::printf("DDS-Security overhead, reliable BEV topic on 127.0.0.1 UDPv4, %s\n",
+              "plain vs secured (PKI-DH, Access-Permissions, AES-GCM-GMAC: data ENCRYPT, "
+              "metadata SIGN) in the same run");
+  std::printf("%-22s %9s %8s %12s %12s %8s %10s %10s %9s %9s %8s %9s\n", "message", "payload",
+              "mode", "bytes/msg", "+IP/UDP", "dgrams", "p50 us", "p99 us", "join ms", "join kB",
+              "extra B", "predicted");
+}
+
+// One line (a table row or a JSON object) for one size in one mode.
+void PrintResult(const Options& opt, const Size& size, const char* mode, const Result& res,
+                 int count, double extra, double predicted) {
+  const bool sec = std::string(mode) == "secured";
+  const double with_ip = res.bytes_per_msg + 28.0 * res.datagrams_per_msg;
+  if (opt.json) {
+    json j = {{"suite", "security"},
+              {"message", size.name},
+              {"payload_bytes", size.bytes},
+              {"mode", mode},
+              {"messages", count},
+              {"received", res.received},
+              {"bytes_per_msg", res.bytes_per_msg},
+              {"bytes_per_msg_with_ip_udp", with_ip},
+              {"datagrams_per_msg", res.datagrams_per_msg},
+              {"latency_p50_us", res.p50_us},
+              {"latency_p99_us", res.p99_us},
+              {"join_ms", res.join_ms},
+              {"join_bytes", res.join_bytes},
+              {"ok", res.ok}};
+    if (sec) {
+      j["extra_bytes_per_msg"] = extra;
+      j["predicted_extra_bytes_per_msg"] = predicted;
+    }
+    if (!res.ok) j["error"] = res.error;
+    std::printf("%s\n", j.dump().c_str());
+  } else {
+    std::printf("%-22s %9u %8s %12.0f %12.0f %8.2f %10.0f %10.0f %9.1f %9.1f %8s %9s%s%s\n",
+                size.name, size.bytes, mode, res.bytes_per_msg, with_ip, res.datagrams_per_msg,
+                res.p50_us, res.p99_us, res.join_ms, res.join_bytes / 1e3,
+                sec ? std::to_string(std::lround(extra)).c_str() : "",
+                sec ? std::to_string(std::lround(predicted)).c_str() : "",
+                res.ok ? "" : "  FAILED: ", res.ok ? "" : res.error.c_str());
+  }
+  std::fflush(stdout);
+}
+
+int RunSuite(const Options& opt) {
+  if (!SetUpFastDds()) return 1;
+  std::filesystem::path temp;
+  const std::string dir = IdentitiesDir(opt, &temp);
+  if (dir.empty()) return 1;
   const SecurityConfig w = SecurityConfig::FromAgentDir(dir + "/vehicle_1");
   const SecurityConfig r = SecurityConfig::FromAgentDir(dir + "/vehicle_2");
   if (Status s = transport::ValidateSecurityConfig(w); !s.ok()) {
@@ -315,60 +385,18 @@ int RunSuite(const Options& opt) {
     return 1;
   }
   const uint32_t domain = 200 + static_cast<uint32_t>(getpid()) % 30;
-
-  if (!opt.json) {
-    std::printf("DDS-Security overhead, reliable BEV topic on 127.0.0.1 UDPv4, %s\n",
-                "plain vs secured (PKI-DH, Access-Permissions, AES-GCM-GMAC: data ENCRYPT, "
-                "metadata SIGN) in the same run");
-    std::printf("%-22s %9s %8s %12s %12s %8s %10s %10s %9s %9s %8s %9s\n", "message", "payload",
-                "mode", "bytes/msg", "+IP/UDP", "dgrams", "p50 us", "p99 us", "join ms",
-                "join kB", "extra B", "predicted");
-  }
+  if (!opt.json) PrintHeader();
   int failures = 0;
   for (const Size& size : kSizes) {
     const int count = std::max(5, (opt.quick ? opt.count / 10 : opt.count) / size.count_divisor);
-    const Result plain = Run(SecurityConfig{}, SecurityConfig{}, size.bytes, count, size.period_ns,
-                             domain);
+    const Result plain =
+        Run(SecurityConfig{}, SecurityConfig{}, size.bytes, count, size.period_ns, domain);
     const Result secured = Run(w, r, size.bytes, count, size.period_ns, domain);
     const double extra = secured.bytes_per_msg - plain.bytes_per_msg;
-    // The model: kBytesPerDatagram on each DATA / DATA_FRAG datagram (WireModel's split); the
-    // rest of the measured difference is the signed heartbeats and acknacks.
-    fadelink::msg::SparseBev probe;
-    probe.payload().resize(size.bytes);
-    const uint64_t serialized = fadelink::msg::SparseBev::getCdrSerializedSize(probe) + 4;
-    transport::WireModel secured_wire;
-    secured_wire.fragment_reserve_bytes += transport::SecurityOverhead::kFragmentReserveBytes;
-    const double predicted = static_cast<double>(
-        transport::SecuredWireBytes(0, secured_wire.Datagrams(serialized).size()));
+    const double predicted = PredictedExtraBytes(size.bytes);
     for (const auto& [mode, res] : {std::pair{"plain", &plain}, std::pair{"secured", &secured}}) {
       if (!res->ok) ++failures;
-      const double with_ip = res->bytes_per_msg + 28.0 * res->datagrams_per_msg;
-      if (opt.json) {
-        json j = {{"suite", "security"},       {"message", size.name},
-                  {"payload_bytes", size.bytes}, {"mode", mode},
-                  {"messages", count},          {"received", res->received},
-                  {"bytes_per_msg", res->bytes_per_msg},
-                  {"bytes_per_msg_with_ip_udp", with_ip},
-                  {"datagrams_per_msg", res->datagrams_per_msg},
-                  {"latency_p50_us", res->p50_us}, {"latency_p99_us", res->p99_us},
-                  {"join_ms", res->join_ms},    {"join_bytes", res->join_bytes},
-                  {"ok", res->ok}};
-        if (std::string(mode) == "secured") {
-          j["extra_bytes_per_msg"] = extra;
-          j["predicted_extra_bytes_per_msg"] = predicted;
-        }
-        if (!res->ok) j["error"] = res->error;
-        std::printf("%s\n", j.dump().c_str());
-      } else {
-        const bool sec = std::string(mode) == "secured";
-        std::printf("%-22s %9u %8s %12.0f %12.0f %8.2f %10.0f %10.0f %9.1f %9.1f %8s %9s%s%s\n",
-                    size.name, size.bytes, mode, res->bytes_per_msg, with_ip,
-                    res->datagrams_per_msg, res->p50_us, res->p99_us, res->join_ms,
-                    res->join_bytes / 1e3, sec ? std::to_string(std::lround(extra)).c_str() : "",
-                    sec ? std::to_string(std::lround(predicted)).c_str() : "",
-                    res->ok ? "" : "  FAILED: ", res->ok ? "" : res->error.c_str());
-      }
-      std::fflush(stdout);
+      PrintResult(opt, size, mode, *res, count, extra, predicted);
     }
   }
   if (!temp.empty()) {

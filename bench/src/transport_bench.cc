@@ -14,6 +14,7 @@
 #include <thread>
 #include <vector>
 
+#include "bare_dds_endpoint.h"
 #include "bench_suites.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
@@ -36,8 +37,9 @@ struct Args {
   bool flow = false;
   bool samples = false;
   bool control = false;  // A/A: a second bare writer instead of FadeLink
-  double rate = 0;       // latency runs: messages per second (0: 2 Hz dense, 20 Hz FadeLead)  // raw latency samples (ms) in the latency records
-  std::string only;      // one part: capacity, latency-fadelead, latency-dense, budget
+  double rate = 0;   // latency runs: messages per second (0: 2 Hz dense, 20 Hz FadeLead)  // raw
+                     // latency samples (ms) in the latency records
+  std::string only;  // one part: capacity, latency-fadelead, latency-dense, budget
 };
 
 // A message kind: what the sender encodes.
@@ -52,7 +54,8 @@ struct Kind {
 Kind KindByName(const std::string& name) {
   if (name == "dense") return {"dense", 256, fc::Policy::kDense, fc::Quant::kFp32, 1.0f};
   if (name.rfind("where2comm", 0) == 0) {
-    return {name, 256, fc::Policy::kWhere2comm, fc::Quant::kFp32, std::stoi(name.substr(10)) / 100.0f};
+    return {name, 256, fc::Policy::kWhere2comm, fc::Quant::kFp32,
+            std::stoi(name.substr(10)) / 100.0f};
   }
   // FadeLead sends C' = 16 fp16 channels: the encoder sees the already compressed map.
   return {name, 16, fc::Policy::kFadeLead, fc::Quant::kFp16, std::stoi(name.substr(8)) / 100.0f};
@@ -75,7 +78,9 @@ struct Scene {
     for (int64_t i = 0; i < confidence.size(); ++i) confidence.data()[i] = next();
     for (int64_t i = 0; i < density.size(); ++i) density.data()[i] = std::floor(next() * 20);
   }
-  fc::EncodeInput Input() const { return {features.view(), confidence.view(), density.view(), {}, {}}; }
+  fc::EncodeInput Input() const {
+    return {features.view(), confidence.view(), density.view(), {}, {}};
+  }
 };
 
 std::unique_ptr<fc::Encoder> MakeEncoder(const Kind& k, size_t budget = 0) {
@@ -101,11 +106,16 @@ json SamplesMs(const std::vector<int64_t>& samples) {
   return out;
 }
 
+// Dense maps need every fragment: the reliable profile; the rest best effort.
+ft::BevProfile ProfileFor(const Kind& k) {
+  return k.name == "dense" ? ft::BevProfile::kReliable : ft::BevProfile::kSensor;
+}
+
 ft::ParticipantConfig LatencyConfig(uint32_t id, int domain, const Kind& k, bool flow) {
   ft::ParticipantConfig c;
   c.agent_id = id;
   c.domain_id = domain;
-  c.bev_profile = k.name == "dense" ? "reliable" : "sensor";
+  c.bev_profile = ProfileFor(k);
   c.apply_link_model = false;  // transport figures: what DDS does, not the radio
   c.enforce_share = false;
   c.flow_controller = flow;
@@ -126,7 +136,7 @@ double CpuSeconds() {
 // endpoint, so the same harness shows how far two identical bare writers differ.
 struct SideA {
   std::unique_ptr<ft::Participant> fadelink;
-  std::unique_ptr<ft::BareDdsEndpoint> bare;
+  std::unique_ptr<BareDdsEndpoint> bare;
 };
 
 // ---- child: receiver ----------------------------------------------------------------------------
@@ -142,14 +152,17 @@ int RunReceiver(const Args& a) {
   SideA side;
   Status created;
   if (a.control) {
-    auto b = ft::BareDdsEndpoint::Create(LatencyConfig(2, a.domain, k, a.flow),
-                                         [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
-                                           std::lock_guard<std::mutex> lock(mu);
-                                           ++a_n;
-                                           if (seq >= kWarmupMessages) a_lat.push_back(taken - sent);
-                                         });
-    if (b.ok()) side.bare = std::move(b).value();
-    else created = b.status();
+    auto b = BareDdsEndpoint::Create(
+        LatencyConfig(2, a.domain, k, a.flow),
+        [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
+          std::lock_guard<std::mutex> lock(mu);
+          ++a_n;
+          if (seq >= kWarmupMessages) a_lat.push_back(taken - sent);
+        });
+    if (b.ok())
+      side.bare = std::move(b).value();
+    else
+      created = b.status();
   } else {
     ft::ParticipantConfig cfg = LatencyConfig(2, a.domain, k, a.flow);
     cfg.on_message = [&](const ft::ReceivedBev& r) {
@@ -165,17 +178,21 @@ int RunReceiver(const Args& a) {
       }
     };
     auto p = ft::Participant::Create(cfg);
-    if (p.ok()) side.fadelink = std::move(p).value();
-    else created = p.status();
+    if (p.ok())
+      side.fadelink = std::move(p).value();
+    else
+      created = p.status();
   }
-  auto bare = ft::BareDdsEndpoint::Create(LatencyConfig(2, a.domain + 1, k, a.flow),
-                                          [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
-                                            std::lock_guard<std::mutex> lock(mu);
-                                            ++bare_n;
-                                            if (seq >= kWarmupMessages) bare_lat.push_back(taken - sent);
-                                          });
+  auto bare = BareDdsEndpoint::Create(
+      LatencyConfig(2, a.domain + 1, k, a.flow),
+      [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
+        std::lock_guard<std::mutex> lock(mu);
+        ++bare_n;
+        if (seq >= kWarmupMessages) bare_lat.push_back(taken - sent);
+      });
   if (!created.ok() || !bare.ok()) {
-    std::fprintf(stderr, "receiver: %s %s\n", created.ToString().c_str(), bare.status().ToString().c_str());
+    std::fprintf(stderr, "receiver: %s %s\n", created.ToString().c_str(),
+                 bare.status().ToString().c_str());
     return 2;
   }
   const size_t expected = static_cast<size_t>(a.count + kWarmupMessages);
@@ -189,9 +206,14 @@ int RunReceiver(const Args& a) {
   }
   if (side.fadelink) side.fadelink->Drain(2'000'000'000);
   std::lock_guard<std::mutex> lock(mu);
-  json j = {{"a_transport", Lat(ft::SummarizeSamples(a_lat))}, {"a_received", a_n},       {"bare", Lat(ft::SummarizeSamples(bare_lat))},
-            {"bare_received", bare_n},             {"decoded", decoded},      {"decode_errors", decode_errors},
-            {"cpu_ms_per_message", (CpuSeconds() - cpu0) * 1e3 / static_cast<double>(std::max<size_t>(1, a_n + bare_n))}};
+  json j = {{"a_transport", Lat(ft::SummarizeSamples(a_lat))},
+            {"a_received", a_n},
+            {"bare", Lat(ft::SummarizeSamples(bare_lat))},
+            {"bare_received", bare_n},
+            {"decoded", decoded},
+            {"decode_errors", decode_errors},
+            {"cpu_ms_per_message",
+             (CpuSeconds() - cpu0) * 1e3 / static_cast<double>(std::max<size_t>(1, a_n + bare_n))}};
   if (!a.control) j["a_e2e"] = Lat(ft::SummarizeSamples(a_e2e));
   if (a.samples) {
     j["bare"]["samples_ms"] = SamplesMs(bare_lat);
@@ -203,99 +225,107 @@ int RunReceiver(const Args& a) {
 }
 
 // ---- parent: latency ----------------------------------------------------------------------------
-// One-way latency of side A (FadeLink, or a second bare writer with `control`) against a bare
-// Fast DDS writer of the same bytes, same QoS profile and publish mode, receiver in a child
-// process. The two send half a period apart, never overlapping, and swap order every message.
-json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool control = false) {
-  const Kind k = KindByName(kind_name);
-  const bool dense = k.name == "dense";
-  const int count = dense ? (a.quick ? 8 : 30) : (a.quick ? 100 : 300);
-  const double rate = a.rate > 0 ? a.rate : dense ? 2.0 : 20.0;
-  const int domain = 150 + static_cast<int>(getpid() % 40) * 2;
+// The receiver child (this binary, --role rx) for a latency run, its stdout readable; null
+// (and why in `*error`) when it cannot be started.
+FILE* StartReceiver(const Args& a, const Kind& k, int domain, int count, bool flow, bool control,
+                    std::string* error) {
+  *error = "could not start the receiver";
   char exe[4096];
   const ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
-  if (n <= 0) return {{"error", "no /proc/self/exe"}};
+  if (n <= 0) {
+    *error = "no /proc/self/exe";
+    return nullptr;
+  }
   exe[n] = '\0';
-  const std::string cmd = std::string(exe) + " bench transport --role rx --kind " + k.name + " --domain " +
-                          std::to_string(domain) + " --count " + std::to_string(count) +
-                          (flow ? " --flow" : "") + (a.quick ? " --quick" : "") + (a.samples ? " --samples" : "") +
-                          (control ? " --control" : "");
-  FILE* child = popen(cmd.c_str(), "r");
-  if (child == nullptr) return {{"error", "could not start the receiver"}};
+  const std::string cmd =
+      std::string(exe) + " bench transport --role rx --kind " + k.name + " --domain " +
+      std::to_string(domain) + " --count " + std::to_string(count) + (flow ? " --flow" : "") +
+      (a.quick ? " --quick" : "") + (a.samples ? " --samples" : "") + (control ? " --control" : "");
+  return popen(cmd.c_str(), "r");
+}
 
-  json out = {{"suite", "transport"}, {"test", control ? "latency_control" : "latency"}, {"kind", k.name},
-              {"profile", dense ? "reliable" : "sensor"},
-              {"publish", flow ? "async+flow" : "sync"},  // both sides alike
-              {"side_a", control ? "bare_dds_2" : "fadelink"}};
-  auto bare_or = ft::BareDdsEndpoint::Create(LatencyConfig(1, domain + 1, k, flow), nullptr);
-  SideA side;
+// Side A on `domain` (FadeLink, or a second bare endpoint with `control`) and the bare
+// writer on domain + 1.
+Status CreateSenders(const Kind& k, int domain, bool flow, bool control, SideA* side,
+                     std::unique_ptr<BareDdsEndpoint>* bare) {
+  auto bare_or = BareDdsEndpoint::Create(LatencyConfig(1, domain + 1, k, flow), nullptr);
   Status created;
   if (control) {
-    auto b = ft::BareDdsEndpoint::Create(LatencyConfig(1, domain, k, flow), nullptr);
-    if (b.ok()) side.bare = std::move(b).value();
-    else created = b.status();
+    auto b = BareDdsEndpoint::Create(LatencyConfig(1, domain, k, flow), nullptr);
+    if (b.ok())
+      side->bare = std::move(b).value();
+    else
+      created = b.status();
   } else {
     auto p = ft::Participant::Create(LatencyConfig(1, domain, k, flow));
-    if (p.ok()) side.fadelink = std::move(p).value();
-    else created = p.status();
+    if (p.ok())
+      side->fadelink = std::move(p).value();
+    else
+      created = p.status();
   }
-  if (!created.ok() || !bare_or.ok()) {
-    pclose(child);
-    out["error"] = created.ok() ? bare_or.status().ToString() : created.ToString();
-    return out;
-  }
-  std::unique_ptr<ft::BareDdsEndpoint> bare = std::move(bare_or).value();
+  if (!created.ok()) return created;
+  if (!bare_or.ok()) return bare_or.status();
+  *bare = std::move(bare_or).value();
+  return OkStatus();
+}
+
+// Both senders matched by the receiver (bounded waits), then a settling pause.
+bool WaitForReceiver(const SideA& side, const BareDdsEndpoint& bare) {
   bool matched = true;
   if (side.fadelink) {
     matched = side.fadelink->WaitForNeighbours(1, 20'000'000'000LL);
   } else {
-    for (int i = 0; i < 2000 && side.bare->MatchedReaders() < 1; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    for (int i = 0; i < 2000 && side.bare->MatchedReaders() < 1; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
   }
-  for (int i = 0; i < 2000 && bare->MatchedReaders() < 1; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  for (int i = 0; i < 2000 && bare.MatchedReaders() < 1; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  Scene scene(k.channels, 7);
-  // Each side encodes its own copy right before it sends (same input and options: the same
-  // bytes), so both sends follow the same CPU and memory work and nothing runs on the sender
-  // while the other side's fragments drain. Encoding once and copying for the bare writer made
-  // whichever side sent first after the encode slower (A/A control: ~2x the loss repairs).
-  auto enc = MakeEncoder(k);
-  auto bare_enc = MakeEncoder(k);
+  return matched;
+}
+
+// The sending half of a latency run: side A and the bare writer send the same bytes half a
+// period apart, never overlapping, swapping order every message. Each side encodes its own
+// copy right before it sends (same input and options: the same bytes), so both sends follow
+// the same CPU and memory work and nothing runs on the sender while the other side's
+// fragments drain. Encoding once and copying for the bare writer made whichever side sent
+// first after the encode slower (A/A control: ~2x the loss repairs).
+struct AlternatingSender {
+  AlternatingSender(const Kind& kind, SideA& a, BareDdsEndpoint& b) : k(kind), side(a), bare(b) {}
+
+  const Kind& k;
+  SideA& side;
+  BareDdsEndpoint& bare;
+  Scene scene{k.channels, 7};
+  std::unique_ptr<fc::Encoder> enc = MakeEncoder(k), bare_enc = MakeEncoder(k);
   std::vector<uint8_t> bytes, bare_bytes;
-  fc::MessageMeta meta;
-  meta.sender_id = 1;
-  meta.grid = scene.grid;
   size_t message_bytes = 0;
-  const int64_t period = static_cast<int64_t>(1e9 / rate);
-  const double cpu0 = CpuSeconds();
   double encode_cpu = 0;
-  int64_t tick = Now();
-  const int total = count + kWarmupMessages;
-  Status encode_error;
-  auto write_bare = [&](int i) {
-    fc::MessageMeta m = meta;
-    m.frame_seq = static_cast<uint32_t>(i);
-    m.timestamp_ns = Now();
+  Status encode_error;  // the bare side's
+  Status side_a_error;
+
+  void WriteBare(int i) {
+    fc::MessageMeta m = Meta(i);
     const double e0 = CpuSeconds();
     Status st = bare_enc->Encode(scene.Input(), m, &bare_bytes);
     encode_cpu += CpuSeconds() - e0;
-    if (!st.ok()) encode_error = st;
-    else (void)bare->Write(static_cast<uint32_t>(i), bare_bytes);
-  };
-  for (int i = 0; i < total; ++i) {
-    if (i % 2 == 1) {
-      write_bare(i);
-      std::this_thread::sleep_for(std::chrono::nanoseconds(period / 2));
-    }
-    // Side A: stamp at encode start, encode, publish. Both sides then send the same bytes (the
-    // bare writer gets a copy of this encode, taken outside the measured interval).
-    meta.frame_seq = static_cast<uint32_t>(i);
-    meta.timestamp_ns = Now();
+    if (!st.ok())
+      encode_error = st;
+    else
+      (void)bare.Write(static_cast<uint32_t>(i), bare_bytes);
+  }
+
+  // Side A: stamp at encode start, encode, publish. False when the encode failed.
+  bool WriteSideA(int i) {
+    fc::MessageMeta m = Meta(i);
     const double e0 = CpuSeconds();
-    Status st = enc->Encode(scene.Input(), meta, &bytes);
+    Status st = enc->Encode(scene.Input(), m, &bytes);
     encode_cpu += CpuSeconds() - e0;
     if (!st.ok()) {
-      out["error"] = st.ToString();
-      break;
+      side_a_error = st;
+      return false;
     }
     message_bytes = bytes.size();
     if (side.fadelink) {
@@ -304,41 +334,109 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool con
     } else {
       (void)side.bare->Write(static_cast<uint32_t>(i), bytes);
     }
-    if (i % 2 == 0) {
-      std::this_thread::sleep_for(std::chrono::nanoseconds(period / 2));
-      write_bare(i);
-    }
-    tick += period;
-    std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(0, tick - Now())));
+    return true;
   }
-  if (side.fadelink) side.fadelink->Flush(10'000'000'000LL);
-  else side.bare->Flush(10'000'000'000LL);
-  bare->Flush(10'000'000'000LL);
-  const double sender_cpu = CpuSeconds() - cpu0;
+
+  void Run(int total, double rate) {
+    const int64_t period = static_cast<int64_t>(1e9 / rate);
+    int64_t tick = Now();
+    for (int i = 0; i < total; ++i) {
+      if (i % 2 == 1) {
+        WriteBare(i);
+        std::this_thread::sleep_for(std::chrono::nanoseconds(period / 2));
+      }
+      if (!WriteSideA(i)) break;
+      if (i % 2 == 0) {
+        std::this_thread::sleep_for(std::chrono::nanoseconds(period / 2));
+        WriteBare(i);
+      }
+      tick += period;
+      std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(0, tick - Now())));
+    }
+    if (side.fadelink)
+      side.fadelink->Flush(10'000'000'000LL);
+    else
+      side.bare->Flush(10'000'000'000LL);
+    bare.Flush(10'000'000'000LL);
+  }
+
+  fc::MessageMeta Meta(int i) const {
+    fc::MessageMeta m;
+    m.sender_id = 1;
+    m.grid = scene.grid;
+    m.frame_seq = static_cast<uint32_t>(i);
+    m.timestamp_ns = Now();
+    return m;
+  }
+};
+
+std::string ReadAll(FILE* child) {
   std::string line;
   char buf[1 << 16];
   while (fgets(buf, sizeof buf, child) != nullptr) line += buf;
+  return line;
+}
+
+// The receiver's figures into the run's record.
+void AddReceiverResult(const json& rx, bool control, json* out) {
+  json& o = *out;
+  o[control ? "bare_dds_2" : "fadelink"] = rx["a_transport"];
+  o["bare_dds"] = rx["bare"];
+  if (!control) o["end_to_end"] = rx["a_e2e"], o["decoded"] = rx["decoded"];
+  o["received"] = {{"a", rx["a_received"]}, {"bare", rx["bare_received"]}};
+  o["receiver_cpu_ms_per_message"] = rx["cpu_ms_per_message"];
+  const double bare_p50 = rx["bare"]["p50_ms"].get<double>();
+  o["p50_ratio"] = bare_p50 > 0 ? rx["a_transport"]["p50_ms"].get<double>() / bare_p50 : 0.0;
+}
+
+// One-way latency of side A (FadeLink, or a second bare writer with `control`) against a bare
+// Fast DDS writer of the same bytes, same QoS profile and publish mode, receiver in a child
+// process (AlternatingSender).
+json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool control = false) {
+  const Kind k = KindByName(kind_name);
+  const bool dense = k.name == "dense";
+  const int count = dense ? (a.quick ? 8 : 30) : (a.quick ? 100 : 300);
+  const double rate = a.rate > 0 ? a.rate : dense ? 2.0 : 20.0;
+  const int domain = 150 + static_cast<int>(getpid() % 40) * 2;
+  std::string start_error;
+  FILE* child = StartReceiver(a, k, domain, count, flow, control, &start_error);
+  if (child == nullptr) return {{"error", start_error}};
+  json out = {{"suite", "transport"},
+              {"test", control ? "latency_control" : "latency"},
+              {"kind", k.name},
+              {"profile", ft::BevProfileName(ProfileFor(k))},
+              {"publish", flow ? "async+flow" : "sync"},  // both sides alike
+              {"side_a", control ? "bare_dds_2" : "fadelink"}};
+  SideA side;
+  std::unique_ptr<BareDdsEndpoint> bare;
+  if (Status st = CreateSenders(k, domain, flow, control, &side, &bare); !st.ok()) {
+    pclose(child);
+    out["error"] = st.ToString();
+    return out;
+  }
+  const bool matched = WaitForReceiver(side, *bare);
+  const int total = count + kWarmupMessages;
+  AlternatingSender sender{k, side, *bare};
+  const double cpu0 = CpuSeconds();
+  sender.Run(total, rate);
+  const double sender_cpu = CpuSeconds() - cpu0;
+  const std::string line = ReadAll(child);
   pclose(child);
+  if (!sender.side_a_error.ok()) out["error"] = sender.side_a_error.ToString();
   out["matched"] = matched;
-  out["bytes"] = message_bytes;
+  out["bytes"] = sender.message_bytes;
   out["messages"] = count;
   out["warmup_messages"] = kWarmupMessages;
   out["rate_hz"] = rate;
-  if (!encode_error.ok()) out["error"] = encode_error.ToString();
-  out["sender_cpu_ms_per_message"] = (sender_cpu - encode_cpu) * 1e3 / (2.0 * total);
-  out["encode_cpu_ms"] = encode_cpu * 1e3 / total;
+  if (!sender.encode_error.ok()) out["error"] = sender.encode_error.ToString();
+  out["sender_cpu_ms_per_message"] = (sender_cpu - sender.encode_cpu) * 1e3 / (2.0 * total);
+  out["encode_cpu_ms"] = sender.encode_cpu * 1e3 / total;
   const json rx = json::parse(line, nullptr, false);
   if (!rx.is_object()) {
     out["error"] = "receiver printed no result";
     return out;
   }
-  out[control ? "bare_dds_2" : "fadelink"] = rx["a_transport"];
-  out["bare_dds"] = rx["bare"];
-  if (!control) out["end_to_end"] = rx["a_e2e"], out["decoded"] = rx["decoded"];
-  out["received"] = {{"a", rx["a_received"]}, {"bare", rx["bare_received"]}};
-  out["receiver_cpu_ms_per_message"] = rx["cpu_ms_per_message"];
-  const double bare_p50 = rx["bare"]["p50_ms"].get<double>();
-  out["p50_ratio"] = bare_p50 > 0 ? rx["a_transport"]["p50_ms"].get<double>() / bare_p50 : 0.0;
+  AddReceiverResult(rx, control, &out);
   return out;
 }
 
@@ -389,7 +487,8 @@ json RunBudget(const Args& a, int agents) {
       if (!encs[i]->Encode(scene.Input(), meta, &bytes, &es).ok()) continue;
       ratio_sum += es.ratio;
       const auto h = fc::Decoder::PeekHeader(bytes);
-      if (ps[i]->Publish(ft::HeaderFromCodec(*h), bytes).code() == StatusCode::kResourceExhausted) ++refused;
+      if (ps[i]->Publish(ft::HeaderFromCodec(*h), bytes).code() == StatusCode::kResourceExhausted)
+        ++refused;
     }
     tick += period;
   }
@@ -407,7 +506,9 @@ json RunBudget(const Args& a, int agents) {
     peak = std::max(peak, s.peak_frame_on_air_bytes);
     capacity = s.capacity_bytes;
     malformed += s.malformed_rejected;
-    per.push_back({{"agent", s.agent}, {"on_air_mbps", s.sent_on_air_mbps}, {"share_mbps", s.share_mbps},
+    per.push_back({{"agent", s.agent},
+                   {"on_air_mbps", s.sent_on_air_mbps},
+                   {"share_mbps", s.share_mbps},
                    {"accuracy", acc}});
   }
   out["per_agent"] = per;
@@ -441,8 +542,10 @@ json RunCapacity(const std::string& kind_name) {
   int most = 0;
   for (int n = 1; n <= 1000; ++n) {
     std::vector<uint32_t> counts(n - 1, static_cast<uint32_t>(n - 1));
-    if (ft::ShareBytes(c.link, c.budget, n - 1, counts) >= cost.on_air_bytes) most = n;
-    else break;
+    if (ft::ShareBytes(c.link, c.budget, n - 1, counts) >= cost.on_air_bytes)
+      most = n;
+    else
+      break;
   }
   out["message_bytes"] = bytes.size();
   out["on_air_bytes"] = cost.on_air_bytes;
@@ -467,7 +570,8 @@ void Run(const Args& a) {
   }
   auto part = [&a](const char* name) { return a.only.empty() || a.only == name; };
   if (part("capacity")) {
-    for (const char* kind : {"dense", "where2comm1", "where2comm5", "where2comm10", "fadelead1", "fadelead5", "fadelead10"}) {
+    for (const char* kind : {"dense", "where2comm1", "where2comm5", "where2comm10", "fadelead1",
+                             "fadelead5", "fadelead10"}) {
       Print(a, RunCapacity(kind));
     }
   }
@@ -489,11 +593,13 @@ void Run(const Args& a) {
 
 void AddTransportSuite(CLI::App& bench) {
   auto args = std::make_shared<Args>();
-  CLI::App* cmd = bench.add_subcommand("transport",
+  CLI::App* cmd = bench.add_subcommand(
+      "transport",
       "Fast DDS transport: latency vs a bare writer, end to end, budget accuracy, capacity");
   cmd->add_flag("--json", args->json, "one JSON object per line");
   cmd->add_flag("--quick", args->quick, "fewer messages (smoke run)");
-  cmd->add_option("--only", args->only, "one part: capacity, latency-fadelead, latency-dense, budget")
+  cmd->add_option("--only", args->only,
+                  "one part: capacity, latency-fadelead, latency-dense, budget")
       ->check(CLI::IsMember({"capacity", "latency-fadelead", "latency-dense", "budget"}));
   cmd->add_flag("--samples", args->samples, "raw latency samples (ms) in the latency records");
   // Internal: the receiver child process.
@@ -503,7 +609,8 @@ void AddTransportSuite(CLI::App& bench) {
   cmd->add_option("--count", args->count)->group("");
   cmd->add_flag("--flow", args->flow)->group("");
   cmd->add_flag("--control", args->control)->group("");
-  cmd->add_option("--rate", args->rate, "latency runs: messages per second (default 2 dense, 20 FadeLead)");
+  cmd->add_option("--rate", args->rate,
+                  "latency runs: messages per second (default 2 dense, 20 FadeLead)");
   cmd->callback([args] { Run(*args); });
 }
 

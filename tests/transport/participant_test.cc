@@ -23,6 +23,7 @@
 #include <thread>
 #include <vector>
 
+#include "fadelink/transport/testing/raw_publisher.h"
 #include "peer_payload.h"
 
 extern char** environ;
@@ -61,7 +62,8 @@ struct Child {
 Child Spawn(const std::vector<std::string>& argv, const std::string& tag) {
   Child c;
   c.out_path = (std::filesystem::temp_directory_path() /
-                ("fadelink_peer_" + std::to_string(getpid()) + "_" + tag + ".json")).string();
+                ("fadelink_peer_" + std::to_string(getpid()) + "_" + tag + ".json"))
+                   .string();
   posix_spawn_file_actions_t fa;
   posix_spawn_file_actions_init(&fa);
   posix_spawn_file_actions_addopen(&fa, 1, c.out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
@@ -113,9 +115,10 @@ std::vector<json> Collect(std::vector<Child>& children, int timeout_s) {
 
 std::vector<std::string> PeerArgs(int id, int domain, int agents, int frames, double x,
                                   const std::vector<std::string>& extra = {}) {
-  std::vector<std::string> a = {FADELINK_TRANSPORT_PEER, "--id", std::to_string(id), "--domain",
-                                std::to_string(domain), "--agents", std::to_string(agents),
-                                "--frames", std::to_string(frames), "--x", std::to_string(x)};
+  std::vector<std::string> a = {
+      FADELINK_TRANSPORT_PEER, "--id",     std::to_string(id),     "--domain",
+      std::to_string(domain),  "--agents", std::to_string(agents), "--frames",
+      std::to_string(frames),  "--x",      std::to_string(x)};
   a.insert(a.end(), extra.begin(), extra.end());
   return a;
 }
@@ -167,11 +170,13 @@ void CheckRun(const std::vector<json>& results, int agents, int frames, bool exp
 
 }  // namespace
 
-TEST_CASE("two agents on loopback exchange intact messages within budget", "[transport][multiprocess]") {
+TEST_CASE("two agents on loopback exchange intact messages within budget",
+          "[transport][multiprocess]") {
   ShmCleanup shm;
   const int domain = TestDomain(1), frames = 20;
   std::vector<Child> kids;
-  for (int i = 0; i < 2; ++i) kids.push_back(Spawn(PeerArgs(i + 1, domain, 2, frames, 10.0 * i), Tag("a", i)));
+  for (int i = 0; i < 2; ++i)
+    kids.push_back(Spawn(PeerArgs(i + 1, domain, 2, frames, 10.0 * i), Tag("a", i)));
   CheckRun(Collect(kids, 40), 2, frames, /*expect_no_link_loss=*/false);
 }
 
@@ -209,7 +214,8 @@ TEST_CASE("receivers account the budget per sender frame: jitter passes, over-sh
   }
   std::vector<Child> kids;
   // Agent 1 ignores its share (~170 kB of 350 kB) and sends 250 kB per frame.
-  kids.push_back(Spawn(PeerArgs(1, TestDomain(7), 2, frames, 0.0, {"--no-enforce", "--bytes", "250000"}), "o1"));
+  kids.push_back(Spawn(
+      PeerArgs(1, TestDomain(7), 2, frames, 0.0, {"--no-enforce", "--bytes", "250000"}), "o1"));
   kids.push_back(Spawn(PeerArgs(2, TestDomain(7), 2, frames, 10.0), "o2"));
   const auto results = Collect(kids, 40);
   REQUIRE(results.size() == 2);
@@ -247,8 +253,8 @@ namespace {
 
 // Peer 1 (with `sender_extra`) sends to peer 2, which runs without the link model; both
 // results, the receiver's an object.
-std::vector<json> SenderAndReceiver(int domain, int frames, const std::vector<std::string>& sender_extra,
-                                    const char* tag) {
+std::vector<json> SenderAndReceiver(int domain, int frames,
+                                    const std::vector<std::string>& sender_extra, const char* tag) {
   std::vector<Child> kids;
   kids.push_back(Spawn(PeerArgs(1, domain, 2, frames, 0.0, sender_extra), Tag(tag, 0)));
   kids.push_back(Spawn(PeerArgs(2, domain, 2, frames, 5.0, {"--no-link-model"}), Tag(tag, 1)));
@@ -264,7 +270,8 @@ TEST_CASE("garbage on the topic is rejected and counted while the receiver keeps
           "[transport][multiprocess]") {
   ShmCleanup shm;
   const int frames = 10, garbage = 8;
-  const auto results = SenderAndReceiver(TestDomain(3), frames, {"--garbage", std::to_string(garbage)}, "g");
+  const auto results =
+      SenderAndReceiver(TestDomain(3), frames, {"--garbage", std::to_string(garbage)}, "g");
   const json& rx = results[1];
   INFO(rx.dump());
   CHECK(U(results[0], "garbage_sent") == 2 * garbage);
@@ -275,11 +282,13 @@ TEST_CASE("garbage on the topic is rejected and counted while the receiver keeps
   CHECK(U(rx, "mismatches") == 0);
 }
 
-TEST_CASE("a flood of made-up sender ids is refused beyond the sender table and nothing real is lost",
-          "[transport][multiprocess]") {
+TEST_CASE(
+    "a flood of made-up sender ids is refused beyond the sender table and nothing real is lost",
+    "[transport][multiprocess]") {
   ShmCleanup shm;
   const int frames = 10, spoofed = 100;
-  const auto results = SenderAndReceiver(TestDomain(9), frames, {"--spoof-senders", std::to_string(spoofed)}, "s");
+  const auto results =
+      SenderAndReceiver(TestDomain(9), frames, {"--spoof-senders", std::to_string(spoofed)}, "s");
   const json& rx = results[1];
   INFO(rx.dump());
   CHECK(U(results[0], "garbage_sent") == static_cast<uint64_t>(spoofed));
@@ -322,20 +331,33 @@ struct NetnsPair {
   NetnsPair() {
     const std::string tag = std::to_string(getpid());
     a = "fl_h4_" + tag + "_a", b = "fl_h4_" + tag + "_b";
-    if (geteuid() != 0) { why = "not root"; return; }
-    if (Sh("ip netns add " + a) != 0) { why = "ip netns add failed (no netns support?)"; return; }
-    if (Sh("ip netns add " + b) != 0) { why = "ip netns add failed"; return; }
+    if (geteuid() != 0) {
+      why = "not root";
+      return;
+    }
+    if (Sh("ip netns add " + a) != 0) {
+      why = "ip netns add failed (no netns support?)";
+      return;
+    }
+    if (Sh("ip netns add " + b) != 0) {
+      why = "ip netns add failed";
+      return;
+    }
     const std::string va = "vfl" + tag + "a", vb = "vfl" + tag + "b";
     const std::vector<std::string> steps = {
         "ip link add " + va + " netns " + a + " type veth peer name " + vb + " netns " + b,
-        "ip -n " + a + " addr add 10.77.0.1/24 dev " + va, "ip -n " + b + " addr add 10.77.0.2/24 dev " + vb,
-        "ip -n " + a + " link set lo up", "ip -n " + b + " link set lo up",
-        "ip -n " + a + " link set " + va + " up", "ip -n " + b + " link set " + vb + " up",
+        "ip -n " + a + " addr add 10.77.0.1/24 dev " + va,
+        "ip -n " + b + " addr add 10.77.0.2/24 dev " + vb, "ip -n " + a + " link set lo up",
+        "ip -n " + b + " link set lo up", "ip -n " + a + " link set " + va + " up",
+        "ip -n " + b + " link set " + vb + " up",
         // The queue holds a whole frame period at 28 Mbit/s: what the budget admits must pass.
         "tc -n " + a + " qdisc add dev " + va + " root tbf rate 28mbit burst 16kb latency 100ms",
         "tc -n " + b + " qdisc add dev " + vb + " root tbf rate 28mbit burst 16kb latency 100ms"};
     for (const auto& s : steps) {
-      if (Sh(s) != 0) { why = "setup step failed: " + s; return; }
+      if (Sh(s) != 0) {
+        why = "setup step failed: " + s;
+        return;
+      }
     }
     dev_a = va, dev_b = vb;
     // Fast DDS filters out interfaces that are not up yet: wait for both ends.
@@ -368,7 +390,8 @@ struct NetnsPair {
 
 }  // namespace
 
-TEST_CASE("agents in two network namespaces over a tbf 28 Mbit/s veth", "[transport][multiprocess][netns]") {
+TEST_CASE("agents in two network namespaces over a tbf 28 Mbit/s veth",
+          "[transport][multiprocess][netns]") {
   NetnsPair net;
   if (!net.ok) {
     WARN("netns test skipped: " << net.why << " (needs root, ip netns, veth and tbf)");
@@ -377,13 +400,49 @@ TEST_CASE("agents in two network namespaces over a tbf 28 Mbit/s veth", "[transp
   ShmCleanup shm;
   const int domain = TestDomain(4), frames = 20;
   std::vector<Child> kids;
-  kids.push_back(Spawn({"/usr/sbin/ip", "netns", "exec", net.a, FADELINK_TRANSPORT_PEER, "--id", "1", "--domain",
-                        std::to_string(domain), "--agents", "2", "--frames", std::to_string(frames), "--x", "0",
-                        "--interface", "10.77.0.1", "--peer", "10.77.0.2", "--profile", "reliable"},
+  kids.push_back(Spawn({"/usr/sbin/ip",
+                        "netns",
+                        "exec",
+                        net.a,
+                        FADELINK_TRANSPORT_PEER,
+                        "--id",
+                        "1",
+                        "--domain",
+                        std::to_string(domain),
+                        "--agents",
+                        "2",
+                        "--frames",
+                        std::to_string(frames),
+                        "--x",
+                        "0",
+                        "--interface",
+                        "10.77.0.1",
+                        "--peer",
+                        "10.77.0.2",
+                        "--profile",
+                        "reliable"},
                        "n0"));
-  kids.push_back(Spawn({"/usr/sbin/ip", "netns", "exec", net.b, FADELINK_TRANSPORT_PEER, "--id", "2", "--domain",
-                        std::to_string(domain), "--agents", "2", "--frames", std::to_string(frames), "--x", "20",
-                        "--interface", "10.77.0.2", "--peer", "10.77.0.1", "--profile", "reliable"},
+  kids.push_back(Spawn({"/usr/sbin/ip",
+                        "netns",
+                        "exec",
+                        net.b,
+                        FADELINK_TRANSPORT_PEER,
+                        "--id",
+                        "2",
+                        "--domain",
+                        std::to_string(domain),
+                        "--agents",
+                        "2",
+                        "--frames",
+                        std::to_string(frames),
+                        "--x",
+                        "20",
+                        "--interface",
+                        "10.77.0.2",
+                        "--peer",
+                        "10.77.0.1",
+                        "--profile",
+                        "reliable"},
                        "n1"));
   // Reliable profile: a budget-sized message is ~9 fragments, and over a real link one lost
   // fragment would lose the whole best-effort sample; the qdisc must still drop nothing.
@@ -400,7 +459,8 @@ TEST_CASE("agents in two network namespaces over a tbf 28 Mbit/s veth", "[transp
 
 // In-process: the delivery thread holds a message until a ManualClock reaches its modelled radio
 // arrival and releases it when the clock is moved there (woken by the clock, not by polling).
-TEST_CASE("a manual clock holds messages until it reaches their modelled arrival", "[transport][dds]") {
+TEST_CASE("a manual clock holds messages until it reaches their modelled arrival",
+          "[transport][dds]") {
   using namespace fadelink::transport;
   ManualClock clock(1'000'000'000'000);
   std::atomic<int64_t> delivered_at{0};
@@ -428,7 +488,8 @@ TEST_CASE("a manual clock holds messages until it reaches their modelled arrival
   REQUIRE(a->Publish(h, payload).ok());
   const AirCost cost = a->CostOfPayload(payload.size());
   auto link_of = [&] { return b->Stats().links[1]; };
-  for (int i = 0; i < 500 && link_of().received == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  for (int i = 0; i < 500 && link_of().received == 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   REQUIRE(link_of().received == 1);
   // Not before the airtime has passed on the clock.
   clock.Advance(cost.airtime_ns / 2);
@@ -442,8 +503,9 @@ TEST_CASE("a manual clock holds messages until it reaches their modelled arrival
   CHECK(b->Stats().delivery_queue == 0);
 }
 
-TEST_CASE("a full sender table makes room for a new sender by evicting one silent beyond the timeout",
-          "[transport][dds]") {
+TEST_CASE(
+    "a full sender table makes room for a new sender by evicting one silent beyond the timeout",
+    "[transport][dds]") {
   using namespace fadelink::transport;
   ManualClock clock(1'000'000'000'000);
   auto make = [&](uint32_t id) {
@@ -459,28 +521,30 @@ TEST_CASE("a full sender table makes room for a new sender by evicting one silen
   };
   auto tx = make(1);
   auto rx = make(2);
+  RawPublisher raw(*tx);
   REQUIRE(tx->WaitForNeighbours(1, 20'000'000'000LL));
   REQUIRE(rx->WaitForNeighbours(1, 20'000'000'000LL));
   auto wait_for = [&](auto done) {
-    for (int i = 0; i < 500 && !done(rx->Stats()); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    for (int i = 0; i < 500 && !done(rx->Stats()); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
     return done(rx->Stats());
   };
   // Fill the table (the real sender 1 is in it already, from its status; it sends no BEV, so
   // it has no link entry), one made-up id at a time.
   for (uint32_t i = 0; i + 1 < kMaxTrackedSenders; ++i) {
-    REQUIRE(tx->PublishRawSampleForTesting(fadelink::transport_test::SpoofedSampleCdr(20000 + i)).ok());
+    REQUIRE(raw.Publish(fadelink::transport_test::SpoofedSampleCdr(20000 + i)).ok());
     REQUIRE(wait_for([&](const AgentStats& s) { return s.links.size() >= i + 1; }));
   }
   CHECK(rx->Stats().links.size() == kMaxTrackedSenders - 1);
   // Full and everybody heard just now: a new id is refused.
-  REQUIRE(tx->PublishRawSampleForTesting(fadelink::transport_test::SpoofedSampleCdr(30000)).ok());
+  REQUIRE(raw.Publish(fadelink::transport_test::SpoofedSampleCdr(30000)).ok());
   REQUIRE(wait_for([](const AgentStats& s) { return s.senders_refused == 1; }));
   CHECK(rx->Stats().senders_evicted == 0);
   CHECK(rx->Stats().links.count(30000) == 0);
   // The clock passes the neighbour timeout; after it only sender 1 (its status, 5 Hz) and
   // 20000 are heard: the new id takes the place of the one silent longest, 20001.
   clock.Advance(rx->config().neighbour_timeout_ns + 1);
-  REQUIRE(tx->PublishRawSampleForTesting(fadelink::transport_test::SpoofedSampleCdr(20000)).ok());
+  REQUIRE(raw.Publish(fadelink::transport_test::SpoofedSampleCdr(20000)).ok());
   REQUIRE(wait_for([](const AgentStats& s) { return s.links.at(20000).received == 2; }));
   auto heard_after_advance = [&] {
     for (const NeighbourInfo& n : rx->Neighbours()) {
@@ -488,9 +552,10 @@ TEST_CASE("a full sender table makes room for a new sender by evicting one silen
     }
     return false;
   };
-  for (int i = 0; i < 300 && !heard_after_advance(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  for (int i = 0; i < 300 && !heard_after_advance(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   REQUIRE(heard_after_advance());
-  REQUIRE(tx->PublishRawSampleForTesting(fadelink::transport_test::SpoofedSampleCdr(30000)).ok());
+  REQUIRE(raw.Publish(fadelink::transport_test::SpoofedSampleCdr(30000)).ok());
   REQUIRE(wait_for([](const AgentStats& s) { return s.links.count(30000) == 1; }));
   const AgentStats s = rx->Stats();
   CHECK(s.senders_evicted == 1);

@@ -26,7 +26,8 @@ inline uint32_t GetU32(const uint8_t* p) {
   return uint32_t{p[0]} | uint32_t{p[1]} << 8 | uint32_t{p[2]} << 16 | uint32_t{p[3]} << 24;
 }
 
-inline void MakePeerPayload(uint32_t sender, uint32_t seq, uint64_t bytes, std::vector<uint8_t>* out) {
+inline void MakePeerPayload(uint32_t sender, uint32_t seq, uint64_t bytes,
+                            std::vector<uint8_t>* out) {
   out->resize(bytes < 16 ? 16 : bytes);
   uint8_t* p = out->data();
   PutU32(p, kPeerMagic);
@@ -37,21 +38,24 @@ inline void MakePeerPayload(uint32_t sender, uint32_t seq, uint64_t bytes, std::
 }
 
 // full = false: the tag only (the validator); full = true: every byte (the intact check).
-inline Status CheckPeerPayload(uint32_t sender, uint32_t seq, std::span<const uint8_t> p, bool full) {
+inline Status CheckPeerPayload(uint32_t sender, uint32_t seq, std::span<const uint8_t> p,
+                               bool full) {
   if (p.size() < 16) return Status(StatusCode::kTruncated, "peer payload shorter than its tag");
   if (GetU32(p.data()) != kPeerMagic) return Status(StatusCode::kBadMagic, "peer payload magic");
-  if (GetU32(p.data() + 4) != sender || GetU32(p.data() + 8) != seq || GetU32(p.data() + 12) != p.size()) {
+  if (GetU32(p.data() + 4) != sender || GetU32(p.data() + 8) != seq ||
+      GetU32(p.data() + 12) != p.size()) {
     return Status(StatusCode::kCorrupt, "peer payload tag disagrees with the header");
   }
   if (full) {
     for (uint64_t i = 16; i < p.size(); ++i) {
-      if (p[i] != PeerByte(sender, seq, i)) return Status(StatusCode::kChecksumMismatch, "peer payload byte");
+      if (p[i] != PeerByte(sender, seq, i))
+        return Status(StatusCode::kChecksumMismatch, "peer payload byte");
     }
   }
   return OkStatus();
 }
 
-// A valid SparseBev sample as CDR (for PublishRawSampleForTesting) claiming `sender`, with a
+// A valid SparseBev sample as CDR (for transport::RawPublisher) claiming `sender`, with a
 // peer payload of 64 B for sequence 0: what a made-up sender would send.
 inline std::vector<uint8_t> SpoofedSampleCdr(uint32_t sender) {
   fadelink::msg::SparseBev m;

@@ -4,10 +4,9 @@
 // socket path as between processes and the tap sees every datagram.
 #include "fadelink/transport/security.h"
 
-#include "fadelink/transport/internal/dds_entities.h"
-#include "fadelink/transport/participant.h"  // the topic names the permissions grant
-
 #include <arpa/inet.h>
+#include <fastdds/rtps/transport/TransportDescriptorInterface.h>
+#include <fastrtps/xmlparser/XMLProfileManager.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -16,15 +15,6 @@
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cstdlib>
-#include <filesystem>
-#include <fstream>
-#include <functional>
-#include <memory>
-#include <mutex>
-#include <string>
-#include <thread>
-#include <vector>
-
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
@@ -37,10 +27,19 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
-#include <fastdds/rtps/transport/TransportDescriptorInterface.h>
-#include <fastrtps/xmlparser/XMLProfileManager.h>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
 
 #include "SparseBevPubSubTypes.h"
+#include "fadelink/transport/internal/dds_entities.h"
+#include "fadelink/transport/participant.h"  // the topic names the permissions grant
+#include "fadelink/transport/testing/wire_tap.h"
 
 namespace {
 
@@ -63,8 +62,8 @@ constexpr uint32_t kPayloadBytes = 12000;  // larger than any discovery or hands
 std::string MakePkiCommand(const fs::path& dir, const fs::path& log) {
   return "'" + std::string(FADELINK_SOURCE_DIR) + "/scripts/make-security.sh' '" + dir.string() +
          "' --vehicles 2 --rsus 1 --observers 1 --expired expired_1 --no-bev nobev_1"
-         " --foreign foreign_1 --bev-topic " + kBevTopic + " --status-topic " + kStatusTopic +
-         " > '" + log.string() + "' 2>&1";
+         " --foreign foreign_1 --bev-topic " +
+         kBevTopic + " --status-topic " + kStatusTopic + " > '" + log.string() + "' 2>&1";
 }
 
 class TestPki {
@@ -230,7 +229,8 @@ class Peer {
     fdds::DomainParticipantQos qos;
     qos.transport().use_builtin_transports = false;
     qos.transport().user_transports.push_back(fadelink::transport::MakeTappedUdpTransport(
-        tap_, "127.0.0.1", kInitialPeersRange, fadelink::transport::NetworkConfig{}.socket_buffer_bytes));
+        tap_, "127.0.0.1", kInitialPeersRange,
+        fadelink::transport::NetworkConfig{}.socket_buffer_bytes));
     qos.wire_protocol().participant_id = participant_id_;
     eprosima::fastrtps::rtps::Locator_t loopback;
     loopback.kind = LOCATOR_KIND_UDPv4;
@@ -266,8 +266,7 @@ class Peer {
     qos.reliability().kind =
         reliable ? fdds::RELIABLE_RELIABILITY_QOS : fdds::BEST_EFFORT_RELIABILITY_QOS;
     qos.history().kind = fdds::KEEP_ALL_HISTORY_QOS;
-    qos.endpoint().history_memory_policy =
-        eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE;
+    qos.endpoint().history_memory_policy = eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE;
     qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 50000000);
     qos.data_sharing().off();
     bev_writer_ = entities_.MakeWriter(bev_topic_, qos);
@@ -280,8 +279,7 @@ class Peer {
     qos.reliability().kind =
         reliable ? fdds::RELIABLE_RELIABILITY_QOS : fdds::BEST_EFFORT_RELIABILITY_QOS;
     qos.history().kind = fdds::KEEP_ALL_HISTORY_QOS;
-    qos.endpoint().history_memory_policy =
-        eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE;
+    qos.endpoint().history_memory_policy = eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE;
     qos.data_sharing().off();
     bev_reader_ = entities_.MakeReader(bev_topic_, qos, bev_listener_.get());
     return bev_reader_ != nullptr;
@@ -376,7 +374,8 @@ TEST_CASE("disabled security configures nothing", "[transport][security]") {
   REQUIRE(ValidateSecurityConfig(config).ok());
   fdds::DomainParticipantQos qos;
   REQUIRE(ApplySecurity(config, qos).ok());
-  CHECK(qos.properties().properties().size() == fdds::DomainParticipantQos().properties().properties().size());
+  CHECK(qos.properties().properties().size() ==
+        fdds::DomainParticipantQos().properties().properties().size());
 }
 
 TEST_CASE("ApplySecurity sets the three builtin plugins with file URIs", "[transport][security]") {
@@ -526,10 +525,12 @@ TEST_CASE("authorised agents exchange intact BEV and status samples", "[transpor
   CHECK(at_vehicle2.corrupted == 0);
   CHECK(at_vehicle2.Total() == 2 * kCount);
 
-  REQUIRE(WaitFor([&] {
-    (void)vehicle2.WriteStatus(2, 0);
-    return rsu.StatusReceived() > 0;
-  }, std::chrono::seconds(10)));
+  REQUIRE(WaitFor(
+      [&] {
+        (void)vehicle2.WriteStatus(2, 0);
+        return rsu.StatusReceived() > 0;
+      },
+      std::chrono::seconds(10)));
 }
 
 TEST_CASE("an agent with a certificate from another CA neither receives nor injects",
@@ -614,10 +615,12 @@ TEST_CASE("permissions without the BEV topic allow neither writing nor reading i
   REQUIRE(no_bev.MakeStatusWriter());
   REQUIRE(observer.MakeStatusReader());
   REQUIRE(vehicle2.MakeStatusReader());
-  REQUIRE(WaitFor([&] {
-    (void)no_bev.WriteStatus(7, 0);
-    return observer.StatusReceived() > 0 && vehicle2.StatusReceived() > 0;
-  }, std::chrono::seconds(10)));
+  REQUIRE(WaitFor(
+      [&] {
+        (void)no_bev.WriteStatus(7, 0);
+        return observer.StatusReceived() > 0 && vehicle2.StatusReceived() > 0;
+      },
+      std::chrono::seconds(10)));
 
   // And the BEV exchange between vehicles goes on without them.
   Received at_vehicle2;
@@ -641,8 +644,8 @@ struct TamperResult {
   int corrupted = 0;
 };
 
-TamperResult SendTampered(const SecurityConfig& writer_config,
-                          const SecurityConfig& reader_config, int count) {
+TamperResult SendTampered(const SecurityConfig& writer_config, const SecurityConfig& reader_config,
+                          int count) {
   TamperResult result;
   auto tap = std::make_shared<WireTap>();
   tap->HoldNext(kPayloadBytes);
@@ -719,8 +722,8 @@ struct WireBytes {
   int received = 0;
 };
 
-WireBytes MeasureWireOnce(const SecurityConfig& writer_config,
-                          const SecurityConfig& reader_config, uint32_t payload, int count) {
+WireBytes MeasureWireOnce(const SecurityConfig& writer_config, const SecurityConfig& reader_config,
+                          uint32_t payload, int count) {
   auto tap = std::make_shared<WireTap>();
   Peer writer(writer_config);
   Peer reader(reader_config, tap);
@@ -774,8 +777,7 @@ TEST_CASE("DDS-Security adds SecurityOverhead::kBytesPerDatagram to every data d
     REQUIRE(secured.received == kCount);
     CHECK(secured.datagrams == plain.datagrams);  // fragmentation is unchanged
     CHECK(plain.datagrams % kCount == 0);
-    CHECK(secured.bytes ==
-          fadelink::transport::SecuredWireBytes(plain.bytes, plain.datagrams));
+    CHECK(secured.bytes == fadelink::transport::SecuredWireBytes(plain.bytes, plain.datagrams));
   }
 }
 
@@ -785,22 +787,22 @@ TEST_CASE("secured fragments are SecurityOverhead::kFragmentReserveBytes smaller
   // Payload bytes that make a SparseBev of `serialized` bytes (CDR + 4 B encapsulation).
   auto payload_for = [](uint32_t serialized) {
     fadelink::msg::SparseBev empty;
-    return serialized - static_cast<uint32_t>(
-                            fadelink::msg::SparseBev::getCdrSerializedSize(empty) + 4);
+    return serialized -
+           static_cast<uint32_t>(fadelink::msg::SparseBev::getCdrSerializedSize(empty) + 4);
   };
   const uint32_t largest = fadelink::transport::WireModel{}.FragmentSize() -
                            fadelink::transport::SecurityOverhead::kFragmentReserveBytes;
   constexpr int kCount = 3;
-  const WireBytes fits = MeasureWire(pki.Agent("vehicle_1"), pki.Agent("vehicle_2"),
-                                     payload_for(largest), kCount);
-  const WireBytes over = MeasureWire(pki.Agent("vehicle_1"), pki.Agent("vehicle_2"),
-                                     payload_for(largest + 1), kCount);
-  const WireBytes plain = MeasureWire(SecurityConfig{}, SecurityConfig{},
-                                      payload_for(largest + 1), kCount);
+  const WireBytes fits =
+      MeasureWire(pki.Agent("vehicle_1"), pki.Agent("vehicle_2"), payload_for(largest), kCount);
+  const WireBytes over =
+      MeasureWire(pki.Agent("vehicle_1"), pki.Agent("vehicle_2"), payload_for(largest + 1), kCount);
+  const WireBytes plain =
+      MeasureWire(SecurityConfig{}, SecurityConfig{}, payload_for(largest + 1), kCount);
   REQUIRE(fits.received == kCount);
   REQUIRE(over.received == kCount);
   REQUIRE(plain.received == kCount);
-  CHECK(fits.datagrams == kCount);       // the largest secured sample in one datagram
-  CHECK(over.datagrams == 2 * kCount);   // one byte more: two fragments
-  CHECK(plain.datagrams == kCount);      // unsecured, the same sample still fits
+  CHECK(fits.datagrams == kCount);      // the largest secured sample in one datagram
+  CHECK(over.datagrams == 2 * kCount);  // one byte more: two fragments
+  CHECK(plain.datagrams == kCount);     // unsecured, the same sample still fits
 }

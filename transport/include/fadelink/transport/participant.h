@@ -23,6 +23,7 @@
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/clock.h"
 #include "fadelink/transport/link_model.h"
+#include "fadelink/transport/qos.h"
 #include "fadelink/transport/security.h"
 #include "fadelink/transport/stats.h"
 
@@ -56,14 +57,14 @@ struct CodecFields {
 };
 
 struct BevHeader {
-  int64_t stamp_ns = 0;    // when the sender started encoding (the e2e latency origin)
-  std::string frame_id;    // empty: the participant's frame id
-  uint32_t sender = 0;     // set by Publish
-  uint32_t sequence = 0;   // the sender's frame sequence
+  int64_t stamp_ns = 0;   // when the sender started encoding (the e2e latency origin)
+  std::string frame_id;   // empty: the participant's frame id
+  uint32_t sender = 0;    // set by Publish
+  uint32_t sequence = 0;  // the sender's frame sequence
   Pose pose;
   core::BevGrid grid;
   CodecFields codec;
-  int64_t sent_ns = 0;     // set by Publish: when the sample was handed to DDS
+  int64_t sent_ns = 0;  // set by Publish: when the sample was handed to DDS
 };
 
 struct ReceivedBev {
@@ -95,9 +96,8 @@ struct ParticipantConfig {
   std::string frame_id;  // empty: "agent_<id>/bev"
   int domain_id = 0;
   std::string qos_file;  // empty: DefaultQosFile()
-  // Profile pair for the BEV topic: "sensor" (best effort) or "reliable" (reliable, keep all:
-  // what dense maps need).
-  std::string bev_profile = "sensor";
+  // Profile pair for the BEV topic (qos.h; parse user input with BevProfileFromName).
+  BevProfile bev_profile = BevProfile::kSensor;
   NetworkConfig network;
   LinkParams link;
   // false: deliver what DDS delivers; then there is no radio range either (every neighbour heard
@@ -128,9 +128,6 @@ AirCost MessageAirCost(const ParticipantConfig& config, uint64_t payload_bytes);
 // The status reserve a participant with this config takes off its share per frame.
 uint64_t StatusReserveBytes(const ParticipantConfig& config);
 
-// The QoS XML: $FADELINK_QOS_FILE, else the installed file, else the source tree's.
-std::string DefaultQosFile();
-
 struct NeighbourInfo {
   uint32_t agent = 0;
   Pose pose;
@@ -154,9 +151,6 @@ class Participant {
   // kUnavailable (DDS write failed). `header.sender` and `sent_ns` are overwritten.
   Status Publish(BevHeader header, std::span<const uint8_t> payload);
 
-  // For tests and fuzzing: publishes `cdr` verbatim as one sample of the BEV topic.
-  Status PublishRawSampleForTesting(std::span<const uint8_t> cdr);
-
   void SetPose(const Pose& pose);
   Pose pose() const;
 
@@ -177,44 +171,13 @@ class Participant {
   bool Drain(int64_t timeout_ns) const;
 
   AgentStats Stats() const;
-  std::vector<BudgetAccountant::Violation> BudgetViolations() const;
   uint32_t agent_id() const;
   const ParticipantConfig& config() const;
 
-  struct Impl;
-
  private:
+  struct Impl;
+  friend class RawPublisher;  // fault injection (testing/raw_publisher.h) writes through impl_
   explicit Participant(std::unique_ptr<Impl> impl);
-  std::unique_ptr<Impl> impl_;
-};
-
-}  // namespace fadelink::transport
-
-namespace fadelink::transport {
-
-// The benchmark's baseline: a plain Fast DDS writer and reader of the same SparseBev type with
-// the same network config, QoS profile and publish mode as a Participant (config.domain_id,
-// network, qos_file, bev_profile, flow_controller: ASYNCHRONOUS behind the same flow controller
-// when set, else synchronous), on its own topic, with none of FadeLink's logic (no link model,
-// budget, statistics or delivery thread). Not for production use.
-class BareDdsEndpoint {
- public:
-  // Called on Fast DDS's receive thread for every sample: sequence, sent_ns, take time, payload.
-  using OnSample = std::function<void(uint32_t sequence, int64_t sent_ns, int64_t taken_ns,
-                                      std::span<const uint8_t> payload)>;
-  static StatusOr<std::unique_ptr<BareDdsEndpoint>> Create(const ParticipantConfig& config, OnSample on_sample);
-  ~BareDdsEndpoint();
-  // Writes one sample stamped with the current time.
-  Status Write(uint32_t sequence, std::span<const uint8_t> payload);
-  // Remote readers / writers matched on the baseline topic.
-  size_t MatchedReaders() const;
-  size_t MatchedWriters() const;
-  bool Flush(int64_t timeout_ns);
-
-  struct Impl;
-
- private:
-  explicit BareDdsEndpoint(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
 };
 
