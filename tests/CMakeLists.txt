@@ -93,9 +93,13 @@ add_executable(fadelink_transport_tests
   transport/neighbour_table_test.cc
   transport/delivery_queue_test.cc
   transport/qos_test.cc
+  transport/dds_qos_test.cc
+  transport/idl_conversion_test.cc
 )
 target_link_libraries(fadelink_transport_tests PRIVATE fadelink::transport fadelink::idl fadelink::options
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
+# idl_conversion_test reaches the transport's private IDL header (it names generated types).
+target_include_directories(fadelink_transport_tests PRIVATE ${PROJECT_SOURCE_DIR}/transport/src)
 target_compile_definitions(fadelink_transport_tests PRIVATE
   FADELINK_TRANSPORT_PEER="$<TARGET_FILE:fadelink_transport_peer>")
 add_dependencies(fadelink_transport_tests fadelink_transport_peer)

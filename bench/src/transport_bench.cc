@@ -140,56 +140,84 @@ struct SideA {
 };
 
 // ---- child: receiver ----------------------------------------------------------------------------
-int RunReceiver(const Args& a) {
-  const Kind k = KindByName(a.kind);
+// What the receiver child records, from Fast DDS's and the delivery thread. Raw samples (a few
+// hundred per run) for exact percentiles and the CDF plots.
+struct ReceiverRecord {
   std::mutex mu;
-  // Raw samples (a few hundred per run) for exact percentiles and the CDF plots.
   std::vector<int64_t> a_lat, a_e2e, bare_lat;
   size_t a_n = 0, bare_n = 0, decoded = 0, decode_errors = 0;
-  fc::Decoder decoder;
+  fc::Decoder decoder;  // delivery thread only
   fc::SparseMessage sparse;
+
+  // A bare endpoint's sample, on side A or on the bare baseline.
+  BareDdsEndpoint::OnSample BareSink(bool side_a) {
+    return [this, side_a](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
+      std::lock_guard<std::mutex> lock(mu);
+      ++(side_a ? a_n : bare_n);
+      if (seq >= kWarmupMessages) (side_a ? a_lat : bare_lat).push_back(taken - sent);
+    };
+  }
+
+  void OnFadeLink(const ft::ReceivedBev& r) {
+    const bool ok = decoder.DecodeSparse(r.payload, &sparse).ok();
+    const int64_t done = Now();
+    std::lock_guard<std::mutex> lock(mu);
+    ok ? ++decoded : ++decode_errors;
+    ++a_n;
+    if (r.header.sequence >= kWarmupMessages) {
+      // Transport: what the participant records (sent -> DDS take); e2e: encode start -> decoded.
+      a_lat.push_back(r.dds_arrival_ns - r.header.sent_ns);
+      a_e2e.push_back(done - r.header.stamp_ns);
+    }
+  }
+
+  bool Complete(size_t expected) {
+    std::lock_guard<std::mutex> lock(mu);
+    return a_n >= expected && bare_n >= expected;
+  }
+
+  json Result(const Args& a, double cpu0) {
+    std::lock_guard<std::mutex> lock(mu);
+    const double messages = static_cast<double>(std::max<size_t>(1, a_n + bare_n));
+    json j = {{"a_transport", Lat(ft::SummarizeSamples(a_lat))},
+              {"a_received", a_n},
+              {"bare", Lat(ft::SummarizeSamples(bare_lat))},
+              {"bare_received", bare_n},
+              {"decoded", decoded},
+              {"decode_errors", decode_errors},
+              {"cpu_ms_per_message", (CpuSeconds() - cpu0) * 1e3 / messages}};
+    if (!a.control) j["a_e2e"] = Lat(ft::SummarizeSamples(a_e2e));
+    if (a.samples) {
+      j["bare"]["samples_ms"] = SamplesMs(bare_lat);
+      j["a_transport"]["samples_ms"] = SamplesMs(a_lat);
+    }
+    return j;
+  }
+};
+
+int RunReceiver(const Args& a) {
+  const Kind k = KindByName(a.kind);
+  ReceiverRecord rec;
   const double cpu0 = CpuSeconds();
   SideA side;
   Status created;
   if (a.control) {
-    auto b = BareDdsEndpoint::Create(
-        LatencyConfig(2, a.domain, k, a.flow),
-        [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
-          std::lock_guard<std::mutex> lock(mu);
-          ++a_n;
-          if (seq >= kWarmupMessages) a_lat.push_back(taken - sent);
-        });
+    auto b = BareDdsEndpoint::Create(LatencyConfig(2, a.domain, k, a.flow), rec.BareSink(true));
     if (b.ok())
       side.bare = std::move(b).value();
     else
       created = b.status();
   } else {
     ft::ParticipantConfig cfg = LatencyConfig(2, a.domain, k, a.flow);
-    cfg.on_message = [&](const ft::ReceivedBev& r) {
-      const bool ok = decoder.DecodeSparse(r.payload, &sparse).ok();
-      const int64_t done = Now();
-      std::lock_guard<std::mutex> lock(mu);
-      ok ? ++decoded : ++decode_errors;
-      ++a_n;
-      if (r.header.sequence >= kWarmupMessages) {
-        // Transport: what the participant records (sent -> DDS take); e2e: encode start -> decoded.
-        a_lat.push_back(r.dds_arrival_ns - r.header.sent_ns);
-        a_e2e.push_back(done - r.header.stamp_ns);
-      }
-    };
+    cfg.on_message = [&rec](const ft::ReceivedBev& r) { rec.OnFadeLink(r); };
     auto p = ft::Participant::Create(cfg);
     if (p.ok())
       side.fadelink = std::move(p).value();
     else
       created = p.status();
   }
-  auto bare = BareDdsEndpoint::Create(
-      LatencyConfig(2, a.domain + 1, k, a.flow),
-      [&](uint32_t seq, int64_t sent, int64_t taken, std::span<const uint8_t>) {
-        std::lock_guard<std::mutex> lock(mu);
-        ++bare_n;
-        if (seq >= kWarmupMessages) bare_lat.push_back(taken - sent);
-      });
+  auto bare =
+      BareDdsEndpoint::Create(LatencyConfig(2, a.domain + 1, k, a.flow), rec.BareSink(false));
   if (!created.ok() || !bare.ok()) {
     std::fprintf(stderr, "receiver: %s %s\n", created.ToString().c_str(),
                  bare.status().ToString().c_str());
@@ -197,29 +225,11 @@ int RunReceiver(const Args& a) {
   }
   const size_t expected = static_cast<size_t>(a.count + kWarmupMessages);
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(a.quick ? 40 : 120);
-  while (std::chrono::steady_clock::now() < deadline) {
-    {
-      std::lock_guard<std::mutex> lock(mu);
-      if (a_n >= expected && bare_n >= expected) break;
-    }
+  while (std::chrono::steady_clock::now() < deadline && !rec.Complete(expected)) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   if (side.fadelink) side.fadelink->Drain(2'000'000'000);
-  std::lock_guard<std::mutex> lock(mu);
-  json j = {{"a_transport", Lat(ft::SummarizeSamples(a_lat))},
-            {"a_received", a_n},
-            {"bare", Lat(ft::SummarizeSamples(bare_lat))},
-            {"bare_received", bare_n},
-            {"decoded", decoded},
-            {"decode_errors", decode_errors},
-            {"cpu_ms_per_message",
-             (CpuSeconds() - cpu0) * 1e3 / static_cast<double>(std::max<size_t>(1, a_n + bare_n))}};
-  if (!a.control) j["a_e2e"] = Lat(ft::SummarizeSamples(a_e2e));
-  if (a.samples) {
-    j["bare"]["samples_ms"] = SamplesMs(bare_lat);
-    j["a_transport"]["samples_ms"] = SamplesMs(a_lat);
-  }
-  std::printf("%s\n", j.dump().c_str());
+  std::printf("%s\n", rec.Result(a, cpu0).dump().c_str());
   std::fflush(stdout);
   return 0;
 }
@@ -441,6 +451,35 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool con
 }
 
 // ---- budget accuracy ----------------------------------------------------------------------------
+// Rate control's accuracy to the share per agent, and what the receivers accounted.
+void AddBudgetResult(const std::vector<std::unique_ptr<ft::Participant>>& ps, json* out) {
+  double worst_low = 1e9, worst_high = 0;
+  uint64_t violations = 0, peak = 0, capacity = 0, malformed = 0;
+  json per = json::array();
+  for (auto& p : ps) {
+    const auto s = p->Stats();
+    const double acc = s.share_mbps > 0 ? s.sent_on_air_mbps / s.share_mbps : 0;
+    worst_low = std::min(worst_low, acc);
+    worst_high = std::max(worst_high, acc);
+    violations += s.budget_violations;
+    peak = std::max(peak, s.peak_frame_on_air_bytes);
+    capacity = s.capacity_bytes;
+    malformed += s.malformed_rejected;
+    per.push_back({{"agent", s.agent},
+                   {"on_air_mbps", s.sent_on_air_mbps},
+                   {"share_mbps", s.share_mbps},
+                   {"accuracy", acc}});
+  }
+  json& o = *out;
+  o["per_agent"] = per;
+  o["accuracy_min"] = worst_low;
+  o["accuracy_max"] = worst_high;
+  o["budget_violations"] = violations;
+  o["malformed_rejected"] = malformed;
+  o["peak_frame_on_air_bytes"] = peak;
+  o["capacity_bytes"] = capacity;
+}
+
 json RunBudget(const Args& a, int agents) {
   const int frames = a.quick ? 10 : 30;
   const int domain = 151 + static_cast<int>(getpid() % 40) * 2;
@@ -494,31 +533,8 @@ json RunBudget(const Args& a, int agents) {
   }
   for (auto& p : ps) p->Flush(2'000'000'000);
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  double worst_low = 1e9, worst_high = 0;
-  uint64_t violations = 0, peak = 0, capacity = 0, malformed = 0;
-  json per = json::array();
-  for (auto& p : ps) {
-    const auto s = p->Stats();
-    const double acc = s.share_mbps > 0 ? s.sent_on_air_mbps / s.share_mbps : 0;
-    worst_low = std::min(worst_low, acc);
-    worst_high = std::max(worst_high, acc);
-    violations += s.budget_violations;
-    peak = std::max(peak, s.peak_frame_on_air_bytes);
-    capacity = s.capacity_bytes;
-    malformed += s.malformed_rejected;
-    per.push_back({{"agent", s.agent},
-                   {"on_air_mbps", s.sent_on_air_mbps},
-                   {"share_mbps", s.share_mbps},
-                   {"accuracy", acc}});
-  }
-  out["per_agent"] = per;
-  out["accuracy_min"] = worst_low;
-  out["accuracy_max"] = worst_high;
+  AddBudgetResult(ps, &out);
   out["refused"] = refused;
-  out["budget_violations"] = violations;
-  out["malformed_rejected"] = malformed;
-  out["peak_frame_on_air_bytes"] = peak;
-  out["capacity_bytes"] = capacity;
   out["mean_cell_ratio"] = ratio_sum / std::max(1, frames * agents);
   return out;
 }

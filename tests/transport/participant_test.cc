@@ -388,6 +388,19 @@ struct NetnsPair {
   std::string dev_a, dev_b;
 };
 
+// A peer of a two-agent run in network namespace `ns`, on the reliable profile.
+std::vector<std::string> NetnsPeerArgs(const std::string& ns, int id, int domain, int frames,
+                                       double x, const std::string& interface,
+                                       const std::string& peer) {
+  std::vector<std::string> a = {"/usr/sbin/ip", "netns", "exec", ns};
+  for (const std::string& arg :
+       PeerArgs(id, domain, 2, frames, x,
+                {"--interface", interface, "--peer", peer, "--profile", "reliable"})) {
+    a.push_back(arg);
+  }
+  return a;
+}
+
 }  // namespace
 
 TEST_CASE("agents in two network namespaces over a tbf 28 Mbit/s veth",
@@ -400,50 +413,9 @@ TEST_CASE("agents in two network namespaces over a tbf 28 Mbit/s veth",
   ShmCleanup shm;
   const int domain = TestDomain(4), frames = 20;
   std::vector<Child> kids;
-  kids.push_back(Spawn({"/usr/sbin/ip",
-                        "netns",
-                        "exec",
-                        net.a,
-                        FADELINK_TRANSPORT_PEER,
-                        "--id",
-                        "1",
-                        "--domain",
-                        std::to_string(domain),
-                        "--agents",
-                        "2",
-                        "--frames",
-                        std::to_string(frames),
-                        "--x",
-                        "0",
-                        "--interface",
-                        "10.77.0.1",
-                        "--peer",
-                        "10.77.0.2",
-                        "--profile",
-                        "reliable"},
-                       "n0"));
-  kids.push_back(Spawn({"/usr/sbin/ip",
-                        "netns",
-                        "exec",
-                        net.b,
-                        FADELINK_TRANSPORT_PEER,
-                        "--id",
-                        "2",
-                        "--domain",
-                        std::to_string(domain),
-                        "--agents",
-                        "2",
-                        "--frames",
-                        std::to_string(frames),
-                        "--x",
-                        "20",
-                        "--interface",
-                        "10.77.0.2",
-                        "--peer",
-                        "10.77.0.1",
-                        "--profile",
-                        "reliable"},
-                       "n1"));
+  kids.push_back(Spawn(NetnsPeerArgs(net.a, 1, domain, frames, 0, "10.77.0.1", "10.77.0.2"), "n0"));
+  kids.push_back(
+      Spawn(NetnsPeerArgs(net.b, 2, domain, frames, 20, "10.77.0.2", "10.77.0.1"), "n1"));
   // Reliable profile: a budget-sized message is ~9 fragments, and over a real link one lost
   // fragment would lose the whole best-effort sample; the qdisc must still drop nothing.
   const auto results = Collect(kids, 60);

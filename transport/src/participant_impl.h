@@ -89,6 +89,9 @@ struct Participant::Impl : public eprosima::fastdds::dds::DataReaderListener,
                                const eprosima::fastdds::dds::SubscriptionMatchedStatus& s) override;
   void on_publication_matched(eprosima::fastdds::dds::DataWriter*,
                               const eprosima::fastdds::dds::PublicationMatchedStatus& s) override;
+  // A remote endpoint (re)matched or lost on the BEV topic; our own are not counted.
+  void CountMatch(const eprosima::fastrtps::rtps::InstanceHandle_t& handle, int32_t change,
+                  std::set<eprosima::fastrtps::rtps::GuidPrefix_t>* matched);
   void OnBev(fadelink::msg::SparseBev& m);
   void OnStatus();
   // Counts the sender, the budget and the link model's verdict for an accepted sample; false

@@ -160,26 +160,25 @@ void Participant::Impl::OnStatus() {
 
 void Participant::Impl::on_subscription_matched(dds::DataReader*,
                                                 const dds::SubscriptionMatchedStatus& s) {
-  rtps::GUID_t guid;
-  rtps::iHandle2GUID(guid, s.last_publication_handle);
-  std::lock_guard<std::mutex> lock(mu);
-  if (guid.guidPrefix == own_prefix) return;
-  if (s.current_count_change > 0)
-    bev_writers_matched.insert(guid.guidPrefix);
-  else
-    bev_writers_matched.erase(guid.guidPrefix);
+  CountMatch(s.last_publication_handle, s.current_count_change, &bev_writers_matched);
 }
 
 void Participant::Impl::on_publication_matched(dds::DataWriter*,
                                                const dds::PublicationMatchedStatus& s) {
+  CountMatch(s.last_subscription_handle, s.current_count_change, &bev_readers_matched);
+}
+
+void Participant::Impl::CountMatch(const eprosima::fastrtps::rtps::InstanceHandle_t& handle,
+                                   int32_t change,
+                                   std::set<eprosima::fastrtps::rtps::GuidPrefix_t>* matched) {
   rtps::GUID_t guid;
-  rtps::iHandle2GUID(guid, s.last_subscription_handle);
+  rtps::iHandle2GUID(guid, handle);
   std::lock_guard<std::mutex> lock(mu);
   if (guid.guidPrefix == own_prefix) return;
-  if (s.current_count_change > 0)
-    bev_readers_matched.insert(guid.guidPrefix);
+  if (change > 0)
+    matched->insert(guid.guidPrefix);
   else
-    bev_readers_matched.erase(guid.guidPrefix);
+    matched->erase(guid.guidPrefix);
 }
 
 }  // namespace fadelink::transport

@@ -4,7 +4,8 @@
 //
 // The core works on opaque payload bytes plus header fields; the codec plugs in through
 // the payload (its encoded message), the byte budget (CodecByteBudget) and the validator
-// (e.g. codec::Decoder::PeekHeader). No DDS type appears in this header.
+// (e.g. codec::Decoder::PeekHeader). No DDS type appears in this header. Fault injection
+// (arbitrary bytes on the BEV topic) goes through testing/raw_publisher.h.
 //
 // Thread safety: Publish and SetPose may be called from any one thread; Stats, Neighbours,
 // CodecByteBudget from any thread. Callbacks (validator, on_message) run on Fast DDS's

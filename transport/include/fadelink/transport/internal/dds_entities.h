@@ -1,8 +1,8 @@
-// Internal to the transport layer and its tests (not a stable API; includes Fast DDS headers):
-// the Fast DDS entity setup that Participant, BareDdsEndpoint and the security tests' peers
-// share — one DomainParticipant with one publisher and one subscriber, topics, writers and
-// readers — and the teardown order Fast DDS needs (listeners detached first, then every
-// contained entity, then the participant).
+// Internal to the transport layer, the benchmark and the tests (not a stable API; includes
+// Fast DDS headers): the Fast DDS entity setup that Participant, the benchmark's
+// BareDdsEndpoint (bench/src) and the security tests' peers share — one DomainParticipant with
+// one publisher and one subscriber, topics, writers and readers — and the teardown order Fast
+// DDS needs (listeners detached first, then every contained entity, then the participant).
 #pragma once
 
 #include <string>
