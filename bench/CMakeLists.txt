@@ -25,9 +25,10 @@ target_compile_definitions(fadelink PRIVATE
   FADELINK_BENCH_PYTHON_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/python"
   FADELINK_BENCH_PYTHON_INSTALL_DIR="${FADELINK_BENCH_PYTHON_INSTALL_DIR}")
 install(PROGRAMS python/codec_peer.py python/plot_report.py DESTINATION ${CMAKE_INSTALL_DATADIR}/fadelink/python)
-# bench model: the PyTorch peer and the reference modules it imports.
-install(PROGRAMS python/model_peer.py ${PROJECT_SOURCE_DIR}/tests/python/make_golden_model.py
-  DESTINATION ${CMAKE_INSTALL_DATADIR}/fadelink/python)
+# bench model: the PyTorch peer and the reference modules it imports (training/fadelead).
+install(PROGRAMS python/model_peer.py DESTINATION ${CMAKE_INSTALL_DATADIR}/fadelink/python)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/training/fadelead
+  DESTINATION ${CMAKE_INSTALL_DATADIR}/fadelink/python FILES_MATCHING PATTERN "*.py")
 # bench security: the generated DDS types and the identity script (scripts/make-security.sh).
 target_link_libraries(fadelink PRIVATE fadelink::transport fadelink::idl)
 target_compile_definitions(fadelink PRIVATE FADELINK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -10,31 +10,14 @@ Prints one JSON object on stdout: {"torch": version, "threads": T, "faf_dense_ms
 "faf_dense_cpu_ms": [...], "fca_ms": [...], "fca_cpu_ms": [...]} (per-frame wall and
 calling-thread CPU times; with one thread torch computes on the calling thread), or
 {"error": "..."} when torch is missing.
-The modules are tests/python/make_golden_model.py's (the definitions the C++ side matches).
+The modules are training/fadelead/reference.py's (the definitions the C++ side matches).
 """
 
 import argparse
 import json
 import os
-import struct
 import sys
 import time
-
-
-def read_safetensors(path, np):
-    with open(path, "rb") as f:
-        data = f.read()
-    n = struct.unpack("<Q", data[:8])[0]
-    header = json.loads(data[8:8 + n])
-    dtypes = {"F32": np.float32, "I32": np.int32, "I64": np.int64}
-    out = {}
-    for name, info in header.items():
-        if name == "__metadata__":
-            continue
-        b, e = info["data_offsets"]
-        out[name] = np.frombuffer(data[8 + n + b:8 + n + e], dtype=dtypes[info["dtype"]]).reshape(
-            info["shape"])
-    return out, header.get("__metadata__", {})
 
 
 def main():
@@ -52,13 +35,14 @@ def main():
         print(json.dumps({"error": f"torch is not importable: {e}"}))
         return 0
     here = os.path.dirname(os.path.abspath(__file__))
-    # Installed: make_golden_model.py next to this script; source tree: tests/python.
-    sys.path.insert(0, os.path.join(here, "..", "..", "tests", "python"))
+    # Installed: the fadelead package next to this script; source tree: training/.
+    sys.path.insert(0, os.path.join(here, "..", "..", "training"))
     sys.path.insert(0, here)
-    from make_golden_model import Faf, Fca, np32, write_safetensors
+    from fadelead.reference import Faf, Fca
+    from fadelead.safetensors_io import np32, read_safetensors, write_safetensors
 
     torch.set_num_threads(args.threads)
-    t, meta = read_safetensors(args.input, np)
+    t, meta = read_safetensors(args.input)
     c = t["input.ego"].shape[0]
     faf = Faf(c)
     faf.load_state_dict({k[4:]: torch.from_numpy(v.copy()) for k, v in t.items()
