@@ -47,6 +47,7 @@ DEFAULT_CONFIG = {
     "smooth": {"k": 5, "sigma": 1.0},
     "cosdh_demand_points": 4.0,
     "max_agents": 5,
+    "cls_prior": 0.01,            # cls_head bias = -log((1 - p) / p) at init (None: torch's)
 }
 
 # selection: which map ranks the cells; fca: deformable attention at the selected cells;
@@ -212,6 +213,8 @@ class FadeLeadModel(nn.Module):
         self.shrink_conv = nn.Conv2d(self.backbone.out_channels, c, 1)
         anchors = len(cfg["anchors"]["yaws"])
         self.head = DetectionHead(c, anchors)
+        if cfg["cls_prior"]:
+            nn.init.constant_(self.head.cls_head.bias, -math.log((1 - cfg["cls_prior"]) / cfg["cls_prior"]))
         self.confidence = (ConfidenceGenerator(c, anchors=1)
                            if self.v["selection"] in ("density", "confidence") else None)
         self.fca = Fca(c, cfg["fca"]["heads"], cfg["fca"]["points"]) if self.v["fca"] else None

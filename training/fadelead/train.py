@@ -1,0 +1,237 @@
+"""Training loop of one variant (training/README.md): seeded, a checkpoint every epoch that a
+later run resumes from, a progress line every N steps, OUT/log.jsonl, loss and validation PNGs,
+and at the end OUT/model.safetensors + OUT/config.json."""
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+
+from .dataset import TrainExport
+from .evaluate import evaluate
+from .losses import LOSS_DEFAULTS, center_loss, detection_loss
+from .model import VARIANTS, FadeLeadModel, cbp_ratio, make_config, parameter_count
+from .reference import make_anchors
+from .targets import anchor_targets, center_target
+
+TRAIN_DEFAULTS = {
+    "lr": 2e-3, "eps": 1e-10, "weight_decay": 1e-4,   # Adam, the paper's Appendix
+    "milestones": [10, 20], "lr_gamma": 0.1,          # MultiStepLR
+    "batch": 1,                 # samples per optimizer step (gradients summed, loss averaged)
+    "flip": True,               # random y / x mirrors, consistent across agents
+    "ctr_target": "footprint",  # L_ctr target: "footprint" (bits 0|1) or "centre" (bit 0)
+    "val_ratio": 0.05,          # neighbours' ratio for the per-epoch validation AP
+    "val_max_samples": 20,      # validation frames per epoch (None: the whole split)
+    "losses": dict(LOSS_DEFAULTS),
+}
+
+
+def split_overrides(overrides):
+    """{'train': {...}, other model keys...} -> (model overrides, train config)."""
+    overrides = dict(overrides or {})
+    train = json.loads(json.dumps(TRAIN_DEFAULTS))
+    for k, v in overrides.pop("train", {}).items():
+        if k not in train:
+            raise KeyError(f"unknown config key train.{k}")
+        if k == "losses":
+            unknown = set(v) - set(LOSS_DEFAULTS)
+            if unknown:
+                raise KeyError(f"unknown config keys train.losses.{sorted(unknown)}")
+            train[k].update(v)
+        else:
+            train[k] = v
+    return overrides, train
+
+
+def anchors_for(grid, cfg):
+    a = cfg["anchors"]
+    return make_anchors(grid.anchor_grid(), grid.H, grid.W, tuple(a["yaws"]), a["l"], a["w"],
+                        a["h"], a["z"]).numpy()
+
+
+def sample_loss(model, sample, anchors, train_cfg, cbp_r):
+    """Loss parts (tensors) of one sample."""
+    t = anchor_targets(anchors, sample["boxes"])
+    targets = {k: torch.from_numpy(v) for k, v in t.items()}
+    out = model(torch.from_numpy(sample["bev"]), torch.from_numpy(sample["density"]),
+                torch.from_numpy(sample["pairwise"]), cbp_r=cbp_r)
+    parts = detection_loss(out["cls"], out["reg"], out["dir"], targets, train_cfg["losses"])
+    if out["conf_logits"] is not None:
+        ctr = torch.from_numpy(center_target(sample["center"], train_cfg["ctr_target"]))
+        parts["ctr"] = center_loss(out["conf_logits"], ctr, train_cfg["losses"]["ctr_weight"])
+    return parts
+
+
+def plot(history, steps, out):
+    """OUT/loss.png (training loss per logged step, validation loss per epoch) and
+    OUT/val_ap.png (validation AP per epoch)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4))
+    if steps:
+        x = [s["step"] for s in steps]
+        for k in sorted({k for s in steps for k in s["loss"]}):
+            ax.plot(x, [s["loss"].get(k, np.nan) for s in steps], label=f"train {k}")
+    if history:
+        ax.plot([h["step"] for h in history], [h["val_loss"] for h in history], "ko-",
+                label="val total")
+    ax.set_xlabel("step")
+    ax.set_ylabel("loss")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "loss.png"), dpi=100)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for iou in ("0.3", "0.5", "0.7"):
+        ax.plot([h["epoch"] + 1 for h in history], [h["val_ap"].get(iou, np.nan) for h in history],
+                "o-", label=f"AP@{iou}")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("validation AP")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "val_ap.png"), dpi=100)
+    plt.close(fig)
+
+
+def run(a):
+    """Trains per the parsed arguments; returns {'history', 'steps', 'model'}."""
+    torch.set_num_threads(a.threads)
+    torch.manual_seed(a.seed)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    os.makedirs(a.out, exist_ok=True)
+    overrides = a.config if isinstance(a.config, dict) else (
+        json.load(open(a.config)) if a.config and os.path.exists(a.config)
+        else json.loads(a.config or "{}"))
+    model_over, train_cfg = split_overrides(overrides)
+    model_over["variant"] = a.variant
+    cfg = make_config(model_over)
+    train_ds = TrainExport(a.export, "train", max_agents=cfg["max_agents"])
+    val_ds = TrainExport(a.export, "val", max_agents=cfg["max_agents"])
+    if len(train_ds) == 0:
+        raise ValueError(f"{a.export}: the train split is empty")
+    grid = train_ds.grid
+    model = FadeLeadModel(cfg, grid.cell)
+    opt = torch.optim.Adam(model.parameters(), lr=train_cfg["lr"], eps=train_cfg["eps"],
+                           weight_decay=train_cfg["weight_decay"])
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, train_cfg["milestones"], train_cfg["lr_gamma"])
+    ckpt_path = os.path.join(a.out, "checkpoint.pt")
+    log_path = os.path.join(a.out, "log.jsonl")
+    start_epoch, step, history, steps = 0, 0, [], []
+    if a.resume and os.path.exists(ckpt_path):
+        ck = torch.load(ckpt_path)
+        if ck["config"] != cfg or ck["train_config"] != train_cfg:
+            raise ValueError(f"{ckpt_path}: trained with another configuration; use a new --out")
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        sched.load_state_dict(ck["scheduler"])
+        start_epoch, step, history, steps = ck["epoch"] + 1, ck["step"], ck["history"], ck["steps"]
+        print(f"resumed from {ckpt_path} after epoch {ck['epoch'] + 1}", flush=True)
+    elif os.path.exists(log_path):
+        os.remove(log_path)
+    anchors = anchors_for(grid, cfg)
+    per_epoch = len(train_ds) if a.max_steps is None else min(len(train_ds), a.max_steps * train_cfg["batch"])
+    steps_per_epoch = math.ceil(per_epoch / train_cfg["batch"])
+    print(f"{cfg['variant']}: {parameter_count(model):,} parameters, {len(train_ds)} train / "
+          f"{len(val_ds)} val samples, {steps_per_epoch} steps per epoch", flush=True)
+    log = open(log_path, "a")
+    t_start, train_seconds, done_here = time.time(), 0.0, 0
+    for epoch in range(start_epoch, a.epochs):
+        model.train()
+        # Per-epoch generators: the order and flips of epoch e do not depend on a resume.
+        order = np.random.default_rng([a.seed, epoch]).permutation(len(train_ds))[:per_epoch]
+        train_ds.flip = np.random.default_rng([a.seed, epoch, 1]) if train_cfg["flip"] else None
+        cbp_r = cbp_ratio(cfg, epoch) if VARIANTS[cfg["variant"]]["cbp"] else 0.0
+        for k in range(steps_per_epoch):
+            batch = order[k * train_cfg["batch"]:(k + 1) * train_cfg["batch"]]
+            t_step = time.time()
+            opt.zero_grad()
+            sums = {}
+            for i in batch:
+                parts = sample_loss(model, train_ds[int(i)], anchors, train_cfg, cbp_r)
+                (sum(parts.values()) / len(batch)).backward()
+                for name, v in parts.items():
+                    sums[name] = sums.get(name, 0.0) + float(v) / len(batch)
+            opt.step()
+            step += 1
+            done_here += 1
+            train_seconds += time.time() - t_step
+            sums["total"] = sum(v for n, v in sums.items())
+            if step % a.log_every == 0 or k == steps_per_epoch - 1:
+                rate = done_here / max(train_seconds, 1e-9)  # training steps only
+                left = (a.epochs - epoch - 1) * steps_per_epoch + steps_per_epoch - k - 1
+                rec = {"type": "step", "epoch": epoch, "step": step, "loss": sums,
+                       "lr": opt.param_groups[0]["lr"], "cbp_r": cbp_r,
+                       "steps_per_s": rate, "eta_s": left / rate,
+                       "seconds": time.time() - t_start}
+                steps.append(rec)
+                log.write(json.dumps(rec) + "\n")
+                log.flush()
+                print(f"epoch {epoch + 1}/{a.epochs} step {k + 1}/{steps_per_epoch} "
+                      + " ".join(f"{n} {v:.4f}" for n, v in sums.items())
+                      + f" | {rate:.2f} steps/s ETA {left / rate / 60:.1f} min", flush=True)
+        sched.step()
+        # Validation: the loss (inference mode: no CBP) and AP at the validation ratio.
+        model.eval()
+        val_loss, val_ap = float("nan"), {}
+        if len(val_ds):
+            n_val = len(val_ds) if train_cfg["val_max_samples"] is None else min(
+                len(val_ds), train_cfg["val_max_samples"])
+            with torch.no_grad():
+                val_loss = float(np.mean([float(sum(sample_loss(
+                    model, val_ds[i], anchors, train_cfg, 0.0).values())) for i in range(n_val)]))
+            val_ap = evaluate(model, val_ds, (train_cfg["val_ratio"],), n_val)[
+                f"{train_cfg['val_ratio']:g}"]["ap"]
+        rec = {"type": "epoch", "epoch": epoch, "step": step, "val_loss": val_loss,
+               "val_ap": val_ap, "cbp_r": cbp_r, "seconds": time.time() - t_start}
+        history.append(rec)
+        log.write(json.dumps(rec) + "\n")
+        log.flush()
+        print(f"epoch {epoch + 1}/{a.epochs} done: val loss {val_loss:.4f} AP "
+              + " ".join(f"@{k} {v:.3f}" for k, v in val_ap.items()), flush=True)
+        torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(),
+                    "scheduler": sched.state_dict(), "epoch": epoch, "step": step,
+                    "history": history, "steps": steps, "config": cfg,
+                    "train_config": train_cfg}, ckpt_path + ".tmp")
+        os.replace(ckpt_path + ".tmp", ckpt_path)
+        plot(history, steps, a.out)
+    log.close()
+    scenes = {s: sorted(x.seed for x in TrainExport(a.export, s).scenes) for s in ("train", "val", "test")}
+    model.export(os.path.join(a.out, "model.safetensors"), os.path.join(a.out, "config.json"),
+                 extra={"epochs": a.epochs, "steps": step, "seed": a.seed,
+                        "train_config": train_cfg, "scenes": scenes,
+                        "exporter": train_ds.manifest.get("exporter", "")},
+                 fp16=a.fp16_weights)
+    return {"history": history, "steps": steps, "model": model}
+
+
+def parser():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--export", required=True, help="training export root (manifest.json)")
+    p.add_argument("--variant", default="fadelead", choices=sorted(VARIANTS))
+    p.add_argument("--epochs", type=int, default=1)
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    p.add_argument("--config", help="JSON overrides (a file or inline): model keys, 'train': {...}")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--max-steps", type=int, help="steps per epoch at most (smoke runs)")
+    p.add_argument("--log-every", type=int, default=10)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--fp16-weights", action="store_true", help="store the exported weights as F16")
+    return p
+
+
+def main(argv=None):
+    run(parser().parse_args(argv))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
