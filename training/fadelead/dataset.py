@@ -246,9 +246,9 @@ class TrainExport(torch.utils.data.Dataset):
         sample = {
             "bev": np.asarray(arr["bev.npy"][f, :a], dtype=np.float32),
             "density": np.asarray(arr["density.npy"][f, :a], dtype=np.float32),
-            "center": np.asarray(arr["center.npy"][f, :a]),
-            "world_from_sensor": np.asarray(arr["world_from_sensor.npy"][f, :a]),
-            "pairwise": np.asarray(arr["pairwise.npy"][f, :a, :a]),
+            "center": np.array(arr["center.npy"][f, :a]),
+            "world_from_sensor": np.array(arr["world_from_sensor.npy"][f, :a]),
+            "pairwise": np.array(arr["pairwise.npy"][f, :a, :a]),
             "boxes": rows[:, B_BOX].reshape(-1, 7).copy(),
             "box_ids": rows[:, B_ID].astype(np.int64),
             "scene": s.dir, "frame": f, "kinds": [x["kind"] for x in s.agent_info[:a]],
