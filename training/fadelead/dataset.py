@@ -314,12 +314,16 @@ def make_synthetic_export(root, scenes=(("train", 1), ("val", 2), ("test", 3)), 
                                    rng.uniform(-np.pi, np.pi),
                                    info[i]["sensor_height"]))
             # Cars in the ego's frame first (inside the ego's grid), then in the world.
-            world = []
+            world, placed = [], []
             for v in range(cars):
-                b = np.array([rng.uniform(-min(0.8 * half_x, 50), min(0.8 * half_x, 50)),
-                              rng.uniform(-0.8 * half_y, 0.8 * half_y), -1.0,
-                              rng.uniform(3.8, 4.8), rng.uniform(1.7, 2.1), 1.5,
-                              rng.uniform(-np.pi, np.pi)])
+                for _ in range(100):  # cars at least 5.5 m apart: no two footprints overlap
+                    b = np.array([rng.uniform(-min(0.8 * half_x, 50), min(0.8 * half_x, 50)),
+                                  rng.uniform(-0.8 * half_y, 0.8 * half_y), -1.0,
+                                  rng.uniform(3.8, 4.8), rng.uniform(1.7, 2.1), 1.5,
+                                  rng.uniform(-np.pi, np.pi)])
+                    if all(math.hypot(b[0] - x, b[1] - y) >= 5.5 for x, y in placed):
+                        break
+                placed.append((b[0], b[1]))
                 p = poses[0] @ np.array([b[0], b[1], b[2], 1.0])
                 world.append((v + 100, p[:3], b[3:6], b[6] + math.atan2(poses[0][1, 0], poses[0][0, 0])))
             for i in range(a_n):

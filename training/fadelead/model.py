@@ -47,6 +47,7 @@ DEFAULT_CONFIG = {
     "smooth": {"k": 5, "sigma": 1.0},
     "cosdh_demand_points": 4.0,
     "max_agents": 5,
+    "bn_momentum": 0.1,           # OpenCOOD: 0.01; 0.1 so short CPU runs get usable BN stats
     "cls_prior": 0.01,            # cls_head bias = -log((1 - p) / p) at init (None: torch's)
 }
 
@@ -62,7 +63,7 @@ VARIANTS = {
     "single": {"selection": None, "fca": False, "cbp": False, "fusion": None},
 }
 
-BN_EPS, BN_MOMENTUM = 1e-3, 0.01  # OpenCOOD BaseBEVBackbone / NaiveCompressor
+BN_EPS = 1e-3  # OpenCOOD BaseBEVBackbone / NaiveCompressor
 
 
 def make_config(overrides=None):
@@ -88,7 +89,7 @@ class BaseBEVBackbone(nn.Module):
     layer_nums[i] x (Conv3x3, BN, ReLU); deblocks[i] = ConvTranspose2d(s, stride s) (or a
     Conv2d(1/s, stride 1/s) for s < 1), BN, ReLU; the deblocks' outputs are concatenated."""
 
-    def __init__(self, cfg, in_channels):
+    def __init__(self, cfg, in_channels, momentum=0.01):
         super().__init__()
         nums, strides, filters = cfg["layer_nums"], cfg["layer_strides"], cfg["num_filters"]
         ups, up_filters = cfg["upsample_strides"], cfg["num_upsample_filters"]
@@ -100,10 +101,10 @@ class BaseBEVBackbone(nn.Module):
         total = 1
         for i, (n, s, c) in enumerate(zip(nums, strides, filters)):
             layers = [nn.ZeroPad2d(1), nn.Conv2d(inputs[i], c, 3, stride=s, padding=0, bias=False),
-                      nn.BatchNorm2d(c, eps=BN_EPS, momentum=BN_MOMENTUM), nn.ReLU()]
+                      nn.BatchNorm2d(c, eps=BN_EPS, momentum=momentum), nn.ReLU()]
             for _ in range(n):
                 layers += [nn.Conv2d(c, c, 3, padding=1, bias=False),
-                           nn.BatchNorm2d(c, eps=BN_EPS, momentum=BN_MOMENTUM), nn.ReLU()]
+                           nn.BatchNorm2d(c, eps=BN_EPS, momentum=momentum), nn.ReLU()]
             self.blocks.append(nn.Sequential(*layers))
             total *= s
             u = ups[i]
@@ -115,7 +116,7 @@ class BaseBEVBackbone(nn.Module):
             else:
                 up = nn.Conv2d(c, up_filters[i], round(1 / u), stride=round(1 / u), bias=False)
             self.deblocks.append(nn.Sequential(
-                up, nn.BatchNorm2d(up_filters[i], eps=BN_EPS, momentum=BN_MOMENTUM), nn.ReLU()))
+                up, nn.BatchNorm2d(up_filters[i], eps=BN_EPS, momentum=momentum), nn.ReLU()))
         self.out_channels = sum(up_filters)
 
     def forward(self, x):
@@ -209,7 +210,7 @@ class FadeLeadModel(nn.Module):
         self.v = VARIANTS[cfg["variant"]]
         self.cell_size = float(cell_size)
         c = cfg["channels"]
-        self.backbone = BaseBEVBackbone(cfg["backbone"], cfg["in_channels"])
+        self.backbone = BaseBEVBackbone(cfg["backbone"], cfg["in_channels"], cfg["bn_momentum"])
         self.shrink_conv = nn.Conv2d(self.backbone.out_channels, c, 1)
         anchors = len(cfg["anchors"]["yaws"])
         self.head = DetectionHead(c, anchors)
@@ -219,7 +220,7 @@ class FadeLeadModel(nn.Module):
                            if self.v["selection"] in ("density", "confidence") else None)
         self.fca = Fca(c, cfg["fca"]["heads"], cfg["fca"]["points"]) if self.v["fca"] else None
         self.faf = Faf(c) if self.v["fusion"] == "faf" else None
-        self.compressor = (NaiveCompressor(c, cfg["compressed"], BN_EPS, BN_MOMENTUM)
+        self.compressor = (NaiveCompressor(c, cfg["compressed"], BN_EPS, cfg["bn_momentum"])
                            if cfg["compressor"] and self.v["fusion"] else None)
         use_onednn_for_1x1(self)
         if self.fca is not None:

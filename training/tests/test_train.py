@@ -65,5 +65,33 @@ class TrainSmokeTest(unittest.TestCase):
             self.assertEqual(sorted(ap["ratios"]["0.05"]["ap"]), ["0.3", "0.5", "0.7"])
 
 
+class OverfitTest(unittest.TestCase):
+    def test_one_frame_is_learned_exactly(self):
+        """Targets, losses, decoding and AP agree: 150 steps on one frame give AP 1 on it."""
+        import torch
+        from training.fadelead.dataset import TrainExport
+        from training.fadelead.model import FadeLeadModel, make_config
+        from training.fadelead.boxes import evaluate_ap
+        with TempDir() as d:
+            make_synthetic_export(d, scenes=(("train", 1),), grid=TINY_GRID, frames=1,
+                                  agents=1, cars=6, seed=1)
+            s = TrainExport(d, "train")[0]
+            self.assertGreaterEqual(len(s["boxes"]), 3)
+            torch.manual_seed(0)
+            cfg = make_config(dict(TINY_MODEL, variant="single"))
+            model = FadeLeadModel(cfg, TINY_GRID["cell"])
+            _, tc = train.split_overrides({})
+            anchors = train.anchors_for(TrainExport(d, "train").grid, cfg)
+            opt = torch.optim.Adam(model.parameters(), lr=2e-3, eps=1e-10, weight_decay=1e-4)
+            for _ in range(150):
+                opt.zero_grad()
+                sum(train.sample_loss(model, s, anchors, tc, 0.0).values()).backward()
+                opt.step()
+            model.eval()
+            boxes, scores, _ = evaluate.detect(model, s, torch.from_numpy(anchors), 0.05)
+            ap = evaluate_ap([(boxes, scores, s["boxes"])])
+            self.assertEqual(ap, {0.3: 1.0, 0.5: 1.0, 0.7: 1.0})
+
+
 if __name__ == "__main__":
     unittest.main()
