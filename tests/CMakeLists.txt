@@ -126,3 +126,16 @@ if(TARGET fadelink)
             -P ${CMAKE_CURRENT_SOURCE_DIR}/bench/all_bench_smoke.cmake)
   set_tests_properties(bench:all_quick PROPERTIES LABELS bench TIMEOUT 150 RUN_SERIAL TRUE)
 endif()
+
+# training/tests: Python unittest of the training code (safetensors, the export reader, the model
+# and its tensor contract, a smoke training run, the golden files byte-identical). Needs Debian's
+# python3-torch, so it is registered only where /usr/bin/python3 imports it.
+execute_process(COMMAND /usr/bin/python3 -c "import torch, numpy, matplotlib"
+  RESULT_VARIABLE fadelink_python_torch OUTPUT_QUIET ERROR_QUIET)
+if(fadelink_python_torch EQUAL 0)
+  add_test(NAME training:python
+    COMMAND /usr/bin/python3 -m unittest discover -s training/tests -t .
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(training:python PROPERTIES LABELS training TIMEOUT 180
+    ENVIRONMENT "OMP_NUM_THREADS=1;PYTHONDONTWRITEBYTECODE=1")
+endif()

@@ -67,6 +67,26 @@ def sample_loss(model, sample, anchors, train_cfg, cbp_r):
     return parts
 
 
+def init_from(model, path):
+    """Copies the tensors of `path` (a model.safetensors or a checkpoint.pt) whose names and
+    shapes the model has, e.g. a pretrained single-agent backbone and head into a cooperative
+    variant. Returns a one-line summary; refuses a file that shares nothing."""
+    if path.endswith(".pt"):
+        source = {k: v.numpy() for k, v in torch.load(path)["model"].items()}
+    else:
+        from .safetensors_io import read_safetensors
+        source = read_safetensors(path)[0]
+    state = model.state_dict()
+    taken = {k: torch.from_numpy(np.array(v, dtype=np.float32)).to(state[k].dtype)
+             for k, v in source.items() if k in state and tuple(state[k].shape) == v.shape}
+    if not taken:
+        raise ValueError(f"{path}: no tensor matches the model's names and shapes")
+    state.update(taken)
+    model.load_state_dict(state)
+    prefixes = sorted({k.split(".")[0] for k in taken})
+    return f"initialised {len(taken)} of {len(state)} tensors from {path} ({', '.join(prefixes)})"
+
+
 def plot(history, steps, out):
     """OUT/loss.png (training loss per logged step, validation loss per epoch) and
     OUT/val_ap.png (validation AP per epoch)."""
@@ -134,8 +154,11 @@ def run(a):
         sched.load_state_dict(ck["scheduler"])
         start_epoch, step, history, steps = ck["epoch"] + 1, ck["step"], ck["history"], ck["steps"]
         print(f"resumed from {ckpt_path} after epoch {ck['epoch'] + 1}", flush=True)
-    elif os.path.exists(log_path):
-        os.remove(log_path)
+    else:
+        if os.path.exists(log_path):
+            os.remove(log_path)
+        if a.init:
+            print(init_from(model, a.init), flush=True)
     anchors = anchors_for(grid, cfg)
     per_epoch = len(train_ds) if a.max_steps is None else min(len(train_ds), a.max_steps * train_cfg["batch"])
     steps_per_epoch = math.ceil(per_epoch / train_cfg["batch"])
@@ -225,6 +248,8 @@ def parser():
     p.add_argument("--log-every", type=int, default=10)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--fp16-weights", action="store_true", help="store the exported weights as F16")
+    p.add_argument("--init", help="start from the matching tensors of a model.safetensors or "
+                                  "checkpoint.pt (e.g. a pretrained single-agent run)")
     return p
 
 

@@ -63,6 +63,14 @@ class TrainSmokeTest(unittest.TestCase):
                 ap = json.load(f)
             self.assertEqual(sorted(ap["ratios"]), ["0.01", "0.05", "0.1"])
             self.assertEqual(sorted(ap["ratios"]["0.05"]["ap"]), ["0.3", "0.5", "0.7"])
+            # A cooperative variant starts from this run's backbone and head.
+            coop = train.parser().parse_args(
+                ["--export", data, "--variant", "where2comm", "--epochs", "0", "--out",
+                 os.path.join(d, "coop"), "--config", json.dumps(config),
+                 "--init", os.path.join(out, "model.safetensors")])
+            started = train.run(coop)["model"].state_dict()
+            for k in ("backbone.blocks.0.1.weight", "shrink_conv.bias", "head.reg_head.weight"):
+                np.testing.assert_array_equal(started[k].numpy(), tensors[k], k)
 
 
 class OverfitTest(unittest.TestCase):
