@@ -143,6 +143,30 @@ class ModelTest(unittest.TestCase):
         f = torch.randn(1, 3, 6, 8)
         torch.testing.assert_close(warp_affine(f, torch.eye(4), 1.6), f, atol=1e-5, rtol=1e-5)
 
+    def test_warp_with_pairwise_0j_brings_neighbour_maps_into_the_ego_frame(self):
+        """The footprints in agent j's centre mask, warped with T[0, j] (ego -> j, as the agents'
+        EgoToNeighbour), land on the ego's footprints of the same cars; also after flips."""
+        from training.fadelead.dataset import flip_sample
+        with TempDir() as d:
+            make_synthetic_export(d, grid=TINY_GRID, frames=1, agents=3, cars=8, seed=2)
+            s = TrainExport(d, "train")[0]
+        h, w = TINY_GRID["H"], TINY_GRID["W"]
+
+        def iou(a, b, valid):
+            return float(((a & b) & valid).sum()) / max(float(((a | b) & valid).sum()), 1.0)
+
+        for t in (s, flip_sample(s, "y"), flip_sample(s, "x")):
+            fp = torch.from_numpy(((t["center"] & 2) > 0).astype(np.float32))[:, None]
+            for j in (1, 2):
+                tf = torch.from_numpy(t["pairwise"][0, j])
+                valid = warp_affine(torch.ones(1, 1, h, w), tf, TINY_GRID["cell"])[0, 0] > 0.99
+                ego = fp[0, 0] > 0
+                good = warp_affine(fp[j:j + 1], tf, TINY_GRID["cell"])[0, 0] > 0.5
+                wrong = warp_affine(fp[j:j + 1], torch.from_numpy(t["pairwise"][j, 0]),
+                                    TINY_GRID["cell"])[0, 0] > 0.5
+                self.assertGreater(iou(good, ego, valid), 0.5)
+                self.assertLess(iou(wrong, ego, valid), 0.2)
+
     def test_config_errors(self):
         with self.assertRaises(KeyError):
             M.make_config({"chanels": 3})
