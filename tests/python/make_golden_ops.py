@@ -12,7 +12,8 @@ Writes (safetensors, float32):
                       grid_sample(bilinear, zeros, align_corners=False); metadata "cases".
   smooth.safetensors  case<i>.input [1, H, W], case<i>.kernel_size [1], case<i>.sigma [1],
                       case<i>.output [1, H, W] (Where2Comm's fixed Gaussian conv).
-The reference functions and the safetensors writer are the ones of make_golden_model.py.
+The reference functions and the safetensors writer are training/fadelead's, imported through
+make_golden_model.py.
 """
 
 import argparse

@@ -1,6 +1,6 @@
 // Where2Comm's confidence generator and FadeLead's density prior (paper IV-B).
 //
-// ConfidenceGenerator (PyTorch reference: tests/python/make_golden_model.py, state_dict names
+// ConfidenceGenerator (PyTorch reference: training/fadelead/reference.py, state_dict names
 // "conv.weight" [A, C, 1, 1], "conv.bias" [A]):
 //   conf = max over the A anchors of sigmoid(conv(F))           (1 x H x W, in (0, 1))
 //   optionally smoothed by Where2Comm's fixed Gaussian (GaussianSmooth, k 5, sigma 1, not

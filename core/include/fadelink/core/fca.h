@@ -2,7 +2,7 @@
 // attention (Deformable-DETR's MSDeformAttn) with queries at the selected foreground cells and
 // values over the whole BEV map, added back into the map at those cells.
 //
-// Definition (identical in tests/python/make_golden_model.py, class Fca). For each query cell
+// Definition (identical in training/fadelead/reference.py, class Fca). For each query cell
 // k at column x_k, row y_k of a C x H x W map F, with heads Hd, points P, Ch = C / Hd:
 //   q_k        = F[:, y_k, x_k]                        (no positional embedding)
 //   o_khp      = sampling_offsets(q_k)[(h P + p) 2 + {0, 1}]   offsets in cells (x, y)

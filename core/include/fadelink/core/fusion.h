@@ -11,7 +11,7 @@
 //   F_r     = proj_r(ln_r(max_j F_sh_j))                 M = max_j M_j
 //   F_merge = conv(proj_cat(ln_cat([F_ego, F_r])))        (concat: ego channels first)
 //   F_fused = F_ego + proj_out(F_merge * F_r * M)
-// state_dict names (tests/python/make_golden_model.py, class Faf): ln_r, proj_r, ln_cat,
+// state_dict names (training/fadelead/reference.py, class Faf): ln_r, proj_r, ln_cat,
 // proj_cat, conv, proj_out with ".weight" / ".bias" in PyTorch layouts.
 //
 // Sparse evaluation (Fuse): wherever M = 0 the gate zeroes the product, so F_fused = F_ego +
