@@ -90,6 +90,17 @@ class ModelTest(unittest.TestCase):
             self.assertEqual(m(*self.inputs(), ratio=0.05, cbp_r=0.1)["sent_cells"],
                              [] if v == "single" else [k, k], v)
 
+    def test_threshold_selection_and_nothing_selected(self):
+        m = tiny("fadelead", select={"mode": "threshold", "threshold": 2.0})
+        m.eval()
+        out = m(*self.inputs())
+        self.assertEqual(out["sent_cells"], [0, 0])
+        self.assertEqual(float(out["masks"].sum()), 0.0)
+        m = tiny("fadelead", select={"mode": "threshold", "threshold": -1.0})
+        m.eval()
+        hw = TINY_GRID["H"] * TINY_GRID["W"]
+        self.assertEqual(m(*self.inputs())["sent_cells"], [hw, hw])
+
     def test_exported_names_are_the_contract(self):
         m = tiny("fadelead")
         t = m.export_tensors()
