@@ -31,6 +31,10 @@ from fadelead.reference import (ConfidenceGenerator, DetectionHead, Faf, Fca,  #
                                 refine_confidence, warp_affine)
 from fadelead.safetensors_io import np32, write_safetensors  # noqa: E402,F401
 
+__all__ = ["ConfidenceGenerator", "DetectionHead", "Faf", "Fca", "gaussian_smooth",
+           "make_anchors", "max_fusion", "np32", "postprocess", "refine_confidence",
+           "warp_affine", "write_safetensors"]
+
 
 # ----------------------------------------------------------------------------- goldens
 def state(module):

@@ -1,1 +1,1 @@
-"""FadeLead training for FadeLink: data, model, losses, training and evaluation (training/README.md)."""
+"""FadeLead training for FadeLink: data, model, losses, training, evaluation (README.md)."""

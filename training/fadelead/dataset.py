@@ -51,7 +51,8 @@ def _require(obj, key, kind, path, field):
 
 class Grid:
     """The BEV grid of the manifest: H rows along y (row 0 at y_min), W columns along x (col 0
-    at x_min), cell centres at x_min + (c + 0.5) * cell, as core/include/fadelink/core/bev_grid.h."""
+    at x_min), cell centres at x_min + (c + 0.5) * cell, as
+    core/include/fadelink/core/bev_grid.h."""
 
     def __init__(self, d, path="<grid>"):
         for k in ("x_min", "x_max", "y_min", "y_max", "cell"):
@@ -135,7 +136,8 @@ class Scene:
         boxes = np.asarray(self.arrays["boxes.npy"])
         if len(boxes):
             fr, ag = boxes[:, B_FRAME], boxes[:, B_AGENT]
-            bad = (fr < 0) | (fr >= self.frames) | (ag < 0) | (ag >= self.agents) | (fr != np.round(fr))
+            bad = ((fr < 0) | (fr >= self.frames) | (ag < 0) | (ag >= self.agents)
+                   | (fr != np.round(fr)))
             if bad.any():
                 row = int(np.flatnonzero(bad)[0])
                 _fail(os.path.join(self.path, "boxes.npy"), f"row {row}",
@@ -169,7 +171,8 @@ def load_manifest(root, verify=False):
     split_of = {}
     for i, s in enumerate(scenes):
         if split_of.setdefault(s.seed, s.split) != s.split:
-            _fail(path, f"scenes[{i}].seed", f"seed {s.seed} is in both {split_of[s.seed]} and {s.split}")
+            _fail(path, f"scenes[{i}].seed",
+                  f"seed {s.seed} is in both {split_of[s.seed]} and {s.split}")
     return m, grid, scenes
 
 
@@ -325,7 +328,8 @@ def make_synthetic_export(root, scenes=(("train", 1), ("val", 2), ("test", 3)), 
                         break
                 placed.append((b[0], b[1]))
                 p = poses[0] @ np.array([b[0], b[1], b[2], 1.0])
-                world.append((v + 100, p[:3], b[3:6], b[6] + math.atan2(poses[0][1, 0], poses[0][0, 0])))
+                yaw0 = math.atan2(poses[0][1, 0], poses[0][0, 0])
+                world.append((v + 100, p[:3], b[3:6], b[6] + yaw0))
             for i in range(a_n):
                 wfs[f, i] = poses[i]
                 for j in range(a_n):

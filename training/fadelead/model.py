@@ -143,7 +143,7 @@ def fp16_round(x):
 
 
 def select_cells(score, ratio=None, threshold=None):
-    """Boolean mask (same shape as score) of the top floor(ratio * cells) cells, or score > threshold."""
+    """Boolean mask (shaped as score): the top floor(ratio * cells) cells, or score > threshold."""
     flat = score.reshape(-1)
     mask = torch.zeros_like(flat, dtype=torch.bool)
     if threshold is not None:
@@ -215,7 +215,8 @@ class FadeLeadModel(nn.Module):
         anchors = len(cfg["anchors"]["yaws"])
         self.head = DetectionHead(c, anchors)
         if cfg["cls_prior"]:
-            nn.init.constant_(self.head.cls_head.bias, -math.log((1 - cfg["cls_prior"]) / cfg["cls_prior"]))
+            p = cfg["cls_prior"]
+            nn.init.constant_(self.head.cls_head.bias, -math.log((1 - p) / p))
         self.confidence = (ConfidenceGenerator(c, anchors=1)
                            if self.v["selection"] in ("density", "confidence") else None)
         self.fca = Fca(c, cfg["fca"]["heads"], cfg["fca"]["points"]) if self.v["fca"] else None

@@ -141,7 +141,8 @@ def run(a):
     model = FadeLeadModel(cfg, grid.cell)
     opt = torch.optim.Adam(model.parameters(), lr=train_cfg["lr"], eps=train_cfg["eps"],
                            weight_decay=train_cfg["weight_decay"])
-    sched = torch.optim.lr_scheduler.MultiStepLR(opt, train_cfg["milestones"], train_cfg["lr_gamma"])
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, train_cfg["milestones"],
+                                                 train_cfg["lr_gamma"])
     ckpt_path = os.path.join(a.out, "checkpoint.pt")
     log_path = os.path.join(a.out, "log.jsonl")
     start_epoch, step, history, steps = 0, 0, [], []
@@ -160,7 +161,8 @@ def run(a):
         if a.init:
             print(init_from(model, a.init), flush=True)
     anchors = anchors_for(grid, cfg)
-    per_epoch = len(train_ds) if a.max_steps is None else min(len(train_ds), a.max_steps * train_cfg["batch"])
+    per_epoch = len(train_ds) if a.max_steps is None else min(
+        len(train_ds), a.max_steps * train_cfg["batch"])
     steps_per_epoch = math.ceil(per_epoch / train_cfg["batch"])
     print(f"{cfg['variant']}: {parameter_count(model):,} parameters, {len(train_ds)} train / "
           f"{len(val_ds)} val samples, {steps_per_epoch} steps per epoch", flush=True)
@@ -226,7 +228,8 @@ def run(a):
         os.replace(ckpt_path + ".tmp", ckpt_path)
         plot(history, steps, a.out)
     log.close()
-    scenes = {s: sorted(x.seed for x in TrainExport(a.export, s).scenes) for s in ("train", "val", "test")}
+    scenes = {s: sorted(x.seed for x in TrainExport(a.export, s).scenes)
+              for s in ("train", "val", "test")}
     model.export(os.path.join(a.out, "model.safetensors"), os.path.join(a.out, "config.json"),
                  extra={"epochs": a.epochs, "steps": step, "seed": a.seed,
                         "train_config": train_cfg, "scenes": scenes,

@@ -48,7 +48,8 @@ class DatasetTest(unittest.TestCase):
             for axis in ("y", "x"):
                 f = ds.flip_sample(s, axis)
                 w = f["world_from_sensor"]
-                np.testing.assert_allclose(f["pairwise"][0, 1], np.linalg.inv(w[1]) @ w[0], atol=1e-5)
+                np.testing.assert_allclose(f["pairwise"][0, 1], np.linalg.inv(w[1]) @ w[0],
+                                           atol=1e-5)
                 for b in f["boxes"]:  # the flipped centre mask still marks the flipped centres
                     col = int(math.floor((b[0] - g["x_min"]) / g["cell"]))
                     row = int(math.floor((b[1] - g["y_min"]) / g["cell"]))
@@ -57,7 +58,8 @@ class DatasetTest(unittest.TestCase):
                 back = ds.flip_sample(f, axis)
                 for k in ("bev", "density", "center", "world_from_sensor", "pairwise"):
                     np.testing.assert_allclose(back[k], s[k], atol=1e-6, err_msg=k)
-                np.testing.assert_allclose(np.cos(back["boxes"][:, 6]), np.cos(s["boxes"][:, 6]), atol=1e-5)
+                np.testing.assert_allclose(np.cos(back["boxes"][:, 6]), np.cos(s["boxes"][:, 6]),
+                                           atol=1e-5)
                 np.testing.assert_allclose(back["boxes"][:, :6], s["boxes"][:, :6], atol=1e-5)
             # Sub-cell channels: the y mirror swaps sub-row 0 and 3.
             f = ds.flip_sample(s, "y")
@@ -92,12 +94,14 @@ class DatasetTest(unittest.TestCase):
             expect(lambda m: m["scenes"][0].update(split="dev"), ["split"])
             expect(lambda m: m["scenes"][1].update(seed=1), ["seed 1", "train", "val"])
             expect(lambda m: m["scenes"][0].update(frames=2), ["bev.npy", "shape"])
-            expect(lambda m: m["scenes"][0]["files"].pop("density.npy"), ["files.density.npy", "missing"])
+            expect(lambda m: m["scenes"][0]["files"].pop("density.npy"),
+                   ["files.density.npy", "missing"])
             bev = os.path.join(d, "train", "seed0001", "bev.npy")
             np.save(bev, np.zeros((1, 2, 64, 16, 31), np.float16))
             with self.assertRaises(ds.ExportError) as e:
                 ds.TrainExport(d, "train")
-            self.assertIn("bev.npy: shape: [1, 2, 64, 16, 31], expected [1, 2, 64, 16, 32]", str(e.exception))
+            self.assertIn("bev.npy: shape: [1, 2, 64, 16, 31], expected [1, 2, 64, 16, 32]",
+                          str(e.exception))
             np.save(bev, np.zeros((1, 2, 64, 16, 32), np.float32))
             with self.assertRaises(ds.ExportError) as e:
                 ds.TrainExport(d, "train")

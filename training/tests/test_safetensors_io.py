@@ -49,7 +49,8 @@ class SafetensorsTest(unittest.TestCase):
         np.testing.assert_allclose(back["x"], x, rtol=1 / 128)
 
     def test_golden_files_reserialize_identically(self):
-        for path in sorted(glob.glob(os.path.join(REPO, "tests", "testdata", "model", "*.safetensors"))):
+        pattern = os.path.join(REPO, "tests", "testdata", "model", "*.safetensors")
+        for path in sorted(glob.glob(pattern)):
             t, meta = st.read_safetensors(path)
             with open(path, "rb") as f:
                 self.assertEqual(st.serialize(t, meta), f.read(), path)

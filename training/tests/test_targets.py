@@ -37,8 +37,10 @@ class TargetsTest(unittest.TestCase):
             self.assertLess(err.min(), 1e-4)
         # The direction bins make postprocess recover the GT yaw (mod 2 pi).
         logits = torch.full((1, 2, self.h, self.w), -9.0)
-        logits.view(-1)[:] = torch.from_numpy(np.where(t["pos"].transpose(2, 0, 1).reshape(-1) > 0, 9.0, -9.0))
-        dirm = torch.from_numpy(np.eye(2, dtype=np.float32)[t["dir"]].reshape(self.h, self.w, 4)).permute(2, 0, 1)[None] * 5
+        pos = t["pos"].transpose(2, 0, 1).reshape(-1) > 0
+        logits.view(-1)[:] = torch.from_numpy(np.where(pos, 9.0, -9.0))
+        onehot = np.eye(2, dtype=np.float32)[t["dir"]].reshape(self.h, self.w, 4)
+        dirm = torch.from_numpy(onehot).permute(2, 0, 1)[None] * 5
         out, scores, keep = postprocess(logits, reg, dirm, self.anchors)
         self.assertEqual(len(keep), len(self.gt))
         for box in out[keep]:
@@ -46,10 +48,12 @@ class TargetsTest(unittest.TestCase):
             self.assertAlmostEqual(math.cos(box[6] - self.gt[i, 6]), 1.0, places=4)
 
     def test_losses(self):
-        t = {k: torch.from_numpy(v) for k, v in targets.anchor_targets(self.anchors.numpy(), self.gt).items()}
+        t = {k: torch.from_numpy(v)
+             for k, v in targets.anchor_targets(self.anchors.numpy(), self.gt).items()}
         reg = torch.from_numpy(t["reg"].numpy()).permute(2, 0, 1)[None]
         cls = (t["pos"].permute(2, 0, 1)[None] * 2 - 1) * 20
-        dirm = torch.nn.functional.one_hot(t["dir"], 2).float().reshape(self.h, self.w, 4).permute(2, 0, 1)[None] * 30
+        onehot = torch.nn.functional.one_hot(t["dir"], 2).float().reshape(self.h, self.w, 4)
+        dirm = onehot.permute(2, 0, 1)[None] * 30
         perfect = losses.detection_loss(cls, reg, dirm, t)
         for k, v in perfect.items():
             self.assertLess(float(v), 1e-4, k)
@@ -58,7 +62,8 @@ class TargetsTest(unittest.TestCase):
             self.assertGreater(float(v), 0.1, k)
         # Smooth L1 with sigma 3: quadratic below 1/9, linear above.
         x = torch.tensor([0.05, 1.0])
-        np.testing.assert_allclose(losses.smooth_l1(x, 3.0).numpy(), [0.5 * 9 * 0.05 ** 2, 1 - 0.5 / 9], rtol=1e-6)
+        np.testing.assert_allclose(losses.smooth_l1(x, 3.0).numpy(),
+                                   [0.5 * 9 * 0.05 ** 2, 1 - 0.5 / 9], rtol=1e-6)
         # Focal loss: alpha 0.25 on positives, (1 - p)^2 modulation.
         f = losses.sigmoid_focal(torch.tensor([0.0]), torch.tensor([1.0]), torch.tensor([1.0]))
         self.assertAlmostEqual(float(f), 0.25 * 0.25 * math.log(2), places=6)

@@ -50,7 +50,7 @@ class TrainSmokeTest(unittest.TestCase):
                 self.assertEqual(v.dtype, np.float32, k)
             loaded = evaluate.load_model(os.path.join(out, "model.safetensors"))
             for k, v in model.state_dict().items():
-                if k.endswith("num_batches_tracked"):  # not exported (only BN's momentum=None uses it)
+                if k.endswith("num_batches_tracked"):  # not exported (unused with a momentum)
                     continue
                 np.testing.assert_array_equal(loaded.state_dict()[k].numpy(), v.numpy(), k)
             # The evaluation CLI on the test split.
