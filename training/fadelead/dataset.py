@@ -284,6 +284,100 @@ def _box_cells(grid, box):
     return np.nonzero((np.abs(u) <= l / 2) & (np.abs(v) <= w / 2))
 
 
+def _synthetic_frame(rng, grid, info, cars):
+    """Poses of the agents and the cars in the world: [(vehicle_id, centre, lwh, yaw)]."""
+    half_x, half_y = (grid.x_max - grid.x_min) / 2, (grid.y_max - grid.y_min) / 2
+    poses = [_pose(0.0, 0.0, rng.uniform(-np.pi, np.pi), 1.8)]
+    for i in range(1, len(info)):
+        poses.append(_pose(rng.uniform(-min(30, half_x / 2), min(30, half_x / 2)),
+                           rng.uniform(-min(12, half_y / 2), min(12, half_y / 2)),
+                           rng.uniform(-np.pi, np.pi), info[i]["sensor_height"]))
+    # Cars drawn in the ego's frame (inside the ego's grid), then put in the world.
+    world, placed = [], []
+    yaw0 = math.atan2(poses[0][1, 0], poses[0][0, 0])
+    for v in range(cars):
+        for _ in range(100):  # cars at least 5.5 m apart: no two footprints overlap
+            b = np.array([rng.uniform(-min(0.8 * half_x, 50), min(0.8 * half_x, 50)),
+                          rng.uniform(-0.8 * half_y, 0.8 * half_y), -1.0,
+                          rng.uniform(3.8, 4.8), rng.uniform(1.7, 2.1), 1.5,
+                          rng.uniform(-np.pi, np.pi)])
+            if all(math.hypot(b[0] - x, b[1] - y) >= 5.5 for x, y in placed):
+                break
+        placed.append((b[0], b[1]))
+        p = poses[0] @ np.array([b[0], b[1], b[2], 1.0])
+        world.append((v + 100, p[:3], b[3:6], b[6] + yaw0))
+    return poses, world
+
+
+def _paint_agent(rng, grid, boxes, bev, density, center):
+    """One agent's maps from its boxes [(vehicle_id, box, own_hits, all_hits)]: targets in the
+    centre mask, the boxes it hits as blobs in the BEV, ground returns thinning with range."""
+    for vid, box, own, total in boxes:
+        if total < 1:
+            continue
+        rr, cc = _box_cells(grid, box)
+        center[rr, cc] |= FOOTPRINT_BIT
+        col = int(math.floor((box[0] - grid.x_min) / grid.cell))
+        row = int(math.floor((box[1] - grid.y_min) / grid.cell))
+        if 0 <= row < grid.H and 0 <= col < grid.W:
+            center[row, col] |= CENTER_BIT
+        if own == 0 or len(rr) == 0:
+            continue
+        pts = rng.uniform(5, 30, len(rr))
+        bev[0:16, rr, cc] = (rng.random((len(rr), 16)) < 0.8).T
+        bev[16:32, rr, cc] = 1.5 / 4.0
+        bev[49, rr, cc] = np.log1p(pts)
+        bev[52, rr, cc] = 1.0 / 4.0
+        density[rr, cc] += pts.astype(np.float16)
+    xs = grid.x_min + (np.arange(grid.W) + 0.5) * grid.cell
+    ys = grid.y_min + (np.arange(grid.H) + 0.5) * grid.cell
+    r = np.hypot(*np.meshgrid(xs, ys))
+    ground = rng.poisson(np.clip(40.0 / (1 + r), 0, 30)).astype(np.float32)
+    density += ground.astype(np.float16)
+    bev[32:48] = (ground > 0)[None]
+    bev[50] = np.log1p(ground)
+    bev[48] = np.log1p(density.astype(np.float32))
+    bev[63] = density > 0
+
+
+def _synthetic_scene(rng, grid, frames, agents, cars):
+    """agents.json entries and the scene's arrays (file name -> array)."""
+    kinds = ["cav"] * (agents - 1) + ["rsu"] if agents > 2 else ["cav"] * agents
+    info = [{"id": i + 1, "kind": k, "sensor_height": 1.8 if k == "cav" else 4.0}
+            for i, k in enumerate(kinds)]
+    bev = np.zeros((frames, agents, GEOMETRIC_CHANNELS, grid.H, grid.W), np.float16)
+    density = np.zeros((frames, agents, grid.H, grid.W), np.float16)
+    center = np.zeros((frames, agents, grid.H, grid.W), np.uint8)
+    wfs = np.zeros((frames, agents, 4, 4))
+    pairwise = np.zeros((frames, agents, agents, 4, 4), np.float32)
+    rows = []
+    for f in range(frames):
+        poses, world = _synthetic_frame(rng, grid, info, cars)
+        for i in range(agents):
+            wfs[f, i] = poses[i]
+            for j in range(agents):
+                pairwise[f, i, j] = (np.linalg.inv(poses[j]) @ poses[i]).astype(np.float32)
+        local = []  # per agent: (vehicle_id, box in its frame, own hits); a car within 40 m is hit
+        for i in range(agents):
+            inv = np.linalg.inv(poses[i])
+            yaw_i = math.atan2(poses[i][1, 0], poses[i][0, 0])
+            per = []
+            for vid, p, lwh, yaw in world:
+                q = inv @ np.array([*p, 1.0])
+                box = np.array([q[0], q[1], q[2], *lwh, _wrap(yaw - yaw_i)])
+                per.append((vid, box, int(rng.integers(20, 200)) if math.hypot(q[0], q[1]) < 40
+                            else 0))
+            local.append(per)
+        for i in range(agents):
+            boxes = [(vid, box, own, sum(local[j][k][2] for j in range(agents)))
+                     for k, (vid, box, own) in enumerate(local[i])]
+            rows += [[f, i, *box, vid, own, total] for vid, box, own, total in boxes]
+            _paint_agent(rng, grid, boxes, bev[f, i], density[f, i], center[f, i])
+    return info, {"bev.npy": bev, "density.npy": density, "center.npy": center,
+                  "world_from_sensor.npy": wfs, "pairwise.npy": pairwise,
+                  "boxes.npy": np.asarray(rows, np.float32).reshape(-1, 12)}
+
+
 def make_synthetic_export(root, scenes=(("train", 1), ("val", 2), ("test", 3)), frames=2,
                           agents=3, grid=None, cars=6, seed=0):
     """Writes an export in format v1 exactly: cars as blobs in the BEV (band occupancy, heights,
@@ -293,100 +387,19 @@ def make_synthetic_export(root, scenes=(("train", 1), ("val", 2), ("test", 3)), 
     grid = Grid(grid or {"x_min": -140.8, "x_max": 140.8, "y_min": -38.4, "y_max": 38.4,
                          "cell": 1.6, "H": 48, "W": 176})
     rng = np.random.default_rng(seed)
-    os.makedirs(root, exist_ok=True)
     entries = []
-    half_x, half_y = (grid.x_max - grid.x_min) / 2, (grid.y_max - grid.y_min) / 2
     for split, scene_seed in scenes:
         d = os.path.join(root, split, f"seed{scene_seed:04d}")
         os.makedirs(d, exist_ok=True)
-        a_n = agents
-        kinds = ["cav"] * (a_n - 1) + ["rsu"] if a_n > 2 else ["cav"] * a_n
-        info = [{"id": i + 1, "kind": k, "sensor_height": 1.8 if k == "cav" else 4.0}
-                for i, k in enumerate(kinds)]
-        bev = np.zeros((frames, a_n, GEOMETRIC_CHANNELS, grid.H, grid.W), np.float16)
-        density = np.zeros((frames, a_n, grid.H, grid.W), np.float16)
-        center = np.zeros((frames, a_n, grid.H, grid.W), np.uint8)
-        wfs = np.zeros((frames, a_n, 4, 4))
-        pairwise = np.zeros((frames, a_n, a_n, 4, 4), np.float32)
-        rows = []
-        for f in range(frames):
-            poses = [_pose(0.0, 0.0, rng.uniform(-np.pi, np.pi), 1.8)]
-            for i in range(1, a_n):
-                poses.append(_pose(rng.uniform(-min(30, half_x / 2), min(30, half_x / 2)),
-                                   rng.uniform(-min(12, half_y / 2), min(12, half_y / 2)),
-                                   rng.uniform(-np.pi, np.pi),
-                                   info[i]["sensor_height"]))
-            # Cars in the ego's frame first (inside the ego's grid), then in the world.
-            world, placed = [], []
-            for v in range(cars):
-                for _ in range(100):  # cars at least 5.5 m apart: no two footprints overlap
-                    b = np.array([rng.uniform(-min(0.8 * half_x, 50), min(0.8 * half_x, 50)),
-                                  rng.uniform(-0.8 * half_y, 0.8 * half_y), -1.0,
-                                  rng.uniform(3.8, 4.8), rng.uniform(1.7, 2.1), 1.5,
-                                  rng.uniform(-np.pi, np.pi)])
-                    if all(math.hypot(b[0] - x, b[1] - y) >= 5.5 for x, y in placed):
-                        break
-                placed.append((b[0], b[1]))
-                p = poses[0] @ np.array([b[0], b[1], b[2], 1.0])
-                yaw0 = math.atan2(poses[0][1, 0], poses[0][0, 0])
-                world.append((v + 100, p[:3], b[3:6], b[6] + yaw0))
-            for i in range(a_n):
-                wfs[f, i] = poses[i]
-                for j in range(a_n):
-                    pairwise[f, i, j] = (np.linalg.inv(poses[j]) @ poses[i]).astype(np.float32)
-            local = []
-            for i in range(a_n):
-                inv = np.linalg.inv(poses[i])
-                yaw_i = math.atan2(poses[i][1, 0], poses[i][0, 0])
-                per = []
-                for vid, p, lwh, yaw in world:
-                    q = inv @ np.array([*p, 1.0])
-                    box = np.array([q[0], q[1], q[2], *lwh, _wrap(yaw - yaw_i)])
-                    dist = math.hypot(q[0], q[1])
-                    own = int(rng.integers(20, 200)) if dist < 40 else 0
-                    per.append((vid, box, own))
-                local.append(per)
-            for i in range(a_n):
-                for k, (vid, box, own) in enumerate(local[i]):
-                    total = sum(local[j][k][2] for j in range(a_n))
-                    rows.append([f, i, *box, vid, own, total])
-                    if total < 1:
-                        continue
-                    rr, cc = _box_cells(grid, box)
-                    center[f, i, rr, cc] |= FOOTPRINT_BIT
-                    col = int(math.floor((box[0] - grid.x_min) / grid.cell))
-                    row = int(math.floor((box[1] - grid.y_min) / grid.cell))
-                    if 0 <= row < grid.H and 0 <= col < grid.W:
-                        center[f, i, row, col] |= CENTER_BIT
-                    if own == 0 or len(rr) == 0:
-                        continue
-                    pts = rng.uniform(5, 30, len(rr))
-                    bev[f, i, 0:16, rr, cc] = (rng.random((len(rr), 16)) < 0.8)
-                    bev[f, i, 16:32, rr, cc] = 1.5 / 4.0
-                    bev[f, i, 49, rr, cc] = np.log1p(pts)
-                    bev[f, i, 52, rr, cc] = 1.0 / 4.0
-                    density[f, i, rr, cc] += pts.astype(np.float16)
-                # Ground returns near the sensor, fewer further away.
-                xs = grid.x_min + (np.arange(grid.W) + 0.5) * grid.cell
-                ys = grid.y_min + (np.arange(grid.H) + 0.5) * grid.cell
-                r = np.hypot(*np.meshgrid(xs, ys))
-                ground = rng.poisson(np.clip(40.0 / (1 + r), 0, 30)).astype(np.float32)
-                density[f, i] += ground.astype(np.float16)
-                bev[f, i, 32:48] = (ground > 0)[None]
-                bev[f, i, 50] = np.log1p(ground)
-                bev[f, i, 48] = np.log1p(density[f, i].astype(np.float32))
-                bev[f, i, 63] = density[f, i] > 0
-        arrays = {"bev.npy": bev, "density.npy": density, "center.npy": center,
-                  "world_from_sensor.npy": wfs, "pairwise.npy": pairwise,
-                  "boxes.npy": np.asarray(rows, np.float32).reshape(-1, 12)}
+        info, arrays = _synthetic_scene(rng, grid, frames, agents, cars)
         with open(os.path.join(d, "agents.json"), "w") as fh:
             json.dump(info, fh)
         sums = {}
         for name, a in arrays.items():
             np.save(os.path.join(d, name), a)
             sums[name] = sha256(os.path.join(d, name))
-        entries.append({"dir": f"{split}/seed{scene_seed:04d}", "split": split, "seed": scene_seed,
-                        "frames": frames, "agents": a_n, "files": sums})
+        entries.append({"dir": f"{split}/seed{scene_seed:04d}", "split": split,
+                        "seed": scene_seed, "frames": frames, "agents": agents, "files": sums})
     manifest = {"format": FORMAT, "version": VERSION, "grid": grid.as_dict(),
                 "channels": GEOMETRIC_CHANNELS, "exporter": "fadelead.dataset synthetic",
                 "scenes": entries}

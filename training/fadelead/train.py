@@ -121,31 +121,48 @@ def plot(history, steps, out):
     plt.close(fig)
 
 
-def run(a):
-    """Trains per the parsed arguments; returns {'history', 'steps', 'model'}."""
-    torch.set_num_threads(a.threads)
-    torch.manual_seed(a.seed)
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    os.makedirs(a.out, exist_ok=True)
-    overrides = a.config if isinstance(a.config, dict) else (
-        json.load(open(a.config)) if a.config and os.path.exists(a.config)
-        else json.loads(a.config or "{}"))
-    model_over, train_cfg = split_overrides(overrides)
-    model_over["variant"] = a.variant
-    cfg = make_config(model_over)
-    train_ds = TrainExport(a.export, "train", max_agents=cfg["max_agents"])
-    val_ds = TrainExport(a.export, "val", max_agents=cfg["max_agents"])
-    if len(train_ds) == 0:
-        raise ValueError(f"{a.export}: the train split is empty")
-    grid = train_ds.grid
-    model = FadeLeadModel(cfg, grid.cell)
-    opt = torch.optim.Adam(model.parameters(), lr=train_cfg["lr"], eps=train_cfg["eps"],
-                           weight_decay=train_cfg["weight_decay"])
-    sched = torch.optim.lr_scheduler.MultiStepLR(opt, train_cfg["milestones"],
-                                                 train_cfg["lr_gamma"])
+def load_overrides(config):
+    """--config: a dict, a JSON file or inline JSON."""
+    if isinstance(config, dict):
+        return config
+    if config and os.path.exists(config):
+        with open(config) as f:
+            return json.load(f)
+    return json.loads(config or "{}")
+
+
+def train_step(model, opt, dataset, batch, anchors, train_cfg, cbp_r):
+    """One optimizer step over the samples `batch`; returns the mean loss parts and total."""
+    opt.zero_grad()
+    sums = {}
+    for i in batch:
+        parts = sample_loss(model, dataset[int(i)], anchors, train_cfg, cbp_r)
+        (sum(parts.values()) / len(batch)).backward()
+        for name, v in parts.items():
+            sums[name] = sums.get(name, 0.0) + float(v) / len(batch)
+    opt.step()
+    sums["total"] = sum(sums.values())
+    return sums
+
+
+def validate(model, dataset, anchors, train_cfg):
+    """Validation loss (inference mode: no CBP) and AP at the validation ratio."""
+    model.eval()
+    if not len(dataset):
+        return float("nan"), {}
+    n = len(dataset) if train_cfg["val_max_samples"] is None else min(
+        len(dataset), train_cfg["val_max_samples"])
+    with torch.no_grad():
+        loss = float(np.mean([float(sum(sample_loss(model, dataset[i], anchors, train_cfg,
+                                                    0.0).values())) for i in range(n)]))
+    ratio = train_cfg["val_ratio"]
+    return loss, evaluate(model, dataset, (ratio,), n)[f"{ratio:g}"]["ap"]
+
+
+def restore(a, model, opt, sched, cfg, train_cfg):
+    """--resume: the state after the checkpoint's epoch; else a fresh log (and --init).
+    Returns (first epoch, step, history, steps)."""
     ckpt_path = os.path.join(a.out, "checkpoint.pt")
-    log_path = os.path.join(a.out, "log.jsonl")
-    start_epoch, step, history, steps = 0, 0, [], []
     if a.resume and os.path.exists(ckpt_path):
         ck = torch.load(ckpt_path)
         if ck["config"] != cfg or ck["train_config"] != train_cfg:
@@ -153,20 +170,47 @@ def run(a):
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
-        start_epoch, step, history, steps = ck["epoch"] + 1, ck["step"], ck["history"], ck["steps"]
         print(f"resumed from {ckpt_path} after epoch {ck['epoch'] + 1}", flush=True)
-    else:
-        if os.path.exists(log_path):
-            os.remove(log_path)
-        if a.init:
-            print(init_from(model, a.init), flush=True)
-    anchors = anchors_for(grid, cfg)
-    per_epoch = len(train_ds) if a.max_steps is None else min(
-        len(train_ds), a.max_steps * train_cfg["batch"])
-    steps_per_epoch = math.ceil(per_epoch / train_cfg["batch"])
+        return ck["epoch"] + 1, ck["step"], ck["history"], ck["steps"]
+    log_path = os.path.join(a.out, "log.jsonl")
+    if os.path.exists(log_path):
+        os.remove(log_path)
+    if a.init:
+        print(init_from(model, a.init), flush=True)
+    return 0, 0, [], []
+
+
+def run(a):
+    """Trains per the parsed arguments; returns {'history', 'steps', 'model'}."""
+    torch.set_num_threads(a.threads)
+    torch.manual_seed(a.seed)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    os.makedirs(a.out, exist_ok=True)
+    model_over, train_cfg = split_overrides(load_overrides(a.config))
+    model_over["variant"] = a.variant
+    cfg = make_config(model_over)
+    train_ds = TrainExport(a.export, "train", max_agents=cfg["max_agents"])
+    val_ds = TrainExport(a.export, "val", max_agents=cfg["max_agents"])
+    if len(train_ds) == 0:
+        raise ValueError(f"{a.export}: the train split is empty")
+    model = FadeLeadModel(cfg, train_ds.grid.cell)
+    opt = torch.optim.Adam(model.parameters(), lr=train_cfg["lr"], eps=train_cfg["eps"],
+                           weight_decay=train_cfg["weight_decay"])
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, train_cfg["milestones"],
+                                                 train_cfg["lr_gamma"])
+    start_epoch, step, history, steps = restore(a, model, opt, sched, cfg, train_cfg)
+    anchors = anchors_for(train_ds.grid, cfg)
+    nb = train_cfg["batch"]
+    per_epoch = len(train_ds) if a.max_steps is None else min(len(train_ds), a.max_steps * nb)
+    steps_per_epoch = math.ceil(per_epoch / nb)
     print(f"{cfg['variant']}: {parameter_count(model):,} parameters, {len(train_ds)} train / "
           f"{len(val_ds)} val samples, {steps_per_epoch} steps per epoch", flush=True)
-    log = open(log_path, "a")
+    log = open(os.path.join(a.out, "log.jsonl"), "a")
+
+    def record(rec):
+        log.write(json.dumps(rec) + "\n")
+        log.flush()
+
     t_start, train_seconds, done_here = time.time(), 0.0, 0
     for epoch in range(start_epoch, a.epochs):
         model.train()
@@ -175,57 +219,35 @@ def run(a):
         train_ds.flip = np.random.default_rng([a.seed, epoch, 1]) if train_cfg["flip"] else None
         cbp_r = cbp_ratio(cfg, epoch) if VARIANTS[cfg["variant"]]["cbp"] else 0.0
         for k in range(steps_per_epoch):
-            batch = order[k * train_cfg["batch"]:(k + 1) * train_cfg["batch"]]
             t_step = time.time()
-            opt.zero_grad()
-            sums = {}
-            for i in batch:
-                parts = sample_loss(model, train_ds[int(i)], anchors, train_cfg, cbp_r)
-                (sum(parts.values()) / len(batch)).backward()
-                for name, v in parts.items():
-                    sums[name] = sums.get(name, 0.0) + float(v) / len(batch)
-            opt.step()
-            step += 1
-            done_here += 1
+            sums = train_step(model, opt, train_ds, order[k * nb:(k + 1) * nb], anchors,
+                              train_cfg, cbp_r)
+            step, done_here = step + 1, done_here + 1
             train_seconds += time.time() - t_step
-            sums["total"] = sum(v for n, v in sums.items())
             if step % a.log_every == 0 or k == steps_per_epoch - 1:
                 rate = done_here / max(train_seconds, 1e-9)  # training steps only
                 left = (a.epochs - epoch - 1) * steps_per_epoch + steps_per_epoch - k - 1
-                rec = {"type": "step", "epoch": epoch, "step": step, "loss": sums,
-                       "lr": opt.param_groups[0]["lr"], "cbp_r": cbp_r,
-                       "steps_per_s": rate, "eta_s": left / rate,
-                       "seconds": time.time() - t_start}
-                steps.append(rec)
-                log.write(json.dumps(rec) + "\n")
-                log.flush()
+                steps.append({"type": "step", "epoch": epoch, "step": step, "loss": sums,
+                              "lr": opt.param_groups[0]["lr"], "cbp_r": cbp_r,
+                              "steps_per_s": rate, "eta_s": left / rate,
+                              "seconds": time.time() - t_start})
+                record(steps[-1])
                 print(f"epoch {epoch + 1}/{a.epochs} step {k + 1}/{steps_per_epoch} "
                       + " ".join(f"{n} {v:.4f}" for n, v in sums.items())
                       + f" | {rate:.2f} steps/s ETA {left / rate / 60:.1f} min", flush=True)
         sched.step()
-        # Validation: the loss (inference mode: no CBP) and AP at the validation ratio.
-        model.eval()
-        val_loss, val_ap = float("nan"), {}
-        if len(val_ds):
-            n_val = len(val_ds) if train_cfg["val_max_samples"] is None else min(
-                len(val_ds), train_cfg["val_max_samples"])
-            with torch.no_grad():
-                val_loss = float(np.mean([float(sum(sample_loss(
-                    model, val_ds[i], anchors, train_cfg, 0.0).values())) for i in range(n_val)]))
-            val_ap = evaluate(model, val_ds, (train_cfg["val_ratio"],), n_val)[
-                f"{train_cfg['val_ratio']:g}"]["ap"]
-        rec = {"type": "epoch", "epoch": epoch, "step": step, "val_loss": val_loss,
-               "val_ap": val_ap, "cbp_r": cbp_r, "seconds": time.time() - t_start}
-        history.append(rec)
-        log.write(json.dumps(rec) + "\n")
-        log.flush()
+        val_loss, val_ap = validate(model, val_ds, anchors, train_cfg)
+        history.append({"type": "epoch", "epoch": epoch, "step": step, "val_loss": val_loss,
+                        "val_ap": val_ap, "cbp_r": cbp_r, "seconds": time.time() - t_start})
+        record(history[-1])
         print(f"epoch {epoch + 1}/{a.epochs} done: val loss {val_loss:.4f} AP "
               + " ".join(f"@{k} {v:.3f}" for k, v in val_ap.items()), flush=True)
+        ckpt_path = os.path.join(a.out, "checkpoint.pt")
         torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(),
                     "scheduler": sched.state_dict(), "epoch": epoch, "step": step,
                     "history": history, "steps": steps, "config": cfg,
                     "train_config": train_cfg}, ckpt_path + ".tmp")
-        os.replace(ckpt_path + ".tmp", ckpt_path)
+        os.replace(ckpt_path + ".tmp", ckpt_path)  # a crash never leaves half a checkpoint
         plot(history, steps, a.out)
     log.close()
     scenes = {s: sorted(x.seed for x in TrainExport(a.export, s).scenes)
