@@ -233,9 +233,14 @@ class TrainExport(torch.utils.data.Dataset):
             raise ValueError(f"split {split!r} is not one of {SPLITS}")
         self.scenes = [s for s in scenes if s.split == split]
         self.index = [(i, f) for i, s in enumerate(self.scenes) for f in range(s.frames)]
-        self.max_agents, self.flip = max_agents, flip
-        if flip is not None and not (self.grid.symmetric("x") and self.grid.symmetric("y")):
+        self.max_agents = max_agents
+        self.set_flip(flip)
+
+    def set_flip(self, rng):
+        """Random mirrors drawn from `rng` (a numpy Generator), or none (None)."""
+        if rng is not None and not (self.grid.symmetric("x") and self.grid.symmetric("y")):
             raise ValueError("flips need a grid symmetric about the sensor")
+        self.flip = rng
 
     def __len__(self):
         return len(self.index)

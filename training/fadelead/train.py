@@ -216,7 +216,7 @@ def run(a):
         model.train()
         # Per-epoch generators: the order and flips of epoch e do not depend on a resume.
         order = np.random.default_rng([a.seed, epoch]).permutation(len(train_ds))[:per_epoch]
-        train_ds.flip = np.random.default_rng([a.seed, epoch, 1]) if train_cfg["flip"] else None
+        train_ds.set_flip(np.random.default_rng([a.seed, epoch, 1]) if train_cfg["flip"] else None)
         cbp_r = cbp_ratio(cfg, epoch) if VARIANTS[cfg["variant"]]["cbp"] else 0.0
         for k in range(steps_per_epoch):
             t_step = time.time()
