@@ -28,7 +28,8 @@ install(PROGRAMS python/codec_peer.py python/plot_report.py DESTINATION ${CMAKE_
 # bench model: the PyTorch peer and the reference modules it imports (training/fadelead).
 install(PROGRAMS python/model_peer.py DESTINATION ${CMAKE_INSTALL_DATADIR}/fadelink/python)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/training/fadelead
-  DESTINATION ${CMAKE_INSTALL_DATADIR}/fadelink/python FILES_MATCHING PATTERN "*.py")
+  DESTINATION ${CMAKE_INSTALL_DATADIR}/fadelink/python FILES_MATCHING PATTERN "*.py"
+  PATTERN "__pycache__" EXCLUDE)
 # bench security: the generated DDS types and the identity script (scripts/make-security.sh).
 target_link_libraries(fadelink PRIVATE fadelink::transport fadelink::idl)
 target_compile_definitions(fadelink PRIVATE FADELINK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
