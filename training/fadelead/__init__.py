@@ -1,0 +1,1 @@
+"""FadeLead training for FadeLink: data, model, losses, training, evaluation (README.md)."""
