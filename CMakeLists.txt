@@ -29,6 +29,7 @@ find_package(fastrtps 2.9 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PNG REQUIRED)
+find_package(OpenSSL 3 REQUIRED COMPONENTS Crypto)
 
 include(FastddsgenGenerate)
 

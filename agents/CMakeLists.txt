@@ -14,7 +14,8 @@ fadelink_add_layer(agents STATIC
   src/demo.cc
   src/inject.cc
   src/commands.cc
+  src/training_export.cc
 )
 target_link_libraries(fadelink_agents
   PUBLIC fadelink::core fadelink::codec fadelink::transport CLI11::CLI11
-  PRIVATE nlohmann_json::nlohmann_json PNG::PNG Threads::Threads)
+  PRIVATE nlohmann_json::nlohmann_json PNG::PNG Threads::Threads OpenSSL::Crypto)

@@ -10,8 +10,9 @@ add_executable(fadelink
   src/detection_bench.cc
   src/bandwidth_bench.cc
   src/all_bench.cc
+  cli/dataset_commands.cc
 )
-target_include_directories(fadelink PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_include_directories(fadelink PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fadelink PRIVATE fadelink::core fadelink::options CLI11::CLI11
   nlohmann_json::nlohmann_json)
 # bench codec and the codec commands (encode, decode, inspect, fit).

@@ -69,9 +69,12 @@ add_executable(fadelink_agents_tests
   agents/fault_test.cc
   agents/feature_source_test.cc
   agents/sharing_test.cc
+  agents/training_export_test.cc
 )
 target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
+# The training export test re-runs the agents' LiDAR with their internal noise seeds (random.h).
+target_include_directories(fadelink_agents_tests PRIVATE ${PROJECT_SOURCE_DIR}/agents/src)
 # The agents' CLI alone, started as child processes by the demo tests.
 add_executable(fadelink_agent_runner agents/agent_runner_main.cc)
 target_link_libraries(fadelink_agent_runner PRIVATE fadelink::agents fadelink::options CLI11::CLI11)

@@ -2,6 +2,7 @@
 #include <CLI/CLI.hpp>
 
 #include "bench_suites.h"
+#include "cli/dataset_commands.h"
 #include "fadelink/agents/codec_commands.h"
 #include "fadelink/agents/commands.h"
 
@@ -12,6 +13,7 @@ int main(int argc, char** argv) {
 
   fadelink::agents::AddAgentCommands(app);
   fadelink::agents::AddCodecCommands(app);
+  fadelink::cli::AddDatasetCommands(app);
 
   CLI::App* bench = app.add_subcommand("bench", "Run a benchmark suite and print its figures");
   bench->require_subcommand(1);

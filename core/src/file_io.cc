@@ -10,12 +10,10 @@
 #include <cstring>
 
 namespace fadelink::core::internal {
-namespace {
-Status ErrnoStatus(const std::string& what, const std::string& path, int err,
-                   StatusCode code = StatusCode::kIoError) {
+
+Status ErrnoStatus(const std::string& what, const std::string& path, int err, StatusCode code) {
   return Status(code, what + " '" + path + "': " + std::strerror(err));
 }
-}  // namespace
 
 StatusOr<std::unique_ptr<MappedFile>> MappedFile::Open(const std::string& path) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);

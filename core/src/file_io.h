@@ -34,7 +34,14 @@ bool ShapeElements(std::span<const int64_t> shape, int64_t* elements);
 // "2, 3, 4": the dims joined for messages and headers.
 std::string JoinDims(std::span<const int64_t> shape);
 // "[2, 3, 4]" for messages.
-inline std::string ShapeString(std::span<const int64_t> shape) { return "[" + JoinDims(shape) + "]"; }
+inline std::string ShapeString(std::span<const int64_t> shape) {
+  std::string s = "[";  // appended, not `+`: GCC 12's false -Wrestrict (PR 105651) once inlined
+  return s.append(JoinDims(shape)).append("]");
+}
+
+// "<what> '<path>': <strerror(err)>" with `code`.
+Status ErrnoStatus(const std::string& what, const std::string& path, int err,
+                   StatusCode code = StatusCode::kIoError);
 
 // Writes `bytes` to `path`, replacing it; kIoError naming the path on any failure.
 Status WriteFileBytes(const std::string& path, std::span<const uint8_t> bytes);

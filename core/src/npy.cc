@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <climits>
+#include <cstdio>
 #include <cstring>
 #include <string_view>
 
@@ -16,7 +17,7 @@ static_assert(std::endian::native == std::endian::little, "npy '<' data is copie
 
 constexpr char kMagic[] = "\x93NUMPY";
 constexpr size_t kMagicSize = 6;
-constexpr size_t kAlignment = 64;  // NumPy pads the header so the data starts 64-byte aligned
+constexpr size_t kAlignment = 64;     // NumPy pads the header so the data starts 64-byte aligned
 constexpr size_t kGrowthDigits = 21;  // numpy.lib.format.GROWTH_AXIS_MAX_DIGITS
 
 struct NpyHeader {
@@ -69,7 +70,10 @@ class DictParser {
     if (pos_ != text_.size()) return Error("text after the dict");
     if (!seen_descr || !seen_order || !seen_shape)
       return Error(std::string("missing key '") +
-                   (!seen_descr ? "descr" : !seen_order ? "fortran_order" : "shape") + "'");
+                   (!seen_descr   ? "descr"
+                    : !seen_order ? "fortran_order"
+                                  : "shape") +
+                   "'");
     return OkStatus();
   }
 
@@ -99,8 +103,8 @@ class DictParser {
     return true;
   }
   bool ParseBool(bool* out) {
-    for (const auto& [word, value] : {std::pair{std::string_view("True"), true},
-                                      std::pair{std::string_view("False"), false}}) {
+    for (const auto& [word, value] :
+         {std::pair{std::string_view("True"), true}, std::pair{std::string_view("False"), false}}) {
       if (text_.substr(pos_, word.size()) == word) {
         pos_ += word.size();
         *out = value;
@@ -147,7 +151,9 @@ uint32_t LoadLe(const uint8_t* p, int bytes) {
 
 // Python's repr of the shape tuple: "()", "(5,)", "(2, 3)".
 std::string ShapeTuple(std::span<const int64_t> shape) {
-  return "(" + internal::JoinDims(shape) + (shape.size() == 1 ? ",)" : ")");
+  std::string tuple = "(";
+  tuple.append(internal::JoinDims(shape)).append(shape.size() == 1 ? ",)" : ")");
+  return tuple;
 }
 
 }  // namespace
@@ -173,8 +179,9 @@ StatusOr<NpyArray> ParseNpy(const uint8_t* bytes, size_t size) {
                                               " bytes runs past the end of the file");
 
   NpyHeader header;
-  FADELINK_RETURN_IF_ERROR(DictParser(std::string_view(
-      reinterpret_cast<const char*>(bytes + preamble), header_size)).Parse(&header));
+  FADELINK_RETURN_IF_ERROR(
+      DictParser(std::string_view(reinterpret_cast<const char*>(bytes + preamble), header_size))
+          .Parse(&header));
   size_t elem_size = 0;
   if (header.descr == "<f4") {
     elem_size = 4;
@@ -198,8 +205,8 @@ StatusOr<NpyArray> ParseNpy(const uint8_t* bytes, size_t size) {
                                               " needs " + std::to_string(nbytes) +
                                               " data bytes, file has " + std::to_string(data_size));
   if (static_cast<uint64_t>(nbytes) < data_size)
-    return Status(StatusCode::kCorrupt, std::to_string(data_size - nbytes) +
-                                            " bytes left over after the npy data");
+    return Status(StatusCode::kCorrupt,
+                  std::to_string(data_size - nbytes) + " bytes left over after the npy data");
 
   NpyArray array;
   array.shape = std::move(header.shape);
@@ -236,44 +243,67 @@ StatusOr<Tensor> ReadNpyTensor(const std::string& path) {
       return Status(StatusCode::kOutOfRange,
                     path + ": npy dimension " + std::to_string(d) + " exceeds INT_MAX");
   Tensor tensor;
-  tensor.Resize(Shape3{static_cast<int>(dims[0]), static_cast<int>(dims[1]), static_cast<int>(dims[2])});
+  tensor.Resize(
+      Shape3{static_cast<int>(dims[0]), static_cast<int>(dims[1]), static_cast<int>(dims[2])});
   std::copy(array.values.begin(), array.values.end(), tensor.data());
   return tensor;
 }
 
-StatusOr<std::vector<uint8_t>> SerializeNpy(std::span<const int64_t> shape,
-                                            std::span<const float> values, bool as_half) {
-  for (int64_t d : shape)
-    if (d < 0)
-      return Status(StatusCode::kInvalidArgument,
-                    "npy shape " + internal::ShapeString(shape) + " has a negative dim");
-  int64_t elements = 0;
-  if (!internal::ShapeElements(shape, &elements) || static_cast<uint64_t>(elements) != values.size())
-    return Status(StatusCode::kInvalidArgument,
-                  "npy shape " + internal::ShapeString(shape) + " does not hold " +
-                      std::to_string(values.size()) + " values");
-  std::string dict = std::string("{'descr': '") + (as_half ? "<f2" : "<f4") +
-                     "', 'fortran_order': False, 'shape': " + ShapeTuple(shape) + ", }";
-  // NumPy's layout, byte for byte: spare spaces so the first dim can grow in place, then padding
-  // that ends the header with '\n' at a multiple of 64 (a full 64 when already aligned).
+namespace {
+
+// The preamble and header of a version 1.0 (2.0 when it outgrows 16 bits) file, NumPy's layout
+// byte for byte: spare spaces so the first dim can grow in place, then padding that ends the
+// header with '\n' at a multiple of 64 (a full 64 when already aligned).
+std::vector<uint8_t> NpyHeaderBytes(std::span<const int64_t> shape, std::string_view descr) {
+  // Appended piece by piece (here and in ShapeTuple): GCC 12 warns falsely on `+` chains once
+  // they are inlined here (-Wrestrict, PR 105651).
+  std::string dict = "{'descr': '";
+  dict.append(descr)
+      .append("', 'fortran_order': False, 'shape': ")
+      .append(ShapeTuple(shape))
+      .append(", }");
   if (!shape.empty()) dict.append(kGrowthDigits - std::to_string(shape[0]).size(), ' ');
   const auto header_size_for = [&](size_t preamble) {
     return dict.size() + 1 + kAlignment - (preamble + dict.size() + 1) % kAlignment;
   };
-  // Version 1.0 unless the header outgrows its 16-bit length.
-  const size_t preamble = header_size_for(kMagicSize + 4) <= 0xffff ? kMagicSize + 4 : kMagicSize + 6;
+  const size_t preamble =
+      header_size_for(kMagicSize + 4) <= 0xffff ? kMagicSize + 4 : kMagicSize + 6;
   const size_t header_size = header_size_for(preamble);
   dict.append(header_size - dict.size() - 1, ' ');
   dict.push_back('\n');
-
-  const size_t elem_size = as_half ? 2 : 4;
-  std::vector<uint8_t> out(preamble + header_size + values.size() * elem_size);
+  std::vector<uint8_t> out(preamble + header_size);
   std::memcpy(out.data(), kMagic, kMagicSize);
   out[6] = preamble == kMagicSize + 4 ? 1 : 2;
   out[7] = 0;
-  for (size_t i = 0; i < preamble - 8; ++i) out[8 + i] = static_cast<uint8_t>(header_size >> (8 * i));
+  for (size_t i = 0; i < preamble - 8; ++i)
+    out[8 + i] = static_cast<uint8_t>(header_size >> (8 * i));
   std::memcpy(out.data() + preamble, dict.data(), dict.size());
-  uint8_t* data = out.data() + preamble + header_size;
+  return out;
+}
+
+// Elements of `shape`, or kInvalidArgument for a negative dim or an overflowing product.
+StatusOr<int64_t> CheckedElements(std::span<const int64_t> shape) {
+  int64_t elements = 0;
+  if (std::any_of(shape.begin(), shape.end(), [](int64_t d) { return d < 0; }) ||
+      !internal::ShapeElements(shape, &elements))
+    return Status(StatusCode::kInvalidArgument,
+                  "npy shape " + internal::ShapeString(shape) + " is negative or overflows");
+  return elements;
+}
+
+}  // namespace
+
+StatusOr<std::vector<uint8_t>> SerializeNpy(std::span<const int64_t> shape,
+                                            std::span<const float> values, bool as_half) {
+  FADELINK_ASSIGN_OR_RETURN(const int64_t elements, CheckedElements(shape));
+  if (static_cast<uint64_t>(elements) != values.size())
+    return Status(StatusCode::kInvalidArgument, "npy shape " + internal::ShapeString(shape) +
+                                                    " does not hold " +
+                                                    std::to_string(values.size()) + " values");
+  std::vector<uint8_t> out = NpyHeaderBytes(shape, as_half ? "<f2" : "<f4");
+  const size_t header = out.size();
+  out.resize(header + values.size() * (as_half ? 2 : 4));
+  uint8_t* data = out.data() + header;
   if (as_half) {
     std::vector<uint16_t> halves(values.size());
     FloatToHalfRow(values.data(), halves.data(), values.size());
@@ -284,13 +314,98 @@ StatusOr<std::vector<uint8_t>> SerializeNpy(std::span<const int64_t> shape,
   return out;
 }
 
+std::string_view NpyDescr(NpyDtype dtype) {
+  switch (dtype) {
+    case NpyDtype::kFloat16:
+      return "<f2";
+    case NpyDtype::kFloat32:
+      return "<f4";
+    case NpyDtype::kFloat64:
+      return "<f8";
+    case NpyDtype::kUint8:
+      return "|u1";
+    case NpyDtype::kInt32:
+      return "<i4";
+  }
+  return "";
+}
+
+size_t NpyItemSize(NpyDtype dtype) {
+  switch (dtype) {
+    case NpyDtype::kFloat16:
+      return 2;
+    case NpyDtype::kFloat32:
+      return 4;
+    case NpyDtype::kFloat64:
+      return 8;
+    case NpyDtype::kUint8:
+      return 1;
+    case NpyDtype::kInt32:
+      return 4;
+  }
+  return 0;
+}
+
+StatusOr<std::unique_ptr<NpyStreamWriter>> NpyStreamWriter::Create(const std::string& path,
+                                                                   NpyDtype dtype,
+                                                                   std::vector<int64_t> shape) {
+  FADELINK_ASSIGN_OR_RETURN(const int64_t elements, CheckedElements(shape));
+  std::unique_ptr<NpyStreamWriter> writer(new NpyStreamWriter());
+  writer->path_ = path;
+  writer->temp_path_ = path + ".partial";
+  writer->expected_bytes_ = static_cast<uint64_t>(elements) * NpyItemSize(dtype);
+  writer->file_ = std::fopen(writer->temp_path_.c_str(), "wb");
+  if (writer->file_ == nullptr)
+    return internal::ErrnoStatus("cannot create", writer->temp_path_, errno);
+  const std::vector<uint8_t> header = NpyHeaderBytes(shape, NpyDescr(dtype));
+  if (std::fwrite(header.data(), 1, header.size(), writer->file_) != header.size())
+    return internal::ErrnoStatus("cannot write", writer->temp_path_, errno);
+  return writer;
+}
+
+NpyStreamWriter::~NpyStreamWriter() {
+  if (file_ == nullptr) return;
+  std::fclose(file_);
+  std::remove(temp_path_.c_str());  // not finished: leave no partial file behind
+}
+
+Status NpyStreamWriter::Append(std::span<const uint8_t> bytes) {
+  if (file_ == nullptr)
+    return Status(StatusCode::kFailedPrecondition, path_ + ": writer is closed");
+  if (written_ + bytes.size() > expected_bytes_)
+    return Status(StatusCode::kOutOfRange, path_ + ": " + std::to_string(written_ + bytes.size()) +
+                                               " data bytes exceed the shape's " +
+                                               std::to_string(expected_bytes_));
+  if (!bytes.empty() && std::fwrite(bytes.data(), 1, bytes.size(), file_) != bytes.size())
+    return internal::ErrnoStatus("cannot write", temp_path_, errno);
+  written_ += bytes.size();
+  return OkStatus();
+}
+
+Status NpyStreamWriter::Finish() {
+  if (file_ == nullptr)
+    return Status(StatusCode::kFailedPrecondition, path_ + ": writer is closed");
+  if (written_ != expected_bytes_)
+    return Status(StatusCode::kFailedPrecondition, path_ + ": " + std::to_string(written_) +
+                                                       " of " + std::to_string(expected_bytes_) +
+                                                       " data bytes written");
+  const bool closed = std::fclose(file_) == 0;
+  file_ = nullptr;
+  if (!closed) {
+    std::remove(temp_path_.c_str());
+    return internal::ErrnoStatus("cannot close", temp_path_, errno);
+  }
+  if (std::rename(temp_path_.c_str(), path_.c_str()) != 0) {
+    const int err = errno;
+    std::remove(temp_path_.c_str());
+    return internal::ErrnoStatus("cannot rename to", path_, err);
+  }
+  return OkStatus();
+}
+
 Status WriteNpy(const std::string& path, const std::vector<int64_t>& shape, const float* values,
                 bool as_half) {
-  int64_t elements = 0;
-  if (std::any_of(shape.begin(), shape.end(), [](int64_t d) { return d < 0; }) ||
-      !internal::ShapeElements(shape, &elements))
-    return Status(StatusCode::kInvalidArgument,
-                  "npy shape " + internal::ShapeString(shape) + " is negative or overflows");
+  FADELINK_ASSIGN_OR_RETURN(const int64_t elements, CheckedElements(shape));
   FADELINK_ASSIGN_OR_RETURN(
       std::vector<uint8_t> bytes,
       SerializeNpy(shape, std::span<const float>(values, static_cast<size_t>(elements)), as_half));
@@ -298,7 +413,8 @@ Status WriteNpy(const std::string& path, const std::vector<int64_t>& shape, cons
 }
 
 Status WriteNpy(const std::string& path, ConstTensorView tensor, bool as_half) {
-  return WriteNpy(path, {tensor.channels(), tensor.height(), tensor.width()}, tensor.data(), as_half);
+  return WriteNpy(path, {tensor.channels(), tensor.height(), tensor.width()}, tensor.data(),
+                  as_half);
 }
 
 }  // namespace fadelink::core

@@ -5,6 +5,8 @@
 #include <catch2/catch.hpp>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <string>
 #include <vector>
 
@@ -245,6 +247,103 @@ TEST_CASE("npy errors from a file carry its path", "[core][npy]") {
   std::filesystem::remove(path);
   CHECK(a.status().code() == StatusCode::kTruncated);
   CHECK_THAT(a.status().message(), Contains(path));
+}
+
+}  // namespace
+}  // namespace fadelink::core
+
+namespace fadelink::core {
+namespace {
+
+// numpy 1.24: np.save of [[1, 2], [3, 255]] '|u1', [0.5, -1] '<f8', [[-7], [2**30]] '<i4'.
+constexpr std::string_view kNumpyU1 =
+    "934e554d5059010076007b276465736372273a20277c7531272c2027666f727472616e5f6f72646572273a2046"
+    "616c73652c20277368617065273a2028322c2032292c207d20202020202020202020202020202020202020202020"
+    "2020202020202020202020202020202020202020202020202020202020202020202020200a010203ff";
+constexpr std::string_view kNumpyF8 =
+    "934e554d5059010076007b276465736372273a20273c6638272c2027666f727472616e5f6f72646572273a2046"
+    "616c73652c20277368617065273a2028322c292c207d202020202020202020202020202020202020202020202020"
+    "2020202020202020202020202020202020202020202020202020202020202020202020200a000000000000e03f00"
+    "0000000000f0bf";
+constexpr std::string_view kNumpyI4 =
+    "934e554d5059010076007b276465736372273a20273c6934272c2027666f727472616e5f6f72646572273a2046"
+    "616c73652c20277368617065273a2028322c2031292c207d20202020202020202020202020202020202020202020"
+    "2020202020202020202020202020202020202020202020202020202020202020202020200af9ffffff00000040";
+
+std::vector<uint8_t> FileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+TEST_CASE("npy stream writer writes numpy's bytes for every dtype, in pieces", "[core][npy]") {
+  const std::string path = TempPath("stream.npy");
+  {
+    auto w = NpyStreamWriter::Create(path, NpyDtype::kUint8, {2, 2});
+    REQUIRE(w.ok());
+    const uint8_t first[] = {1, 2, 3}, last[] = {255};
+    REQUIRE((*w)->Append(std::span<const uint8_t>(first)).ok());
+    CHECK_FALSE(std::filesystem::exists(path));  // only the partial file until Finish
+    REQUIRE((*w)->Append(std::span<const uint8_t>(last)).ok());
+    REQUIRE((*w)->Finish().ok());
+  }
+  CHECK(FileBytes(path) == FromHex(kNumpyU1));
+  CHECK_FALSE(std::filesystem::exists(path + ".partial"));
+  {
+    auto w = NpyStreamWriter::Create(path, NpyDtype::kFloat64, {2});
+    REQUIRE(w.ok());
+    const double values[] = {0.5, -1.0};
+    REQUIRE((*w)->Append(std::span<const double>(values)).ok());
+    REQUIRE((*w)->Finish().ok());
+  }
+  CHECK(FileBytes(path) == FromHex(kNumpyF8));
+  {
+    auto w = NpyStreamWriter::Create(path, NpyDtype::kInt32, {2, 1});
+    REQUIRE(w.ok());
+    const int32_t values[] = {-7, 1 << 30};
+    REQUIRE((*w)->Append(std::span<const int32_t>(values)).ok());
+    REQUIRE((*w)->Finish().ok());
+  }
+  CHECK(FileBytes(path) == FromHex(kNumpyI4));
+  {  // f4 and f2 headers are SerializeNpy's
+    auto w = NpyStreamWriter::Create(path, NpyDtype::kFloat32, {2, 3});
+    REQUIRE(w.ok());
+    const float f4[] = {0.0f, 1.5f, -2.0f, 65504.0f, 1e-3f, -0.0f};
+    REQUIRE((*w)->Append(std::span<const float>(f4)).ok());
+    REQUIRE((*w)->Finish().ok());
+  }
+  CHECK(FileBytes(path) == FromHex(kNumpyF4));
+  std::filesystem::remove(path);
+}
+
+TEST_CASE("npy stream writer leaves no file behind unless every byte arrived", "[core][npy]") {
+  const std::string path = TempPath("short.npy");
+  std::filesystem::remove(path);
+  const float one[] = {1.0f};
+  {
+    auto w = NpyStreamWriter::Create(path, NpyDtype::kFloat32, {2});
+    REQUIRE(w.ok());
+    REQUIRE((*w)->Append(std::span<const float>(one)).ok());
+    const Status short_finish = (*w)->Finish();
+    CHECK(short_finish.code() == StatusCode::kFailedPrecondition);
+    CHECK_THAT(short_finish.message(), Contains("4 of 8 data bytes"));
+  }  // destroyed unfinished: the partial file goes too
+  CHECK_FALSE(std::filesystem::exists(path));
+  CHECK_FALSE(std::filesystem::exists(path + ".partial"));
+  {
+    auto w = NpyStreamWriter::Create(path, NpyDtype::kFloat32, {1});
+    REQUIRE(w.ok());
+    const float two[] = {1.0f, 2.0f};
+    CHECK((*w)->Append(std::span<const float>(two)).code() == StatusCode::kOutOfRange);
+    REQUIRE((*w)->Append(std::span<const float>(one)).ok());
+    REQUIRE((*w)->Finish().ok());
+    CHECK((*w)->Append(std::span<const float>(one)).code() == StatusCode::kFailedPrecondition);
+  }
+  CHECK(std::filesystem::exists(path));
+  CHECK(NpyStreamWriter::Create(path, NpyDtype::kUint8, {-1}).status().code() == StatusCode::kInvalidArgument);
+  const auto missing = NpyStreamWriter::Create("/nonexistent-dir/x.npy", NpyDtype::kUint8, {1});
+  CHECK(missing.status().code() == StatusCode::kIoError);
+  CHECK_THAT(missing.status().message(), Contains("/nonexistent-dir/x.npy.partial"));
+  std::filesystem::remove(path);
 }
 
 }  // namespace

@@ -7,12 +7,16 @@
 //      padded with spaces and ended by '\n'
 //   5. the data: product(shape) little-endian values in C order.
 // Read: '<f4' and '<f2' (widened to float32), C order. Write: version 1.0 (2.0 only when the
-// header would not fit), the same bytes as numpy.save (1.24) including its header padding.
+// header would not fit), the same bytes as numpy.save (1.24) including its header padding;
+// NpyStreamWriter also writes '<f8', '|u1' and '<i4', appending the data in pieces.
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
+#include <memory>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "fadelink/core/status.h"
@@ -46,5 +50,42 @@ Status WriteNpy(const std::string& path, const std::vector<int64_t>& shape, cons
                 bool as_half = false);
 // Writes shape (C, H, W).
 Status WriteNpy(const std::string& path, ConstTensorView tensor, bool as_half = false);
+
+enum class NpyDtype : uint8_t { kFloat16, kFloat32, kFloat64, kUint8, kInt32 };
+std::string_view NpyDescr(NpyDtype dtype);  // "<f2", "<f4", "<f8", "|u1", "<i4"
+size_t NpyItemSize(NpyDtype dtype);
+
+// Writes one .npy file whose shape is known up front and whose data (little-endian, C order)
+// comes in pieces, e.g. one frame of a [frames, agents, C, H, W] array at a time, so an export
+// never holds the whole array. The data goes to `path` + ".partial", renamed to `path` by
+// Finish() once every byte the shape promises is there; a writer destroyed before that removes
+// the partial file, so a failed or interrupted export leaves no truncated array behind.
+// Not thread-safe.
+class NpyStreamWriter {
+ public:
+  // kInvalidArgument for a negative or overflowing shape, kIoError naming the file.
+  static StatusOr<std::unique_ptr<NpyStreamWriter>> Create(const std::string& path, NpyDtype dtype,
+                                                           std::vector<int64_t> shape);
+  ~NpyStreamWriter();
+  NpyStreamWriter(const NpyStreamWriter&) = delete;
+  NpyStreamWriter& operator=(const NpyStreamWriter&) = delete;
+
+  // kOutOfRange when the data would exceed the shape, kIoError on a failed write.
+  Status Append(std::span<const uint8_t> bytes);
+  template <typename T>
+  Status Append(std::span<const T> values) {
+    return Append(std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(values.data()),
+                                           values.size_bytes()));
+  }
+  // kFailedPrecondition when fewer bytes than the shape holds were appended; kIoError.
+  Status Finish();
+  const std::string& path() const { return path_; }
+
+ private:
+  NpyStreamWriter() = default;
+  std::string path_, temp_path_;
+  std::FILE* file_ = nullptr;
+  uint64_t expected_bytes_ = 0, written_ = 0;
+};
 
 }  // namespace fadelink::core
