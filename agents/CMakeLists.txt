@@ -6,6 +6,7 @@
 #   launcher    the demo's process supervision, garbage injection, the agent's flags
 #   render      BEV images and PNG writing
 #   tools       the codec's file tools (encode, decode, inspect, fit)
+#   dataset     data in and out: the training export
 # The command line that drives them lives in bench/cli/; this library does not link CLI11.
 fadelink_add_layer(agents STATIC
   src/sim/scene.cc
@@ -28,8 +29,9 @@ fadelink_add_layer(agents STATIC
   src/launcher/inject.cc
   src/render/image.cc
   src/tools/codec_files.cc
+  src/dataset/training_export.cc
 )
 target_include_directories(fadelink_agents PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(fadelink_agents
   PUBLIC fadelink::core fadelink::codec fadelink::transport
-  PRIVATE nlohmann_json::nlohmann_json PNG::PNG Threads::Threads)
+  PRIVATE nlohmann_json::nlohmann_json PNG::PNG Threads::Threads OpenSSL::Crypto)

@@ -5,6 +5,7 @@ add_executable(fadelink
   cli/main.cc
   cli/agent_commands.cc
   cli/codec_commands.cc
+  cli/dataset_commands.cc
   src/core_bench.cc
   src/security_bench.cc
   src/codec_bench.cc

@@ -70,12 +70,15 @@ add_executable(fadelink_agents_tests
   agents/launcher/demo_test.cc
   agents/launcher/fault_test.cc
   agents/tools/codec_files_test.cc
+  agents/dataset/training_export_test.cc
   # The agents' commands of bench/cli/, parsed as the fadelink executable parses them.
   bench/cli/agent_commands_test.cc
   ${PROJECT_SOURCE_DIR}/bench/cli/agent_commands.cc
 )
+# tests/agents for the shared test helpers; agents/src for the internal noise seeds (sim/random.h)
+# that the training export test re-runs the LiDAR with.
 target_include_directories(fadelink_agents_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/agents
-  ${PROJECT_SOURCE_DIR}/bench/cli)
+  ${PROJECT_SOURCE_DIR}/bench/cli ${PROJECT_SOURCE_DIR}/agents/src)
 target_link_libraries(fadelink_agents_tests PRIVATE fadelink::agents fadelink::options CLI11::CLI11
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
 # The agents' CLI alone, started as child processes by the demo tests.

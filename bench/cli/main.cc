@@ -5,6 +5,7 @@
 #include "agent_commands.h"
 #include "bench_suites.h"
 #include "codec_commands.h"
+#include "dataset_commands.h"
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -14,6 +15,7 @@ int main(int argc, char** argv) {
 
   fadelink::cli::AddAgentCommands(app);
   fadelink::cli::AddCodecCommands(app);
+  fadelink::cli::AddDatasetCommands(app);
 
   CLI::App* bench = app.add_subcommand("bench", "Run a benchmark suite and print its figures");
   bench->require_subcommand(1);
