@@ -16,5 +16,5 @@ fadelink_add_layer(agents STATIC
   src/commands.cc
 )
 target_link_libraries(fadelink_agents
-  PUBLIC fadelink::core fadelink::codec fadelink::transport CLI11::CLI11
+  PUBLIC fadelink::core fadelink::model fadelink::codec fadelink::transport CLI11::CLI11
   PRIVATE nlohmann_json::nlohmann_json PNG::PNG Threads::Threads)

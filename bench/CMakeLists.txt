@@ -12,7 +12,7 @@ add_executable(fadelink
   src/all_bench.cc
 )
 target_include_directories(fadelink PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(fadelink PRIVATE fadelink::core fadelink::options CLI11::CLI11
+target_link_libraries(fadelink PRIVATE fadelink::core fadelink::model fadelink::options CLI11::CLI11
   nlohmann_json::nlohmann_json)
 # bench codec and the codec commands (encode, decode, inspect, fit).
 target_link_libraries(fadelink PRIVATE fadelink::agents fadelink::codec)

@@ -7,13 +7,8 @@ fadelink_add_layer(core SHARED
   src/npy.cc
   src/ops.cc
   src/sparse_map.cc
-  src/compressor.cc
-  src/weights.cc
-  src/confidence.cc
-  src/fca.cc
-  src/fusion.cc
-  src/detection.cc
-  src/evaluation.cc
+  src/box.cc
+  src/channel_compressor.cc
 )
 target_link_libraries(fadelink_core
   PUBLIC Eigen3::Eigen
@@ -21,3 +16,7 @@ target_link_libraries(fadelink_core
 # Tensor storage uses Eigen's aligned allocator, whose layout depends on the alignment bound.
 # Pinning it keeps embedders built without -march=native ABI-compatible with this library.
 target_compile_definitions(fadelink_core PUBLIC EIGEN_MAX_ALIGN_BYTES=64)
+
+# The model runtime (fadelink::model): its own target so the codec, which needs only core,
+# does not bring the learned modules to an embedder.
+add_subdirectory(model)

@@ -13,3 +13,10 @@ lib="$(realpath "$prefix")/lib"
 preload=""
 if ldd "$lib/libfadelink_core.so" | grep -q libasan; then preload="$(gcc -print-file-name=libasan.so)"; fi
 LD_PRELOAD="$preload" LD_LIBRARY_PATH="$lib" "$build_dir/examples/embed_codec"
+# The codec needs only core: neither the codec library nor the embedder may pull in the model.
+for bin in "$lib/libfadelink_codec.so" "$build_dir/examples/embed_codec"; do
+  if LD_LIBRARY_PATH="$lib" ldd "$bin" | grep -q libfadelink_model; then
+    echo "check-install: $bin depends on libfadelink_model" >&2
+    exit 1
+  fi
+done

@@ -11,18 +11,31 @@ add_executable(fadelink_core_tests
   core/tensor_test.cc
   core/ops_test.cc
   core/sparse_map_test.cc
-  core/confidence_test.cc
-  core/fca_test.cc
-  core/fusion_test.cc
-  core/detection_test.cc
-  core/evaluation_test.cc
-  core/compressor_test.cc
+  core/box_test.cc
+  core/channel_compressor_test.cc
   core/ops_parity_test.cc
 )
 target_link_libraries(fadelink_core_tests PRIVATE fadelink::core fadelink::options Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_core_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
 catch_discover_tests(fadelink_core_tests TEST_PREFIX "core:" PROPERTIES LABELS core)
+
+
+# The model runtime (fadelink::model): golden tests against the PyTorch reference modules
+# (tests/python/make_golden_model.py, tests/testdata/model).
+add_executable(fadelink_model_tests
+  model/confidence_test.cc
+  model/fca_test.cc
+  model/fusion_test.cc
+  model/detection_test.cc
+  model/evaluation_test.cc
+  model/compressor_test.cc
+)
+target_include_directories(fadelink_model_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core)
+target_link_libraries(fadelink_model_tests PRIVATE fadelink::model fadelink::options Catch2::Catch2WithMain)
+target_compile_definitions(fadelink_model_tests PRIVATE
+  FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
+catch_discover_tests(fadelink_model_tests TEST_PREFIX "model:" PROPERTIES LABELS model)
 
 # Codec tests include the codec's internal headers (index coding, quantisation) directly.
 add_executable(fadelink_codec_tests
@@ -39,7 +52,7 @@ add_executable(fadelink_codec_tests
   codec/point_cloud_test.cc
 )
 target_include_directories(fadelink_codec_tests PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
-target_link_libraries(fadelink_codec_tests PRIVATE fadelink::codec fadelink::options
+target_link_libraries(fadelink_codec_tests PRIVATE fadelink::codec fadelink::model fadelink::options
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_codec_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
@@ -47,11 +60,11 @@ catch_discover_tests(fadelink_codec_tests TEST_PREFIX "codec:" PROPERTIES LABELS
 # Regenerates tests/testdata/codec (golden messages for a new format version); not a test.
 add_executable(fadelink_codec_make_golden codec/make_golden.cc)
 target_include_directories(fadelink_codec_make_golden PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
-target_link_libraries(fadelink_codec_make_golden PRIVATE fadelink::codec fadelink::options
+target_link_libraries(fadelink_codec_make_golden PRIVATE fadelink::codec fadelink::model fadelink::options
   nlohmann_json::nlohmann_json)
 # Replaces the global allocator to count allocations, so it runs in its own executable.
 add_executable(fadelink_codec_alloc_tests codec/alloc_test.cc)
-target_link_libraries(fadelink_codec_alloc_tests PRIVATE fadelink::codec fadelink::options Catch2::Catch2WithMain)
+target_link_libraries(fadelink_codec_alloc_tests PRIVATE fadelink::codec fadelink::model fadelink::options Catch2::Catch2WithMain)
 catch_discover_tests(fadelink_codec_alloc_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
 
 add_executable(fadelink_agents_tests

@@ -27,11 +27,11 @@
 #include "fadelink/agents/image.h"
 #include "fadelink/agents/inbox.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
-#include "fadelink/core/confidence.h"
-#include "fadelink/core/detection.h"
-#include "fadelink/core/evaluation.h"
-#include "fadelink/core/fusion.h"
+#include "fadelink/model/compressor.h"
+#include "fadelink/model/confidence.h"
+#include "fadelink/model/detection.h"
+#include "fadelink/model/evaluation.h"
+#include "fadelink/model/fusion.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/safetensors.h"
 #include "fadelink/core/sparse_map.h"
@@ -88,7 +88,7 @@ struct Timings {
   }
 };
 
-Json ApJson(const core::ApEvaluator& ap) {
+Json ApJson(const model::ApEvaluator& ap) {
   return {{"ap30", ap.AveragePrecision(0)},
           {"ap50", ap.AveragePrecision(1)},
           {"ap70", ap.AveragePrecision(2)},
@@ -114,9 +114,9 @@ transport::Pose ToTransportPose(const Eigen::Matrix4d& m) {
 // The learned modules a weights file may carry.
 struct Models {
   std::unique_ptr<core::SafetensorsFile> file;
-  std::optional<core::Faf> faf;
-  std::optional<core::DetectionHead> head;
-  std::optional<core::ConfidenceGenerator> confidence;  // for --features maps without one
+  std::optional<model::Faf> faf;
+  std::optional<model::DetectionHead> head;
+  std::optional<model::ConfidenceGenerator> confidence;  // for --features maps without one
 };
 
 bool HasPrefix(const core::SafetensorsFile& file, const std::string& prefix) {
@@ -406,7 +406,7 @@ class AgentPipeline {
   // Score bins keep the run's AP in fixed memory (an agent may run for hours; the exact
   // evaluator keeps 7 B per detection): bins 6e-5 wide, 256 KB per evaluator.
   static constexpr int kApScoreBins = 1 << 14;
-  core::ApEvaluator ap_fused_{{0.3, 0.5, 0.7}, kApScoreBins}, ap_alone_{{0.3, 0.5, 0.7}, kApScoreBins};
+  model::ApEvaluator ap_fused_{{0.3, 0.5, 0.7}, kApScoreBins}, ap_alone_{{0.3, 0.5, 0.7}, kApScoreBins};
   Timings t_;
   std::map<uint32_t, int> last_frame_from_;  // neighbour -> last frame fused from it
   std::map<uint32_t, uint64_t> fused_from_;  // neighbour -> frames fused
@@ -452,18 +452,18 @@ Status AgentPipeline::LoadModels() {
   if (!config_.weights_path.empty()) {
     FADELINK_ASSIGN_OR_RETURN(models_.file, core::SafetensorsFile::Open(config_.weights_path));
     if (HasPrefix(*models_.file, "confidence.")) {
-      FADELINK_ASSIGN_OR_RETURN(core::ConfidenceGenerator gen,
-                                core::ConfidenceGenerator::Load(*models_.file, "confidence."));
+      FADELINK_ASSIGN_OR_RETURN(model::ConfidenceGenerator gen,
+                                model::ConfidenceGenerator::Load(*models_.file, "confidence."));
       models_.confidence.emplace(gen);
       FADELINK_RETURN_IF_ERROR(encoder_.SetConfidenceGenerator(std::move(gen)));
     }
     if (HasPrefix(*models_.file, "faf.")) {
-      FADELINK_ASSIGN_OR_RETURN(core::Faf faf, core::Faf::Load(*models_.file, "faf."));
+      FADELINK_ASSIGN_OR_RETURN(model::Faf faf, model::Faf::Load(*models_.file, "faf."));
       models_.faf.emplace(std::move(faf));
     }
     if (HasPrefix(*models_.file, "head.")) {
-      FADELINK_ASSIGN_OR_RETURN(core::DetectionHead head,
-                                core::DetectionHead::Load(*models_.file, "head.", grid_));
+      FADELINK_ASSIGN_OR_RETURN(model::DetectionHead head,
+                                model::DetectionHead::Load(*models_.file, "head.", grid_));
       models_.head.emplace(std::move(head));
     }
   }
@@ -484,7 +484,7 @@ Status AgentPipeline::CreateCodec() {
     compressor_ = std::make_unique<BevHeightCompressor>(encoder_.channels());
   } else if (!name.empty() && name != kNoCompressor) {
     FADELINK_ASSIGN_OR_RETURN(compressor_file_, core::SafetensorsFile::Open(name));
-    FADELINK_ASSIGN_OR_RETURN(compressor_, core::LoadCompressor(*compressor_file_, "compressor."));
+    FADELINK_ASSIGN_OR_RETURN(compressor_, model::LoadCompressor(*compressor_file_, "compressor."));
   }
   enc_options_.policy = config_.policy;
   enc_options_.ratio = config_.ratio;
@@ -816,7 +816,7 @@ Status AgentPipeline::FuseShared() {
     std::swap(fused_, merged_bev_.features);  // both keep their storage across frames
     return OkStatus();
   }
-  return core::MaxFusion(bev_.features, std::span<const core::ConstTensorView>(), &fused_);
+  return model::MaxFusion(bev_.features, std::span<const core::ConstTensorView>(), &fused_);
 }
 
 Status AgentPipeline::Fuse() {
@@ -833,9 +833,9 @@ Status AgentPipeline::Fuse() {
   } else if (GeometryOnly()) {
     const core::ConstTensorView geometry(bev_.features.data(),
                                          {bev::kGeometric, grid_.height(), grid_.width()});
-    FADELINK_RETURN_IF_ERROR(core::MaxFusion(geometry, shared, &fused_));
+    FADELINK_RETURN_IF_ERROR(model::MaxFusion(geometry, shared, &fused_));
   } else {
-    FADELINK_RETURN_IF_ERROR(core::MaxFusion(bev_.features, shared, &fused_));
+    FADELINK_RETURN_IF_ERROR(model::MaxFusion(bev_.features, shared, &fused_));
   }
   t_.fuse += MsSince(t0);
   return OkStatus();

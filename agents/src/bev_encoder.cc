@@ -41,7 +41,7 @@ StatusOr<BevEncoder> BevEncoder::Create(const BevEncoderOptions& options) {
   return BevEncoder(options);
 }
 
-Status BevEncoder::SetConfidenceGenerator(core::ConfidenceGenerator generator) {
+Status BevEncoder::SetConfidenceGenerator(model::ConfidenceGenerator generator) {
   if (generator.channels() != options_.channels)
     return Status(StatusCode::kShapeMismatch,
                   "bev encoder: confidence head expects " + std::to_string(generator.channels()) +

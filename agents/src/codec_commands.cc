@@ -10,8 +10,8 @@
 #include <memory>
 
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
-#include "fadelink/core/confidence.h"
+#include "fadelink/model/compressor.h"
+#include "fadelink/model/confidence.h"
 #include "fadelink/core/npy.h"
 #include "fadelink/core/safetensors.h"
 
@@ -52,7 +52,7 @@ Status WriteBytes(const std::string& path, const std::vector<uint8_t>& bytes) {
 StatusOr<std::unique_ptr<core::ChannelCompressor>> LoadCompressorFile(const std::string& path,
                                                                       const std::string& prefix) {
   FADELINK_ASSIGN_OR_RETURN(auto file, core::SafetensorsFile::Open(path));
-  return core::LoadCompressor(*file, prefix);
+  return model::LoadCompressor(*file, prefix);
 }
 
 void PrintHeader(const codec::MessageHeader& h, size_t bytes) {
@@ -112,10 +112,10 @@ void RunEncode(const EncodeArgs& a) {
     o.compressor = comp.get();
   }
   std::unique_ptr<core::SafetensorsFile> head_file;
-  std::optional<core::ConfidenceGenerator> head;
+  std::optional<model::ConfidenceGenerator> head;
   if (!a.confidence_head.empty()) {
     head_file = Take(core::SafetensorsFile::Open(a.confidence_head), "opening " + a.confidence_head);
-    head.emplace(Take(core::ConfidenceGenerator::Load(*head_file), "loading the confidence head"));
+    head.emplace(Take(model::ConfidenceGenerator::Load(*head_file), "loading the confidence head"));
     o.confidence_fn = [&](core::ConstTensorView f, core::Tensor* out) { return head->Run(f, out); };
   }
   auto encoder = Take(codec::Encoder::Create(o), "encoder options");

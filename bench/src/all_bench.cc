@@ -35,7 +35,7 @@
 
 #include "bench_suites.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 
 namespace fadelink::bench {
 namespace {
@@ -318,7 +318,7 @@ std::vector<json> TimeFadeLinkPipeline(int reps) {
     core::RowMatrixXf enc(16, s.c), dec(s.c, 16);
     for (int64_t i = 0; i < enc.size(); ++i) enc.data()[i] = (Unit(i, 3) - 0.5f) * 0.125f;
     for (int64_t i = 0; i < dec.size(); ++i) dec.data()[i] = (Unit(i, 4) - 0.5f) * 0.5f;
-    auto comp = core::LinearCompressor::FromWeights(enc, Eigen::VectorXf::Zero(16), dec,
+    auto comp = model::LinearCompressor::FromWeights(enc, Eigen::VectorXf::Zero(16), dec,
                                                     Eigen::VectorXf::Zero(s.c));
     if (!comp.ok()) continue;
     core::BevGrid grid;

@@ -22,7 +22,7 @@
 #include "fadelink/agents/lidar.h"
 #include "fadelink/agents/scene.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/participant.h"
 
@@ -86,13 +86,13 @@ class Lcg {
 };
 
 // A 1x1 compressor C -> C' with fixed pseudo-random weights: message sizes depend on C' only.
-std::unique_ptr<core::LinearCompressor> MakeCompressor(int c, int c_out, uint64_t seed) {
+std::unique_ptr<model::LinearCompressor> MakeCompressor(int c, int c_out, uint64_t seed) {
   Lcg rng(seed);
   core::RowMatrixXf enc(c_out, c), dec(c, c_out);
   const float scale = 1.0f / std::sqrt(static_cast<float>(c));
   for (int64_t i = 0; i < enc.size(); ++i) enc.data()[i] = rng.Uniform() * scale;
   for (int64_t i = 0; i < dec.size(); ++i) dec.data()[i] = rng.Uniform() * scale;
-  auto made = core::LinearCompressor::FromWeights(std::move(enc), Eigen::VectorXf::Zero(c_out),
+  auto made = model::LinearCompressor::FromWeights(std::move(enc), Eigen::VectorXf::Zero(c_out),
                                                   std::move(dec), Eigen::VectorXf::Zero(c));
   FADELINK_CHECK(made.ok(), made.status().ToString());
   return std::move(made).value();
@@ -198,7 +198,7 @@ class Accumulator {
 };
 
 struct Encoders {
-  std::unique_ptr<core::LinearCompressor> to16, to32;
+  std::unique_ptr<model::LinearCompressor> to16, to32;
   std::unique_ptr<codec::Encoder> dense, where2comm, core, cosdh, fadelead;
 };
 

@@ -18,7 +18,7 @@
 #include "bench_suites.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 
 namespace fadelink::bench {
 namespace {
@@ -91,13 +91,13 @@ Scene MakeScene(int c, int h, int w, uint64_t seed) {
   return s;
 }
 
-std::unique_ptr<core::LinearCompressor> RandomCompressor(int c, int cp) {
+std::unique_ptr<model::LinearCompressor> RandomCompressor(int c, int cp) {
   Rng rng(99);
   core::RowMatrixXf ew(cp, c), dw(c, cp);
   const float scale = 1.0f / std::sqrt(static_cast<float>(c));
   for (int64_t i = 0; i < ew.size(); ++i) ew.data()[i] = (rng.Uniform() - 0.5f) * 2 * scale;
   for (int64_t i = 0; i < dw.size(); ++i) dw.data()[i] = (rng.Uniform() - 0.5f) * 2 * scale;
-  auto lc = core::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(cp), dw,
+  auto lc = model::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(cp), dw,
                                                 Eigen::VectorXf::Zero(c));
   return lc.ok() ? std::move(lc).value() : nullptr;
 }

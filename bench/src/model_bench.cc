@@ -24,8 +24,8 @@
 #include <nlohmann/json.hpp>
 
 #include "bench_suites.h"
-#include "fadelink/core/fca.h"
-#include "fadelink/core/fusion.h"
+#include "fadelink/model/fca.h"
+#include "fadelink/model/fusion.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/safetensors.h"
 #include "fadelink/core/sparse_map.h"
@@ -281,10 +281,10 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
   const std::string in_path = base + "_in.safetensors", out_path = base + "_out.safetensors";
   FADELINK_RETURN_IF_ERROR(writer.Write(in_path));
   FADELINK_ASSIGN_OR_RETURN(auto file, core::SafetensorsFile::Open(in_path));
-  FADELINK_ASSIGN_OR_RETURN(core::Faf faf, core::Faf::Load(*file, "faf."));
-  FADELINK_ASSIGN_OR_RETURN(core::Faf faf_masked,
-                            core::Faf::Load(*file, "faf.", {.shared_zero_outside_mask = true}));
-  FADELINK_ASSIGN_OR_RETURN(core::Fca fca, core::Fca::Load(*file, "fca.", {.heads = o.heads}));
+  FADELINK_ASSIGN_OR_RETURN(model::Faf faf, model::Faf::Load(*file, "faf."));
+  FADELINK_ASSIGN_OR_RETURN(model::Faf faf_masked,
+                            model::Faf::Load(*file, "faf.", {.shared_zero_outside_mask = true}));
+  FADELINK_ASSIGN_OR_RETURN(model::Fca fca, model::Fca::Load(*file, "fca.", {.heads = o.heads}));
 
   std::vector<ConstTensorView> sv(shared.begin(), shared.end()), mv;
   for (int j = 0; j < o.neighbours; ++j) mv.emplace_back(masks.channel_data(j), core::Shape3{1, kHeight, kWidth});
@@ -351,9 +351,9 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
   FADELINK_RETURN_IF_ERROR(status);
   FADELINK_RETURN_IF_ERROR(faf.FuseDense(ego, wsv, wmv, &fused_warped_dense));
   Tensor max_cells, max_dense;
-  const Timing max_cells_t = TimeIt(o.frames, [&] { status = core::MaxFusion(ego, warped_views, &max_cells); });
+  const Timing max_cells_t = TimeIt(o.frames, [&] { status = model::MaxFusion(ego, warped_views, &max_cells); });
   FADELINK_RETURN_IF_ERROR(status);
-  const Timing max_dense_t = TimeIt(o.frames, [&] { status = core::MaxFusion(ego, wsv, &max_dense); });
+  const Timing max_dense_t = TimeIt(o.frames, [&] { status = model::MaxFusion(ego, wsv, &max_dense); });
   FADELINK_RETURN_IF_ERROR(status);
   const Timing fca_t = TimeIt(o.frames, [&] {
     enriched = ego;  // a fresh copy each frame; its cost is reported separately below

@@ -6,7 +6,7 @@
 
 #include "codec_internal.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/core/channel_compressor.h"
 #include "selection.h"
 
 namespace fadelink::codec {

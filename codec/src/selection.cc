@@ -6,7 +6,6 @@
 #include <numeric>
 #include <string>
 
-#include "fadelink/core/confidence.h"
 #include "fadelink/core/ops.h"
 
 namespace fadelink::codec::internal {

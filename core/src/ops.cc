@@ -35,8 +35,7 @@ void CheckConv(const ConvWeights& w, int kernel, int in_channels) {
   FADELINK_CHECK(w.kernel == kernel, "conv kernel size does not match the op");
   FADELINK_CHECK(w.weight.cols() == int64_t{in_channels} * kernel * kernel,
                  "conv weight columns != C_in * k * k");
-  FADELINK_CHECK(w.bias.size() == 0 || w.bias.size() == w.weight.rows(),
-                 "conv bias size != C_out");
+  FADELINK_CHECK(w.bias.size() == 0 || w.bias.size() == w.weight.rows(), "conv bias size != C_out");
 }
 
 }  // namespace
@@ -490,6 +489,29 @@ void WarpAffine(ConstTensorView in, std::span<const float, 16> ego_to_neighbor, 
   for (; ch < c; ++ch) {
     ApplyWarpPlane(in.channel_data(ch), out->channel_data(ch), grid.data(), hw, wd);
   }
+}
+
+void RefineConfidence(ConstTensorView confidence, ConstTensorView density, TensorView refined) {
+  FADELINK_CHECK(confidence.shape() == density.shape() && confidence.shape() == refined.shape(),
+                 "RefineConfidence: confidence, density and output shapes differ");
+  const int64_t n = confidence.size();
+  if (n == 0) return;
+  const auto [lo_it, hi_it] = std::minmax_element(density.data(), density.data() + n);
+  const float lo = *lo_it, hi = *hi_it;
+  if (!(hi > lo)) {  // constant density: no prior
+    std::copy(confidence.data(), confidence.data() + n, refined.data());
+    return;
+  }
+  // Same operation order as the PyTorch reference: (1 - (d - lo) / (hi - lo)) * c.
+  const float range = hi - lo;
+  for (int64_t i = 0; i < n; ++i) {
+    refined.data()[i] = (1.0f - (density.data()[i] - lo) / range) * confidence.data()[i];
+  }
+}
+
+void RefineConfidence(ConstTensorView confidence, ConstTensorView density, Tensor* refined) {
+  if (refined->data() != confidence.data()) refined->Resize(confidence.shape());
+  RefineConfidence(confidence, density, refined->view());
 }
 
 }  // namespace fadelink::core

@@ -10,7 +10,7 @@
 #include "fadelink/agents/detector.h"
 #include "fadelink/agents/ground_truth.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/fusion.h"
+#include "fadelink/model/fusion.h"
 #include "fadelink/core/sparse_map.h"
 
 namespace fadelink::agents {
@@ -209,8 +209,8 @@ TEST_CASE("the sparse neighbour path fuses the same map as the dense path on a s
     core::Tensor fused_dense, fused_sparse;
     std::vector<core::ConstTensorView> dv(dense.begin(), dense.end());
     std::vector<core::SparseMapView> sv(sparse.begin(), sparse.end());
-    REQUIRE(core::MaxFusion(scene.ego.features, dv, &fused_dense).ok());
-    REQUIRE(core::MaxFusion(scene.ego.features, sv, &fused_sparse).ok());
+    REQUIRE(model::MaxFusion(scene.ego.features, dv, &fused_dense).ok());
+    REQUIRE(model::MaxFusion(scene.ego.features, sv, &fused_sparse).ok());
     REQUIRE(fused_dense.shape() == fused_sparse.shape());
     int64_t diffs = 0, gained = 0;
     for (int64_t j = 0; j < fused_dense.size(); ++j) {

@@ -151,7 +151,7 @@ TEST_CASE("without the context the geometry is the same and channels 64..255 sta
   const std::vector<uint8_t> bytes = w.Serialize();
   auto file = core::SafetensorsFile::FromBuffer(bytes);
   REQUIRE(file.ok());
-  auto head = core::ConfidenceGenerator::Load(**file);
+  auto head = model::ConfidenceGenerator::Load(**file);
   REQUIRE(head.ok());
   CHECK(without.SetConfidenceGenerator(*head).code() == StatusCode::kFailedPrecondition);
   CHECK(with.SetConfidenceGenerator(*head).ok());

@@ -5,7 +5,7 @@
 
 #include "fadelink/agents/bev_encoder.h"
 #include "fadelink/agents/ground_truth.h"
-#include "fadelink/core/evaluation.h"
+#include "fadelink/model/evaluation.h"
 
 namespace fadelink::agents {
 namespace {
@@ -65,7 +65,7 @@ TEST_CASE("the heuristic detector finds most visible vehicles of a scene", "[age
   auto scene = Scene::Create(so);
   REQUIRE(scene.ok());
   Pipeline p;
-  core::ApEvaluator ap;
+  model::ApEvaluator ap;
   std::vector<Obstacle> obstacles;
   std::vector<core::Box3d> gt;
   for (int f = 0; f < 10; ++f) {

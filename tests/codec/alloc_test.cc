@@ -8,7 +8,7 @@
 #include <catch2/catch.hpp>
 
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 #include "test_util.h"
 
 namespace {
@@ -95,12 +95,12 @@ using testing::MakeMaps;
 using testing::MakeMeta;
 using testing::Maps;
 
-std::unique_ptr<core::LinearCompressor> Linear(int c, int cp) {
+std::unique_ptr<model::LinearCompressor> Linear(int c, int cp) {
   testing::Lcg rng(9);
   core::RowMatrixXf ew(cp, c), dw(c, cp);
   for (int64_t i = 0; i < ew.size(); ++i) ew.data()[i] = rng.Uniform() - 0.5f;
   for (int64_t i = 0; i < dw.size(); ++i) dw.data()[i] = rng.Uniform() - 0.5f;
-  auto lc = core::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(cp), dw,
+  auto lc = model::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(cp), dw,
                                                 Eigen::VectorXf::Zero(c));
   REQUIRE(lc.ok());
   return std::move(lc).value();

@@ -3,7 +3,7 @@
 #include <catch2/catch.hpp>
 
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 #include "fadelink/core/half.h"
 #include "test_util.h"
 
@@ -31,7 +31,7 @@ float Bound(Quant q, float v, float lo, float hi) {
   return 0.0f;
 }
 
-std::unique_ptr<core::LinearCompressor> RandomLinear(int c, int cp, uint64_t seed) {
+std::unique_ptr<model::LinearCompressor> RandomLinear(int c, int cp, uint64_t seed) {
   testing::Lcg rng(seed);
   core::RowMatrixXf ew(cp, c), dw(c, cp);
   Eigen::VectorXf eb(cp), db(c);
@@ -39,7 +39,7 @@ std::unique_ptr<core::LinearCompressor> RandomLinear(int c, int cp, uint64_t see
   for (int64_t i = 0; i < dw.size(); ++i) dw.data()[i] = rng.Uniform() - 0.5f;
   for (int i = 0; i < cp; ++i) eb[i] = rng.Uniform() - 0.5f;
   for (int i = 0; i < c; ++i) db[i] = rng.Uniform() - 0.5f;
-  auto lc = core::LinearCompressor::FromWeights(ew, eb, dw, db);
+  auto lc = model::LinearCompressor::FromWeights(ew, eb, dw, db);
   REQUIRE(lc.ok());
   return std::move(lc).value();
 }
@@ -287,7 +287,7 @@ TEST_CASE("OpenCOOD NaiveCompressor (3x3, not pointwise): whole-map paths", "[co
   const int c = 4, cp = 2, h = 6, w = 8;
   const Maps m = MakeMaps(c, h, w, 40);
   testing::Lcg rng(41);
-  auto naive = core::NaiveCompressor::FromLayers(RandomConv3(cp, c, rng), RandomBn(cp, rng),
+  auto naive = model::NaiveCompressor::FromLayers(RandomConv3(cp, c, rng), RandomBn(cp, rng),
                                                  RandomConv3(c, cp, rng), RandomBn(c, rng),
                                                  RandomConv3(c, c, rng), RandomBn(c, rng));
   REQUIRE(naive.ok());

@@ -11,7 +11,7 @@
 
 #include "codec_internal.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 #include "golden_payloads.h"
 #include "test_util.h"
 
@@ -195,7 +195,7 @@ int main(int argc, char** argv) {
     fadelink::core::RowMatrixXf ew(3, 8), dw(8, 3);
     for (int64_t i = 0; i < ew.size(); ++i) ew.data()[i] = rng.Uniform() - 0.5f;
     for (int64_t i = 0; i < dw.size(); ++i) dw.data()[i] = rng.Uniform() - 0.5f;
-    auto lc = fadelink::core::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(3), dw,
+    auto lc = fadelink::model::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(3), dw,
                                                             Eigen::VectorXf::Zero(8));
     fc::EncoderOptions o;
     o.policy = fc::Policy::kFadeLead;

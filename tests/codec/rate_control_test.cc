@@ -1,7 +1,7 @@
 #include <catch2/catch.hpp>
 
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 #include "test_util.h"
 
 namespace fadelink::codec {
@@ -72,7 +72,7 @@ TEST_CASE("FadeLead at 1% on the OPV2V grid with C' = 16 fp16 fits the 3,100-byt
   core::RowMatrixXf ew(16, c), dw(c, 16);
   for (int64_t i = 0; i < ew.size(); ++i) ew.data()[i] = 0.1f * (rng.Uniform() - 0.5f);
   for (int64_t i = 0; i < dw.size(); ++i) dw.data()[i] = 0.1f * (rng.Uniform() - 0.5f);
-  auto lc = core::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(16), dw,
+  auto lc = model::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(16), dw,
                                                 Eigen::VectorXf::Zero(c));
   REQUIRE(lc.ok());
   EncoderOptions o;

@@ -9,7 +9,7 @@
 
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/core/detection.h"
+#include "fadelink/core/box.h"
 #include "fadelink/core/tensor.h"
 
 namespace fadelink::codec::testing {

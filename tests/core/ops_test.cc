@@ -4,13 +4,13 @@
 #include "fadelink/core/ops.h"
 
 #include <array>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <numbers>
 #include <random>
 #include <vector>
 
-#include <catch2/catch.hpp>
-
+#include "model_golden.h"
 #include "reference_ops.h"
 
 namespace fadelink::core {
@@ -19,9 +19,8 @@ namespace {
 using testing::MaxError;
 using testing::RandomConv;
 using testing::RandomTensor;
-using testing::Transform;
 using testing::ReferenceConv;
-
+using testing::Transform;
 
 TEST_CASE("Conv1x1 equals the reference loop and reuses its output", "[core][ops]") {
   std::mt19937 rng(1);
@@ -79,7 +78,8 @@ TEST_CASE("FoldBatchNorm equals conv followed by batch norm", "[core][ops]") {
 
 TEST_CASE("Conv3x3 equals the reference loop at stride 1 and 2", "[core][ops]") {
   std::mt19937 rng(4);
-  for (const Shape3 shape : {Shape3{7, 9, 13}, Shape3{3, 8, 10}, Shape3{5, 1, 1}, Shape3{4, 2, 5}}) {
+  for (const Shape3 shape :
+       {Shape3{7, 9, 13}, Shape3{3, 8, 10}, Shape3{5, 1, 1}, Shape3{4, 2, 5}}) {
     const Tensor in = RandomTensor(shape, rng);
     for (const int stride : {1, 2}) {
       const ConvWeights w = RandomConv(6, shape.c, 3, stride == 1, rng);
@@ -135,7 +135,8 @@ TEST_CASE("Activations equal their formulas", "[core][ops]") {
   GeluInPlace(x.data(), n);
   for (int64_t i = 0; i < n; ++i) {
     const double v = original[i];
-    CHECK(x[i] == Approx(0.5 * v * (1.0 + std::erf(v / std::sqrt(2.0)))).epsilon(1e-6).margin(1e-7));
+    CHECK(x[i] ==
+          Approx(0.5 * v * (1.0 + std::erf(v / std::sqrt(2.0)))).epsilon(1e-6).margin(1e-7));
   }
 
   std::vector<float> rows = {1.0f, 2.0f, 3.0f, 1000.0f, 1000.0f, -1000.0f};
@@ -167,15 +168,16 @@ TEST_CASE("LayerNormChannels equals nn.LayerNorm over channels", "[core][ops]") 
       for (int c = 0; c < 12; ++c) var += (in.at(c, y, x) - mean) * (in.at(c, y, x) - mean);
       var /= 12;
       for (int c = 0; c < 12; ++c) {
-        expected.at(c, y, x) =
-            static_cast<float>((in.at(c, y, x) - mean) / std::sqrt(var + 1e-5) * gamma[c] + beta[c]);
+        expected.at(c, y, x) = static_cast<float>(
+            (in.at(c, y, x) - mean) / std::sqrt(var + 1e-5) * gamma[c] + beta[c]);
       }
     }
   }
   CHECK(MaxError(out, expected) < 1e-5);
 }
 
-TEST_CASE("GaussianSmooth equals Where2Comm's unnormalised 5x5 kernel with zero padding", "[core][ops]") {
+TEST_CASE("GaussianSmooth equals Where2Comm's unnormalised 5x5 kernel with zero padding",
+          "[core][ops]") {
   std::mt19937 rng(7);
   const Tensor plane = RandomTensor({1, 9, 11}, rng);
   for (const int k : {5, 3}) {
@@ -192,7 +194,8 @@ TEST_CASE("GaussianSmooth equals Where2Comm's unnormalised 5x5 kernel with zero 
           for (int dx = -r; dx <= r; ++dx) {
             if (y + dy < 0 || y + dy >= 9 || x + dx < 0 || x + dx >= 11) continue;
             sum += 1.0 / (2.0 * std::numbers::pi * sigma) *
-                   std::exp(-(dx * dx + dy * dy) / (2.0 * sigma * sigma)) * plane.at(0, y + dy, x + dx);
+                   std::exp(-(dx * dx + dy * dy) / (2.0 * sigma * sigma)) *
+                   plane.at(0, y + dy, x + dx);
           }
         }
         expected.at(0, y, x) = static_cast<float>(sum);
@@ -294,6 +297,38 @@ TEST_CASE("WarpAffine equals BilinearSample at every cell for a general transfor
       }
     }
   }
+}
+
+TEST_CASE("Density refinement matches PyTorch", "[core]") {
+  auto file = testing::OpenGolden("confidence.safetensors");
+  const Tensor conf = testing::ReadGolden(*file, "output.confidence");
+  const Tensor density = testing::ReadGolden(*file, "input.density");
+  Tensor refined;
+  RefineConfidence(conf, density, &refined);
+  CHECK(testing::MaxRelativeError(refined, testing::ReadGolden(*file, "output.refined")) <=
+        testing::kGoldenTolerance);
+  // In place gives the same.
+  Tensor in_place = conf;
+  RefineConfidence(in_place, density, in_place.view());
+  CHECK(testing::MaxRelativeError(in_place, refined) == 0.0);
+}
+
+TEST_CASE("Density refinement: densest cell goes to zero, constant density is no prior", "[core]") {
+  Tensor conf(1, 1, 3), density(1, 1, 3), out;
+  conf.at(0, 0, 0) = 0.5f;
+  conf.at(0, 0, 1) = 0.8f;
+  conf.at(0, 0, 2) = 0.9f;
+  density.at(0, 0, 0) = 2;
+  density.at(0, 0, 1) = 6;
+  density.at(0, 0, 2) = 10;
+  RefineConfidence(conf, density, &out);
+  CHECK(out.at(0, 0, 0) == Approx(0.5f));         // least dense: unchanged
+  CHECK(out.at(0, 0, 1) == Approx(0.8f * 0.5f));  // halfway
+  CHECK(out.at(0, 0, 2) == 0.0f);                 // densest: reliable negative
+  density.SetZero();
+  for (int i = 0; i < 3; ++i) density.at(0, 0, i) = 7;
+  RefineConfidence(conf, density, &out);
+  for (int i = 0; i < 3; ++i) CHECK(out.at(0, 0, i) == conf.at(0, 0, i));
 }
 
 }  // namespace

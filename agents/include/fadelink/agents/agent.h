@@ -69,7 +69,7 @@ struct AgentConfig {
   // The channel compressor: empty = kBuiltinCompressor for the built-in BEV and none for
   // --features maps; kBuiltinCompressor = BevHeightCompressor (bev_compressor.h, C' = 16);
   // kNoCompressor = send all C channels; anything else a safetensors file
-  // (core::LoadCompressor, prefix "compressor.").
+  // (model::LoadCompressor, prefix "compressor.").
   std::string compressor_path;
   // Optional model weights (safetensors) with optional prefixes "confidence." (confidence head),
   // "faf." (FAF fusion) and "head." (detection head).

@@ -26,7 +26,7 @@
 // neighbouring cells that were not sent.
 #pragma once
 
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 
 namespace fadelink::agents {
 

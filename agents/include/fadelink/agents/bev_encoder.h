@@ -43,7 +43,7 @@
 
 #include "fadelink/agents/lidar.h"
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/core/confidence.h"
+#include "fadelink/model/confidence.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
 
@@ -104,7 +104,7 @@ class BevEncoder {
   // With a generator the confidence output is its Run() on the features (channel 62 keeps the
   // heuristic). kShapeMismatch when its C differs from channels(); kFailedPrecondition when
   // the context is off (the head would read zeros).
-  Status SetConfidenceGenerator(core::ConfidenceGenerator generator);
+  Status SetConfidenceGenerator(model::ConfidenceGenerator generator);
 
   // Encodes one sweep (sensor frame) of a sensor `sensor_height` metres above the ground.
   // Reuses `out`'s storage. Errors only from the learned confidence head.
@@ -119,7 +119,7 @@ class BevEncoder {
   BevEncoderOptions options_;
   std::vector<CellStats> stats_;
   std::vector<float> pool_tmp_;
-  std::optional<core::ConfidenceGenerator> generator_;
+  std::optional<model::ConfidenceGenerator> generator_;
 };
 
 }  // namespace fadelink::agents

@@ -23,14 +23,14 @@
 //      highest heuristic confidence (bev::kConfidence) among its cells.
 // Box z is the box centre in the sensor frame (h / 2 - sensor height).
 //
-// With trained weights the agent uses core::DetectionHead instead (see agent.h).
+// With trained weights the agent uses model::DetectionHead instead (see agent.h).
 #pragma once
 
 #include <utility>
 #include <vector>
 
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/core/detection.h"
+#include "fadelink/model/detection.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
 

@@ -13,7 +13,7 @@
 #include "fadelink/agents/lidar.h"
 #include "fadelink/agents/scene.h"
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/core/detection.h"
+#include "fadelink/core/box.h"
 
 namespace fadelink::agents {
 

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/core/detection.h"
+#include "fadelink/core/box.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
 

@@ -22,7 +22,7 @@
 #include "fadelink/codec/payload.h"
 #include "fadelink/codec/point_cloud.h"
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/core/detection.h"
+#include "fadelink/core/box.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
 

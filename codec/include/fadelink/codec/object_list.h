@@ -31,7 +31,7 @@
 #include <vector>
 
 #include "fadelink/codec/payload.h"
-#include "fadelink/core/detection.h"
+#include "fadelink/core/box.h"
 #include "fadelink/core/status.h"
 
 namespace fadelink::codec {

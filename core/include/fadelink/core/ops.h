@@ -18,7 +18,9 @@ struct ConvWeights {
   RowMatrixXf weight;
   Eigen::VectorXf bias;
   int kernel = 1;
-  int in_channels() const { return kernel == 0 ? 0 : static_cast<int>(weight.cols()) / (kernel * kernel); }
+  int in_channels() const {
+    return kernel == 0 ? 0 : static_cast<int>(weight.cols()) / (kernel * kernel);
+  }
   int out_channels() const { return static_cast<int>(weight.rows()); }
 };
 
@@ -28,7 +30,8 @@ struct BatchNormParams {
   float eps = 1e-5f;
 };
 
-// Folds y = BN(conv(x)) into one conv: w' = w * g / sqrt(var + eps), b' = (b - mean) * g / sqrt(var + eps) + beta.
+// Folds y = BN(conv(x)) into one conv: w' = w * g / sqrt(var + eps), b' = (b - mean) * g / sqrt(var
+// + eps) + beta.
 ConvWeights FoldBatchNorm(const ConvWeights& conv, const BatchNormParams& bn);
 
 // 1x1 convolution as one GEMM: out[C_out, HW] = W[C_out, C_in] * in[C_in, HW] + b.
@@ -62,6 +65,14 @@ void SoftmaxRowsInPlace(float* x, int64_t rows, int64_t cols);
 // weights 1/(2 pi sigma) * exp(-(x^2 + y^2) / (2 sigma^2)), not normalised, zero padding k/2.
 void GaussianSmooth(ConstTensorView plane, int kernel_size, float sigma, Tensor* out);
 
+// FadeLead's density refinement C' = (1 - norm(D)) * C with norm the min-max normalisation over
+// the whole map: norm(D) = (D - min D) / (max D - min D). When D is constant (all cells equal,
+// e.g. an empty sweep) it carries no prior and C' = C. `confidence` and `density` are 1 x H x W
+// of the same shape (programming error otherwise); `refined` may alias `confidence`.
+void RefineConfidence(ConstTensorView confidence, ConstTensorView density, TensorView refined);
+// Resizing convenience form.
+void RefineConfidence(ConstTensorView confidence, ConstTensorView density, Tensor* refined);
+
 // Bilinear sample of all channels at continuous pixel coordinates (x along W, y along H,
 // pixel centres at integers), zero outside the map: grid_sample's inner step with
 // align_corners=False after unnormalising.
@@ -69,8 +80,8 @@ void BilinearSample(ConstTensorView in, float x, float y, float* out_channels);
 
 // Warps a C x H x W map by the pairwise 4x4 transform `ego_to_neighbor` (row-major 16 floats)
 // the way OpenCOOD/HEAL do: normalised 2x3 affine built from rows/cols [0,1] and [0,1,3],
-// A[0,1] *= H/W, A[1,0] *= W/H, A[0,2] = tx / (cell_size * W) * 2, A[1,2] = ty / (cell_size * H) * 2,
-// then affine_grid(align_corners=False) + grid_sample(bilinear, zeros). `ego_to_neighbor` is
+// A[0,1] *= H/W, A[1,0] *= W/H, A[0,2] = tx / (cell_size * W) * 2, A[1,2] = ty / (cell_size * H) *
+// 2, then affine_grid(align_corners=False) + grid_sample(bilinear, zeros). `ego_to_neighbor` is
 // OpenCOOD's pairwise_t_matrix[ego, j] (= T_world_j^-1 * T_world_ego, maps ego-frame points into
 // neighbour j's frame); `in` is neighbour j's map, the output is in the ego frame. cell_size is
 // voxel size * downsample (metres per cell). The sampling grid is computed once (in double) and

@@ -2,7 +2,7 @@
 // packet math is inlined (as in ops.cc).
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 
-#include "fadelink/core/fca.h"
+#include "fadelink/model/fca.h"
 
 #include <algorithm>
 #include <cmath>
@@ -10,7 +10,7 @@
 
 #include "fadelink/core/ops.h"
 
-namespace fadelink::core {
+namespace fadelink::model {
 namespace {
 
 // Sum of the bilinear tap weights at (x, y) that land inside a w x h map (1 inside, falling to
@@ -28,7 +28,8 @@ float InMapWeight(float x, float y, int w, int h) {
 
 }  // namespace
 
-StatusOr<Fca> Fca::Load(const SafetensorsFile& file, std::string_view prefix, Options options) {
+StatusOr<Fca> Fca::Load(const core::SafetensorsFile& file, std::string_view prefix,
+                        Options options) {
   const std::string p(prefix);
   Fca fca;
   FADELINK_ASSIGN_OR_RETURN(fca.value_proj_, LoadLinear(file, p + "value_proj"));
@@ -43,9 +44,9 @@ StatusOr<Fca> Fca::Load(const SafetensorsFile& file, std::string_view prefix, Op
   FADELINK_ASSIGN_OR_RETURN(fca.output_proj_, LoadLinear(file, p + "output_proj", c, c));
   const int hp = fca.attention_weights_.out_channels();
   if (options.heads <= 0 || c % options.heads != 0 || hp % options.heads != 0) {
-    return Status(StatusCode::kInvalidArgument,
-                  "FCA heads " + std::to_string(options.heads) + " must divide C = " +
-                      std::to_string(c) + " and heads * points = " + std::to_string(hp));
+    return Status(StatusCode::kInvalidArgument, "FCA heads " + std::to_string(options.heads) +
+                                                    " must divide C = " + std::to_string(c) +
+                                                    " and heads * points = " + std::to_string(hp));
   }
   if (fca.sampling_offsets_.out_channels() != 2 * hp) {
     return Status(StatusCode::kShapeMismatch,
@@ -58,7 +59,7 @@ StatusOr<Fca> Fca::Load(const SafetensorsFile& file, std::string_view prefix, Op
   return fca;
 }
 
-Status Fca::Apply(std::span<const int32_t> cells, TensorView features) {
+Status Fca::Apply(std::span<const int32_t> cells, core::TensorView features) {
   const int c = channels();
   if (features.channels() != c) {
     return Status(StatusCode::kShapeMismatch, "FCA expects " + std::to_string(c) +
@@ -72,10 +73,9 @@ Status Fca::Apply(std::span<const int32_t> cells, TensorView features) {
   seen_.assign(hw, 0);
   for (int k = 0; k < n; ++k) {
     if (cells[k] < 0 || cells[k] >= hw) {
-      return Status(StatusCode::kOutOfRange, "FCA query " + std::to_string(k) + ": cell " +
-                                                 std::to_string(cells[k]) + " outside the " +
-                                                 std::to_string(h) + " x " + std::to_string(w) +
-                                                 " map");
+      return Status(StatusCode::kOutOfRange,
+                    "FCA query " + std::to_string(k) + ": cell " + std::to_string(cells[k]) +
+                        " outside the " + std::to_string(h) + " x " + std::to_string(w) + " map");
     }
     if (seen_[cells[k]]++) {
       return Status(StatusCode::kInvalidArgument,
@@ -83,15 +83,15 @@ Status Fca::Apply(std::span<const int32_t> cells, TensorView features) {
     }
   }
 
-  const ConstTensorView f = features;
+  const core::ConstTensorView f = features;
   queries_.resize(n, c);
   for (int ch = 0; ch < c; ++ch) {
     const float* src = f.channel_data(ch);
     for (int k = 0; k < n; ++k) queries_(k, ch) = src[cells[k]];
   }
-  Linear(queries_, sampling_offsets_.weight, sampling_offsets_.bias, &offsets_);
-  Linear(queries_, attention_weights_.weight, attention_weights_.bias, &attention_);
-  SoftmaxRowsInPlace(attention_.data(), int64_t{n} * heads_, points_);
+  core::Linear(queries_, sampling_offsets_.weight, sampling_offsets_.bias, &offsets_);
+  core::Linear(queries_, attention_weights_.weight, attention_weights_.bias, &attention_);
+  core::SoftmaxRowsInPlace(attention_.data(), int64_t{n} * heads_, points_);
 
   // Per head: the attention-weighted mix of bilinear samples of F, then that head's slice of
   // value_proj; the bias enters with the in-map weight mass.
@@ -110,7 +110,7 @@ Status Fca::Apply(std::span<const int32_t> cells, TensorView features) {
         const int j = hd * points_ + p;
         const float a = attention_(k, j);
         const float sx = x + offsets_(k, 2 * j), sy = y + offsets_(k, 2 * j + 1);
-        BilinearSample(f, sx, sy, sample_.data());
+        core::BilinearSample(f, sx, sy, sample_.data());
         mix_.row(k) += a * sample;
         mass += a * InMapWeight(sx, sy, w, h);
       }
@@ -121,7 +121,7 @@ Status Fca::Apply(std::span<const int32_t> cells, TensorView features) {
     head_out_.middleCols(hd * ch_per_head, ch_per_head) +=
         weight_sum_.col(hd) * value_proj_.bias.segment(hd * ch_per_head, ch_per_head).transpose();
   }
-  Linear(head_out_, output_proj_.weight, output_proj_.bias, &result_);
+  core::Linear(head_out_, output_proj_.weight, output_proj_.bias, &result_);
   for (int ch = 0; ch < c; ++ch) {
     float* dst = features.channel_data(ch);
     for (int k = 0; k < n; ++k) dst[cells[k]] += result_(k, ch);
@@ -129,4 +129,4 @@ Status Fca::Apply(std::span<const int32_t> cells, TensorView features) {
   return OkStatus();
 }
 
-}  // namespace fadelink::core
+}  // namespace fadelink::model

@@ -41,19 +41,21 @@
 #include "fadelink/core/sparse_map.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
-#include "fadelink/core/weights.h"
+#include "fadelink/model/weights.h"
 
-namespace fadelink::core {
+namespace fadelink::model {
 
 // `out` = max(ego, shared...) element-wise (resized). kShapeMismatch when a shared map's shape
 // differs from the ego map's. With no shared maps out = ego.
-Status MaxFusion(ConstTensorView ego, std::span<const ConstTensorView> shared, Tensor* out);
+Status MaxFusion(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared,
+                 core::Tensor* out);
 // The same with sparse shared maps (sparse_map.h, already in the ego frame, e.g. from
 // WarpAffineSparse): equal to MaxFusion of the scattered dense maps, so where any collaborator
 // sent nothing its zero takes part. Reads the ego map once and each shared map's cells only.
 // kShapeMismatch when a shared map's C, H or W differs from the ego map's. Per-thread scratch of
 // H * W ints.
-Status MaxFusion(ConstTensorView ego, std::span<const SparseMapView> shared, Tensor* out);
+Status MaxFusion(core::ConstTensorView ego, std::span<const core::SparseMapView> shared,
+                 core::Tensor* out);
 
 struct FafOptions {
   // The caller guarantees F_sh_j = 0 wherever M_j = 0 (true for maps scattered from the sent
@@ -69,7 +71,7 @@ class Faf {
 
   // C from proj_r; every other tensor is checked against it. kNotFound / kShapeMismatch naming
   // the tensor.
-  static StatusOr<Faf> Load(const SafetensorsFile& file, std::string_view prefix = "",
+  static StatusOr<Faf> Load(const core::SafetensorsFile& file, std::string_view prefix = "",
                             FafOptions options = {});
 
   int channels() const { return proj_r_.out_channels(); }
@@ -78,52 +80,53 @@ class Faf {
   // shared map, the same H x W as ego). With no shared maps out = F_ego + proj_out.bias (M = 0
   // everywhere). kShapeMismatch on any shape disagreement, kInvalidArgument when the counts of
   // maps and masks differ. Keeps scratch: one Faf per thread; `out` must not alias an input.
-  Status Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
-              std::span<const ConstTensorView> masks, Tensor* out);
+  Status Fuse(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared,
+              std::span<const core::ConstTensorView> masks, core::Tensor* out);
   // The same sparse evaluation with the shared maps given as their cells (sparse_map.h, already
   // in the ego frame, e.g. from WarpAffineSparse; M_j = the view's mask, 1 where it has none, 0
   // off the listed cells; F_sh_j = 0 off them). Equal to Fuse / FuseDense of the scattered maps
   // and masks within fp32 rounding, but reads each shared map's cells only, not H x W x C
   // planes. kShapeMismatch when C, H or W disagree with the ego map or the weights.
-  Status Fuse(ConstTensorView ego, std::span<const SparseMapView> shared, Tensor* out);
+  Status Fuse(core::ConstTensorView ego, std::span<const core::SparseMapView> shared,
+              core::Tensor* out);
   // The same formula evaluated on every cell with the dense ops (reference and benchmark).
-  Status FuseDense(ConstTensorView ego, std::span<const ConstTensorView> shared,
-                   std::span<const ConstTensorView> masks, Tensor* out);
+  Status FuseDense(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared,
+                   std::span<const core::ConstTensorView> masks, core::Tensor* out);
 
   // Cells evaluated by the last Fuse: |A| and |D|.
   int64_t last_active_cells() const { return active_.size(); }
   int64_t last_dependency_cells() const { return dep_.size(); }
 
  private:
-  Status CheckInputs(ConstTensorView ego, std::span<const ConstTensorView> shared,
-                     std::span<const ConstTensorView> masks) const;
+  Status CheckInputs(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared,
+                     std::span<const core::ConstTensorView> masks) const;
 
   // M (in mask_) -> active_; D, slot_ (cell -> D column). False when nothing is active.
   bool ListActiveAndDependencies(int h, int w);
   // From gathered_ (max_j F_sh_j on D, channel-major) and received_: the output.
-  void FuseGathered(ConstTensorView ego, Tensor* out);
+  void FuseGathered(core::ConstTensorView ego, core::Tensor* out);
 
   FafOptions options_;
   LayerNormWeights ln_r_, ln_cat_;
-  ConvWeights proj_r_, proj_cat_, conv_, proj_out_;
+  core::ConvWeights proj_r_, proj_cat_, conv_, proj_out_;
   Eigen::VectorXf r_empty_;  // proj_r(ln_r(0)): F_r where nothing was received
   Eigen::VectorXf cat_empty_k_, cat_empty_g_, cat_empty_b_;  // proj_cat's F_r half there
   // Sparse scratch.
-  Tensor mask_;
+  core::Tensor mask_;
   std::vector<int32_t> active_, dep_, dep_nonzero_, slot_, tap_col_;
   std::vector<uint8_t> received_;
   std::vector<int32_t> covered_;
   std::vector<int32_t> listed_count_;  // sparse input: maps listing a cell (H * W, kept zero)
-  RowMatrixXf cell_major_;             // sparse input: max_j F_sh_j on D, one row per cell
+  core::RowMatrixXf cell_major_;       // sparse input: max_j F_sh_j on D, one row per cell
   std::vector<int32_t> empty_cols_;    // D columns where nothing was received
-  RowMatrixXf split_in_, split_out_;
+  core::RowMatrixXf split_in_, split_out_;
   Eigen::ArrayXf ln_mean_, ln_inv_std_;
   std::vector<std::vector<int32_t>> visit_;  // per map: the D columns where M_j != 0
   std::vector<float> start_;
-  RowMatrixXf gathered_, normed_, projected_, cat_, x_, im2col_, merge_, gate_, delta_;
-  Tensor lnbuf_;
+  core::RowMatrixXf gathered_, normed_, projected_, cat_, x_, im2col_, merge_, gate_, delta_;
+  core::Tensor lnbuf_;
   // Dense scratch.
-  Tensor max_, ln_, fr_, cat_dense_, cat_ln_, cat_proj_, merge_dense_, gated_, out_proj_;
+  core::Tensor max_, ln_, fr_, cat_dense_, cat_ln_, cat_proj_, merge_dense_, gated_, out_proj_;
 };
 
-}  // namespace fadelink::core
+}  // namespace fadelink::model

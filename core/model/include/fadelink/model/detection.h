@@ -1,5 +1,5 @@
-// OpenCOOD's PointPillars detection head and its post-processing, plus the rotated BEV box
-// geometry shared with the AP evaluator.
+// OpenCOOD's PointPillars detection head and its post-processing (box geometry and NMS:
+// fadelink/core/box.h).
 //
 // Head (state_dict names cls_head, reg_head, dir_head; 1x1 convs): cls [A, C], reg [7A, C],
 // dir [2A, C] (optional). Per cell A = 2 anchors, yaw 0 and 90 degrees, l 3.9, w 1.6, h 1.56,
@@ -23,29 +23,13 @@
 #include <vector>
 
 #include "fadelink/core/bev_grid.h"
+#include "fadelink/core/box.h"
 #include "fadelink/core/safetensors.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
-#include "fadelink/core/weights.h"
+#include "fadelink/model/weights.h"
 
-namespace fadelink::core {
-
-// A 3D box, centre (x, y, z) in metres, length along the heading yaw (radians, about z).
-struct Box3d {
-  float x = 0, y = 0, z = 0;
-  float l = 0, w = 0, h = 0;
-  float yaw = 0;
-  float score = 0;
-};
-
-// BEV corners, counter-clockwise, in double.
-std::array<std::array<double, 2>, 4> BevCorners(const Box3d& box);
-// Intersection over union of the two BEV rectangles (convex polygon clipping, double).
-// 0 when the union is empty.
-double RotatedBevIou(const Box3d& a, const Box3d& b);
-
-// Indices of the boxes kept by rotated NMS, in descending score order (stable).
-std::vector<int> NmsRotated(std::span<const Box3d> boxes, double iou_threshold, int top = 1000);
+namespace fadelink::model {
 
 enum class AnchorCentres {
   kCellCentre,        // BevGrid::CellCenterX/Y (the golden files and FadeLink's default)
@@ -66,8 +50,8 @@ class DetectionHead {
   // Anchor yaws are 0, 90, 0, 90, ... degrees for A anchors (A from cls_head). dir_head is used
   // when present. kNotFound / kShapeMismatch naming the tensor; kInvalidArgument for a bad grid
   // or options.
-  static StatusOr<DetectionHead> Load(const SafetensorsFile& file, std::string_view prefix,
-                                      const BevGrid& grid, DetectionOptions options = {});
+  static StatusOr<DetectionHead> Load(const core::SafetensorsFile& file, std::string_view prefix,
+                                      const core::BevGrid& grid, DetectionOptions options = {});
 
   int channels() const { return cls_.in_channels(); }
   int anchors() const { return cls_.out_channels(); }
@@ -75,19 +59,19 @@ class DetectionHead {
 
   // Score-thresholded, decoded candidates (before NMS). kShapeMismatch when the map is not
   // C x grid.height() x grid.width().
-  Status Decode(ConstTensorView features, std::vector<Box3d>* candidates);
+  Status Decode(core::ConstTensorView features, std::vector<core::Box3d>* candidates);
   // Decode followed by NMS: the detections, highest score first.
-  Status Detect(ConstTensorView features, std::vector<Box3d>* boxes);
+  Status Detect(core::ConstTensorView features, std::vector<core::Box3d>* boxes);
 
  private:
-  ConvWeights cls_, reg_, dir_;
-  BevGrid grid_;
+  core::ConvWeights cls_, reg_, dir_;
+  core::BevGrid grid_;
   DetectionOptions options_;
-  Tensor logits_;
+  core::Tensor logits_;
   std::vector<int32_t> cells_;
   std::vector<int> anchor_of_, column_of_;  // per candidate: anchor, column in cells_
-  RowMatrixXf reg_at_, dir_at_;
-  std::vector<Box3d> candidates_;
+  core::RowMatrixXf reg_at_, dir_at_;
+  std::vector<core::Box3d> candidates_;
 };
 
-}  // namespace fadelink::core
+}  // namespace fadelink::model

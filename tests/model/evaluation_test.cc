@@ -1,33 +1,33 @@
-#include "fadelink/core/evaluation.h"
+#include "fadelink/model/evaluation.h"
 
-#include <catch2/catch.hpp>
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <string>
 
 #include "model_golden.h"
 
-namespace fadelink::core {
+namespace fadelink::model {
 namespace {
 
-std::vector<Box3d> Boxes(const std::vector<float>& rows, const std::vector<float>* scores) {
-  std::vector<Box3d> out(rows.size() / 7);
+std::vector<core::Box3d> Boxes(const std::vector<float>& rows, const std::vector<float>* scores) {
+  std::vector<core::Box3d> out(rows.size() / 7);
   for (size_t i = 0; i < out.size(); ++i) {
     const float* r = rows.data() + 7 * i;
-    out[i] = Box3d{r[0], r[1], r[2], r[3], r[4], r[5], r[6], scores ? (*scores)[i] : 0.0f};
+    out[i] = core::Box3d{r[0], r[1], r[2], r[3], r[4], r[5], r[6], scores ? (*scores)[i] : 0.0f};
   }
   return out;
 }
 
-TEST_CASE("AP evaluator reproduces the Python VOC AP exactly", "[core][model]") {
-  auto file = testing::OpenGolden("ap.safetensors");
+TEST_CASE("AP evaluator reproduces the Python VOC AP exactly", "[model]") {
+  auto file = core::testing::OpenGolden("ap.safetensors");
   const int frames = std::stoi(file->metadata().at("frames"));
   ApEvaluator eval;
   for (int f = 0; f < frames; ++f) {
     const std::string p = "input.frame" + std::to_string(f) + ".";
-    const std::vector<float> scores = testing::ReadValues(*file, p + "score");
-    eval.AddFrame(Boxes(testing::ReadValues(*file, p + "det"), &scores),
-                  Boxes(testing::ReadValues(*file, p + "gt"), nullptr));
+    const std::vector<float> scores = core::testing::ReadValues(*file, p + "score");
+    eval.AddFrame(Boxes(core::testing::ReadValues(*file, p + "det"), &scores),
+                  Boxes(core::testing::ReadValues(*file, p + "gt"), nullptr));
   }
   CHECK(eval.ground_truth_count() > 20);
   // The reference's float64 values, printed with repr: equal to the last bit.
@@ -44,18 +44,18 @@ TEST_CASE("AP evaluator reproduces the Python VOC AP exactly", "[core][model]") 
 }
 
 TEST_CASE("AP evaluator with score bins equals the exact AP when no two detections share a bin",
-          "[core][model]") {
-  auto file = testing::OpenGolden("ap.safetensors");
+          "[model]") {
+  auto file = core::testing::OpenGolden("ap.safetensors");
   const int frames = std::stoi(file->metadata().at("frames"));
   ApEvaluator exact, fine({0.3, 0.5, 0.7}, 1 << 20), coarse({0.3, 0.5, 0.7}, 4);
   int serial = 0;
   for (int f = 0; f < frames; ++f) {
     const std::string p = "input.frame" + std::to_string(f) + ".";
-    std::vector<float> scores = testing::ReadValues(*file, p + "score");
+    std::vector<float> scores = core::testing::ReadValues(*file, p + "score");
     // The reference data has deliberate score ties; separate them by more than a fine bin.
     for (float& sc : scores) sc = std::min(1.0f, sc + static_cast<float>(++serial) * 2e-6f);
-    const auto det = Boxes(testing::ReadValues(*file, p + "det"), &scores);
-    const auto gt = Boxes(testing::ReadValues(*file, p + "gt"), nullptr);
+    const auto det = Boxes(core::testing::ReadValues(*file, p + "det"), &scores);
+    const auto gt = Boxes(core::testing::ReadValues(*file, p + "gt"), nullptr);
     for (ApEvaluator* e : {&exact, &fine, &coarse}) e->AddFrame(det, gt);
   }
   CHECK(fine.detection_count() == exact.detection_count());
@@ -70,16 +70,16 @@ TEST_CASE("AP evaluator with score bins equals the exact AP when no two detectio
   CHECK(std::abs(coarse.AveragePrecision(0) - exact.AveragePrecision(0)) > 1e-4);
 }
 
-TEST_CASE("AP evaluator with score bins treats a bin as tied scores", "[core][model]") {
-  const Box3d car{0, 0, -1, 4, 2, 1.5f, 0, 0};
-  Box3d other = car, tp = car, fp = car;
+TEST_CASE("AP evaluator with score bins treats a bin as tied scores", "[model]") {
+  const core::Box3d car{0, 0, -1, 4, 2, 1.5f, 0, 0};
+  core::Box3d other = car, tp = car, fp = car;
   other.x = 20;
   fp.x = 40;  // matches nothing
-  const Box3d gt[] = {car, other};
+  const core::Box3d gt[] = {car, other};
   // FP at 0.61 above TP at 0.6: exact rec [0, 0.5], prec [0, 0.5] -> AP 0.25.
   tp.score = 0.6f;
   fp.score = 0.61f;
-  const Box3d dets[] = {tp, fp};
+  const core::Box3d dets[] = {tp, fp};
   ApEvaluator exact, same_bin({0.5}, 10), own_bins({0.5}, 100);
   for (ApEvaluator* e : {&exact, &same_bin, &own_bins}) e->AddFrame(dets, gt);
   CHECK(exact.AveragePrecision(0) == Approx(0.25));
@@ -88,16 +88,16 @@ TEST_CASE("AP evaluator with score bins treats a bin as tied scores", "[core][mo
   CHECK(same_bin.AveragePrecision(0) == Approx(0.25));
   // TP above FP in one bin: exact 0.5, binned the bin's precision 1/2 -> 0.25.
   tp.score = 0.65f;
-  const Box3d dets2[] = {tp, fp};
+  const core::Box3d dets2[] = {tp, fp};
   ApEvaluator exact2, same_bin2({0.5}, 10);
   exact2.AddFrame(dets2, gt);
   same_bin2.AddFrame(dets2, gt);
   CHECK(exact2.AveragePrecision(0) == Approx(0.5));
   CHECK(same_bin2.AveragePrecision(0) == Approx(0.25));
   // Scores outside [0, 1] land in the end bins; Reset empties the bins.
-  Box3d high = car;
+  core::Box3d high = car;
   high.score = 1.5f;
-  const Box3d one[] = {high};
+  const core::Box3d one[] = {high};
   same_bin2.Reset();
   CHECK(same_bin2.detection_count() == 0);
   CHECK(same_bin2.AveragePrecision(0) == 0.0);
@@ -106,41 +106,41 @@ TEST_CASE("AP evaluator with score bins treats a bin as tied scores", "[core][mo
   CHECK(same_bin2.AveragePrecision(0) == Approx(0.5));
 }
 
-TEST_CASE("AP evaluator on hand-made frames", "[core][model]") {
-  const Box3d car{0, 0, -1, 4, 2, 1.5f, 0, 0};
-  Box3d other = car;
+TEST_CASE("AP evaluator on hand-made frames", "[model]") {
+  const core::Box3d car{0, 0, -1, 4, 2, 1.5f, 0, 0};
+  core::Box3d other = car;
   other.x = 20;
   ApEvaluator eval;
   CHECK(eval.AveragePrecision(0) == 0.0);  // no ground truth at all
   SECTION("perfect detections give AP 1") {
-    Box3d d1 = car, d2 = other;
+    core::Box3d d1 = car, d2 = other;
     d1.score = 0.9f;
     d2.score = 0.8f;
-    const Box3d gt[] = {car, other};
-    const Box3d dets[] = {d1, d2};
+    const core::Box3d gt[] = {car, other};
+    const core::Box3d dets[] = {d1, d2};
     eval.AddFrame(dets, gt);
     for (size_t i = 0; i < 3; ++i) CHECK(eval.AveragePrecision(i) == 1.0);
   }
   SECTION("a duplicate is a false positive, a miss caps recall") {
-    Box3d d1 = car, dup = car;
+    core::Box3d d1 = car, dup = car;
     d1.score = 0.9f;
     dup.score = 0.8f;
     dup.x = 0.1f;
-    const Box3d gt[] = {car, other};
-    const Box3d dets[] = {d1, dup};
+    const core::Box3d gt[] = {car, other};
+    const core::Box3d dets[] = {d1, dup};
     eval.AddFrame(dets, gt);
     // rec [0.5, 0.5], prec [1, 0.5]: AP = 0.5 * 1.
     CHECK(eval.AveragePrecision(1) == 0.5);
     CHECK(eval.detection_count() == 2);
   }
   SECTION("the global sort interleaves frames by score") {
-    Box3d fp = other;
+    core::Box3d fp = other;
     fp.score = 0.95f;
-    Box3d tp = car;
+    core::Box3d tp = car;
     tp.score = 0.5f;
-    const Box3d gt[] = {car};
-    const Box3d frame1[] = {fp};
-    const Box3d frame2[] = {tp};
+    const core::Box3d gt[] = {car};
+    const core::Box3d frame1[] = {fp};
+    const core::Box3d frame2[] = {tp};
     eval.AddFrame(frame1, {});
     eval.AddFrame(frame2, gt);
     // Sorted: FP (0.95), TP (0.5): rec [0, 1], prec [0, 0.5] -> AP 0.5.
@@ -150,14 +150,14 @@ TEST_CASE("AP evaluator on hand-made frames", "[core][model]") {
   }
 }
 
-TEST_CASE("AP evaluator counts the recall of marked targets with the same matching", "[core][model]") {
-  const Box3d car{0, 0, -1, 4, 2, 1.5f, 0, 0};
-  Box3d hidden = car, far = car;
+TEST_CASE("AP evaluator counts the recall of marked targets with the same matching", "[model]") {
+  const core::Box3d car{0, 0, -1, 4, 2, 1.5f, 0, 0};
+  core::Box3d hidden = car, far = car;
   hidden.x = 20;
   far.x = 40;
-  const Box3d gt[] = {car, hidden, far};
+  const core::Box3d gt[] = {car, hidden, far};
   const uint8_t marked[] = {0, 1, 1};  // hidden and far are marked (the ego does not see them)
-  Box3d d_car = car, d_hidden = hidden, d_dup = car;
+  core::Box3d d_car = car, d_hidden = hidden, d_dup = car;
   d_car.score = 0.9f;
   d_hidden.score = 0.4f;
   d_hidden.x += 1.5f;  // IoU 5 / 11 = 0.45 with its target: a TP at 0.3 only
@@ -166,14 +166,14 @@ TEST_CASE("AP evaluator counts the recall of marked targets with the same matchi
   for (int bins : {0, 1 << 14}) {
     ApEvaluator eval({0.3, 0.5}, bins);
     CHECK(eval.MarkedRecall(0) == 0.0);  // nothing marked yet
-    const Box3d dets[] = {d_car, d_hidden, d_dup};
+    const core::Box3d dets[] = {d_car, d_hidden, d_dup};
     eval.AddFrame(dets, gt, marked);
     CHECK(eval.marked_count() == 2);
     CHECK(eval.MarkedRecall(0) == Approx(0.5));  // hidden matched at IoU 0.3; far missed
     CHECK(eval.MarkedRecall(1) == 0.0);
     // Frames without marks add targets but no marked ones.
-    const Box3d hidden_det[] = {hidden};
-    eval.AddFrame(hidden_det, std::span<const Box3d>(gt + 1, 1));
+    const core::Box3d hidden_det[] = {hidden};
+    eval.AddFrame(hidden_det, std::span<const core::Box3d>(gt + 1, 1));
     CHECK(eval.marked_count() == 2);
     CHECK(eval.ground_truth_count() == 4);
     eval.Reset();
@@ -183,4 +183,4 @@ TEST_CASE("AP evaluator counts the recall of marked targets with the same matchi
 }
 
 }  // namespace
-}  // namespace fadelink::core
+}  // namespace fadelink::model

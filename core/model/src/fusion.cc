@@ -2,7 +2,7 @@
 // packet math is inlined (as in ops.cc).
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 
-#include "fadelink/core/fusion.h"
+#include "fadelink/model/fusion.h"
 
 #include <algorithm>
 #include <limits>
@@ -10,17 +10,17 @@
 
 #include "fadelink/core/ops.h"
 
-namespace fadelink::core {
+namespace fadelink::model {
 namespace {
 
 using ArrayMap = Eigen::Map<Eigen::ArrayXf>;
 using ConstArrayMap = Eigen::Map<const Eigen::ArrayXf>;
 
-std::string ShapeText(const Shape3& s) {
+std::string ShapeText(const core::Shape3& s) {
   return std::to_string(s.c) + " x " + std::to_string(s.h) + " x " + std::to_string(s.w);
 }
 
-Status CheckShared(ConstTensorView ego, std::span<const ConstTensorView> shared) {
+Status CheckShared(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared) {
   for (size_t j = 0; j < shared.size(); ++j) {
     if (shared[j].shape() != ego.shape()) {
       return Status(StatusCode::kShapeMismatch, "shared map " + std::to_string(j) + " is " +
@@ -31,11 +31,11 @@ Status CheckShared(ConstTensorView ego, std::span<const ConstTensorView> shared)
   return OkStatus();
 }
 
-Status CheckSparseShared(ConstTensorView ego, std::span<const SparseMapView> shared) {
+Status CheckSparseShared(core::ConstTensorView ego, std::span<const core::SparseMapView> shared) {
   for (size_t j = 0; j < shared.size(); ++j) {
     if (shared[j].shape() != ego.shape()) {
-      return Status(StatusCode::kShapeMismatch, "shared sparse map " + std::to_string(j) +
-                                                    " is " + ShapeText(shared[j].shape()) +
+      return Status(StatusCode::kShapeMismatch, "shared sparse map " + std::to_string(j) + " is " +
+                                                    ShapeText(shared[j].shape()) +
                                                     ", the ego map " + ShapeText(ego.shape()));
     }
   }
@@ -43,7 +43,7 @@ Status CheckSparseShared(ConstTensorView ego, std::span<const SparseMapView> sha
 }
 
 // mask = max_j masks[j] over one H x W plane (zeros when there are none).
-void MaxMask(std::span<const ConstTensorView> masks, Shape3 plane, Tensor* mask) {
+void MaxMask(std::span<const core::ConstTensorView> masks, core::Shape3 plane, core::Tensor* mask) {
   mask->Resize(plane);
   ArrayMap m(mask->data(), plane.cells());
   if (masks.empty()) {
@@ -58,16 +58,18 @@ void MaxMask(std::span<const ConstTensorView> masks, Shape3 plane, Tensor* mask)
 
 }  // namespace
 
-Status MaxFusion(ConstTensorView ego, std::span<const ConstTensorView> shared, Tensor* out) {
+Status MaxFusion(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared,
+                 core::Tensor* out) {
   FADELINK_RETURN_IF_ERROR(CheckShared(ego, shared));
   out->Resize(ego.shape());
   ArrayMap y(out->data(), ego.size());
   y = ConstArrayMap(ego.data(), ego.size());
-  for (const ConstTensorView& s : shared) y = y.max(ConstArrayMap(s.data(), s.size()));
+  for (const core::ConstTensorView& s : shared) y = y.max(ConstArrayMap(s.data(), s.size()));
   return OkStatus();
 }
 
-Status MaxFusion(ConstTensorView ego, std::span<const SparseMapView> shared, Tensor* out) {
+Status MaxFusion(core::ConstTensorView ego, std::span<const core::SparseMapView> shared,
+                 core::Tensor* out) {
   FADELINK_RETURN_IF_ERROR(CheckSparseShared(ego, shared));
   out->Resize(ego.shape());
   const int c = ego.channels();
@@ -82,31 +84,31 @@ Status MaxFusion(ConstTensorView ego, std::span<const SparseMapView> shared, Ten
   y = ConstArrayMap(ego.data(), n).max(0.0f);
   thread_local std::vector<int32_t> coverage;
   if (coverage.size() < static_cast<size_t>(hw)) coverage.resize(hw, 0);
-  for (const SparseMapView& s : shared) {
+  for (const core::SparseMapView& s : shared) {
     for (int32_t cell : s.cells) ++coverage[cell];
   }
   const int32_t all = static_cast<int32_t>(shared.size());
-  for (const SparseMapView& s : shared) {
+  for (const core::SparseMapView& s : shared) {
     for (int32_t cell : s.cells) {
       if (coverage[cell] == all) {
         for (int ch = 0; ch < c; ++ch) out->data()[ch * hw + cell] = ego.data()[ch * hw + cell];
       }
     }
   }
-  for (const SparseMapView& s : shared) {
+  for (const core::SparseMapView& s : shared) {
     for (int64_t i = 0; i < s.size(); ++i) {
       const float* row = s.row(i);
       float* dst = out->data() + s.cells[i];
       for (int ch = 0; ch < c; ++ch) dst[ch * hw] = std::max(dst[ch * hw], row[ch]);
     }
   }
-  for (const SparseMapView& s : shared) {
+  for (const core::SparseMapView& s : shared) {
     for (int32_t cell : s.cells) coverage[cell] = 0;
   }
   return OkStatus();
 }
 
-StatusOr<Faf> Faf::Load(const SafetensorsFile& file, std::string_view prefix,
+StatusOr<Faf> Faf::Load(const core::SafetensorsFile& file, std::string_view prefix,
                         FafOptions options) {
   const std::string p(prefix);
   Faf faf;
@@ -131,14 +133,13 @@ StatusOr<Faf> Faf::Load(const SafetensorsFile& file, std::string_view prefix,
     const Eigen::VectorXd beta_r = faf.ln_cat_.beta.tail(c).cast<double>();
     faf.cat_empty_k_ = (w_r * gamma_r.cwiseProduct(faf.r_empty_.cast<double>())).cast<float>();
     faf.cat_empty_g_ = (w_r * gamma_r).cast<float>();
-    faf.cat_empty_b_ =
-        (w_r * beta_r + faf.proj_cat_.bias.cast<double>()).cast<float>();
+    faf.cat_empty_b_ = (w_r * beta_r + faf.proj_cat_.bias.cast<double>()).cast<float>();
   }
   return faf;
 }
 
-Status Faf::CheckInputs(ConstTensorView ego, std::span<const ConstTensorView> shared,
-                        std::span<const ConstTensorView> masks) const {
+Status Faf::CheckInputs(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared,
+                        std::span<const core::ConstTensorView> masks) const {
   if (ego.channels() != channels()) {
     return Status(StatusCode::kShapeMismatch, "FAF expects " + std::to_string(channels()) +
                                                   " channels, the ego map has " +
@@ -150,7 +151,7 @@ Status Faf::CheckInputs(ConstTensorView ego, std::span<const ConstTensorView> sh
                                                     " shared maps but " +
                                                     std::to_string(masks.size()) + " masks");
   }
-  const Shape3 plane{1, ego.height(), ego.width()};
+  const core::Shape3 plane{1, ego.height(), ego.width()};
   for (size_t j = 0; j < masks.size(); ++j) {
     if (masks[j].shape() != plane) {
       return Status(StatusCode::kShapeMismatch, "mask " + std::to_string(j) + " is " +
@@ -161,8 +162,8 @@ Status Faf::CheckInputs(ConstTensorView ego, std::span<const ConstTensorView> sh
   return OkStatus();
 }
 
-Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
-                 std::span<const ConstTensorView> masks, Tensor* out) {
+Status Faf::Fuse(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared,
+                 std::span<const core::ConstTensorView> masks, core::Tensor* out) {
   FADELINK_RETURN_IF_ERROR(CheckInputs(ego, shared, masks));
   const int c = channels(), h = ego.height(), w = ego.width();
 
@@ -228,7 +229,8 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const ConstTensorView> shared,
   return OkStatus();
 }
 
-Status Faf::Fuse(ConstTensorView ego, std::span<const SparseMapView> shared, Tensor* out) {
+Status Faf::Fuse(core::ConstTensorView ego, std::span<const core::SparseMapView> shared,
+                 core::Tensor* out) {
   if (ego.channels() != channels()) {
     return Status(StatusCode::kShapeMismatch, "FAF expects " + std::to_string(channels()) +
                                                   " channels, the ego map has " +
@@ -245,21 +247,21 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const SparseMapView> shared, Ten
   mask_.SetZero();
   if (listed_count_.size() < static_cast<size_t>(hw)) listed_count_.resize(hw, 0);
   const int32_t n_maps = static_cast<int32_t>(shared.size());
-  for (const SparseMapView& s : shared) {
+  for (const core::SparseMapView& s : shared) {
     for (int64_t i = 0; i < s.size(); ++i) {
       const int32_t cell = s.cells[i];
       float& m = mask_.data()[cell];
       m = listed_count_[cell]++ == 0 ? s.mask_at(i) : std::max(m, s.mask_at(i));
     }
   }
-  for (const SparseMapView& s : shared) {
+  for (const core::SparseMapView& s : shared) {
     for (int32_t cell : s.cells) {
       if (listed_count_[cell] < n_maps) mask_.data()[cell] = std::max(mask_.data()[cell], 0.0f);
     }
   }
   const bool any_active = ListActiveAndDependencies(h, w);
   if (!any_active) {
-    for (const SparseMapView& s : shared) {
+    for (const core::SparseMapView& s : shared) {
       for (int32_t cell : s.cells) listed_count_[cell] = 0;
     }
     out->matrix() = ego.matrix().colwise() + proj_out_.bias;
@@ -274,7 +276,7 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const SparseMapView> shared, Ten
     const bool all = listed_count_[dep_[k]] == n_maps;
     cell_major_.row(k).setConstant(all ? -std::numeric_limits<float>::infinity() : 0.0f);
   }
-  for (const SparseMapView& s : shared) {
+  for (const core::SparseMapView& s : shared) {
     for (int64_t i = 0; i < s.size(); ++i) {
       const int32_t col = slot_[s.cells[i]];
       if (col < 0) continue;
@@ -282,7 +284,7 @@ Status Faf::Fuse(ConstTensorView ego, std::span<const SparseMapView> shared, Ten
       dst = dst.max(Eigen::Map<const Eigen::ArrayXf>(s.row(i), c));
     }
   }
-  for (const SparseMapView& s : shared) {
+  for (const core::SparseMapView& s : shared) {
     for (int32_t cell : s.cells) listed_count_[cell] = 0;
   }
   received_.resize(nd);
@@ -323,7 +325,7 @@ bool Faf::ListActiveAndDependencies(int h, int w) {
 
 // Scratch matrices are channel-major (one row per channel, one column per cell), as the ops'
 // LayerNorm and 1x1 conv read a C x 1 x n view; every loop below runs along a row.
-void Faf::FuseGathered(ConstTensorView ego, Tensor* out) {
+void Faf::FuseGathered(core::ConstTensorView ego, core::Tensor* out) {
   const int c = channels(), h = ego.height(), w = ego.width();
   const int64_t hw = ego.shape().cells();
   const int nd = static_cast<int>(dep_.size());
@@ -354,8 +356,8 @@ void Faf::FuseGathered(ConstTensorView ego, Tensor* out) {
       float* dst = normed_.row(ch).data();
       for (int i = 0; i < nz; ++i) dst[i] = src[dep_nonzero_[i]];
     }
-    LayerNormChannels(ConstTensorView(normed_.data(), {c, 1, nz}), ln_r_.gamma, ln_r_.beta,
-                      ln_r_.eps, &lnbuf_);
+    core::LayerNormChannels(core::ConstTensorView(normed_.data(), {c, 1, nz}), ln_r_.gamma,
+                            ln_r_.beta, ln_r_.eps, &lnbuf_);
     projected_.resize(c, nz);
     projected_.noalias() = proj_r_.weight * lnbuf_.matrix();
     for (int ch = 0; ch < c; ++ch) {
@@ -365,8 +367,8 @@ void Faf::FuseGathered(ConstTensorView ego, Tensor* out) {
       for (int i = 0; i < nz; ++i) dst[dep_nonzero_[i]] = src[i] + bias;
     }
   }
-  LayerNormChannels(ConstTensorView(cat_.data(), {2 * c, 1, nd}), ln_cat_.gamma, ln_cat_.beta,
-                    ln_cat_.eps, &lnbuf_, &ln_mean_, &ln_inv_std_);
+  core::LayerNormChannels(core::ConstTensorView(cat_.data(), {2 * c, 1, nd}), ln_cat_.gamma,
+                          ln_cat_.beta, ln_cat_.eps, &lnbuf_, &ln_mean_, &ln_inv_std_);
   x_.resize(c, nd);
   if (nz * 4 >= nd * 3) {  // mostly received: one GEMM over all of D
     x_.noalias() = proj_cat_.weight * lnbuf_.matrix();
@@ -381,7 +383,7 @@ void Faf::FuseGathered(ConstTensorView ego, Tensor* out) {
       if (!received_[k]) empty_cols_.push_back(k);
     }
     const int ne = static_cast<int>(empty_cols_.size());
-    const MatrixMap ln = lnbuf_.matrix();
+    const core::MatrixMap ln = lnbuf_.matrix();
     split_in_.resize(2 * c, std::max(nz, ne));
     for (int r = 0; r < 2 * c; ++r) {  // received columns, both halves
       const float* src = ln.row(r).data();
@@ -453,9 +455,8 @@ void Faf::FuseGathered(ConstTensorView ego, Tensor* out) {
   }
 }
 
-
-Status Faf::FuseDense(ConstTensorView ego, std::span<const ConstTensorView> shared,
-                      std::span<const ConstTensorView> masks, Tensor* out) {
+Status Faf::FuseDense(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared,
+                      std::span<const core::ConstTensorView> masks, core::Tensor* out) {
   FADELINK_RETURN_IF_ERROR(CheckInputs(ego, shared, masks));
   const int c = channels(), h = ego.height(), w = ego.width();
   const int64_t n = ego.size();
@@ -467,22 +468,22 @@ Status Faf::FuseDense(ConstTensorView ego, std::span<const ConstTensorView> shar
     m = ConstArrayMap(shared[0].data(), n);
     for (size_t j = 1; j < shared.size(); ++j) m = m.max(ConstArrayMap(shared[j].data(), n));
   }
-  LayerNormChannels(max_, ln_r_.gamma, ln_r_.beta, ln_r_.eps, &ln_);
-  Conv1x1(ln_, proj_r_, &fr_);
+  core::LayerNormChannels(max_, ln_r_.gamma, ln_r_.beta, ln_r_.eps, &ln_);
+  core::Conv1x1(ln_, proj_r_, &fr_);
   MaxMask(masks, {1, h, w}, &mask_);
   cat_dense_.Resize({2 * c, h, w});
   std::copy(ego.data(), ego.data() + n, cat_dense_.data());
   std::copy(fr_.data(), fr_.data() + n, cat_dense_.data() + n);
-  LayerNormChannels(cat_dense_, ln_cat_.gamma, ln_cat_.beta, ln_cat_.eps, &cat_ln_);
-  Conv1x1(cat_ln_, proj_cat_, &cat_proj_);
-  Conv3x3(cat_proj_, conv_, 1, &merge_dense_);
+  core::LayerNormChannels(cat_dense_, ln_cat_.gamma, ln_cat_.beta, ln_cat_.eps, &cat_ln_);
+  core::Conv1x1(cat_ln_, proj_cat_, &cat_proj_);
+  core::Conv3x3(cat_proj_, conv_, 1, &merge_dense_);
   gated_.Resize(ego.shape());
   gated_.matrix() = merge_dense_.matrix().cwiseProduct(fr_.matrix());
   gated_.matrix().array().rowwise() *= ConstArrayMap(mask_.data(), ego.shape().cells()).transpose();
-  Conv1x1(gated_, proj_out_, &out_proj_);
+  core::Conv1x1(gated_, proj_out_, &out_proj_);
   out->Resize(ego.shape());
   out->matrix() = ego.matrix() + out_proj_.matrix();
   return OkStatus();
 }
 
-}  // namespace fadelink::core
+}  // namespace fadelink::model

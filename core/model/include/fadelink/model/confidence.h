@@ -1,4 +1,5 @@
-// Where2Comm's confidence generator and FadeLead's density prior (paper IV-B).
+// Where2Comm's confidence generator (FadeLead's density prior, RefineConfidence, is an op:
+// fadelink/core/ops.h).
 //
 // ConfidenceGenerator (PyTorch reference: tests/python/make_golden_model.py, state_dict names
 // "conv.weight" [A, C, 1, 1], "conv.bias" [A]):
@@ -14,17 +15,9 @@
 #include "fadelink/core/safetensors.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
-#include "fadelink/core/weights.h"
+#include "fadelink/model/weights.h"
 
-namespace fadelink::core {
-
-// FadeLead's density refinement C' = (1 - norm(D)) * C with norm the min-max normalisation over
-// the whole map: norm(D) = (D - min D) / (max D - min D). When D is constant (all cells equal,
-// e.g. an empty sweep) it carries no prior and C' = C. `confidence` and `density` are 1 x H x W
-// of the same shape (programming error otherwise); `refined` may alias `confidence`.
-void RefineConfidence(ConstTensorView confidence, ConstTensorView density, TensorView refined);
-// Resizing convenience form.
-void RefineConfidence(ConstTensorView confidence, ConstTensorView density, Tensor* refined);
+namespace fadelink::model {
 
 struct ConfidenceOptions {
   bool smooth = false;  // apply Where2Comm's Gaussian after the max over anchors
@@ -38,7 +31,7 @@ class ConfidenceGenerator {
 
   // Loads `prefix` + "conv.weight" / "conv.bias"; C and the anchor count come from the shapes.
   // kNotFound / kShapeMismatch naming the tensor; kInvalidArgument for a bad smoothing option.
-  static StatusOr<ConfidenceGenerator> Load(const SafetensorsFile& file,
+  static StatusOr<ConfidenceGenerator> Load(const core::SafetensorsFile& file,
                                             std::string_view prefix = "", Options options = {});
 
   int channels() const { return conv_.in_channels(); }
@@ -46,13 +39,13 @@ class ConfidenceGenerator {
 
   // features C x H x W -> confidence 1 x H x W (resized). kShapeMismatch when C differs from
   // the weights'. Keeps scratch: one generator per thread.
-  Status Run(ConstTensorView features, Tensor* confidence);
+  Status Run(core::ConstTensorView features, core::Tensor* confidence);
 
  private:
-  ConvWeights conv_;
+  core::ConvWeights conv_;
   Options options_;
-  Tensor logits_;
-  Tensor raw_;
+  core::Tensor logits_;
+  core::Tensor raw_;
 };
 
-}  // namespace fadelink::core
+}  // namespace fadelink::model

@@ -2,12 +2,12 @@
 // packet math is inlined (as in ops.cc).
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 
-#include "fadelink/core/weights.h"
+#include "fadelink/model/weights.h"
 
 #include <utility>
 #include <vector>
 
-namespace fadelink::core {
+namespace fadelink::model {
 namespace {
 
 std::string ShapeText(std::span<const int64_t> shape) {
@@ -19,9 +19,10 @@ std::string ShapeText(std::span<const int64_t> shape) {
 std::string DimText(int64_t dim) { return dim == kAnyDim ? "*" : std::to_string(dim); }
 
 // Finds `name` and checks its shape against `want` (kAnyDim entries match any positive size).
-StatusOr<std::vector<int64_t>> CheckedShape(const SafetensorsFile& file, const std::string& name,
+StatusOr<std::vector<int64_t>> CheckedShape(const core::SafetensorsFile& file,
+                                            const std::string& name,
                                             std::span<const int64_t> want) {
-  const TensorInfo* info = file.Find(name);
+  const core::TensorInfo* info = file.Find(name);
   if (info == nullptr) return Status(StatusCode::kNotFound, "tensor '" + name + "' is missing");
   bool ok = info->shape.size() == want.size();
   for (size_t i = 0; ok && i < want.size(); ++i) {
@@ -37,7 +38,7 @@ StatusOr<std::vector<int64_t>> CheckedShape(const SafetensorsFile& file, const s
   return info->shape;
 }
 
-Status ReadVector(const SafetensorsFile& file, const std::string& name, int64_t size,
+Status ReadVector(const core::SafetensorsFile& file, const std::string& name, int64_t size,
                   Eigen::VectorXf* out) {
   const int64_t want[] = {size};
   FADELINK_RETURN_IF_ERROR(CheckedShape(file, name, want).status());
@@ -49,20 +50,21 @@ Status ReadVector(const SafetensorsFile& file, const std::string& name, int64_t 
 
 }  // namespace
 
-bool HasModule(const SafetensorsFile& file, std::string_view name) {
+bool HasModule(const core::SafetensorsFile& file, std::string_view name) {
   return file.Find(std::string(name) + ".weight") != nullptr;
 }
 
-StatusOr<ConvWeights> LoadConv(const SafetensorsFile& file, std::string_view name, int kernel,
-                               int out_channels, int in_channels, bool bias_required) {
+StatusOr<core::ConvWeights> LoadConv(const core::SafetensorsFile& file, std::string_view name,
+                                     int kernel, int out_channels, int in_channels,
+                                     bool bias_required) {
   const std::string weight = std::string(name) + ".weight";
   const int64_t want[] = {out_channels, in_channels, kernel, kernel};
   FADELINK_ASSIGN_OR_RETURN(std::vector<int64_t> shape, CheckedShape(file, weight, want));
   std::vector<float> values;
   FADELINK_RETURN_IF_ERROR(file.ReadFloat(weight, shape, &values));
-  ConvWeights conv;
+  core::ConvWeights conv;
   conv.kernel = kernel;
-  conv.weight = ConstMatrixMap(values.data(), shape[0], shape[1] * kernel * kernel);
+  conv.weight = core::ConstMatrixMap(values.data(), shape[0], shape[1] * kernel * kernel);
   const std::string bias = std::string(name) + ".bias";
   if (bias_required || file.Find(bias) != nullptr) {
     FADELINK_RETURN_IF_ERROR(ReadVector(file, bias, shape[0], &conv.bias));
@@ -70,21 +72,21 @@ StatusOr<ConvWeights> LoadConv(const SafetensorsFile& file, std::string_view nam
   return conv;
 }
 
-StatusOr<ConvWeights> LoadLinear(const SafetensorsFile& file, std::string_view name,
-                                 int out_features, int in_features) {
+StatusOr<core::ConvWeights> LoadLinear(const core::SafetensorsFile& file, std::string_view name,
+                                       int out_features, int in_features) {
   const std::string weight = std::string(name) + ".weight";
   const int64_t want[] = {out_features, in_features};
   FADELINK_ASSIGN_OR_RETURN(std::vector<int64_t> shape, CheckedShape(file, weight, want));
   std::vector<float> values;
   FADELINK_RETURN_IF_ERROR(file.ReadFloat(weight, shape, &values));
-  ConvWeights linear;
+  core::ConvWeights linear;
   linear.kernel = 1;
-  linear.weight = ConstMatrixMap(values.data(), shape[0], shape[1]);
+  linear.weight = core::ConstMatrixMap(values.data(), shape[0], shape[1]);
   FADELINK_RETURN_IF_ERROR(ReadVector(file, std::string(name) + ".bias", shape[0], &linear.bias));
   return linear;
 }
 
-StatusOr<LayerNormWeights> LoadLayerNorm(const SafetensorsFile& file, std::string_view name,
+StatusOr<LayerNormWeights> LoadLayerNorm(const core::SafetensorsFile& file, std::string_view name,
                                          int channels) {
   const std::string weight = std::string(name) + ".weight";
   const int64_t want[] = {channels};
@@ -95,20 +97,22 @@ StatusOr<LayerNormWeights> LoadLayerNorm(const SafetensorsFile& file, std::strin
   return ln;
 }
 
-StatusOr<BatchNormParams> LoadBatchNorm(const SafetensorsFile& file, std::string_view name,
-                                        float eps, int channels) {
+StatusOr<core::BatchNormParams> LoadBatchNorm(const core::SafetensorsFile& file,
+                                              std::string_view name, float eps, int channels) {
   const std::string prefix = std::string(name) + ".";
   const int64_t want[] = {channels};
-  FADELINK_ASSIGN_OR_RETURN(std::vector<int64_t> shape, CheckedShape(file, prefix + "weight", want));
-  BatchNormParams bn;
+  FADELINK_ASSIGN_OR_RETURN(std::vector<int64_t> shape,
+                            CheckedShape(file, prefix + "weight", want));
+  core::BatchNormParams bn;
   bn.eps = eps;
-  const std::pair<const char*, Eigen::VectorXf*> fields[] = {
-      {"weight", &bn.gamma}, {"bias", &bn.beta}, {"running_mean", &bn.mean},
-      {"running_var", &bn.var}};
+  const std::pair<const char*, Eigen::VectorXf*> fields[] = {{"weight", &bn.gamma},
+                                                             {"bias", &bn.beta},
+                                                             {"running_mean", &bn.mean},
+                                                             {"running_var", &bn.var}};
   for (const auto& [field, target] : fields) {
     FADELINK_RETURN_IF_ERROR(ReadVector(file, prefix + field, shape[0], target));
   }
   return bn;
 }
 
-}  // namespace fadelink::core
+}  // namespace fadelink::model

@@ -1,28 +1,28 @@
-#include "fadelink/core/fca.h"
+#include "fadelink/model/fca.h"
 
 #include <catch2/catch.hpp>
 #include <random>
 
 #include "model_golden.h"
 
-namespace fadelink::core {
+namespace fadelink::model {
 namespace {
 
-using testing::kGoldenTolerance;
-using testing::MaxRelativeError;
-using testing::OpenGolden;
-using testing::ReadGolden;
+using core::testing::kGoldenTolerance;
+using core::testing::MaxRelativeError;
+using core::testing::OpenGolden;
+using core::testing::ReadGolden;
 
-double GoldenError(const SafetensorsFile& file) {
+double GoldenError(const core::SafetensorsFile& file) {
   auto fca = Fca::Load(file, "", {.heads = 4});
   REQUIRE(fca.ok());
-  Tensor features = ReadGolden(file, "input.features");
-  const std::vector<int32_t> cells = testing::ReadInt32(file, "input.cells");
+  core::Tensor features = ReadGolden(file, "input.features");
+  const std::vector<int32_t> cells = core::testing::ReadInt32(file, "input.cells");
   REQUIRE(fca->Apply(cells, features.view()).ok());
   return MaxRelativeError(features, ReadGolden(file, "output.features"));
 }
 
-TEST_CASE("FCA matches PyTorch's MSDeformAttn reference", "[core][model]") {
+TEST_CASE("FCA matches PyTorch's MSDeformAttn reference", "[model]") {
   auto file = OpenGolden("fca.safetensors");
   auto fca = Fca::Load(*file, "", {.heads = 4});
   REQUIRE(fca.ok());
@@ -34,14 +34,14 @@ TEST_CASE("FCA matches PyTorch's MSDeformAttn reference", "[core][model]") {
   CHECK(err <= kGoldenTolerance);
 }
 
-TEST_CASE("FCA golden comparison detects perturbed weights, value bias included",
-          "[core][model]") {
+TEST_CASE("FCA golden comparison detects perturbed weights, value bias included", "[model]") {
   // The value bias only enters through the in-map bilinear mass: a wrong treatment of the
   // padding would show here too.
   for (const char* name : {"value_proj.weight", "value_proj.bias", "sampling_offsets.bias",
                            "attention_weights.weight", "output_proj.weight"}) {
-    const std::vector<uint8_t> bytes = testing::PerturbedCopy("fca.safetensors", name, 3, 1.1f);
-    auto file = SafetensorsFile::FromBuffer(bytes);
+    const std::vector<uint8_t> bytes =
+        core::testing::PerturbedCopy("fca.safetensors", name, 3, 1.1f);
+    auto file = core::SafetensorsFile::FromBuffer(bytes);
     REQUIRE(file.ok());
     const double err = GoldenError(**file);
     CAPTURE(name, err);
@@ -49,12 +49,12 @@ TEST_CASE("FCA golden comparison detects perturbed weights, value bias included"
   }
 }
 
-TEST_CASE("FCA leaves non-query cells untouched and validates cells", "[core][model]") {
+TEST_CASE("FCA leaves non-query cells untouched and validates cells", "[model]") {
   auto file = OpenGolden("fca.safetensors");
   auto fca = Fca::Load(*file, "", {.heads = 4});
   REQUIRE(fca.ok());
-  const Tensor original = ReadGolden(*file, "input.features");
-  Tensor features = original;
+  const core::Tensor original = ReadGolden(*file, "input.features");
+  core::Tensor features = original;
   const int32_t cells[] = {5, 77};
   REQUIRE(fca->Apply(cells, features.view()).ok());
   int changed = 0;
@@ -73,11 +73,11 @@ TEST_CASE("FCA leaves non-query cells untouched and validates cells", "[core][mo
   CHECK(fca->Apply(outside, features.view()).code() == StatusCode::kOutOfRange);
   const int32_t repeated[] = {3, 9, 3};
   CHECK(fca->Apply(repeated, features.view()).code() == StatusCode::kInvalidArgument);
-  Tensor wrong(16, 12, 20);
+  core::Tensor wrong(16, 12, 20);
   CHECK(fca->Apply(cells, wrong.view()).code() == StatusCode::kShapeMismatch);
 }
 
-TEST_CASE("FCA load checks heads against the shapes", "[core][model]") {
+TEST_CASE("FCA load checks heads against the shapes", "[model]") {
   auto file = OpenGolden("fca.safetensors");
   auto bad = Fca::Load(*file, "", {.heads = 3});
   REQUIRE_FALSE(bad.ok());
@@ -88,4 +88,4 @@ TEST_CASE("FCA load checks heads against the shapes", "[core][model]") {
 }
 
 }  // namespace
-}  // namespace fadelink::core
+}  // namespace fadelink::model

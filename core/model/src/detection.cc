@@ -2,7 +2,7 @@
 // packet math is inlined (as in ops.cc).
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 
-#include "fadelink/core/detection.h"
+#include "fadelink/model/detection.h"
 
 #include <algorithm>
 #include <cmath>
@@ -12,54 +12,8 @@
 
 #include "fadelink/core/ops.h"
 
-namespace fadelink::core {
+namespace fadelink::model {
 namespace {
-
-using Point = std::array<double, 2>;
-
-double Cross(const Point& a, const Point& b, const Point& p) {
-  return (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
-}
-
-double Area(std::span<const Point> poly) {
-  double twice = 0.0;
-  for (size_t i = 0; i < poly.size(); ++i) {
-    const Point& p = poly[i];
-    const Point& q = poly[(i + 1) % poly.size()];
-    twice += p[0] * q[1] - q[0] * p[1];
-  }
-  return std::fabs(twice) * 0.5;
-}
-
-// Sutherland-Hodgman: clips `subject` by each edge of the counter-clockwise convex `clip`.
-// Two rectangles give at most 8 vertices.
-int ClipConvex(std::span<const Point, 4> subject, std::span<const Point, 4> clip,
-               std::array<Point, 16>* out) {
-  std::array<Point, 16> buffer;
-  std::array<Point, 16>* in = &buffer;
-  std::copy(subject.begin(), subject.end(), in->begin());
-  int n_in = 4;
-  std::array<Point, 16>* cur = out;
-  for (int e = 0; e < 4 && n_in > 0; ++e) {
-    const Point& a = clip[e];
-    const Point& b = clip[(e + 1) % 4];
-    int n_out = 0;
-    for (int j = 0; j < n_in; ++j) {
-      const Point& p = (*in)[j];
-      const Point& q = (*in)[(j + 1) % n_in];
-      const double sp = Cross(a, b, p), sq = Cross(a, b, q);
-      if (sp >= 0) (*cur)[n_out++] = p;
-      if ((sp >= 0) != (sq >= 0)) {
-        const double t = sp / (sp - sq);
-        (*cur)[n_out++] = {p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])};
-      }
-    }
-    std::swap(in, cur);
-    n_in = n_out;
-  }
-  if (in != out) std::copy(in->begin(), in->begin() + n_in, out->begin());
-  return n_in;
-}
 
 // OpenCOOD's limit_period in float, in the reference's operation order.
 float LimitPeriod(float v, float offset, float period) {
@@ -69,49 +23,9 @@ float LimitPeriod(float v, float offset, float period) {
 
 }  // namespace
 
-std::array<Point, 4> BevCorners(const Box3d& box) {
-  const double c = std::cos(double{box.yaw}), s = std::sin(double{box.yaw});
-  const double hl = double{box.l} / 2, hw = double{box.w} / 2;
-  const double dx[4] = {hl, -hl, -hl, hl};
-  const double dy[4] = {hw, hw, -hw, -hw};
-  std::array<Point, 4> corners;
-  for (int i = 0; i < 4; ++i) {
-    corners[i] = {box.x + dx[i] * c - dy[i] * s, box.y + dx[i] * s + dy[i] * c};
-  }
-  return corners;
-}
-
-double RotatedBevIou(const Box3d& a, const Box3d& b) {
-  const std::array<Point, 4> pa = BevCorners(a), pb = BevCorners(b);
-  std::array<Point, 16> inter;
-  const int n = ClipConvex(pa, pb, &inter);
-  const double ia = n >= 3 ? Area(std::span<const Point>(inter.data(), n)) : 0.0;
-  const double uni = Area(pa) + Area(pb) - ia;
-  return uni > 0 ? ia / uni : 0.0;
-}
-
-std::vector<int> NmsRotated(std::span<const Box3d> boxes, double iou_threshold, int top) {
-  std::vector<int> order(boxes.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(),
-                   [&](int i, int j) { return boxes[i].score > boxes[j].score; });
-  if (top >= 0 && order.size() > static_cast<size_t>(top)) order.resize(top);
-  std::vector<int> keep;
-  std::vector<uint8_t> removed(order.size(), 0);
-  for (size_t i = 0; i < order.size(); ++i) {
-    if (removed[i]) continue;
-    keep.push_back(order[i]);
-    for (size_t j = i + 1; j < order.size(); ++j) {
-      if (!removed[j] && RotatedBevIou(boxes[order[i]], boxes[order[j]]) > iou_threshold) {
-        removed[j] = 1;
-      }
-    }
-  }
-  return keep;
-}
-
-StatusOr<DetectionHead> DetectionHead::Load(const SafetensorsFile& file, std::string_view prefix,
-                                            const BevGrid& grid, DetectionOptions options) {
+StatusOr<DetectionHead> DetectionHead::Load(const core::SafetensorsFile& file,
+                                            std::string_view prefix, const core::BevGrid& grid,
+                                            DetectionOptions options) {
   FADELINK_RETURN_IF_ERROR(grid.Validate());
   if (!(options.anchor_l > 0 && options.anchor_w > 0 && options.anchor_h > 0) ||
       !(options.score_threshold >= 0 && options.score_threshold < 1) ||
@@ -133,21 +47,20 @@ StatusOr<DetectionHead> DetectionHead::Load(const SafetensorsFile& file, std::st
   return head;
 }
 
-Status DetectionHead::Decode(ConstTensorView features, std::vector<Box3d>* candidates) {
+Status DetectionHead::Decode(core::ConstTensorView features, std::vector<core::Box3d>* candidates) {
   const int h = grid_.height(), w = grid_.width();
   if (features.channels() != channels() || features.height() != h || features.width() != w) {
     return Status(StatusCode::kShapeMismatch,
                   "detection head expects " + std::to_string(channels()) + " x " +
                       std::to_string(h) + " x " + std::to_string(w) + ", got " +
                       std::to_string(features.channels()) + " x " +
-                      std::to_string(features.height()) + " x " +
-                      std::to_string(features.width()));
+                      std::to_string(features.height()) + " x " + std::to_string(features.width()));
   }
   candidates->clear();
   const int a_count = anchors();
   const int64_t hw = features.shape().cells();
-  Conv1x1(features, cls_, &logits_);
-  SigmoidInPlace(logits_.data(), logits_.size());
+  core::Conv1x1(features, cls_, &logits_);
+  core::SigmoidInPlace(logits_.data(), logits_.size());
   // Candidates in OpenCOOD's (row, col, anchor) order; regression only where needed.
   cells_.clear();
   anchor_of_.clear();
@@ -159,7 +72,7 @@ Status DetectionHead::Decode(ConstTensorView features, std::vector<Box3d>* candi
       if (score > options_.score_threshold) {
         if (!any) cells_.push_back(static_cast<int32_t>(cell));
         any = true;
-        Box3d box;
+        core::Box3d box;
         box.score = score;
         candidates->push_back(box);
         anchor_of_.push_back(a);
@@ -168,8 +81,8 @@ Status DetectionHead::Decode(ConstTensorView features, std::vector<Box3d>* candi
     }
   }
   if (candidates->empty()) return OkStatus();
-  Conv1x1AtCells(features, cells_, reg_, &reg_at_);
-  if (has_direction()) Conv1x1AtCells(features, cells_, dir_, &dir_at_);
+  core::Conv1x1AtCells(features, cells_, reg_, &reg_at_);
+  if (has_direction()) core::Conv1x1AtCells(features, cells_, dir_, &dir_at_);
 
   const float la = options_.anchor_l, wa = options_.anchor_w, ha = options_.anchor_h;
   const float diag = std::sqrt(wa * wa + la * la);
@@ -194,7 +107,7 @@ Status DetectionHead::Decode(ConstTensorView features, std::vector<Box3d>* candi
     centre(cell % w, cell / w, &xa, &ya);
     float d[7];
     for (int i = 0; i < 7; ++i) d[i] = reg_at_(7 * a + i, col);
-    Box3d& box = (*candidates)[k];
+    core::Box3d& box = (*candidates)[k];
     box.x = d[0] * diag + xa;
     box.y = d[1] * diag + ya;
     box.z = d[2] * ha + options_.anchor_z;
@@ -206,19 +119,18 @@ Status DetectionHead::Decode(ConstTensorView features, std::vector<Box3d>* candi
       // torch.max picks the first of equal logits.
       const int bin = dir_at_(2 * a + 1, col) > dir_at_(2 * a, col) ? 1 : 0;
       const float rot = LimitPeriod(box.yaw - options_.dir_offset, 0.0f, pi);
-      box.yaw =
-          LimitPeriod(rot + options_.dir_offset + pi * static_cast<float>(bin), 0.5f, two_pi);
+      box.yaw = LimitPeriod(rot + options_.dir_offset + pi * static_cast<float>(bin), 0.5f, two_pi);
     }
   }
   return OkStatus();
 }
 
-Status DetectionHead::Detect(ConstTensorView features, std::vector<Box3d>* boxes) {
+Status DetectionHead::Detect(core::ConstTensorView features, std::vector<core::Box3d>* boxes) {
   FADELINK_RETURN_IF_ERROR(Decode(features, &candidates_));
-  const std::vector<int> keep = NmsRotated(candidates_, options_.nms_iou, options_.nms_top);
+  const std::vector<int> keep = core::NmsRotated(candidates_, options_.nms_iou, options_.nms_top);
   boxes->clear();
   for (int i : keep) boxes->push_back(candidates_[i]);
   return OkStatus();
 }
 
-}  // namespace fadelink::core
+}  // namespace fadelink::model

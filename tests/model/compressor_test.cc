@@ -1,129 +1,115 @@
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 
+#include <Eigen/LU>
+#include <catch2/catch.hpp>
 #include <random>
 #include <string>
 #include <vector>
 
-#include <Eigen/LU>
-#include <catch2/catch.hpp>
-
 #include "reference_ops.h"
 
-namespace fadelink::core {
+namespace fadelink::model {
 namespace {
 
 using Catch::Matchers::Contains;
-using testing::MaxError;
-using testing::RandomBatchNorm;
-using testing::RandomConv;
-using testing::RandomTensor;
-using testing::ReferenceBatchNorm;
-using testing::ReferenceConv;
+using core::testing::MaxError;
+using core::testing::RandomBatchNorm;
+using core::testing::RandomConv;
+using core::testing::RandomTensor;
+using core::testing::ReferenceBatchNorm;
+using core::testing::ReferenceConv;
 
 // Rows = cells: [HW, C] from a C x H x W map.
-RowMatrixXf CellsOf(const Tensor& t) { return t.matrix().transpose(); }
+core::RowMatrixXf CellsOf(const core::Tensor& t) { return t.matrix().transpose(); }
 
 std::unique_ptr<LinearCompressor> RandomLinear(int c, int c_small, std::mt19937& rng) {
-  const ConvWeights enc = RandomConv(c_small, c, 1, true, rng);
-  const ConvWeights dec = RandomConv(c, c_small, 1, true, rng);
+  const core::ConvWeights enc = RandomConv(c_small, c, 1, true, rng);
+  const core::ConvWeights dec = RandomConv(c, c_small, 1, true, rng);
   auto linear = LinearCompressor::FromWeights(enc.weight, enc.bias, dec.weight, dec.bias);
   REQUIRE(linear.ok());
   return std::move(linear).value();
 }
 
-TEST_CASE("IdentityCompressor copies cells and maps", "[core][compressor]") {
-  std::mt19937 rng(1);
-  const Tensor map = RandomTensor({6, 3, 4}, rng);
-  IdentityCompressor identity(6);
-  CHECK(identity.is_pointwise());
-  CHECK(identity.out_channels() == 6);
-  Tensor out;
-  identity.CompressMap(map, &out);
-  CHECK(MaxError(out, map) == 0.0);
-  RowMatrixXf cells = CellsOf(map), back;
-  identity.DecompressCells(cells, &back);
-  CHECK(back == cells);
-}
-
 TEST_CASE("LinearCompressor: exact round trip when the decoder inverts the encoder",
-          "[core][compressor]") {
+          "[model][compressor]") {
   std::mt19937 rng(2);
   const int c = 8;
   // A well-conditioned encoder: identity plus a small perturbation, and its exact inverse.
-  RowMatrixXf enc = RowMatrixXf::Identity(c, c) + 0.1f * RandomConv(c, c, 1, false, rng).weight;
+  core::RowMatrixXf enc =
+      core::RowMatrixXf::Identity(c, c) + 0.1f * RandomConv(c, c, 1, false, rng).weight;
   Eigen::VectorXf enc_b = RandomConv(c, c, 1, true, rng).bias;
-  const RowMatrixXf dec = enc.cast<double>().inverse().cast<float>();
+  const core::RowMatrixXf dec = enc.cast<double>().inverse().cast<float>();
   const Eigen::VectorXf dec_b = -(dec * enc_b);
   auto linear = LinearCompressor::FromWeights(enc, enc_b, dec, dec_b);
   REQUIRE(linear.ok());
-  const Tensor map = RandomTensor({c, 5, 7}, rng);
-  Tensor small, back;
+  const core::Tensor map = RandomTensor({c, 5, 7}, rng);
+  core::Tensor small, back;
   (*linear)->CompressMap(map, &small);
   (*linear)->DecompressMap(small, &back);
   CHECK(MaxError(back, map) < 1e-5);
 }
 
 TEST_CASE("LinearCompressor: cell and map paths agree with the 1x1 conv reference",
-          "[core][compressor]") {
+          "[model][compressor]") {
   std::mt19937 rng(3);
   const auto linear = RandomLinear(12, 4, rng);
   CHECK(linear->in_channels() == 12);
   CHECK(linear->out_channels() == 4);
   CHECK(linear->is_pointwise());
-  const Tensor map = RandomTensor({12, 5, 6}, rng);
+  const core::Tensor map = RandomTensor({12, 5, 6}, rng);
 
-  Tensor small_map;
+  core::Tensor small_map;
   linear->CompressMap(map, &small_map);
-  REQUIRE(small_map.shape() == Shape3{4, 5, 6});
+  REQUIRE(small_map.shape() == core::Shape3{4, 5, 6});
   CHECK(MaxError(small_map, ReferenceConv(map, linear->encoder(), 1)) < 1e-5);
 
-  RowMatrixXf small_cells;
+  core::RowMatrixXf small_cells;
   linear->CompressCells(CellsOf(map), &small_cells);
   REQUIRE(small_cells.rows() == 30);
   REQUIRE(small_cells.cols() == 4);
-  const RowMatrixXf map_cells = CellsOf(small_map);
+  const core::RowMatrixXf map_cells = CellsOf(small_map);
   CHECK(MaxError(small_cells.data(), map_cells.data(), small_cells.size()) < 1e-5);
 
   // A subset of gathered cells (as the codec sends) gives the same rows.
-  const RowMatrixXf some = CellsOf(map).middleRows(7, 3);
-  RowMatrixXf some_small;
+  const core::RowMatrixXf some = CellsOf(map).middleRows(7, 3);
+  core::RowMatrixXf some_small;
   linear->CompressCells(some, &some_small);
-  const RowMatrixXf expected_rows = map_cells.middleRows(7, 3);
+  const core::RowMatrixXf expected_rows = map_cells.middleRows(7, 3);
   CHECK(MaxError(some_small.data(), expected_rows.data(), some_small.size()) < 1e-5);
 
-  Tensor back_map;
+  core::Tensor back_map;
   linear->DecompressMap(small_map, &back_map);
-  REQUIRE(back_map.shape() == Shape3{12, 5, 6});
+  REQUIRE(back_map.shape() == core::Shape3{12, 5, 6});
   CHECK(MaxError(back_map, ReferenceConv(small_map, linear->decoder(), 1)) < 1e-5);
-  RowMatrixXf back_cells;
+  core::RowMatrixXf back_cells;
   linear->DecompressCells(small_cells, &back_cells);
-  const RowMatrixXf back_map_cells = CellsOf(back_map);
+  const core::RowMatrixXf back_map_cells = CellsOf(back_map);
   CHECK(MaxError(back_cells.data(), back_map_cells.data(), back_cells.size()) < 1e-5);
 }
 
-TEST_CASE("LinearCompressor::FromWeights rejects inconsistent shapes", "[core][compressor]") {
-  const RowMatrixXf enc = RowMatrixXf::Ones(4, 12);
-  CHECK(LinearCompressor::FromWeights(enc, Eigen::VectorXf(4), RowMatrixXf::Ones(12, 5),
+TEST_CASE("LinearCompressor::FromWeights rejects inconsistent shapes", "[model][compressor]") {
+  const core::RowMatrixXf enc = core::RowMatrixXf::Ones(4, 12);
+  CHECK(LinearCompressor::FromWeights(enc, Eigen::VectorXf(4), core::RowMatrixXf::Ones(12, 5),
                                       Eigen::VectorXf(12))
             .status()
             .code() == StatusCode::kShapeMismatch);
-  CHECK(LinearCompressor::FromWeights(enc, Eigen::VectorXf(3), RowMatrixXf::Ones(12, 4),
+  CHECK(LinearCompressor::FromWeights(enc, Eigen::VectorXf(3), core::RowMatrixXf::Ones(12, 4),
                                       Eigen::VectorXf(12))
             .status()
             .code() == StatusCode::kShapeMismatch);
-  CHECK(LinearCompressor::FromWeights(RowMatrixXf(), Eigen::VectorXf(), RowMatrixXf(),
+  CHECK(LinearCompressor::FromWeights(core::RowMatrixXf(), Eigen::VectorXf(), core::RowMatrixXf(),
                                       Eigen::VectorXf())
             .status()
             .code() == StatusCode::kShapeMismatch);
   // Biases may be absent.
-  CHECK(LinearCompressor::FromWeights(enc, Eigen::VectorXf(), RowMatrixXf::Ones(12, 4),
+  CHECK(LinearCompressor::FromWeights(enc, Eigen::VectorXf(), core::RowMatrixXf::Ones(12, 4),
                                       Eigen::VectorXf())
             .ok());
 }
 
 struct NaiveLayers {
-  ConvWeights enc, dec0, dec1;
-  BatchNormParams enc_bn, dec0_bn, dec1_bn;
+  core::ConvWeights enc, dec0, dec1;
+  core::BatchNormParams enc_bn, dec0_bn, dec1_bn;
 };
 
 NaiveLayers RandomNaive(int c, int c_small, std::mt19937& rng) {
@@ -137,7 +123,7 @@ NaiveLayers RandomNaive(int c, int c_small, std::mt19937& rng) {
   return l;
 }
 
-TEST_CASE("NaiveCompressor equals explicit conv + BN + ReLU", "[core][compressor]") {
+TEST_CASE("NaiveCompressor equals explicit conv + BN + ReLU", "[model][compressor]") {
   std::mt19937 rng(4);
   const NaiveLayers l = RandomNaive(8, 2, rng);
   auto naive = NaiveCompressor::FromLayers(l.enc, l.enc_bn, l.dec0, l.dec0_bn, l.dec1, l.dec1_bn);
@@ -145,19 +131,19 @@ TEST_CASE("NaiveCompressor equals explicit conv + BN + ReLU", "[core][compressor
   CHECK_FALSE((*naive)->is_pointwise());
   CHECK((*naive)->in_channels() == 8);
   CHECK((*naive)->out_channels() == 2);
-  const Tensor map = RandomTensor({8, 6, 9}, rng);
+  const core::Tensor map = RandomTensor({8, 6, 9}, rng);
 
-  Tensor expected_small = ReferenceConv(map, l.enc, 1);
+  core::Tensor expected_small = ReferenceConv(map, l.enc, 1);
   ReferenceBatchNorm(l.enc_bn, true, &expected_small);
-  Tensor small;
+  core::Tensor small;
   (*naive)->CompressMap(map, &small);
   CHECK(MaxError(small, expected_small) < 1e-5);
 
-  Tensor expected_back = ReferenceConv(expected_small, l.dec0, 1);
+  core::Tensor expected_back = ReferenceConv(expected_small, l.dec0, 1);
   ReferenceBatchNorm(l.dec0_bn, true, &expected_back);
   expected_back = ReferenceConv(expected_back, l.dec1, 1);
   ReferenceBatchNorm(l.dec1_bn, true, &expected_back);
-  Tensor back;
+  core::Tensor back;
   (*naive)->DecompressMap(expected_small, &back);
   CHECK(MaxError(back, expected_back) < 1e-5);
 
@@ -171,7 +157,7 @@ TEST_CASE("NaiveCompressor equals explicit conv + BN + ReLU", "[core][compressor
 }
 
 // Writes conv + BN tensors under PyTorch's state_dict names.
-void AddConv(SafetensorsWriter* w, const std::string& name, const ConvWeights& conv) {
+void AddConv(core::SafetensorsWriter* w, const std::string& name, const core::ConvWeights& conv) {
   const int64_t k = conv.kernel;
   REQUIRE(w->AddFloat(name + ".weight", {conv.out_channels(), conv.in_channels(), k, k},
                       std::span<const float>(conv.weight.data(), conv.weight.size()))
@@ -180,22 +166,24 @@ void AddConv(SafetensorsWriter* w, const std::string& name, const ConvWeights& c
                       std::span<const float>(conv.bias.data(), conv.bias.size()))
               .ok());
 }
-void AddBatchNorm(SafetensorsWriter* w, const std::string& name, const BatchNormParams& bn) {
+void AddBatchNorm(core::SafetensorsWriter* w, const std::string& name,
+                  const core::BatchNormParams& bn) {
   const int64_t n = bn.gamma.size();
-  const std::pair<const char*, const Eigen::VectorXf*> fields[] = {
-      {".weight", &bn.gamma}, {".bias", &bn.beta}, {".running_mean", &bn.mean},
-      {".running_var", &bn.var}};
+  const std::pair<const char*, const Eigen::VectorXf*> fields[] = {{".weight", &bn.gamma},
+                                                                   {".bias", &bn.beta},
+                                                                   {".running_mean", &bn.mean},
+                                                                   {".running_var", &bn.var}};
   for (const auto& [suffix, v] : fields) {
     REQUIRE(w->AddFloat(name + suffix, {n}, std::span<const float>(v->data(), n)).ok());
   }
   const int64_t tracked = 7;
-  REQUIRE(w->Add(name + ".num_batches_tracked", DType::kI64, {},
+  REQUIRE(w->Add(name + ".num_batches_tracked", core::DType::kI64, {},
                  std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(&tracked), 8))
               .ok());
 }
 
-SafetensorsWriter NaiveFile(const NaiveLayers& l, const std::string& prefix) {
-  SafetensorsWriter w;
+core::SafetensorsWriter NaiveFile(const NaiveLayers& l, const std::string& prefix) {
+  core::SafetensorsWriter w;
   AddConv(&w, prefix + "encoder.0", l.enc);
   AddBatchNorm(&w, prefix + "encoder.1", l.enc_bn);
   AddConv(&w, prefix + "decoder.0", l.dec0);
@@ -205,30 +193,30 @@ SafetensorsWriter NaiveFile(const NaiveLayers& l, const std::string& prefix) {
   return w;
 }
 
-StatusOr<std::unique_ptr<ChannelCompressor>> LoadFrom(const std::vector<uint8_t>& bytes,
-                                                      std::string_view prefix) {
-  auto file = SafetensorsFile::FromBuffer(bytes);
+StatusOr<std::unique_ptr<core::ChannelCompressor>> LoadFrom(const std::vector<uint8_t>& bytes,
+                                                            std::string_view prefix) {
+  auto file = core::SafetensorsFile::FromBuffer(bytes);
   REQUIRE(file.ok());
   return LoadCompressor(**file, prefix);
 }
 
-TEST_CASE("LoadCompressor reads the linear layout by state_dict names", "[core][compressor]") {
+TEST_CASE("LoadCompressor reads the linear layout by state_dict names", "[model][compressor]") {
   std::mt19937 rng(5);
-  const ConvWeights enc = RandomConv(4, 12, 1, true, rng);
-  const ConvWeights dec = RandomConv(12, 4, 1, true, rng);
-  SafetensorsWriter w;
+  const core::ConvWeights enc = RandomConv(4, 12, 1, true, rng);
+  const core::ConvWeights dec = RandomConv(12, 4, 1, true, rng);
+  core::SafetensorsWriter w;
   AddConv(&w, "fusion.compressor.encoder", enc);
   AddConv(&w, "fusion.compressor.decoder", dec);
   const std::vector<uint8_t> bytes = w.Serialize();
 
   auto loaded = LoadFrom(bytes, "fusion.compressor.");
   REQUIRE(loaded.ok());
-  const ChannelCompressor& c = **loaded;
+  const core::ChannelCompressor& c = **loaded;
   CHECK(c.is_pointwise());
   CHECK(c.in_channels() == 12);
   CHECK(c.out_channels() == 4);
-  const Tensor map = RandomTensor({12, 3, 5}, rng);
-  Tensor small, back;
+  const core::Tensor map = RandomTensor({12, 3, 5}, rng);
+  core::Tensor small, back;
   c.CompressMap(map, &small);
   CHECK(MaxError(small, ReferenceConv(map, enc, 1)) < 1e-5);
   c.DecompressMap(small, &back);
@@ -239,16 +227,16 @@ TEST_CASE("LoadCompressor reads the linear layout by state_dict names", "[core][
   CHECK_THAT(wrong_prefix.message(), Contains("compressor.encoder.weight"));
 }
 
-TEST_CASE("LoadCompressor reads the naive layout and folds its BatchNorms", "[core][compressor]") {
+TEST_CASE("LoadCompressor reads the naive layout and folds its BatchNorms", "[model][compressor]") {
   std::mt19937 rng(6);
   const NaiveLayers l = RandomNaive(6, 3, rng);
   auto loaded = LoadFrom(NaiveFile(l, "").Serialize(), "");
   REQUIRE(loaded.ok());
   CHECK_FALSE((*loaded)->is_pointwise());
-  const Tensor map = RandomTensor({6, 4, 5}, rng);
-  Tensor expected = ReferenceConv(map, l.enc, 1);
+  const core::Tensor map = RandomTensor({6, 4, 5}, rng);
+  core::Tensor expected = ReferenceConv(map, l.enc, 1);
   ReferenceBatchNorm(l.enc_bn, true, &expected);
-  Tensor small;
+  core::Tensor small;
   (*loaded)->CompressMap(map, &small);
   CHECK(MaxError(small, expected) < 1e-5);
 }
@@ -256,10 +244,10 @@ TEST_CASE("LoadCompressor reads the naive layout and folds its BatchNorms", "[co
 // Rebuilds a file without `drop`, or with `reshape` given a wrong shape.
 std::vector<uint8_t> Edited(const std::vector<uint8_t>& bytes, const std::string& drop,
                             const std::string& reshape) {
-  auto file = SafetensorsFile::FromBuffer(bytes);
+  auto file = core::SafetensorsFile::FromBuffer(bytes);
   REQUIRE(file.ok());
-  SafetensorsWriter w;
-  for (const TensorInfo& t : (*file)->tensors()) {
+  core::SafetensorsWriter w;
+  for (const core::TensorInfo& t : (*file)->tensors()) {
     if (t.name == drop) continue;
     std::vector<int64_t> shape = t.shape;
     std::span<const uint8_t> data = t.bytes;
@@ -272,7 +260,7 @@ std::vector<uint8_t> Edited(const std::vector<uint8_t>& bytes, const std::string
   return w.Serialize();
 }
 
-TEST_CASE("LoadCompressor errors name the tensor", "[core][compressor]") {
+TEST_CASE("LoadCompressor errors name the tensor", "[model][compressor]") {
   std::mt19937 rng(7);
   const std::vector<uint8_t> naive = NaiveFile(RandomNaive(4, 2, rng), "m.").Serialize();
   REQUIRE(LoadFrom(naive, "m.").ok());
@@ -294,17 +282,17 @@ TEST_CASE("LoadCompressor errors name the tensor", "[core][compressor]") {
   }
 
   std::mt19937 rng2(8);
-  SafetensorsWriter w;
+  core::SafetensorsWriter w;
   AddConv(&w, "encoder", RandomConv(4, 12, 1, true, rng2));
   AddConv(&w, "decoder", RandomConv(12, 4, 3, true, rng2));  // a 3x3 decoder is not linear
   const Status wrong_kernel = LoadFrom(w.Serialize(), "").status();
   CHECK(wrong_kernel.code() == StatusCode::kShapeMismatch);
   CHECK_THAT(wrong_kernel.message(), Contains("'decoder.weight'"));
 
-  const Status nothing = LoadFrom(SafetensorsWriter().Serialize(), "x.").status();
+  const Status nothing = LoadFrom(core::SafetensorsWriter().Serialize(), "x.").status();
   CHECK(nothing.code() == StatusCode::kNotFound);
   CHECK_THAT(nothing.message(), Contains("x.encoder.0.weight"));
 }
 
 }  // namespace
-}  // namespace fadelink::core
+}  // namespace fadelink::model

@@ -1,11 +1,11 @@
-#include "fadelink/core/evaluation.h"
+#include "fadelink/model/evaluation.h"
 
 #include <algorithm>
 #include <cmath>
 #include <numeric>
 #include <string>
 
-namespace fadelink::core {
+namespace fadelink::model {
 
 ApEvaluator::ApEvaluator(std::vector<double> iou_thresholds, int score_bins)
     : thresholds_(std::move(iou_thresholds)),
@@ -17,7 +17,8 @@ ApEvaluator::ApEvaluator(std::vector<double> iou_thresholds, int score_bins)
   } else {
     // Zero-filled now: the evaluator's resident memory does not change during the run.
     bin_count_.assign(static_cast<size_t>(score_bins_), 0);
-    bin_true_pos_.assign(thresholds_.size(), std::vector<uint32_t>(static_cast<size_t>(score_bins_), 0));
+    bin_true_pos_.assign(thresholds_.size(),
+                         std::vector<uint32_t>(static_cast<size_t>(score_bins_), 0));
   }
 }
 
@@ -32,7 +33,8 @@ void ApEvaluator::Reset() {
   std::fill(marked_matched_.begin(), marked_matched_.end(), 0);
 }
 
-void ApEvaluator::AddFrame(std::span<const Box3d> detections, std::span<const Box3d> ground_truth,
+void ApEvaluator::AddFrame(std::span<const core::Box3d> detections,
+                           std::span<const core::Box3d> ground_truth,
                            std::span<const uint8_t> marked) {
   FADELINK_CHECK(marked.empty() || marked.size() == ground_truth.size(),
                  "marked must be empty or have one flag per ground-truth box");
@@ -40,15 +42,14 @@ void ApEvaluator::AddFrame(std::span<const Box3d> detections, std::span<const Bo
   for (uint8_t m : marked) marked_count_ += m ? 1 : 0;
   std::vector<int> order(detections.size());
   std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](int i, int j) {
-    return detections[i].score > detections[j].score;
-  });
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int i, int j) { return detections[i].score > detections[j].score; });
   // IoUs do not depend on the threshold: compute the det x GT table once.
   const size_t g = ground_truth.size();
   std::vector<double> iou(order.size() * g);
   for (size_t r = 0; r < order.size(); ++r) {
     for (size_t k = 0; k < g; ++k) {
-      iou[r * g + k] = RotatedBevIou(detections[order[r]], ground_truth[k]);
+      iou[r * g + k] = core::RotatedBevIou(detections[order[r]], ground_truth[k]);
     }
   }
   std::vector<size_t> bins;
@@ -73,8 +74,10 @@ void ApEvaluator::AddFrame(std::span<const Box3d> detections, std::span<const Bo
         taken[best] = 1;
         if (!marked.empty() && marked[best]) ++marked_matched_[t];
       }
-      if (score_bins_ > 0) bin_true_pos_[t][bins[r]] += tp ? 1 : 0;
-      else true_pos_[t].push_back(tp ? 1 : 0);
+      if (score_bins_ > 0)
+        bin_true_pos_[t][bins[r]] += tp ? 1 : 0;
+      else
+        true_pos_[t].push_back(tp ? 1 : 0);
     }
   }
   if (score_bins_ == 0) {
@@ -93,7 +96,8 @@ double ApEvaluator::BinnedAveragePrecision(size_t i) const {
   double ap = 0.0, best_precision = 0.0;
   for (size_t b = 0; b < bin_count_.size(); ++b) {
     if (bin_count_[b] == 0) continue;
-    best_precision = std::max(best_precision, static_cast<double>(tp_above) / static_cast<double>(n_above));
+    best_precision =
+        std::max(best_precision, static_cast<double>(tp_above) / static_cast<double>(n_above));
     ap += static_cast<double>(tp[b]) / static_cast<double>(gt_count_) * best_precision;
     tp_above -= tp[b];
     n_above -= bin_count_[b];
@@ -113,7 +117,10 @@ double ApEvaluator::AveragePrecision(size_t i) const {
   std::vector<double> mrec{0.0}, mpre{0.0};
   int64_t tp = 0, fp = 0;
   for (int k : order) {
-    if (true_pos_[i][k]) ++tp; else ++fp;
+    if (true_pos_[i][k])
+      ++tp;
+    else
+      ++fp;
     mrec.push_back(static_cast<double>(tp) / static_cast<double>(gt_count_));
     mpre.push_back(static_cast<double>(tp) / static_cast<double>(fp + tp));
   }
@@ -141,4 +148,4 @@ StatusOr<double> ApEvaluator::AveragePrecisionAt(double iou_threshold) const {
                 "AP at IoU " + std::to_string(iou_threshold) + " was not configured");
 }
 
-}  // namespace fadelink::core
+}  // namespace fadelink::model

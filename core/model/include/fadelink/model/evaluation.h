@@ -22,10 +22,10 @@
 #include <span>
 #include <vector>
 
-#include "fadelink/core/detection.h"
 #include "fadelink/core/status.h"
+#include "fadelink/model/detection.h"
 
-namespace fadelink::core {
+namespace fadelink::model {
 
 class ApEvaluator {
  public:
@@ -36,7 +36,7 @@ class ApEvaluator {
   // `marked` (empty, or one flag per ground-truth box) picks a subset of the targets - the
   // agents mark those the ego's own sensor does not see - whose recall MarkedRecall reports:
   // the share of marked targets that some detection (any score) matched as a TP.
-  void AddFrame(std::span<const Box3d> detections, std::span<const Box3d> ground_truth,
+  void AddFrame(std::span<const core::Box3d> detections, std::span<const core::Box3d> ground_truth,
                 std::span<const uint8_t> marked = {});
 
   const std::vector<double>& thresholds() const { return thresholds_; }
@@ -71,4 +71,4 @@ class ApEvaluator {
   std::vector<int64_t> marked_matched_;  // per threshold
 };
 
-}  // namespace fadelink::core
+}  // namespace fadelink::model

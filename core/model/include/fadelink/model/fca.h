@@ -31,9 +31,9 @@
 #include "fadelink/core/safetensors.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
-#include "fadelink/core/weights.h"
+#include "fadelink/model/weights.h"
 
-namespace fadelink::core {
+namespace fadelink::model {
 
 struct FcaOptions {
   int heads = 8;
@@ -45,7 +45,7 @@ class Fca {
 
   // kNotFound / kShapeMismatch naming the tensor; kInvalidArgument when heads does not divide
   // C or heads * points.
-  static StatusOr<Fca> Load(const SafetensorsFile& file, std::string_view prefix = "",
+  static StatusOr<Fca> Load(const core::SafetensorsFile& file, std::string_view prefix = "",
                             Options options = {});
 
   int channels() const { return value_proj_.out_channels(); }
@@ -55,17 +55,17 @@ class Fca {
   // Adds the attention output into `features` at `cells` (flat y * W + x). Errors:
   // kShapeMismatch when C differs from the weights', kOutOfRange for a cell outside the map,
   // kInvalidArgument for a repeated cell. Keeps scratch: one Fca per thread.
-  Status Apply(std::span<const int32_t> cells, TensorView features);
+  Status Apply(std::span<const int32_t> cells, core::TensorView features);
 
  private:
-  ConvWeights value_proj_, sampling_offsets_, attention_weights_, output_proj_;
+  core::ConvWeights value_proj_, sampling_offsets_, attention_weights_, output_proj_;
   int heads_ = 0;
   int points_ = 0;
   // Scratch, reused across calls.
-  RowMatrixXf queries_, offsets_, attention_, mix_, head_out_, result_;
+  core::RowMatrixXf queries_, offsets_, attention_, mix_, head_out_, result_;
   Eigen::MatrixXf weight_sum_;  // [n, heads]
   std::vector<float> sample_;
   std::vector<uint8_t> seen_;
 };
 
-}  // namespace fadelink::core
+}  // namespace fadelink::model

@@ -1,0 +1,10 @@
+fadelink_add_layer(model SHARED
+  src/weights.cc
+  src/compressor.cc
+  src/confidence.cc
+  src/fca.cc
+  src/fusion.cc
+  src/detection.cc
+  src/evaluation.cc
+)
+target_link_libraries(fadelink_model PUBLIC fadelink::core)

@@ -1,0 +1,166 @@
+#include "fadelink/model/compressor.h"
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "fadelink/model/weights.h"
+
+namespace fadelink::model {
+namespace {
+
+constexpr float kNaiveBatchNormEps = 1e-3f;  // naive_compress.py: BatchNorm2d(..., eps=1e-3)
+
+Status ShapeError(std::string_view what, int64_t got, int64_t want) {
+  return Status(StatusCode::kShapeMismatch, std::string(what) + " has " + std::to_string(got) +
+                                                " entries, expected " + std::to_string(want));
+}
+
+// Checks the size of a bias that may be absent (empty).
+Status CheckBias(std::string_view what, const Eigen::VectorXf& bias, int64_t want) {
+  if (bias.size() != 0 && bias.size() != want) return ShapeError(what, bias.size(), want);
+  return OkStatus();
+}
+
+Status CheckBatchNorm(std::string_view what, const core::BatchNormParams& bn, int64_t want) {
+  for (const Eigen::VectorXf* v : {&bn.gamma, &bn.beta, &bn.mean, &bn.var}) {
+    if (v->size() != want) return ShapeError(what, v->size(), want);
+  }
+  return OkStatus();
+}
+
+void ApplyRows(const Eigen::Ref<const core::RowMatrixXf>& in, const core::ConvWeights& w,
+               core::RowMatrixXf* out) {
+  core::Linear(in, w.weight, w.bias, out);
+}
+
+void ConvRelu(core::ConstTensorView in, const core::ConvWeights& w, core::Tensor* out) {
+  core::Conv3x3(in, w, 1, out);
+  core::ReluInPlace(out->data(), out->size());
+}
+
+}  // namespace
+
+// ---- LinearCompressor
+
+StatusOr<std::unique_ptr<LinearCompressor>> LinearCompressor::FromWeights(core::RowMatrixXf enc_w,
+                                                                          Eigen::VectorXf enc_b,
+                                                                          core::RowMatrixXf dec_w,
+                                                                          Eigen::VectorXf dec_b) {
+  const int64_t c = enc_w.cols(), c_small = enc_w.rows();
+  if (c == 0 || c_small == 0) {
+    return Status(StatusCode::kShapeMismatch, "linear compressor: empty encoder weight");
+  }
+  if (dec_w.rows() != c || dec_w.cols() != c_small) {
+    return Status(StatusCode::kShapeMismatch,
+                  "linear compressor: decoder weight is [" + std::to_string(dec_w.rows()) + ", " +
+                      std::to_string(dec_w.cols()) + "], expected [" + std::to_string(c) + ", " +
+                      std::to_string(c_small) + "]");
+  }
+  FADELINK_RETURN_IF_ERROR(CheckBias("linear compressor: encoder bias", enc_b, c_small));
+  FADELINK_RETURN_IF_ERROR(CheckBias("linear compressor: decoder bias", dec_b, c));
+  core::ConvWeights encoder{std::move(enc_w), std::move(enc_b), 1};
+  core::ConvWeights decoder{std::move(dec_w), std::move(dec_b), 1};
+  return std::unique_ptr<LinearCompressor>(
+      new LinearCompressor(std::move(encoder), std::move(decoder)));
+}
+
+void LinearCompressor::CompressCells(const Eigen::Ref<const core::RowMatrixXf>& in,
+                                     core::RowMatrixXf* out) const {
+  ApplyRows(in, encoder_, out);
+}
+
+void LinearCompressor::DecompressCells(const Eigen::Ref<const core::RowMatrixXf>& in,
+                                       core::RowMatrixXf* out) const {
+  ApplyRows(in, decoder_, out);
+}
+
+void LinearCompressor::CompressMap(core::ConstTensorView in, core::Tensor* out) const {
+  core::Conv1x1(in, encoder_, out);
+}
+
+void LinearCompressor::DecompressMap(core::ConstTensorView in, core::Tensor* out) const {
+  core::Conv1x1(in, decoder_, out);
+}
+
+// ---- NaiveCompressor
+
+StatusOr<std::unique_ptr<NaiveCompressor>> NaiveCompressor::FromLayers(
+    const core::ConvWeights& encoder, const core::BatchNormParams& encoder_bn,
+    const core::ConvWeights& decoder0, const core::BatchNormParams& decoder0_bn,
+    const core::ConvWeights& decoder1, const core::BatchNormParams& decoder1_bn) {
+  const core::ConvWeights* convs[] = {&encoder, &decoder0, &decoder1};
+  const char* names[] = {"encoder", "decoder0", "decoder1"};
+  for (int i = 0; i < 3; ++i) {
+    if (convs[i]->kernel != 3 || convs[i]->weight.rows() == 0 || convs[i]->weight.cols() % 9 != 0 ||
+        convs[i]->weight.cols() == 0) {
+      return Status(StatusCode::kShapeMismatch,
+                    std::string("naive compressor: ") + names[i] + " is not a 3x3 conv");
+    }
+    FADELINK_RETURN_IF_ERROR(CheckBias(std::string("naive compressor: ") + names[i] + " bias",
+                                       convs[i]->bias, convs[i]->out_channels()));
+  }
+  const int c = encoder.in_channels(), c_small = encoder.out_channels();
+  if (decoder0.in_channels() != c_small || decoder0.out_channels() != c ||
+      decoder1.in_channels() != c || decoder1.out_channels() != c) {
+    return Status(StatusCode::kShapeMismatch,
+                  "naive compressor: layers do not chain C=" + std::to_string(c) +
+                      " -> C'=" + std::to_string(c_small) + " -> C -> C");
+  }
+  FADELINK_RETURN_IF_ERROR(CheckBatchNorm("naive compressor: encoder BN", encoder_bn, c_small));
+  FADELINK_RETURN_IF_ERROR(CheckBatchNorm("naive compressor: decoder0 BN", decoder0_bn, c));
+  FADELINK_RETURN_IF_ERROR(CheckBatchNorm("naive compressor: decoder1 BN", decoder1_bn, c));
+  return std::unique_ptr<NaiveCompressor>(new NaiveCompressor(
+      core::FoldBatchNorm(encoder, encoder_bn), core::FoldBatchNorm(decoder0, decoder0_bn),
+      core::FoldBatchNorm(decoder1, decoder1_bn)));
+}
+
+void NaiveCompressor::CompressMap(core::ConstTensorView in, core::Tensor* out) const {
+  ConvRelu(in, encoder_, out);
+}
+
+void NaiveCompressor::DecompressMap(core::ConstTensorView in, core::Tensor* out) const {
+  thread_local core::Tensor hidden;
+  ConvRelu(in, decoder0_, &hidden);
+  ConvRelu(hidden, decoder1_, out);
+}
+
+// ---- loading
+
+StatusOr<std::unique_ptr<core::ChannelCompressor>> LoadCompressor(const core::SafetensorsFile& file,
+                                                                  std::string_view prefix) {
+  const std::string p(prefix);
+  if (file.Find(p + "encoder.weight") != nullptr) {
+    FADELINK_ASSIGN_OR_RETURN(core::ConvWeights encoder, LoadConv(file, p + "encoder", 1));
+    FADELINK_ASSIGN_OR_RETURN(
+        core::ConvWeights decoder,
+        LoadConv(file, p + "decoder", 1, encoder.in_channels(), encoder.out_channels()));
+    FADELINK_ASSIGN_OR_RETURN(
+        std::unique_ptr<LinearCompressor> linear,
+        LinearCompressor::FromWeights(std::move(encoder.weight), std::move(encoder.bias),
+                                      std::move(decoder.weight), std::move(decoder.bias)));
+    return std::unique_ptr<core::ChannelCompressor>(std::move(linear));
+  }
+  if (file.Find(p + "encoder.0.weight") != nullptr) {
+    FADELINK_ASSIGN_OR_RETURN(core::ConvWeights encoder, LoadConv(file, p + "encoder.0", 3));
+    const int c = encoder.in_channels(), c_small = encoder.out_channels();
+    FADELINK_ASSIGN_OR_RETURN(core::BatchNormParams encoder_bn,
+                              LoadBatchNorm(file, p + "encoder.1", kNaiveBatchNormEps, c_small));
+    FADELINK_ASSIGN_OR_RETURN(core::ConvWeights decoder0,
+                              LoadConv(file, p + "decoder.0", 3, c, c_small));
+    FADELINK_ASSIGN_OR_RETURN(core::BatchNormParams decoder0_bn,
+                              LoadBatchNorm(file, p + "decoder.1", kNaiveBatchNormEps, c));
+    FADELINK_ASSIGN_OR_RETURN(core::ConvWeights decoder1, LoadConv(file, p + "decoder.3", 3, c, c));
+    FADELINK_ASSIGN_OR_RETURN(core::BatchNormParams decoder1_bn,
+                              LoadBatchNorm(file, p + "decoder.4", kNaiveBatchNormEps, c));
+    FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<NaiveCompressor> naive,
+                              NaiveCompressor::FromLayers(encoder, encoder_bn, decoder0,
+                                                          decoder0_bn, decoder1, decoder1_bn));
+    return std::unique_ptr<core::ChannelCompressor>(std::move(naive));
+  }
+  return Status(StatusCode::kNotFound, "no compressor at prefix '" + p + "': neither '" + p +
+                                           "encoder.weight' (linear) nor '" + p +
+                                           "encoder.0.weight' (naive) is present");
+}
+
+}  // namespace fadelink::model
