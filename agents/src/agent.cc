@@ -739,7 +739,7 @@ void AgentPipeline::Consume() {
 
 bool AgentPipeline::ConsumeFeatures(uint32_t, const Inbound& in) {
   // Sparse all the way: the sent cells are decoded, warped and fused without a dense plane.
-  if (!decoder_->DecodeSparse(in.payload, &decoded_, /*expand=*/true).ok()) return false;
+  if (!decoder_->DecodeSparse(in.payload, &decoded_, codec::Channels::kExpanded).ok()) return false;
   if (decoded_.map().shape() != bev_.features.shape()) return false;
   const Eigen::Matrix4d neighbour_pose = PoseFromRowMajor(decoded_.header.meta.pose.data());
   core::SparseMapView map = decoded_.map();

@@ -137,7 +137,7 @@ void RunEncode(const EncodeArgs& a) {
   dopt.compressor = comp.get();
   codec::Decoder decoder(dopt);
   codec::SparseMessage sparse;
-  Check(decoder.DecodeSparse(bytes, &sparse, /*expand=*/true), "decoding the message back");
+  Check(decoder.DecodeSparse(bytes, &sparse, codec::Channels::kExpanded), "decoding the message back");
   double max_err = 0, sq = 0, ref = 0;
   const int c = features.channels();
   const int64_t hw = features.shape().cells();
@@ -177,7 +177,7 @@ void RunDecode(const std::string& input, const std::string& output, const std::s
   const bool expand = comp != nullptr;
   if (sparse_only) {
     codec::SparseMessage s;
-    Check(decoder.DecodeSparse(bytes, &s, expand), "decoding " + input);
+    Check(decoder.DecodeSparse(bytes, &s, expand ? codec::Channels::kExpanded : codec::Channels::kCoded), "decoding " + input);
     PrintHeader(s.header, bytes.size());
     if (!output.empty())
       Check(core::WriteNpy(output, {static_cast<int64_t>(s.cells.size()), s.channels},
@@ -188,7 +188,7 @@ void RunDecode(const std::string& input, const std::string& output, const std::s
     return;
   }
   codec::DenseMessage d;
-  Check(decoder.DecodeDense(bytes, &d, expand), "decoding " + input);
+  Check(decoder.DecodeDense(bytes, &d, expand ? codec::Channels::kExpanded : codec::Channels::kCoded), "decoding " + input);
   PrintHeader(d.header, bytes.size());
   if (!output.empty()) Check(core::WriteNpy(output, d.features), "writing " + output);
   if (!mask.empty()) Check(core::WriteNpy(mask, d.mask), "writing " + mask);
@@ -202,7 +202,7 @@ void RunInspect(const std::string& input) {
   PrintHeader(header, bytes.size());
   codec::Decoder decoder;
   codec::SparseMessage s;
-  const Status full = decoder.DecodeSparse(bytes, &s);
+  const Status full = decoder.DecodeSparse(bytes, &s, codec::Channels::kCoded);
   std::printf("valid       %s\n", full.ok() ? "yes (checksum, index and payload verified)"
                                             : full.ToString().c_str());
   if (!full.ok()) throw CLI::RuntimeError(1);

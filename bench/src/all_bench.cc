@@ -349,10 +349,10 @@ std::vector<json> TimeFadeLinkPipeline(int reps) {
         ok = encoder.value()->Encode(in, meta, &msg, &stats).ok();
         const double e = Seconds(t0) * 1e6;
         t0 = Clock::now();
-        ok = ok && decoder.DecodeDense(msg, &dense, true).ok();
+        ok = ok && decoder.DecodeDense(msg, &dense, codec::Channels::kExpanded).ok();
         const double d = Seconds(t0) * 1e6;
         t0 = Clock::now();
-        ok = ok && decoder.DecodeSparse(msg, &sparse, true).ok();
+        ok = ok && decoder.DecodeSparse(msg, &sparse, codec::Channels::kExpanded).ok();
         const double sp = Seconds(t0) * 1e6;
         if (i >= 5) {
           te.push_back(e);

@@ -179,11 +179,11 @@ int RunCodecBench(const CodecBenchOptions& opt) {
             const double enc_us =
                 MedianUs(iters, [&] { (*enc)->Encode(input, meta, &bytes, &stats).IgnoreError(); });
             const double dense_us =
-                MedianUs(opt.iters, [&] { dec.DecodeDense(bytes, &dense).IgnoreError(); });
+                MedianUs(opt.iters, [&] { dec.DecodeDense(bytes, &dense, codec::Channels::kExpanded).IgnoreError(); });
             const double sparse_us =
-                MedianUs(opt.iters, [&] { dec.DecodeSparse(bytes, &sparse).IgnoreError(); });
+                MedianUs(opt.iters, [&] { dec.DecodeSparse(bytes, &sparse, codec::Channels::kCoded).IgnoreError(); });
             const double sparse_expand_us = MedianUs(
-                opt.iters, [&] { dec.DecodeSparse(bytes, &expanded, true).IgnoreError(); });
+                opt.iters, [&] { dec.DecodeSparse(bytes, &expanded, codec::Channels::kExpanded).IgnoreError(); });
             // Codec error on the sent cells.
             const int64_t n = int64_t{h} * w, k = static_cast<int64_t>(expanded.cells.size());
             core::RowMatrixXf ref(k, c);

@@ -153,7 +153,7 @@ int RunReceiver(const Args& a) {
   } else {
     ft::ParticipantConfig cfg = LatencyConfig(2, a.domain, k, a.flow);
     cfg.on_message = [&](const ft::ReceivedBev& r) {
-      const bool ok = decoder.DecodeSparse(r.payload, &sparse).ok();
+      const bool ok = decoder.DecodeSparse(r.payload, &sparse, codec::Channels::kCoded).ok();
       const int64_t done = Now();
       std::lock_guard<std::mutex> lock(mu);
       ok ? ++decoded : ++decode_errors;

@@ -15,12 +15,12 @@ constexpr int64_t kChunkRows = 64;
 
 struct Decoder::Impl {
   DecoderOptions options;
-  std::vector<uint8_t> body;   // zstd output
-  std::vector<int32_t> cells;  // dense decode
-  std::vector<float> coded;    // [rows, C'], rows = k rounded up to kChunkRows
-  std::vector<float> expanded; // [k, C]
-  core::RowMatrixXf chunk;     // fixed-size decompressor output (see encoder.cc)
-  core::Tensor coded_map, expanded_map;        // non-pointwise decompressors
+  std::vector<uint8_t> body;             // zstd output
+  std::vector<int32_t> cells;            // dense decode
+  std::vector<float> coded;              // [rows, C'], rows = k rounded up to kChunkRows
+  std::vector<float> expanded;           // [k, C]
+  core::RowMatrixXf chunk;               // fixed-size decompressor output (see encoder.cc)
+  core::Tensor coded_map, expanded_map;  // non-pointwise decompressors
   ZSTD_DCtx* zstd = nullptr;
 
   ~Impl() { ZSTD_freeDCtx(zstd); }
@@ -30,7 +30,8 @@ struct Decoder::Impl {
   Status DecodeCells(std::span<const uint8_t> bytes, MessageHeader* header,
                      std::vector<int32_t>* cells);
   // The decompressor to apply for expansion, or nullptr for identity.
-  StatusOr<const core::ChannelCompressor*> Expander(const MessageHeader& h, bool expand) const;
+  StatusOr<const core::ChannelCompressor*> Expander(const MessageHeader& h,
+                                                    Channels channels) const;
   // Expands coded rows to C channels (pointwise decompressors); returns the [rows, C] block.
   const float* ExpandRows(const core::ChannelCompressor* comp, int64_t k, int coded_channels);
 };
@@ -77,8 +78,8 @@ Status Decoder::Impl::DecodeCells(std::span<const uint8_t> bytes, MessageHeader*
                                               " bytes, the header says " + std::to_string(raw));
     section = body.data();
   }
-  FADELINK_RETURN_IF_ERROR(internal::ReadIndex(
-      h.index_coding, {section, h.index_bytes}, h.k, h.cells(), cells));
+  FADELINK_RETURN_IF_ERROR(
+      internal::ReadIndex(h.index_coding, {section, h.index_bytes}, h.k, h.cells(), cells));
   const int64_t rows = (h.k + kChunkRows - 1) / kChunkRows * kChunkRows;
   coded.resize(static_cast<size_t>(rows) * h.coded_channels);
   FADELINK_RETURN_IF_ERROR(internal::Dequantize(h.quant, {section + h.index_bytes, h.payload_bytes},
@@ -88,8 +89,8 @@ Status Decoder::Impl::DecodeCells(std::span<const uint8_t> bytes, MessageHeader*
 }
 
 StatusOr<const core::ChannelCompressor*> Decoder::Impl::Expander(const MessageHeader& h,
-                                                                 bool expand) const {
-  if (!expand || h.coded_channels == h.channels) return nullptr;
+                                                                 Channels channels) const {
+  if (channels == Channels::kCoded || h.coded_channels == h.channels) return nullptr;
   const core::ChannelCompressor* comp = options.compressor;
   if (comp == nullptr)
     return Status(StatusCode::kFailedPrecondition,
@@ -109,7 +110,8 @@ const float* Decoder::Impl::ExpandRows(const core::ChannelCompressor* comp, int6
   expanded.resize(static_cast<size_t>(k) * channels);
   for (int64_t r = 0; r < k; r += kChunkRows) {
     comp->DecompressCells(
-        core::ConstMatrixMap(coded.data() + r * coded_channels, kChunkRows, coded_channels), &chunk);
+        core::ConstMatrixMap(coded.data() + r * coded_channels, kChunkRows, coded_channels),
+        &chunk);
     const int64_t m = std::min(kChunkRows, k - r);
     std::copy(chunk.data(), chunk.data() + m * channels, expanded.data() + r * channels);
   }
@@ -120,8 +122,8 @@ namespace {
 
 Status CheckOutput(size_t floats, size_t limit) {
   if (floats > limit / sizeof(float))
-    return Status(StatusCode::kResourceExhausted,
-                  "decoded output of " + std::to_string(floats) + " floats exceeds the decoder limit");
+    return Status(StatusCode::kResourceExhausted, "decoded output of " + std::to_string(floats) +
+                                                      " floats exceeds the decoder limit");
   return OkStatus();
 }
 
@@ -160,13 +162,14 @@ void ZeroAndScatter(const float* rows, const std::vector<int32_t>& cells, int ch
 
 }  // namespace
 
-Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, bool expand) {
+Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, Channels channels) {
   Impl& s = *impl_;
   FADELINK_ASSIGN_OR_RETURN(MessageHeader h, internal::ParseHeader(bytes));
-  FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, expand));
+  FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, channels));
   const int out_channels = comp != nullptr ? h.channels : h.coded_channels;
-  FADELINK_RETURN_IF_ERROR(CheckOutput(
-      static_cast<size_t>(out_channels) * static_cast<size_t>(h.cells()), s.options.max_output_bytes));
+  FADELINK_RETURN_IF_ERROR(
+      CheckOutput(static_cast<size_t>(out_channels) * static_cast<size_t>(h.cells()),
+                  s.options.max_output_bytes));
   FADELINK_RETURN_IF_ERROR(s.DecodeCells(bytes, &out->header, &s.cells));
   const int64_t num_cells = h.cells();
   out->mask.Resize({1, h.height, h.width});
@@ -187,13 +190,14 @@ Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, b
   return OkStatus();
 }
 
-Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out, bool expand) {
+Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out,
+                             Channels channels) {
   Impl& s = *impl_;
   FADELINK_ASSIGN_OR_RETURN(MessageHeader h, internal::ParseHeader(bytes));
-  FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, expand));
+  FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, channels));
   const int out_channels = comp != nullptr ? h.channels : h.coded_channels;
-  FADELINK_RETURN_IF_ERROR(CheckOutput(
-      static_cast<size_t>(out_channels) * static_cast<size_t>(h.k), s.options.max_output_bytes));
+  FADELINK_RETURN_IF_ERROR(CheckOutput(static_cast<size_t>(out_channels) * static_cast<size_t>(h.k),
+                                       s.options.max_output_bytes));
   FADELINK_RETURN_IF_ERROR(s.DecodeCells(bytes, &out->header, &out->cells));
   out->channels = out_channels;
   const size_t n = static_cast<size_t>(h.k) * out_channels;
@@ -206,8 +210,9 @@ Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out,
       std::copy(rows, rows + n, out->values.begin());
     }
   } else {
-    FADELINK_RETURN_IF_ERROR(CheckOutput(
-        static_cast<size_t>(h.channels + h.coded_channels) * h.cells(), s.options.max_output_bytes));
+    FADELINK_RETURN_IF_ERROR(
+        CheckOutput(static_cast<size_t>(h.channels + h.coded_channels) * h.cells(),
+                    s.options.max_output_bytes));
     s.coded_map.Resize({h.coded_channels, h.height, h.width});
     s.coded_map.SetZero();
     Scatter(s.coded.data(), out->cells, h.coded_channels, h.cells(), s.coded_map.data());

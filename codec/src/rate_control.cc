@@ -5,7 +5,7 @@
 #include <string>
 
 #include "codec_internal.h"
-#include "fadelink/codec/codec.h"
+#include "fadelink/codec/advanced.h"
 
 namespace fadelink::codec {
 namespace {

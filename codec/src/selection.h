@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "fadelink/codec/codec.h"
+#include "fadelink/codec/advanced.h"
 #include "fadelink/core/tensor.h"
 
 namespace fadelink::codec::internal {

@@ -185,13 +185,13 @@ TEST_CASE("the sparse neighbour path fuses the same map as the dense path on a s
     SparseNeighbourWarp warp;
     for (size_t i = 0; i < 4; ++i) {
       codec::DenseMessage dm;
-      REQUIRE(decoder.DecodeDense(scene.messages[i], &dm).ok());
+      REQUIRE(decoder.DecodeDense(scene.messages[i], &dm, codec::Channels::kExpanded).ok());
       const Eigen::Matrix4d pose = PoseFromRowMajor(dm.header.meta.pose.data());
       WarpIntoEgo(dm.features, scene.ego_pose, pose, grid.cell_size(), &dense[i]);
       RegridSubcells(dm.features, scene.ego_pose, pose, grid, &dense[i]);
       WarpIntoEgo(dm.mask, scene.ego_pose, pose, grid.cell_size(), &dense_masks[i]);
       codec::SparseMessage sm;
-      REQUIRE(decoder.DecodeSparse(scene.messages[i], &sm, true).ok());
+      REQUIRE(decoder.DecodeSparse(scene.messages[i], &sm, codec::Channels::kExpanded).ok());
       warp.Run(sm.map(), scene.ego_pose, pose, grid, true, &sparse[i]);
       REQUIRE(core::ValidateSparseMap(sparse[i]).ok());
       // Each contribution, scattered, is the dense one: features and mask.

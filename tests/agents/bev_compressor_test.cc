@@ -111,7 +111,7 @@ TEST_CASE("bev16 through the codec: the cells sent decode to the same occupancy 
   dopt.compressor = &comp;
   codec::Decoder dec(dopt);
   codec::SparseMessage sm;
-  REQUIRE(dec.DecodeSparse(msg, &sm, /*expand=*/true).ok());
+  REQUIRE(dec.DecodeSparse(msg, &sm, codec::Channels::kExpanded).ok());
   REQUIRE(sm.channels == bev::kWithContext);
   const int64_t cells = int64_t{bev.features.height()} * bev.features.width();
   int occupied = 0;
@@ -130,7 +130,7 @@ TEST_CASE("bev16 through the codec: the cells sent decode to the same occupancy 
   CHECK(occupied > 20);
   // fp16 on the wire: heights within half an fp16 step, occupancy still exact.
   const std::vector<uint8_t> msg16 = Bev16Message(bev, comp, codec::Policy::kFadeLead, codec::Quant::kFp16);
-  REQUIRE(dec.DecodeSparse(msg16, &sm, true).ok());
+  REQUIRE(dec.DecodeSparse(msg16, &sm, codec::Channels::kExpanded).ok());
   for (size_t i = 0; i < sm.cells.size(); ++i) {
     const int64_t c = sm.cells[i];
     const bool wall = bev.features.data()[bev::kLogTall * cells + c] > 0;

@@ -131,8 +131,8 @@ void CheckSteadyState(const std::vector<Case>& cases, const core::ChannelCompres
     EncodeStats stats;
     auto round = [&](const Maps& m) {
       REQUIRE((*enc)->Encode(m.input(), meta, &bytes, &stats).ok());
-      REQUIRE(dec.DecodeDense(bytes, &dense).ok());
-      REQUIRE(dec.DecodeSparse(bytes, &sparse, /*expand=*/true).ok());
+      REQUIRE(dec.DecodeDense(bytes, &dense, Channels::kExpanded).ok());
+      REQUIRE(dec.DecodeSparse(bytes, &sparse, Channels::kExpanded).ok());
     };
     for (int rep = 0; rep < 2; ++rep)
       for (const Maps& m : frames) round(m);

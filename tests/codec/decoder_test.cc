@@ -59,14 +59,14 @@ std::vector<uint8_t> Valid() {
 StatusCode Sparse(const std::vector<uint8_t>& m) {
   Decoder d;
   SparseMessage s;
-  return d.DecodeSparse(m, &s).code();
+  return d.DecodeSparse(m, &s, Channels::kCoded).code();
 }
 StatusCode Dense(const std::vector<uint8_t>& m, size_t limit = size_t{1} << 30) {
   DecoderOptions o;
   o.max_output_bytes = limit;
   Decoder d(o);
   DenseMessage s;
-  return d.DecodeDense(m, &s).code();
+  return d.DecodeDense(m, &s, Channels::kExpanded).code();
 }
 
 TEST_CASE("valid message decodes; PeekHeader reads it without the body", "[codec]") {

@@ -1,10 +1,9 @@
+#include <catch2/catch.hpp>
 #include <cmath>
 
-#include <catch2/catch.hpp>
-
-#include "fadelink/codec/codec.h"
-#include "fadelink/model/compressor.h"
+#include "fadelink/codec/advanced.h"
 #include "fadelink/core/half.h"
+#include "fadelink/model/compressor.h"
 #include "test_util.h"
 
 namespace fadelink::codec {
@@ -20,13 +19,49 @@ std::unique_ptr<Encoder> MakeEncoder(const EncoderOptions& o) {
   return std::move(e).value();
 }
 
+TEST_CASE(
+    "Encode into a caller-owned span: same bytes as the vector form, bounded by "
+    "MaxEncodedSize",
+    "[codec]") {
+  const int c = 8, h = 12, w = 10;
+  const Maps m = MakeMaps(c, h, w);
+  const MessageMeta meta = MakeMeta(h, w);
+  for (int zstd_level : {0, 3}) {
+    CAPTURE(zstd_level);
+    EncoderOptions o;
+    o.ratio = 0.3f;
+    o.zstd_level = zstd_level;
+    auto enc = MakeEncoder(o);
+    std::vector<uint8_t> want;
+    REQUIRE(enc->Encode(m.input(), meta, &want).ok());
+
+    std::vector<uint8_t> buffer(MaxEncodedSize(h, w, c, o.quant), 0xee);
+    size_t written = 0;
+    EncodeStats stats;
+    REQUIRE(enc->Encode(m.input(), meta, std::span<uint8_t>(buffer), &written, &stats).ok());
+    CHECK(written == want.size());
+    CHECK(stats.total_bytes == written);
+    CHECK(std::equal(want.begin(), want.end(), buffer.begin()));
+
+    // A buffer one byte short of the uncompressed message is refused.
+    const size_t raw = kHeaderSize + stats.index_bytes + stats.payload_bytes + kChecksumSize;
+    std::vector<uint8_t> small(raw - 1);
+    CHECK(enc->Encode(m.input(), meta, std::span<uint8_t>(small), &written).code() ==
+          StatusCode::kResourceExhausted);
+  }
+}
+
 // Largest error the quantisation may introduce for a value v in a channel spanning [lo, hi].
 float Bound(Quant q, float v, float lo, float hi) {
   switch (q) {
-    case Quant::kFp32: return 0.0f;
-    case Quant::kFp16: return std::fabs(v) * 0x1p-11f + 0x1p-25f;
-    case Quant::kBf16: return std::fabs(v) * 0x1p-8f;
-    case Quant::kInt8: return (std::max(hi, 0.0f) - std::min(lo, 0.0f)) / 510.0f * 1.001f;
+    case Quant::kFp32:
+      return 0.0f;
+    case Quant::kFp16:
+      return std::fabs(v) * 0x1p-11f + 0x1p-25f;
+    case Quant::kBf16:
+      return std::fabs(v) * 0x1p-8f;
+    case Quant::kInt8:
+      return (std::max(hi, 0.0f) - std::min(lo, 0.0f)) / 510.0f * 1.001f;
   }
   return 0.0f;
 }
@@ -71,7 +106,7 @@ TEST_CASE("every policy and quantisation round-trips within the quantisation bou
       CHECK(bytes.size() <= MaxEncodedSize(h, w, c, q));
 
       SparseMessage sparse;
-      REQUIRE(decoder.DecodeSparse(bytes, &sparse).ok());
+      REQUIRE(decoder.DecodeSparse(bytes, &sparse, Channels::kCoded).ok());
       CHECK(sparse.cells == expected);
       CHECK(sparse.channels == c);
       const MessageHeader& hd = sparse.header;
@@ -96,7 +131,7 @@ TEST_CASE("every policy and quantisation round-trips within the quantisation bou
         }
       }
       DenseMessage dense;
-      REQUIRE(decoder.DecodeDense(bytes, &dense).ok());
+      REQUIRE(decoder.DecodeDense(bytes, &dense, Channels::kExpanded).ok());
       REQUIRE(dense.features.shape() == core::Shape3{c, h, w});
       std::vector<float> mask(n, 0.0f);
       for (int32_t cell : expected) mask[cell] = 1.0f;
@@ -147,7 +182,7 @@ TEST_CASE("zstd is kept only when it shrinks the body", "[codec]") {
   CHECK(s2.body_bytes < s2.index_bytes + s2.payload_bytes);
   Decoder dec;
   DenseMessage d;
-  REQUIRE(dec.DecodeDense(sparse, &d).ok());
+  REQUIRE(dec.DecodeDense(sparse, &d, Channels::kExpanded).ok());
   CHECK(d.header.zstd);
   for (int64_t i = 0; i < m.features.size(); ++i)
     CHECK(d.features.data()[i] == Approx(m.features.data()[i]).margin(4.0f / 510));
@@ -170,13 +205,14 @@ TEST_CASE("linear channel compression: C -> C' on the wire, expanded by the deco
 
   Decoder plain;
   SparseMessage coded;
-  REQUIRE(plain.DecodeSparse(bytes, &coded).ok());
+  REQUIRE(plain.DecodeSparse(bytes, &coded, Channels::kCoded).ok());
   CHECK(coded.channels == cp);
   CHECK(coded.header.channels == c);
   CHECK(coded.header.coded_channels == cp);
   DenseMessage dense;
-  CHECK(plain.DecodeDense(bytes, &dense).code() == StatusCode::kFailedPrecondition);
-  REQUIRE(plain.DecodeDense(bytes, &dense, /*expand=*/false).ok());
+  CHECK(plain.DecodeDense(bytes, &dense, Channels::kExpanded).code() ==
+        StatusCode::kFailedPrecondition);
+  REQUIRE(plain.DecodeDense(bytes, &dense, Channels::kCoded).ok());
   CHECK(dense.features.channels() == cp);
 
   // Reference: the compressor's own cell paths on the gathered [k, C] block.
@@ -186,15 +222,16 @@ TEST_CASE("linear channel compression: C -> C' on the wire, expanded by the deco
   lc->CompressCells(gathered, &z);
   lc->DecompressCells(z, &x);
   for (int i = 0; i < 18; ++i)
-    for (int ch = 0; ch < cp; ++ch) CHECK(coded.values[i * cp + ch] == Approx(z(i, ch)).margin(1e-5));
+    for (int ch = 0; ch < cp; ++ch)
+      CHECK(coded.values[i * cp + ch] == Approx(z(i, ch)).margin(1e-5));
 
   DecoderOptions dopt;
   dopt.compressor = lc.get();
   Decoder expanding(dopt);
   SparseMessage full;
-  REQUIRE(expanding.DecodeSparse(bytes, &full, /*expand=*/true).ok());
+  REQUIRE(expanding.DecodeSparse(bytes, &full, Channels::kExpanded).ok());
   CHECK(full.channels == c);
-  REQUIRE(expanding.DecodeDense(bytes, &dense).ok());
+  REQUIRE(expanding.DecodeDense(bytes, &dense, Channels::kExpanded).ok());
   CHECK(dense.features.channels() == c);
   for (int i = 0; i < 18; ++i)
     for (int ch = 0; ch < c; ++ch) {
@@ -205,7 +242,7 @@ TEST_CASE("linear channel compression: C -> C' on the wire, expanded by the deco
   auto other = RandomLinear(c, 4, 6);
   dopt.compressor = other.get();
   Decoder wrong(dopt);
-  CHECK(wrong.DecodeSparse(bytes, &full, true).code() == StatusCode::kShapeMismatch);
+  CHECK(wrong.DecodeSparse(bytes, &full, Channels::kExpanded).code() == StatusCode::kShapeMismatch);
 }
 
 TEST_CASE("non-finite features: refused in a selected cell, ignored elsewhere", "[codec]") {
@@ -218,7 +255,8 @@ TEST_CASE("non-finite features: refused in a selected cell, ignored elsewhere", 
   REQUIRE(enc->Select(m.input(), &sel).ok());
   std::vector<bool> chosen(25, false);
   for (int64_t i = 0; i < sel.selected; ++i) chosen[sel.ranking[i]] = true;
-  const int unchosen = static_cast<int>(std::find(chosen.begin(), chosen.end(), false) - chosen.begin());
+  const int unchosen =
+      static_cast<int>(std::find(chosen.begin(), chosen.end(), false) - chosen.begin());
   std::vector<uint8_t> bytes;
   m.features.data()[25 + unchosen] = NAN;
   CHECK(enc->Encode(m.input(), MakeMeta(5, 5), &bytes).ok());
@@ -251,7 +289,7 @@ TEST_CASE("policy none still sends a header the receiver can decode", "[codec]")
   CHECK(bytes.size() == kHeaderSize + kChecksumSize);
   Decoder dec;
   DenseMessage d;
-  REQUIRE(dec.DecodeDense(bytes, &d).ok());
+  REQUIRE(dec.DecodeDense(bytes, &d, Channels::kExpanded).ok());
   CHECK(d.header.k == 0);
   CHECK(d.mask.plane(0).sum() == 0.0f);
   CHECK(d.features.matrix().cwiseAbs().sum() == 0.0f);
@@ -288,8 +326,8 @@ TEST_CASE("OpenCOOD NaiveCompressor (3x3, not pointwise): whole-map paths", "[co
   const Maps m = MakeMaps(c, h, w, 40);
   testing::Lcg rng(41);
   auto naive = model::NaiveCompressor::FromLayers(RandomConv3(cp, c, rng), RandomBn(cp, rng),
-                                                 RandomConv3(c, cp, rng), RandomBn(c, rng),
-                                                 RandomConv3(c, c, rng), RandomBn(c, rng));
+                                                  RandomConv3(c, cp, rng), RandomBn(c, rng),
+                                                  RandomConv3(c, c, rng), RandomBn(c, rng));
   REQUIRE(naive.ok());
   const core::ChannelCompressor* comp = naive->get();
   EncoderOptions o;
@@ -304,7 +342,7 @@ TEST_CASE("OpenCOOD NaiveCompressor (3x3, not pointwise): whole-map paths", "[co
   dopt.compressor = comp;
   Decoder dec(dopt);
   SparseMessage coded;
-  REQUIRE(dec.DecodeSparse(bytes, &coded).ok());
+  REQUIRE(dec.DecodeSparse(bytes, &coded, Channels::kCoded).ok());
   REQUIRE(coded.cells.size() == 12);
   // The sender compresses the whole map and sends the selected cells of it.
   core::Tensor z;
@@ -319,11 +357,11 @@ TEST_CASE("OpenCOOD NaiveCompressor (3x3, not pointwise): whole-map paths", "[co
       sent.data()[ch * h * w + coded.cells[i]] = coded.values[i * cp + ch];
   comp->DecompressMap(sent, &expect);
   DenseMessage dense;
-  REQUIRE(dec.DecodeDense(bytes, &dense).ok());
+  REQUIRE(dec.DecodeDense(bytes, &dense, Channels::kExpanded).ok());
   REQUIRE(dense.features.shape() == expect.shape());
   for (int64_t i = 0; i < expect.size(); ++i) CHECK(dense.features.data()[i] == expect.data()[i]);
   SparseMessage full;
-  REQUIRE(dec.DecodeSparse(bytes, &full, /*expand=*/true).ok());
+  REQUIRE(dec.DecodeSparse(bytes, &full, Channels::kExpanded).ok());
   for (size_t i = 0; i < 12; ++i)
     for (int ch = 0; ch < c; ++ch)
       CHECK(full.values[i * c + ch] == expect.data()[ch * h * w + full.cells[i]]);

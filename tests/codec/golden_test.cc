@@ -62,7 +62,7 @@ TEST_CASE("golden v1 messages decode to their recorded contents", "[codec]") {
     const auto bytes = ReadFile(std::string(FADELINK_TESTDATA_DIR) + "/codec/" + file);
     CHECK(bytes.size() == e["bytes"].get<size_t>());
     SparseMessage s;
-    REQUIRE(dec.DecodeSparse(bytes, &s).ok());
+    REQUIRE(dec.DecodeSparse(bytes, &s, Channels::kCoded).ok());
     const MessageHeader& h = s.header;
     CHECK(h.version == 1);
     CHECK(h.height == e["height"].get<int>());
@@ -87,7 +87,7 @@ TEST_CASE("golden v1 messages decode to their recorded contents", "[codec]") {
     CHECK(peek->k == h.k);
     if (h.cells() * h.channels <= 1 << 20) {
       DenseMessage d;
-      REQUIRE(dec.DecodeDense(bytes, &d, /*expand=*/false).ok());
+      REQUIRE(dec.DecodeDense(bytes, &d, Channels::kCoded).ok());
       for (size_t i = 0; i < s.cells.size(); ++i)
         for (int c = 0; c < s.channels; ++c)
           CHECK(d.features.data()[c * h.cells() + s.cells[i]] == s.values[i * s.channels + c]);

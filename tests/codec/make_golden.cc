@@ -24,7 +24,7 @@ namespace {
 nlohmann::json Describe(const std::string& file, const std::vector<uint8_t>& bytes) {
   fc::Decoder dec;
   fc::SparseMessage s;
-  const fadelink::Status st = dec.DecodeSparse(bytes, &s);
+  const fadelink::Status st = dec.DecodeSparse(bytes, &s, fc::Channels::kCoded);
   if (!st.ok()) {
     std::fprintf(stderr, "%s does not decode: %s\n", file.c_str(), st.ToString().c_str());
     std::exit(1);

@@ -88,8 +88,8 @@ TEST_CASE("decoder survives thousands of mutated golden messages", "[codec]") {
   for (int i = 0; i < kMutations; ++i) {
     std::vector<uint8_t> m = corpus[i % corpus.size()];
     Mutate(rng, &m);
-    const Status s = dec.DecodeSparse(m, &sparse);
-    const Status d = dec.DecodeDense(m, &dense, /*expand=*/false);
+    const Status s = dec.DecodeSparse(m, &sparse, Channels::kCoded);
+    const Status d = dec.DecodeDense(m, &dense, Channels::kCoded);
     ++codes[s.code()];
     if (s.ok()) {
       const MessageHeader& h = sparse.header;

@@ -1,6 +1,6 @@
 #include <catch2/catch.hpp>
 
-#include "fadelink/codec/codec.h"
+#include "fadelink/codec/advanced.h"
 #include "fadelink/model/compressor.h"
 #include "test_util.h"
 

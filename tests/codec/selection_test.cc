@@ -5,7 +5,7 @@
 
 #include <catch2/catch.hpp>
 
-#include "fadelink/codec/codec.h"
+#include "fadelink/codec/advanced.h"
 #include "fadelink/core/ops.h"
 #include "test_util.h"
 

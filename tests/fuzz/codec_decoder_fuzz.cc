@@ -27,7 +27,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static SparseMessage sparse;
   static DenseMessage dense;
   auto header = Decoder::PeekHeader(m);
-  const fadelink::Status s = decoder->DecodeSparse(m, &sparse);
+  const fadelink::Status s = decoder->DecodeSparse(m, &sparse, Channels::kCoded);
   if (s.ok()) {
     if (!header.ok()) std::abort();  // a full decode implies a valid header
     const MessageHeader& h = sparse.header;
@@ -39,7 +39,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     for (float v : sparse.values)
       if (!std::isfinite(v)) std::abort();
   }
-  const fadelink::Status d = decoder->DecodeDense(m, &dense, /*expand=*/false);
+  const fadelink::Status d = decoder->DecodeDense(m, &dense, Channels::kCoded);
   if (d.ok() != s.ok() && d.code() != fadelink::StatusCode::kResourceExhausted) std::abort();
   return 0;
 }

@@ -78,7 +78,7 @@ int main(int argc, char** argv) {
   fadelink::codec::SparseMessage sparse;
   if (use_codec) cfg.validator = ft::CodecValidator();
   cfg.on_message = [&](const ft::ReceivedBev& r) {
-    const bool ok = use_codec ? decoder.DecodeSparse(r.payload, &sparse).ok()
+    const bool ok = use_codec ? decoder.DecodeSparse(r.payload, &sparse, fadelink::codec::Channels::kCoded).ok()
                               : fadelink::transport_test::CheckPeerPayload(r.header.sender, r.header.sequence,
                                                                            r.payload, /*full=*/true).ok();
     std::lock_guard<std::mutex> lock(mu);

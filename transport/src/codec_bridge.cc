@@ -53,7 +53,7 @@ Validator CodecValidator(bool full) {
       return Status(StatusCode::kCorrupt, "SparseBev: codec message of " + std::to_string(h.total_bytes()) +
                                               " B in a payload of " + std::to_string(payload.size()) + " B");
     }
-    if (full) return decoder->DecodeSparse(payload, sparse.get());
+    if (full) return decoder->DecodeSparse(payload, sparse.get(), codec::Channels::kCoded);
     return OkStatus();
   };
 }

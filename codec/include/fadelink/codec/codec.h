@@ -48,24 +48,6 @@ struct CbpOptions {
   bool budget_mode = false;
 };
 
-// The paper's curriculum: r(epoch) = r0 * gamma^floor(epoch / period); below `floor` it is 0
-// (background sharing eliminated). Defaults are the paper's: 0.1, 0.8, every 5 epochs.
-class CurriculumSchedule {
- public:
-  CurriculumSchedule(float r0 = 0.1f, float gamma = 0.8f, int period_epochs = 5,
-                     float floor = 1e-3f);
-  float RatioAt(int epoch) const;  // epoch counts from 0
-  float r0() const { return r0_; }
-  float gamma() const { return gamma_; }
-  int period_epochs() const { return period_; }
-  float floor() const { return floor_; }
-
- private:
-  float r0_, gamma_;
-  int period_;
-  float floor_;
-};
-
 struct EncoderOptions {
   Policy policy = Policy::kFadeLead;
   // Cap on the cells sent: k <= floor(ratio * H * W). Top-k policies send exactly that many.
@@ -102,26 +84,7 @@ struct EncodeStats {
   bool budget_limited = false;  // the byte budget cut the selection
 };
 
-// The policy's cells, best first. `ranking` may extend past `selected` (cells the policy would
-// add next: rate control and CBP budget mode draw on it).
-struct Selection {
-  std::vector<int32_t> ranking;
-  int64_t selected = 0;
-};
-
-// Rate control on its own: the largest prefix of `ranking` (at most max_k cells) whose message
-// without zstd is <= budget bytes, header, index coding and checksum included. Binary search
-// over k (the exact size is monotone in k); `scratch` is reused to sort prefixes.
-struct RatePlan {
-  int64_t k = 0;
-  size_t bytes = 0;
-  double ratio = 0.0;  // k / (H * W)
-  IndexCoding index_coding = IndexCoding::kAll;
-};
-// kResourceExhausted when even k = 0 does not fit; kInvalidArgument on an empty grid.
-StatusOr<RatePlan> PlanRate(std::span<const int32_t> ranking, int64_t max_k, int height,
-                            int width, int coded_channels, Quant quant, size_t budget,
-                            std::vector<int32_t>* scratch);
+struct Selection;  // fadelink/codec/advanced.h
 
 class Encoder {
  public:
@@ -136,21 +99,28 @@ class Encoder {
   // Same checks as Create; takes effect for the next message.
   Status SetOptions(const EncoderOptions& options);
 
-  // Encodes one message into *out (resized to the message; capacity reused). Errors:
+  // Encodes one message into the caller's buffer `out` (e.g. a DDS loan or a ring-buffer slot)
+  // and sets *written to its size. out.size() >= MaxEncodedSize(H, W, C', quant) always suffices
+  // (wire_format.h); a smaller buffer is refused with kResourceExhausted when the message does
+  // not fit, and its contents are then unspecified. Errors:
   // kInvalidArgument (empty grid, confidence/density missing for the policy, non-finite
   // confidence/density, a non-finite feature in a selected cell, pose last row not 0 0 0 1),
   // kShapeMismatch (maps disagree on H x W, grid != W x H, compressor input != C),
   // kOutOfRange (dimension > 65535), kResourceExhausted (byte_budget below the empty message).
   // Encoding the same input twice gives identical bytes.
+  Status Encode(const EncodeInput& input, const MessageMeta& meta, std::span<uint8_t> out,
+                size_t* written, EncodeStats* stats = nullptr);
+  // The same into *out, resized to the message (capacity reused).
   Status Encode(const EncodeInput& input, const MessageMeta& meta, std::vector<uint8_t>* out,
                 EncodeStats* stats = nullptr);
 
-  // Runs only the selection policy (same errors as Encode).
+  // Runs only the selection policy (same errors as Encode); Selection is in advanced.h.
   Status Select(const EncodeInput& input, Selection* out);
 
   // Exact size of the message that sending `cells` (any order) would produce without zstd, with
   // this encoder's quantisation. Allocates (a sorted copy).
-  size_t EncodedSize(std::span<const int32_t> cells, int height, int width, int coded_channels) const;
+  size_t EncodedSize(std::span<const int32_t> cells, int height, int width,
+                     int coded_channels) const;
 
  private:
   struct Impl;
@@ -161,8 +131,9 @@ class Encoder {
 // A message decoded onto the dense grid.
 struct DenseMessage {
   MessageHeader header;
-  core::Tensor features;  // C x H x W (C' x H x W when decoded without expanding channels); 0 off-mask
-  core::Tensor mask;      // 1 x H x W, 1 where a cell was sent
+  core::Tensor
+      features;       // C x H x W (C' x H x W when decoded without expanding channels); 0 off-mask
+  core::Tensor mask;  // 1 x H x W, 1 where a cell was sent
 };
 
 // A message decoded as cells only, never materialising the grid.
@@ -180,6 +151,10 @@ struct SparseMessage {
     return {channels, header.height, header.width, cells, values.data(), {}};
   }
 };
+
+// Which channels a decode returns: the C' coded channels as sent, or expanded to C by the
+// decoder's decompressor (DecoderOptions::compressor). C' == C decodes the same either way.
+enum class Channels : uint8_t { kCoded, kExpanded };
 
 struct DecoderOptions {
   // C' -> C on the receiver; must be the decompressor matching the sender's compressor. Needed
@@ -206,13 +181,12 @@ class Decoder {
   // Full decode. Besides PeekHeader's errors: kTruncated / kCorrupt (message shorter / longer
   // than its header says), kChecksumMismatch, kCorrupt (zstd frame invalid, index section
   // malformed, unsorted or duplicated cells, popcount != k, non-canonical varint, non-finite
-  // values or int8 scales), kOutOfRange (a cell >= H*W), kFailedPrecondition (C' < C, expansion
+  // values or int8 scales), kOutOfRange (a cell >= H*W), kFailedPrecondition (C' < C, kExpanded
   // asked and no compressor given), kShapeMismatch (decompressor does not map C' -> C),
   // kResourceExhausted (output larger than max_output_bytes). On error *out is unspecified.
   // C' == C is always decoded as identity (no decompressor needed).
-  // `expand` = true decompresses to C channels.
-  Status DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, bool expand = true);
-  Status DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out, bool expand = false);
+  Status DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, Channels channels);
+  Status DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out, Channels channels);
 
  private:
   struct Impl;
