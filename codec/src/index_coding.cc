@@ -30,7 +30,8 @@ size_t IndexBytes(IndexCoding coding, std::span<const int32_t> cells, int64_t nu
   switch (coding) {
     case IndexCoding::kAll:
       return static_cast<int64_t>(k) == num_cells ? 0 : std::numeric_limits<size_t>::max();
-    case IndexCoding::kBitmask: return static_cast<size_t>((num_cells + 7) / 8);
+    case IndexCoding::kBitmask:
+      return static_cast<size_t>((num_cells + 7) / 8);
     case IndexCoding::kDeltaVarint: {
       size_t bytes = 0;
       uint32_t prev = 0;
@@ -43,7 +44,8 @@ size_t IndexBytes(IndexCoding coding, std::span<const int32_t> cells, int64_t nu
     }
     case IndexCoding::kRawU16:
       return num_cells <= 65536 ? 2 * k : std::numeric_limits<size_t>::max();
-    case IndexCoding::kRawU32: return 4 * k;
+    case IndexCoding::kRawU32:
+      return 4 * k;
   }
   return std::numeric_limits<size_t>::max();
 }
@@ -66,7 +68,8 @@ IndexCoding ChooseIndexCoding(std::span<const int32_t> cells, int64_t num_cells,
 void WriteIndex(IndexCoding coding, std::span<const int32_t> cells, int64_t num_cells,
                 uint8_t* out) {
   switch (coding) {
-    case IndexCoding::kAll: return;
+    case IndexCoding::kAll:
+      return;
     case IndexCoding::kBitmask: {
       std::memset(out, 0, static_cast<size_t>((num_cells + 7) / 8));
       for (int32_t c : cells) out[c >> 3] |= static_cast<uint8_t>(1u << (c & 7));
@@ -108,7 +111,9 @@ void IndexBytesRange(IndexCoding coding, int64_t k, int64_t num_cells, uint64_t*
     case IndexCoding::kAll:
       if (k == num_cells) lo = hi = 0;
       break;
-    case IndexCoding::kBitmask: lo = hi = static_cast<uint64_t>((num_cells + 7) / 8); break;
+    case IndexCoding::kBitmask:
+      lo = hi = static_cast<uint64_t>((num_cells + 7) / 8);
+      break;
     case IndexCoding::kDeltaVarint:
       lo = static_cast<uint64_t>(k);
       hi = 5 * static_cast<uint64_t>(k);
@@ -116,11 +121,108 @@ void IndexBytesRange(IndexCoding coding, int64_t k, int64_t num_cells, uint64_t*
     case IndexCoding::kRawU16:
       if (num_cells <= 65536) lo = hi = 2 * static_cast<uint64_t>(k);
       break;
-    case IndexCoding::kRawU32: lo = hi = 4 * static_cast<uint64_t>(k); break;
+    case IndexCoding::kRawU32:
+      lo = hi = 4 * static_cast<uint64_t>(k);
+      break;
   }
   *min_bytes = lo;
   *max_bytes = hi;
 }
+
+namespace {
+
+// Raw codings share the order check: strictly increasing, last one in range.
+Status CheckSorted(const int32_t* out, int64_t count, int64_t num_cells) {
+  for (int64_t i = 1; i < count; ++i) {
+    if (out[i] == out[i - 1])
+      return Corrupt("cell " + std::to_string(out[i]) + " listed twice (position " +
+                     std::to_string(i) + ")");
+    if (out[i] < out[i - 1])
+      return Corrupt("cells not increasing at position " + std::to_string(i) + ": " +
+                     std::to_string(out[i - 1]) + " then " + std::to_string(out[i]));
+  }
+  for (int64_t i = 0; i < count; ++i)
+    if (out[i] >= num_cells) return OutOfRange(out[i], num_cells);
+  return OkStatus();
+}
+
+// The readers of each coding: `p` holds the n index bytes, `out` room for k cells.
+Status ReadBitmask(const uint8_t* p, size_t n, int64_t k, int64_t num_cells, int32_t* out) {
+  if (n != static_cast<size_t>((num_cells + 7) / 8)) return Corrupt("bitmask has the wrong size");
+  if ((num_cells & 7) != 0 && (p[n - 1] >> (num_cells & 7)) != 0)
+    return Corrupt("bitmask padding bits are set");
+  int64_t found = 0;
+  for (size_t byte = 0; byte < n; ++byte) {
+    uint32_t bits = p[byte];
+    while (bits != 0) {
+      if (found == k)
+        return Corrupt("bitmask has more than k = " + std::to_string(k) + " cells set");
+      out[found++] = static_cast<int32_t>(byte * 8 + std::countr_zero(bits));
+      bits &= bits - 1;
+    }
+  }
+  if (found != k)
+    return Corrupt("bitmask has " + std::to_string(found) +
+                   " cells set, header says k = " + std::to_string(k));
+  return OkStatus();
+}
+
+// One canonical LEB128 varint of at most 32 bits at p[*pos], for cell i of k.
+Status ReadVarint(const uint8_t* p, size_t n, int64_t i, int64_t k, size_t* pos, uint64_t* v) {
+  *v = 0;
+  int shift = 0;
+  for (;;) {
+    if (*pos >= n)
+      return Corrupt("delta index ends inside cell " + std::to_string(i) + " of " +
+                     std::to_string(k));
+    const uint8_t b = p[(*pos)++];
+    if (shift == 28 && (b & 0xf0) != 0) return Corrupt("varint longer than 32 bits");
+    *v |= static_cast<uint64_t>(b & 0x7f) << shift;
+    if ((b & 0x80) == 0) {
+      if (b == 0 && shift > 0) return Corrupt("non-canonical varint (trailing zero byte)");
+      return OkStatus();
+    }
+    shift += 7;
+  }
+}
+
+Status ReadDeltaVarint(const uint8_t* p, size_t n, int64_t k, int64_t num_cells, int32_t* out) {
+  size_t pos = 0;
+  int64_t prev = -1;
+  for (int64_t i = 0; i < k; ++i) {
+    uint64_t v = 0;
+    FADELINK_RETURN_IF_ERROR(ReadVarint(p, n, i, k, &pos, &v));
+    if (i > 0 && v == 0)
+      return Corrupt("cell " + std::to_string(prev) + " listed twice (delta 0 at position " +
+                     std::to_string(i) + ")");
+    const int64_t cell = (i == 0 ? 0 : prev) + static_cast<int64_t>(v);
+    if (cell >= num_cells) return OutOfRange(cell, num_cells);
+    out[i] = static_cast<int32_t>(cell);
+    prev = cell;
+  }
+  if (pos != n)
+    return Corrupt("delta index has " + std::to_string(n - pos) + " bytes after the last cell");
+  return OkStatus();
+}
+
+Status ReadRawU16(const uint8_t* p, size_t n, int64_t k, int64_t num_cells, int32_t* out) {
+  if (n != 2 * static_cast<size_t>(k) || num_cells > 65536)
+    return Corrupt("u16 index has the wrong size");
+  for (int64_t i = 0; i < k; ++i) out[i] = Get<uint16_t>(p + 2 * i);
+  return CheckSorted(out, k, num_cells);
+}
+
+Status ReadRawU32(const uint8_t* p, size_t n, int64_t k, int64_t num_cells, int32_t* out) {
+  if (n != 4 * static_cast<size_t>(k)) return Corrupt("u32 index has the wrong size");
+  for (int64_t i = 0; i < k; ++i) {
+    const uint32_t c = Get<uint32_t>(p + 4 * i);
+    if (c >= num_cells) return OutOfRange(c, num_cells);
+    out[i] = static_cast<int32_t>(c);
+  }
+  return CheckSorted(out, k, num_cells);
+}
+
+}  // namespace
 
 Status ReadIndex(IndexCoding coding, std::span<const uint8_t> in, int64_t k, int64_t num_cells,
                  std::vector<int32_t>* cells) {
@@ -128,88 +230,19 @@ Status ReadIndex(IndexCoding coding, std::span<const uint8_t> in, int64_t k, int
   int32_t* out = cells->data();
   const uint8_t* p = in.data();
   const size_t n = in.size();
-  // Raw codings share the order check: strictly increasing, last one in range.
-  auto check_sorted = [&](int64_t count) -> Status {
-    for (int64_t i = 1; i < count; ++i) {
-      if (out[i] == out[i - 1])
-        return Corrupt("cell " + std::to_string(out[i]) + " listed twice (position " +
-                       std::to_string(i) + ")");
-      if (out[i] < out[i - 1])
-        return Corrupt("cells not increasing at position " + std::to_string(i) + ": " +
-                       std::to_string(out[i - 1]) + " then " + std::to_string(out[i]));
-    }
-    for (int64_t i = 0; i < count; ++i)
-      if (out[i] >= num_cells) return OutOfRange(out[i], num_cells);
-    return OkStatus();
-  };
   switch (coding) {
     case IndexCoding::kAll:
       if (k != num_cells || n != 0) return Corrupt("'all' coding with k != H*W");
       for (int64_t i = 0; i < k; ++i) out[i] = static_cast<int32_t>(i);
       return OkStatus();
-    case IndexCoding::kBitmask: {
-      if (n != static_cast<size_t>((num_cells + 7) / 8)) return Corrupt("bitmask has the wrong size");
-      if ((num_cells & 7) != 0 && (p[n - 1] >> (num_cells & 7)) != 0)
-        return Corrupt("bitmask padding bits are set");
-      int64_t found = 0;
-      for (size_t byte = 0; byte < n; ++byte) {
-        uint32_t bits = p[byte];
-        while (bits != 0) {
-          if (found == k)
-            return Corrupt("bitmask has more than k = " + std::to_string(k) + " cells set");
-          out[found++] = static_cast<int32_t>(byte * 8 + std::countr_zero(bits));
-          bits &= bits - 1;
-        }
-      }
-      if (found != k)
-        return Corrupt("bitmask has " + std::to_string(found) + " cells set, header says k = " +
-                       std::to_string(k));
-      return OkStatus();
-    }
-    case IndexCoding::kDeltaVarint: {
-      size_t pos = 0;
-      int64_t prev = -1;
-      for (int64_t i = 0; i < k; ++i) {
-        uint64_t v = 0;
-        int shift = 0;
-        for (;;) {
-          if (pos >= n)
-            return Corrupt("delta index ends inside cell " + std::to_string(i) + " of " +
-                           std::to_string(k));
-          const uint8_t b = p[pos++];
-          if (shift == 28 && (b & 0xf0) != 0) return Corrupt("varint longer than 32 bits");
-          v |= static_cast<uint64_t>(b & 0x7f) << shift;
-          if ((b & 0x80) == 0) {
-            if (b == 0 && shift > 0) return Corrupt("non-canonical varint (trailing zero byte)");
-            break;
-          }
-          shift += 7;
-        }
-        if (i > 0 && v == 0)
-          return Corrupt("cell " + std::to_string(prev) + " listed twice (delta 0 at position " +
-                         std::to_string(i) + ")");
-        const int64_t cell = (i == 0 ? 0 : prev) + static_cast<int64_t>(v);
-        if (cell >= num_cells) return OutOfRange(cell, num_cells);
-        out[i] = static_cast<int32_t>(cell);
-        prev = cell;
-      }
-      if (pos != n)
-        return Corrupt("delta index has " + std::to_string(n - pos) + " bytes after the last cell");
-      return OkStatus();
-    }
+    case IndexCoding::kBitmask:
+      return ReadBitmask(p, n, k, num_cells, out);
+    case IndexCoding::kDeltaVarint:
+      return ReadDeltaVarint(p, n, k, num_cells, out);
     case IndexCoding::kRawU16:
-      if (n != 2 * static_cast<size_t>(k) || num_cells > 65536)
-        return Corrupt("u16 index has the wrong size");
-      for (int64_t i = 0; i < k; ++i) out[i] = Get<uint16_t>(p + 2 * i);
-      return check_sorted(k);
+      return ReadRawU16(p, n, k, num_cells, out);
     case IndexCoding::kRawU32:
-      if (n != 4 * static_cast<size_t>(k)) return Corrupt("u32 index has the wrong size");
-      for (int64_t i = 0; i < k; ++i) {
-        const uint32_t c = Get<uint32_t>(p + 4 * i);
-        if (c >= num_cells) return OutOfRange(c, num_cells);
-        out[i] = static_cast<int32_t>(c);
-      }
-      return check_sorted(k);
+      return ReadRawU32(p, n, k, num_cells, out);
   }
   return Corrupt("unknown index coding");
 }

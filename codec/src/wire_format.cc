@@ -19,48 +19,63 @@ std::string Lower(std::string_view s) {
   return out;
 }
 
-constexpr Policy kPolicies[] = {Policy::kNone,       Policy::kDense,      Policy::kTopK,
-                                Policy::kThreshold,  Policy::kWhere2comm, Policy::kCosdh,
-                                Policy::kFadeLead,   Policy::kCbp};
+constexpr Policy kPolicies[] = {Policy::kNone,      Policy::kDense,      Policy::kTopK,
+                                Policy::kThreshold, Policy::kWhere2comm, Policy::kCosdh,
+                                Policy::kFadeLead,  Policy::kCbp};
 constexpr Quant kQuants[] = {Quant::kFp32, Quant::kFp16, Quant::kBf16, Quant::kInt8};
 
-Status Corrupt(std::string message) {
-  return Status(StatusCode::kCorrupt, std::move(message));
-}
+Status Corrupt(std::string message) { return Status(StatusCode::kCorrupt, std::move(message)); }
 
 }  // namespace
 
 std::string_view QuantName(Quant quant) {
   switch (quant) {
-    case Quant::kFp32: return "fp32";
-    case Quant::kFp16: return "fp16";
-    case Quant::kBf16: return "bf16";
-    case Quant::kInt8: return "int8";
+    case Quant::kFp32:
+      return "fp32";
+    case Quant::kFp16:
+      return "fp16";
+    case Quant::kBf16:
+      return "bf16";
+    case Quant::kInt8:
+      return "int8";
   }
   return "unknown";
 }
 
 std::string_view PolicyName(Policy policy) {
   switch (policy) {
-    case Policy::kNone: return "none";
-    case Policy::kDense: return "dense";
-    case Policy::kTopK: return "topk";
-    case Policy::kThreshold: return "threshold";
-    case Policy::kWhere2comm: return "where2comm";
-    case Policy::kCosdh: return "cosdh";
-    case Policy::kFadeLead: return "fadelead";
-    case Policy::kCbp: return "cbp";
+    case Policy::kNone:
+      return "none";
+    case Policy::kDense:
+      return "dense";
+    case Policy::kTopK:
+      return "topk";
+    case Policy::kThreshold:
+      return "threshold";
+    case Policy::kWhere2comm:
+      return "where2comm";
+    case Policy::kCosdh:
+      return "cosdh";
+    case Policy::kFadeLead:
+      return "fadelead";
+    case Policy::kCbp:
+      return "cbp";
   }
   return "unknown";
 }
 
 std::string_view IndexCodingName(IndexCoding c) {
   switch (c) {
-    case IndexCoding::kAll: return "all";
-    case IndexCoding::kBitmask: return "bitmask";
-    case IndexCoding::kDeltaVarint: return "delta";
-    case IndexCoding::kRawU16: return "u16";
-    case IndexCoding::kRawU32: return "u32";
+    case IndexCoding::kAll:
+      return "all";
+    case IndexCoding::kBitmask:
+      return "bitmask";
+    case IndexCoding::kDeltaVarint:
+      return "delta";
+    case IndexCoding::kRawU16:
+      return "u16";
+    case IndexCoding::kRawU32:
+      return "u32";
   }
   return "unknown";
 }
@@ -77,17 +92,21 @@ StatusOr<Policy> PolicyFromName(std::string_view name) {
   const std::string lower = Lower(name);
   for (Policy p : kPolicies)
     if (lower == PolicyName(p)) return p;
-  return Status(StatusCode::kInvalidArgument,
-                "unknown policy '" + std::string(name) +
-                    "' (expected none, dense, topk, threshold, where2comm, cosdh, fadelead or cbp)");
+  return Status(
+      StatusCode::kInvalidArgument,
+      "unknown policy '" + std::string(name) +
+          "' (expected none, dense, topk, threshold, where2comm, cosdh, fadelead or cbp)");
 }
 
 size_t QuantValueBytes(Quant quant) {
   switch (quant) {
-    case Quant::kFp32: return 4;
+    case Quant::kFp32:
+      return 4;
     case Quant::kFp16:
-    case Quant::kBf16: return 2;
-    case Quant::kInt8: return 1;
+    case Quant::kBf16:
+      return 2;
+    case Quant::kInt8:
+      return 1;
   }
   return 4;
 }
@@ -134,16 +153,21 @@ void WriteHeader(const MessageHeader& h, uint8_t* p) {
   Put<uint32_t>(p + 124, h.body_bytes);
 }
 
-StatusOr<MessageHeader> ParseHeader(std::span<const uint8_t> bytes) {
+namespace {
+
+// The checks of ParseHeader, in the order of the header bytes (wire_format.h); each reads its
+// fields of `p` (kHeaderSize bytes) into *h.
+// Magic, version and length: whether this is a v1 FadeLink message at all.
+Status CheckPrefix(std::span<const uint8_t> bytes) {
   const size_t n = bytes.size();
   const uint8_t* p = bytes.data();
   // Magic first on whatever is there, so a foreign short buffer reads as foreign.
   if (n > 0 && std::memcmp(p, kMagic.data(), std::min<size_t>(n, 4)) != 0)
     return Status(StatusCode::kBadMagic, "message does not start with the FadeLink magic 'FLNK'");
   if (n < 5)
-    return Status(StatusCode::kTruncated,
-                  "message has " + std::to_string(n) + " bytes, the header needs " +
-                      std::to_string(kHeaderSize));
+    return Status(StatusCode::kTruncated, "message has " + std::to_string(n) +
+                                              " bytes, the header needs " +
+                                              std::to_string(kHeaderSize));
   if (p[4] != kFormatVersion)
     return Status(StatusCode::kUnsupportedVersion,
                   "wire format version " + std::to_string(p[4]) + " (this build reads 1)");
@@ -151,7 +175,12 @@ StatusOr<MessageHeader> ParseHeader(std::span<const uint8_t> bytes) {
     return Status(StatusCode::kTruncated, "message has " + std::to_string(n) +
                                               " bytes, the header needs " +
                                               std::to_string(kHeaderSize));
-  MessageHeader h;
+  return OkStatus();
+}
+
+// Bytes 5..9: flags, quantisation, policy, index coding, reserved.
+Status ParseEnums(const uint8_t* p, MessageHeader* hp) {
+  MessageHeader& h = *hp;
   h.version = p[4];
   if ((p[5] & ~kFlagZstd) != 0)
     return Corrupt("header byte 5: unknown flag bits 0x" + std::to_string(p[5]));
@@ -166,6 +195,12 @@ StatusOr<MessageHeader> ParseHeader(std::span<const uint8_t> bytes) {
     return Corrupt("header byte 8: unknown index coding " + std::to_string(p[8]));
   h.index_coding = static_cast<IndexCoding>(p[8]);
   if (p[9] != 0) return Corrupt("header byte 9: reserved byte is not 0");
+  return OkStatus();
+}
+
+// Bytes 10..21: H, W, C, C', k.
+Status ParseShape(const uint8_t* p, MessageHeader* hp) {
+  MessageHeader& h = *hp;
   h.height = Get<uint16_t>(p + 10);
   h.width = Get<uint16_t>(p + 12);
   h.channels = Get<uint16_t>(p + 14);
@@ -179,8 +214,14 @@ StatusOr<MessageHeader> ParseHeader(std::span<const uint8_t> bytes) {
     return Status(StatusCode::kOutOfRange, "C' = " + std::to_string(h.coded_channels) +
                                                " exceeds C = " + std::to_string(h.channels));
   if (h.k > h.cells())
-    return Status(StatusCode::kOutOfRange, "k = " + std::to_string(h.k) + " exceeds H*W = " +
-                                               std::to_string(h.cells()));
+    return Status(StatusCode::kOutOfRange,
+                  "k = " + std::to_string(h.k) + " exceeds H*W = " + std::to_string(h.cells()));
+  return OkStatus();
+}
+
+// Bytes 22..85: sender, sequence, stamp, pose (3 x 4; the last row is implied).
+Status ParseSender(const uint8_t* p, MessageHeader* hp) {
+  MessageHeader& h = *hp;
   h.meta.sender_id = Get<uint32_t>(p + 22);
   h.meta.frame_seq = Get<uint32_t>(p + 26);
   h.meta.timestamp_ns = Get<int64_t>(p + 30);
@@ -190,6 +231,12 @@ StatusOr<MessageHeader> ParseHeader(std::span<const uint8_t> bytes) {
   }
   h.meta.pose[12] = h.meta.pose[13] = h.meta.pose[14] = 0.0f;
   h.meta.pose[15] = 1.0f;
+  return OkStatus();
+}
+
+// Bytes 86..115: the BEV grid, which must match H x W.
+Status ParseGrid(const uint8_t* p, MessageHeader* hp) {
+  MessageHeader& h = *hp;
   core::BevGrid& g = h.meta.grid;
   float* grid[7] = {&g.x_min, &g.y_min, &g.z_min, &g.x_max, &g.y_max, &g.z_max, &g.voxel_size};
   for (int i = 0; i < 7; ++i) *grid[i] = Get<float>(p + 86 + 4 * i);
@@ -201,6 +248,12 @@ StatusOr<MessageHeader> ParseHeader(std::span<const uint8_t> bytes) {
     return Corrupt("grid is " + std::to_string(g.width()) + " x " + std::to_string(g.height()) +
                    " cells but the header says W x H = " + std::to_string(h.width) + " x " +
                    std::to_string(h.height));
+  return OkStatus();
+}
+
+// Bytes 116..127: section sizes, consistent with k, C', the quantisation and zstd.
+Status ParseSections(const uint8_t* p, MessageHeader* hp) {
+  MessageHeader& h = *hp;
   h.index_bytes = Get<uint32_t>(p + 116);
   h.payload_bytes = Get<uint32_t>(p + 120);
   h.body_bytes = Get<uint32_t>(p + 124);
@@ -210,8 +263,9 @@ StatusOr<MessageHeader> ParseHeader(std::span<const uint8_t> bytes) {
     return Corrupt("index section of " + std::to_string(h.index_bytes) + " bytes cannot hold " +
                    std::to_string(h.k) + " cells in " +
                    std::string(IndexCodingName(h.index_coding)) + " coding");
-  const uint64_t payload = static_cast<uint64_t>(h.k) * h.coded_channels * QuantValueBytes(h.quant) +
-                           (h.quant == Quant::kInt8 ? 5u * h.coded_channels : 0u);
+  const uint64_t payload =
+      static_cast<uint64_t>(h.k) * h.coded_channels * QuantValueBytes(h.quant) +
+      (h.quant == Quant::kInt8 ? 5u * h.coded_channels : 0u);
   if (h.payload_bytes != payload)
     return Corrupt("payload section of " + std::to_string(h.payload_bytes) + " bytes, " +
                    std::to_string(h.k) + " cells x " + std::to_string(h.coded_channels) + " " +
@@ -223,6 +277,20 @@ StatusOr<MessageHeader> ParseHeader(std::span<const uint8_t> bytes) {
   if (h.zstd && (h.body_bytes == 0 || h.body_bytes >= raw))
     return Corrupt("zstd body of " + std::to_string(h.body_bytes) +
                    " bytes does not shrink sections of " + std::to_string(raw));
+  return OkStatus();
+}
+
+}  // namespace
+
+StatusOr<MessageHeader> ParseHeader(std::span<const uint8_t> bytes) {
+  FADELINK_RETURN_IF_ERROR(CheckPrefix(bytes));
+  const uint8_t* p = bytes.data();
+  MessageHeader h;
+  FADELINK_RETURN_IF_ERROR(ParseEnums(p, &h));
+  FADELINK_RETURN_IF_ERROR(ParseShape(p, &h));
+  FADELINK_RETURN_IF_ERROR(ParseSender(p, &h));
+  FADELINK_RETURN_IF_ERROR(ParseGrid(p, &h));
+  FADELINK_RETURN_IF_ERROR(ParseSections(p, &h));
   return h;
 }
 

@@ -326,16 +326,20 @@ bool Faf::ListActiveAndDependencies(int h, int w) {
 // Scratch matrices are channel-major (one row per channel, one column per cell), as the ops'
 // LayerNorm and 1x1 conv read a C x 1 x n view; every loop below runs along a row.
 void Faf::FuseGathered(core::ConstTensorView ego, core::Tensor* out) {
-  const int c = channels(), h = ego.height(), w = ego.width();
-  const int64_t hw = ego.shape().cells();
-  const int nd = static_cast<int>(dep_.size());
-  const int na = static_cast<int>(active_.size());
   dep_nonzero_.clear();
-  for (int k = 0; k < nd; ++k) {
+  for (int k = 0; k < static_cast<int>(dep_.size()); ++k) {
     if (received_[k]) dep_nonzero_.push_back(k);
   }
-  const int nz = static_cast<int>(dep_nonzero_.size());
+  BuildCat(ego, out);
+  ProjectCat();
+  AddGatedMerge(ego.height(), ego.width(), out);
+}
 
+void Faf::BuildCat(core::ConstTensorView ego, core::Tensor* out) {
+  const int c = channels();
+  const int64_t hw = ego.shape().cells();
+  const int nd = static_cast<int>(dep_.size());
+  const int nz = static_cast<int>(dep_nonzero_.size());
   // One streaming pass over F_ego: the empty-cell value F_ego + proj_out.bias everywhere, and
   // cat_ = [F_ego; F_r] on D gathered while the channel row is in cache (F_r = r_empty_ where
   // nothing was received).
@@ -367,6 +371,12 @@ void Faf::FuseGathered(core::ConstTensorView ego, core::Tensor* out) {
       for (int i = 0; i < nz; ++i) dst[dep_nonzero_[i]] = src[i] + bias;
     }
   }
+}
+
+void Faf::ProjectCat() {
+  const int c = channels();
+  const int nd = static_cast<int>(dep_.size());
+  const int nz = static_cast<int>(dep_nonzero_.size());
   core::LayerNormChannels(core::ConstTensorView(cat_.data(), {2 * c, 1, nd}), ln_cat_.gamma,
                           ln_cat_.beta, ln_cat_.eps, &lnbuf_, &ln_mean_, &ln_inv_std_);
   x_.resize(c, nd);
@@ -374,46 +384,57 @@ void Faf::FuseGathered(core::ConstTensorView ego, core::Tensor* out) {
     x_.noalias() = proj_cat_.weight * lnbuf_.matrix();
     x_.colwise() += proj_cat_.bias;
   } else {
-    // Where nothing was received F_r is the constant r_empty_, so the F_r half of ln_cat's
-    // output is gamma_r (r_empty_ - mu) s + beta_r with the column's mean mu and 1/std s, and its
-    // product with proj_cat's right half is s (K - mu G) + W_r beta_r (precomputed at load):
-    // those columns need only the C x C ego half of the GEMM.
-    empty_cols_.clear();
-    for (int k = 0; k < nd; ++k) {
-      if (!received_[k]) empty_cols_.push_back(k);
-    }
-    const int ne = static_cast<int>(empty_cols_.size());
-    const core::MatrixMap ln = lnbuf_.matrix();
-    split_in_.resize(2 * c, std::max(nz, ne));
-    for (int r = 0; r < 2 * c; ++r) {  // received columns, both halves
-      const float* src = ln.row(r).data();
-      float* dst = split_in_.row(r).data();
-      for (int i = 0; i < nz; ++i) dst[i] = src[dep_nonzero_[i]];
-    }
-    split_out_.noalias() = proj_cat_.weight * split_in_.leftCols(nz);
-    for (int ch = 0; ch < c; ++ch) {
-      const float* src = split_out_.row(ch).data();
-      float* dst = x_.row(ch).data();
-      const float bias = proj_cat_.bias[ch];
-      for (int i = 0; i < nz; ++i) dst[dep_nonzero_[i]] = src[i] + bias;
-    }
-    for (int r = 0; r < c; ++r) {  // empty columns, ego half
-      const float* src = ln.row(r).data();
-      float* dst = split_in_.row(r).data();
-      for (int i = 0; i < ne; ++i) dst[i] = src[empty_cols_[i]];
-    }
-    split_out_.noalias() = proj_cat_.weight.leftCols(c) * split_in_.topLeftCorner(c, ne);
-    for (int ch = 0; ch < c; ++ch) {
-      const float* src = split_out_.row(ch).data();
-      float* dst = x_.row(ch).data();
-      const float k_ch = cat_empty_k_[ch], g_ch = cat_empty_g_[ch], b_ch = cat_empty_b_[ch];
-      for (int i = 0; i < ne; ++i) {
-        const int col = empty_cols_[i];
-        dst[col] = src[i] + ln_inv_std_[col] * (k_ch - ln_mean_[col] * g_ch) + b_ch;
-      }
+    ProjectCatMostlyEmpty();
+  }
+}
+
+void Faf::ProjectCatMostlyEmpty() {
+  const int c = channels();
+  const int nd = static_cast<int>(dep_.size());
+  const int nz = static_cast<int>(dep_nonzero_.size());
+  // Where nothing was received F_r is the constant r_empty_, so the F_r half of ln_cat's
+  // output is gamma_r (r_empty_ - mu) s + beta_r with the column's mean mu and 1/std s, and its
+  // product with proj_cat's right half is s (K - mu G) + W_r beta_r (precomputed at load):
+  // those columns need only the C x C ego half of the GEMM.
+  empty_cols_.clear();
+  for (int k = 0; k < nd; ++k) {
+    if (!received_[k]) empty_cols_.push_back(k);
+  }
+  const int ne = static_cast<int>(empty_cols_.size());
+  const core::MatrixMap ln = lnbuf_.matrix();
+  split_in_.resize(2 * c, std::max(nz, ne));
+  for (int r = 0; r < 2 * c; ++r) {  // received columns, both halves
+    const float* src = ln.row(r).data();
+    float* dst = split_in_.row(r).data();
+    for (int i = 0; i < nz; ++i) dst[i] = src[dep_nonzero_[i]];
+  }
+  split_out_.noalias() = proj_cat_.weight * split_in_.leftCols(nz);
+  for (int ch = 0; ch < c; ++ch) {
+    const float* src = split_out_.row(ch).data();
+    float* dst = x_.row(ch).data();
+    const float bias = proj_cat_.bias[ch];
+    for (int i = 0; i < nz; ++i) dst[dep_nonzero_[i]] = src[i] + bias;
+  }
+  for (int r = 0; r < c; ++r) {  // empty columns, ego half
+    const float* src = ln.row(r).data();
+    float* dst = split_in_.row(r).data();
+    for (int i = 0; i < ne; ++i) dst[i] = src[empty_cols_[i]];
+  }
+  split_out_.noalias() = proj_cat_.weight.leftCols(c) * split_in_.topLeftCorner(c, ne);
+  for (int ch = 0; ch < c; ++ch) {
+    const float* src = split_out_.row(ch).data();
+    float* dst = x_.row(ch).data();
+    const float k_ch = cat_empty_k_[ch], g_ch = cat_empty_g_[ch], b_ch = cat_empty_b_[ch];
+    for (int i = 0; i < ne; ++i) {
+      const int col = empty_cols_[i];
+      dst[col] = src[i] + ln_inv_std_[col] * (k_ch - ln_mean_[col] * g_ch) + b_ch;
     }
   }
+}
 
+void Faf::AddGatedMerge(int h, int w, core::Tensor* out) {
+  const int c = channels();
+  const int na = static_cast<int>(active_.size());
   // 3x3 conv at the active cells: im2col rows ordered (c_in, ky, kx) as PyTorch's weight; the
   // tap -> column table (-1: outside the map, the conv's zero padding) is shared by all channels.
   tap_col_.resize(9 * size_t(na));

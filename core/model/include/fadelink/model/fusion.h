@@ -105,6 +105,13 @@ class Faf {
   bool ListActiveAndDependencies(int h, int w);
   // From gathered_ (max_j F_sh_j on D, channel-major) and received_: the output.
   void FuseGathered(core::ConstTensorView ego, core::Tensor* out);
+  // FuseGathered's stages: out = F_ego + proj_out.bias and cat_ = [F_ego; F_r] on D; x_ =
+  // proj_cat(ln_cat(cat_)) on D (the mostly-empty form skips the F_r half where nothing was
+  // received); out += proj_out(conv(x_) * F_r * mask) at the active cells.
+  void BuildCat(core::ConstTensorView ego, core::Tensor* out);
+  void ProjectCat();
+  void ProjectCatMostlyEmpty();
+  void AddGatedMerge(int h, int w, core::Tensor* out);
 
   FafOptions options_;
   LayerNormWeights ln_r_, ln_cat_;
