@@ -35,7 +35,7 @@ int main() {
     return 1;
   }
   codec::MessageMeta meta;
-  meta.sender_id = 1;
+  meta.sender = 1;
   meta.grid = grid;
   std::vector<uint8_t> slot(codec::MaxEncodedSize(h, w, c, options.quant));
   size_t written = 0;

@@ -663,9 +663,9 @@ Status AgentPipeline::EncodeFeatures(std::vector<uint8_t>* message, codec::Encod
     FADELINK_RETURN_IF_ERROR(codec_encoder_->SetOptions(enc_options_));
   }
   codec::MessageMeta meta;
-  meta.sender_id = static_cast<uint32_t>(config_.agent_id);
-  meta.frame_seq = static_cast<uint32_t>(frame_);
-  meta.timestamp_ns = stamp_ns_;
+  meta.sender = static_cast<uint32_t>(config_.agent_id);
+  meta.sequence = static_cast<uint32_t>(frame_);
+  meta.stamp_ns = stamp_ns_;
   PoseToRowMajor(ego_pose_, meta.pose.data());
   meta.grid = grid_;
   codec::EncodeInput input;
@@ -759,9 +759,9 @@ Status AgentPipeline::EncodeShared(std::vector<uint8_t>* message) {
   const uint64_t budget = participant_->CodecByteBudget();
   if (budget == 0) return Status(StatusCode::kResourceExhausted, "no share");
   codec::SenderMeta meta;
-  meta.sender_id = static_cast<uint32_t>(config_.agent_id);
-  meta.frame_seq = static_cast<uint32_t>(frame_);
-  meta.timestamp_ns = stamp_ns_;
+  meta.sender = static_cast<uint32_t>(config_.agent_id);
+  meta.sequence = static_cast<uint32_t>(frame_);
+  meta.stamp_ns = stamp_ns_;
   PoseToRowMajor(ego_pose_, meta.pose.data());
   estats_ = {};
   if (config_.share == ShareMode::kLate) {

@@ -60,12 +60,12 @@ void PrintHeader(const codec::MessageHeader& h, size_t bytes) {
               bytes, codec::kHeaderSize, h.index_bytes, h.payload_bytes, h.body_bytes,
               h.zstd ? " zstd" : "", codec::kChecksumSize);
   std::printf("version     %u\n", h.version);
-  std::printf("sender      %u  frame %u  timestamp %lld ns\n", h.meta.sender_id, h.meta.frame_seq,
-              static_cast<long long>(h.meta.timestamp_ns));
+  std::printf("sender      %u  frame %u  timestamp %lld ns\n", h.meta.sender, h.meta.sequence,
+              static_cast<long long>(h.meta.stamp_ns));
   std::printf("grid        %d x %d cells (W x H), x [%g, %g] y [%g, %g] m, voxel %g m, downsample %d\n",
               h.width, h.height, h.meta.grid.x_min, h.meta.grid.x_max, h.meta.grid.y_min,
               h.meta.grid.y_max, h.meta.grid.voxel_size, h.meta.grid.downsample);
-  std::printf("channels    C %d  C' %d  %s\n", h.channels, h.coded_channels,
+  std::printf("channels    C %d  C' %d  %s\n", h.channels, h.compressed_channels,
               std::string(codec::QuantName(h.quant)).c_str());
   std::printf("selection   policy %s  k %lld  ratio %.4f%%  index coding %s\n",
               std::string(codec::PolicyName(h.policy)).c_str(), static_cast<long long>(h.k),
@@ -120,9 +120,9 @@ void RunEncode(const EncodeArgs& a) {
   }
   auto encoder = Take(codec::Encoder::Create(o), "encoder options");
   codec::MessageMeta meta;
-  meta.sender_id = a.sender;
-  meta.frame_seq = a.frame;
-  meta.timestamp_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+  meta.sender = a.sender;
+  meta.sequence = a.frame;
+  meta.stamp_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
                           std::chrono::system_clock::now().time_since_epoch())
                           .count();
   meta.grid = Take(GridFor(a.grid, features.height(), features.width()), "--grid");

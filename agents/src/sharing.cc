@@ -138,17 +138,17 @@ Status ValidateSharedPayload(uint32_t sender, uint32_t sequence, std::span<const
   switch (codec::PayloadKindOf(payload)) {
     case codec::PayloadKind::kBev: {
       FADELINK_ASSIGN_OR_RETURN(codec::MessageHeader h, codec::Decoder::PeekHeader(payload));
-      got_sender = h.meta.sender_id, got_sequence = h.meta.frame_seq;
+      got_sender = h.meta.sender, got_sequence = h.meta.sequence;
       break;
     }
     case codec::PayloadKind::kObjectList: {
       FADELINK_ASSIGN_OR_RETURN(codec::SenderMeta m, codec::PeekObjectList(payload));
-      got_sender = m.sender_id, got_sequence = m.frame_seq;
+      got_sender = m.sender, got_sequence = m.sequence;
       break;
     }
     case codec::PayloadKind::kPointCloud: {
       FADELINK_ASSIGN_OR_RETURN(codec::PointCloudHeader h, codec::PointCloudDecoder::Peek(payload));
-      got_sender = h.meta.sender_id, got_sequence = h.meta.frame_seq;
+      got_sender = h.meta.sender, got_sequence = h.meta.sequence;
       break;
     }
     case codec::PayloadKind::kUnknown:

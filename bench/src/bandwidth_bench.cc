@@ -243,9 +243,9 @@ Status MeasureDataset(const Dataset& ds, const Options& opt, Encoders* enc, Accu
     FADELINK_RETURN_IF_ERROR(Sense(scene, agents_now[receiver_id], ds.grid, &lidar, &bev_encoder,
                                    opt.seed * 1000 + f + 500, &receiver));
     codec::MessageMeta meta;
-    meta.sender_id = sender_id;
-    meta.frame_seq = f;
-    meta.timestamp_ns = static_cast<int64_t>(scene.frame().time * 1e9);
+    meta.sender = sender_id;
+    meta.sequence = f;
+    meta.stamp_ns = static_cast<int64_t>(scene.frame().time * 1e9);
     meta.pose = sender.pose;
     meta.grid = ds.grid;
     // The receiver's maps stand in for their warp into the sender's frame: sizes do not depend on it.

@@ -262,7 +262,7 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool con
   auto bare_enc = MakeEncoder(k);
   std::vector<uint8_t> bytes, bare_bytes;
   fc::MessageMeta meta;
-  meta.sender_id = 1;
+  meta.sender = 1;
   meta.grid = scene.grid;
   size_t message_bytes = 0;
   const int64_t period = static_cast<int64_t>(1e9 / rate);
@@ -273,8 +273,8 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool con
   Status encode_error;
   auto write_bare = [&](int i) {
     fc::MessageMeta m = meta;
-    m.frame_seq = static_cast<uint32_t>(i);
-    m.timestamp_ns = Now();
+    m.sequence = static_cast<uint32_t>(i);
+    m.stamp_ns = Now();
     const double e0 = CpuSeconds();
     Status st = bare_enc->Encode(scene.Input(), m, &bare_bytes);
     encode_cpu += CpuSeconds() - e0;
@@ -288,8 +288,8 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool con
     }
     // Side A: stamp at encode start, encode, publish. Both sides then send the same bytes (the
     // bare writer gets a copy of this encode, taken outside the measured interval).
-    meta.frame_seq = static_cast<uint32_t>(i);
-    meta.timestamp_ns = Now();
+    meta.sequence = static_cast<uint32_t>(i);
+    meta.stamp_ns = Now();
     const double e0 = CpuSeconds();
     Status st = enc->Encode(scene.Input(), meta, &bytes);
     encode_cpu += CpuSeconds() - e0;
@@ -380,9 +380,9 @@ json RunBudget(const Args& a, int agents) {
       ft::ApplyShare(*ps[i], &o);  // rate control to this agent's share
       encs[i]->SetOptions(o).IgnoreError();
       fc::MessageMeta meta;
-      meta.sender_id = static_cast<uint32_t>(i + 1);
-      meta.frame_seq = static_cast<uint32_t>(f);
-      meta.timestamp_ns = tick;
+      meta.sender = static_cast<uint32_t>(i + 1);
+      meta.sequence = static_cast<uint32_t>(f);
+      meta.stamp_ns = tick;
       meta.grid = scene.grid;
       meta.pose[3] = 5.0f * i;
       fc::EncodeStats es;

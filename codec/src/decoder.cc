@@ -33,7 +33,7 @@ struct Decoder::Impl {
   StatusOr<const core::ChannelCompressor*> Expander(const MessageHeader& h,
                                                     Channels channels) const;
   // Expands coded rows to C channels (pointwise decompressors); returns the [rows, C] block.
-  const float* ExpandRows(const core::ChannelCompressor* comp, int64_t k, int coded_channels);
+  const float* ExpandRows(const core::ChannelCompressor* comp, int64_t k, int compressed_channels);
 };
 
 Decoder::Decoder(const DecoderOptions& options) : impl_(std::make_unique<Impl>()) {
@@ -81,37 +81,37 @@ Status Decoder::Impl::DecodeCells(std::span<const uint8_t> bytes, MessageHeader*
   FADELINK_RETURN_IF_ERROR(
       internal::ReadIndex(h.index_coding, {section, h.index_bytes}, h.k, h.cells(), cells));
   const int64_t rows = (h.k + kChunkRows - 1) / kChunkRows * kChunkRows;
-  coded.resize(static_cast<size_t>(rows) * h.coded_channels);
+  coded.resize(static_cast<size_t>(rows) * h.compressed_channels);
   FADELINK_RETURN_IF_ERROR(internal::Dequantize(h.quant, {section + h.index_bytes, h.payload_bytes},
-                                                h.k, h.coded_channels, coded.data()));
-  std::fill(coded.begin() + h.k * h.coded_channels, coded.end(), 0.0f);
+                                                h.k, h.compressed_channels, coded.data()));
+  std::fill(coded.begin() + h.k * h.compressed_channels, coded.end(), 0.0f);
   return OkStatus();
 }
 
 StatusOr<const core::ChannelCompressor*> Decoder::Impl::Expander(const MessageHeader& h,
                                                                  Channels channels) const {
-  if (channels == Channels::kCoded || h.coded_channels == h.channels) return nullptr;
+  if (channels == Channels::kCoded || h.compressed_channels == h.channels) return nullptr;
   const core::ChannelCompressor* comp = options.compressor;
   if (comp == nullptr)
     return Status(StatusCode::kFailedPrecondition,
-                  "message carries C' = " + std::to_string(h.coded_channels) + " of C = " +
+                  "message carries C' = " + std::to_string(h.compressed_channels) + " of C = " +
                       std::to_string(h.channels) + " channels and the decoder has no decompressor");
-  if (comp->in_channels() != h.channels || comp->out_channels() != h.coded_channels)
+  if (comp->in_channels() != h.channels || comp->out_channels() != h.compressed_channels)
     return Status(StatusCode::kShapeMismatch,
                   "decompressor maps " + std::to_string(comp->out_channels()) + " -> " +
                       std::to_string(comp->in_channels()) + " channels, message needs " +
-                      std::to_string(h.coded_channels) + " -> " + std::to_string(h.channels));
+                      std::to_string(h.compressed_channels) + " -> " + std::to_string(h.channels));
   return comp;
 }
 
 const float* Decoder::Impl::ExpandRows(const core::ChannelCompressor* comp, int64_t k,
-                                       int coded_channels) {
+                                       int compressed_channels) {
   const int channels = comp->in_channels();
   expanded.resize(static_cast<size_t>(k) * channels);
   for (int64_t r = 0; r < k; r += kChunkRows) {
-    comp->DecompressCells(
-        core::ConstMatrixMap(coded.data() + r * coded_channels, kChunkRows, coded_channels),
-        &chunk);
+    comp->DecompressCells(core::ConstMatrixMap(coded.data() + r * compressed_channels, kChunkRows,
+                                               compressed_channels),
+                          &chunk);
     const int64_t m = std::min(kChunkRows, k - r);
     std::copy(chunk.data(), chunk.data() + m * channels, expanded.data() + r * channels);
   }
@@ -166,7 +166,7 @@ Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, C
   Impl& s = *impl_;
   FADELINK_ASSIGN_OR_RETURN(MessageHeader h, internal::ParseHeader(bytes));
   FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, channels));
-  const int out_channels = comp != nullptr ? h.channels : h.coded_channels;
+  const int out_channels = comp != nullptr ? h.channels : h.compressed_channels;
   FADELINK_RETURN_IF_ERROR(
       CheckOutput(static_cast<size_t>(out_channels) * static_cast<size_t>(h.cells()),
                   s.options.max_output_bytes));
@@ -178,14 +178,14 @@ Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, C
   out->features.Resize({out_channels, h.height, h.width});
   if (comp != nullptr && !comp->is_pointwise()) {
     // 3x3 decoders need the coded map, zero where nothing was sent, as OpenCOOD feeds them.
-    s.coded_map.Resize({h.coded_channels, h.height, h.width});
+    s.coded_map.Resize({h.compressed_channels, h.height, h.width});
     s.coded_map.SetZero();
-    Scatter(s.coded.data(), s.cells, h.coded_channels, num_cells, s.coded_map.data());
+    Scatter(s.coded.data(), s.cells, h.compressed_channels, num_cells, s.coded_map.data());
     comp->DecompressMap(s.coded_map, &out->features);
     return OkStatus();
   }
   const float* rows = s.coded.data();
-  if (comp != nullptr && h.k > 0) rows = s.ExpandRows(comp, h.k, h.coded_channels);
+  if (comp != nullptr && h.k > 0) rows = s.ExpandRows(comp, h.k, h.compressed_channels);
   ZeroAndScatter(rows, s.cells, out_channels, num_cells, out->features.data());
   return OkStatus();
 }
@@ -195,7 +195,7 @@ Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out,
   Impl& s = *impl_;
   FADELINK_ASSIGN_OR_RETURN(MessageHeader h, internal::ParseHeader(bytes));
   FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, channels));
-  const int out_channels = comp != nullptr ? h.channels : h.coded_channels;
+  const int out_channels = comp != nullptr ? h.channels : h.compressed_channels;
   FADELINK_RETURN_IF_ERROR(CheckOutput(static_cast<size_t>(out_channels) * static_cast<size_t>(h.k),
                                        s.options.max_output_bytes));
   FADELINK_RETURN_IF_ERROR(s.DecodeCells(bytes, &out->header, &out->cells));
@@ -206,16 +206,16 @@ Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out,
     std::copy(s.coded.begin(), s.coded.begin() + n, out->values.begin());
   } else if (comp->is_pointwise()) {
     if (h.k > 0) {
-      const float* rows = s.ExpandRows(comp, h.k, h.coded_channels);
+      const float* rows = s.ExpandRows(comp, h.k, h.compressed_channels);
       std::copy(rows, rows + n, out->values.begin());
     }
   } else {
     FADELINK_RETURN_IF_ERROR(
-        CheckOutput(static_cast<size_t>(h.channels + h.coded_channels) * h.cells(),
+        CheckOutput(static_cast<size_t>(h.channels + h.compressed_channels) * h.cells(),
                     s.options.max_output_bytes));
-    s.coded_map.Resize({h.coded_channels, h.height, h.width});
+    s.coded_map.Resize({h.compressed_channels, h.height, h.width});
     s.coded_map.SetZero();
-    Scatter(s.coded.data(), out->cells, h.coded_channels, h.cells(), s.coded_map.data());
+    Scatter(s.coded.data(), out->cells, h.compressed_channels, h.cells(), s.coded_map.data());
     comp->DecompressMap(s.coded_map, &s.expanded_map);
     for (int c = 0; c < h.channels; ++c) {
       const float* plane = s.expanded_map.channel_data(c);

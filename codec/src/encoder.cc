@@ -93,11 +93,11 @@ struct Encoder::Impl {
   // zstd flag and body size), cells and coded_values.
   Status Prepare(const EncodeInput& input, const MessageMeta& meta);
   // The cells that go out: the policy's selection cut by the byte budget, sorted.
-  Status PlanCells(int h, int w, int coded_channels);
+  Status PlanCells(int h, int w, int compressed_channels);
   // [k, C'] values of the cells for a pointwise compressor (or none), or after compressing the
   // whole map.
-  Status GatherPointwise(const core::ConstTensorView& f, int coded_channels);
-  Status GatherCompressedMap(const core::ConstTensorView& f, int coded_channels);
+  Status GatherPointwise(const core::ConstTensorView& f, int compressed_channels);
+  Status GatherCompressedMap(const core::ConstTensorView& f, int compressed_channels);
   // Writes the prepared message into out (at least RawSize() bytes); the message's size.
   StatusOr<size_t> Write(std::span<uint8_t> out);
   size_t RawSize() const {
@@ -106,13 +106,13 @@ struct Encoder::Impl {
   void FillStats(size_t total_bytes, EncodeStats* stats) const;
 };
 
-Status Encoder::Impl::PlanCells(int h, int w, int coded_channels) {
+Status Encoder::Impl::PlanCells(int h, int w, int compressed_channels) {
   int64_t k = selection.selected;
   budget_limited = false;
   if (options.byte_budget > 0) {
-    FADELINK_ASSIGN_OR_RETURN(RatePlan plan,
-                              PlanRate(selection.ranking, k, h, w, coded_channels, options.quant,
-                                       options.byte_budget, &plan_scratch));
+    FADELINK_ASSIGN_OR_RETURN(
+        RatePlan plan, PlanRate(selection.ranking, k, h, w, compressed_channels, options.quant,
+                                options.byte_budget, &plan_scratch));
     budget_limited = plan.k < k;
     k = plan.k;
   }
@@ -121,7 +121,7 @@ Status Encoder::Impl::PlanCells(int h, int w, int coded_channels) {
   return OkStatus();
 }
 
-Status Encoder::Impl::GatherPointwise(const core::ConstTensorView& f, int coded_channels) {
+Status Encoder::Impl::GatherPointwise(const core::ConstTensorView& f, int compressed_channels) {
   const core::ChannelCompressor* comp = options.compressor;
   const int channels = f.channels();
   const int64_t num_cells = int64_t{f.height()} * f.width();
@@ -151,30 +151,32 @@ Status Encoder::Impl::GatherPointwise(const core::ConstTensorView& f, int coded_
                                                       ", channel " + std::to_string(i % channels));
   coded_values = gathered.data();
   if (comp != nullptr && k > 0) {
-    coded.resize(static_cast<size_t>(k) * coded_channels);
+    coded.resize(static_cast<size_t>(k) * compressed_channels);
     for (int64_t r = 0; r < k; r += kChunkRows) {
       comp->CompressCells(
           core::ConstMatrixMap(gathered.data() + r * channels, kChunkRows, channels), &chunk);
       const int64_t m = std::min(kChunkRows, k - r);
-      std::copy(chunk.data(), chunk.data() + m * coded_channels, coded.data() + r * coded_channels);
+      std::copy(chunk.data(), chunk.data() + m * compressed_channels,
+                coded.data() + r * compressed_channels);
     }
     coded_values = coded.data();
   }
   return OkStatus();
 }
 
-Status Encoder::Impl::GatherCompressedMap(const core::ConstTensorView& f, int coded_channels) {
+Status Encoder::Impl::GatherCompressedMap(const core::ConstTensorView& f, int compressed_channels) {
   const int64_t k = static_cast<int64_t>(cells.size());
   options.compressor->CompressMap(f, &compressed_map);
-  coded.resize(static_cast<size_t>(k) * coded_channels);
-  for (int c = 0; c < coded_channels; ++c) {
+  coded.resize(static_cast<size_t>(k) * compressed_channels);
+  for (int c = 0; c < compressed_channels; ++c) {
     const float* plane = compressed_map.channel_data(c);
-    for (int64_t i = 0; i < k; ++i) coded[i * coded_channels + c] = plane[cells[i]];
+    for (int64_t i = 0; i < k; ++i) coded[i * compressed_channels + c] = plane[cells[i]];
   }
-  for (int64_t i = 0; i < k * coded_channels; ++i)
+  for (int64_t i = 0; i < k * compressed_channels; ++i)
     if (!std::isfinite(coded[i]))
-      return Status(StatusCode::kInvalidArgument, "non-finite compressed feature at cell " +
-                                                      std::to_string(cells[i / coded_channels]));
+      return Status(StatusCode::kInvalidArgument,
+                    "non-finite compressed feature at cell " +
+                        std::to_string(cells[i / compressed_channels]));
   coded_values = coded.data();
   return OkStatus();
 }
@@ -190,12 +192,12 @@ Status Encoder::Impl::Prepare(const EncodeInput& input, const MessageMeta& meta)
     return Status(StatusCode::kShapeMismatch,
                   "compressor takes " + std::to_string(comp->in_channels()) +
                       " channels, features have " + std::to_string(channels));
-  const int coded_channels = comp != nullptr ? comp->out_channels() : channels;
-  FADELINK_RETURN_IF_ERROR(PlanCells(h, w, coded_channels));
+  const int compressed_channels = comp != nullptr ? comp->out_channels() : channels;
+  FADELINK_RETURN_IF_ERROR(PlanCells(h, w, compressed_channels));
   if (comp == nullptr || comp->is_pointwise()) {
-    FADELINK_RETURN_IF_ERROR(GatherPointwise(f, coded_channels));
+    FADELINK_RETURN_IF_ERROR(GatherPointwise(f, compressed_channels));
   } else {
-    FADELINK_RETURN_IF_ERROR(GatherCompressedMap(f, coded_channels));
+    FADELINK_RETURN_IF_ERROR(GatherCompressedMap(f, compressed_channels));
   }
 
   const int64_t k = static_cast<int64_t>(cells.size());
@@ -205,12 +207,12 @@ Status Encoder::Impl::Prepare(const EncodeInput& input, const MessageMeta& meta)
   header.height = h;
   header.width = w;
   header.channels = channels;
-  header.coded_channels = coded_channels;
+  header.compressed_channels = compressed_channels;
   header.k = k;
   header.meta = meta;
   size_t index_bytes = 0;
   header.index_coding = internal::ChooseIndexCoding(cells, int64_t{h} * w, &index_bytes);
-  const size_t payload_bytes = PayloadBytes(o.quant, k, coded_channels);
+  const size_t payload_bytes = PayloadBytes(o.quant, k, compressed_channels);
   if (index_bytes + payload_bytes > 0xffffffffu)
     return Status(StatusCode::kOutOfRange, "message body exceeds 4 GiB");
   header.index_bytes = static_cast<uint32_t>(index_bytes);
@@ -229,7 +231,8 @@ StatusOr<size_t> Encoder::Impl::Write(std::span<uint8_t> out) {
   uint8_t* body = out.data() + kHeaderSize;
   internal::WriteIndex(header.index_coding, cells, header.cells(), body);
   FADELINK_RETURN_IF_ERROR(internal::Quantize(options.quant, coded_values, header.k,
-                                              header.coded_channels, body + header.index_bytes));
+                                              header.compressed_channels,
+                                              body + header.index_bytes));
   size_t body_bytes = raw;
   header.zstd = false;
   if (options.zstd_level > 0 && raw > 0) {
@@ -288,13 +291,14 @@ Status Encoder::Select(const EncodeInput& input, Selection* out) {
 }
 
 size_t Encoder::EncodedSize(std::span<const int32_t> cells, int height, int width,
-                            int coded_channels) const {
+                            int compressed_channels) const {
   std::vector<int32_t> sorted(cells.begin(), cells.end());
   std::sort(sorted.begin(), sorted.end());
   size_t index_bytes = 0;
   internal::ChooseIndexCoding(sorted, int64_t{height} * width, &index_bytes);
   return kHeaderSize + index_bytes +
-         PayloadBytes(impl_->options.quant, static_cast<int64_t>(cells.size()), coded_channels) +
+         PayloadBytes(impl_->options.quant, static_cast<int64_t>(cells.size()),
+                      compressed_channels) +
          kChecksumSize;
 }
 

@@ -20,10 +20,14 @@ PayloadKind PayloadKindOf(std::span<const uint8_t> bytes) {
 
 std::string_view PayloadKindName(PayloadKind kind) {
   switch (kind) {
-    case PayloadKind::kUnknown: return "unknown";
-    case PayloadKind::kBev: return "bev";
-    case PayloadKind::kObjectList: return "objects";
-    case PayloadKind::kPointCloud: return "points";
+    case PayloadKind::kUnknown:
+      return "unknown";
+    case PayloadKind::kBev:
+      return "bev";
+    case PayloadKind::kObjectList:
+      return "objects";
+    case PayloadKind::kPointCloud:
+      return "points";
   }
   return "unknown";
 }
@@ -33,8 +37,8 @@ namespace internal {
 Status CheckSenderMeta(const SenderMeta& meta, std::string_view format) {
   for (int i = 0; i < 16; ++i)
     if (!std::isfinite(meta.pose[i]))
-      return Status(StatusCode::kInvalidArgument,
-                    std::string(format) + ": sender pose entry " + std::to_string(i) + " is not finite");
+      return Status(StatusCode::kInvalidArgument, std::string(format) + ": sender pose entry " +
+                                                      std::to_string(i) + " is not finite");
   if (meta.pose[12] != 0 || meta.pose[13] != 0 || meta.pose[14] != 0 || meta.pose[15] != 1)
     return Status(StatusCode::kInvalidArgument,
                   std::string(format) + ": sender pose's last row is not 0 0 0 1");
@@ -47,9 +51,9 @@ void WriteSenderBlock(const std::array<uint8_t, 4>& magic, uint8_t flags, uint16
   p[4] = 1;
   p[5] = flags;
   Put<uint16_t>(p + 6, field);
-  Put<uint32_t>(p + 8, meta.sender_id);
-  Put<uint32_t>(p + 12, meta.frame_seq);
-  Put<int64_t>(p + 16, meta.timestamp_ns);
+  Put<uint32_t>(p + 8, meta.sender);
+  Put<uint32_t>(p + 12, meta.sequence);
+  Put<int64_t>(p + 16, meta.stamp_ns);
   for (int i = 0; i < 12; ++i) Put<float>(p + 24 + 4 * i, meta.pose[i]);
 }
 
@@ -76,14 +80,14 @@ StatusOr<SenderBlock> ReadSenderBlock(std::span<const uint8_t> bytes,
   SenderBlock b;
   b.flags = p[5];
   b.field = Get<uint16_t>(p + 6);
-  b.meta.sender_id = Get<uint32_t>(p + 8);
-  b.meta.frame_seq = Get<uint32_t>(p + 12);
-  b.meta.timestamp_ns = Get<int64_t>(p + 16);
+  b.meta.sender = Get<uint32_t>(p + 8);
+  b.meta.sequence = Get<uint32_t>(p + 12);
+  b.meta.stamp_ns = Get<int64_t>(p + 16);
   for (int i = 0; i < 12; ++i) {
     b.meta.pose[i] = Get<float>(p + 24 + 4 * i);
     if (!std::isfinite(b.meta.pose[i]))
-      return Status(StatusCode::kCorrupt, name + ": sender pose entry " + std::to_string(i) +
-                                              " is not finite");
+      return Status(StatusCode::kCorrupt,
+                    name + ": sender pose entry " + std::to_string(i) + " is not finite");
   }
   b.meta.pose[12] = b.meta.pose[13] = b.meta.pose[14] = 0.0f;
   b.meta.pose[15] = 1.0f;

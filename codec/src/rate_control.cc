@@ -10,39 +10,41 @@
 namespace fadelink::codec {
 namespace {
 
-size_t SizeOfPrefix(std::span<const int32_t> ranking, int64_t k, int64_t cells, int coded_channels,
-                    Quant quant, std::vector<int32_t>* scratch, IndexCoding* coding) {
+size_t SizeOfPrefix(std::span<const int32_t> ranking, int64_t k, int64_t cells,
+                    int compressed_channels, Quant quant, std::vector<int32_t>* scratch,
+                    IndexCoding* coding) {
   scratch->assign(ranking.begin(), ranking.begin() + k);
   std::sort(scratch->begin(), scratch->end());
   size_t index_bytes = 0;
   *coding = internal::ChooseIndexCoding(*scratch, cells, &index_bytes);
-  return kHeaderSize + index_bytes + PayloadBytes(quant, k, coded_channels) + kChecksumSize;
+  return kHeaderSize + index_bytes + PayloadBytes(quant, k, compressed_channels) + kChecksumSize;
 }
 
 }  // namespace
 
-StatusOr<RatePlan> PlanRate(std::span<const int32_t> ranking, int64_t max_k, int height,
-                            int width, int coded_channels, Quant quant, size_t budget,
+StatusOr<RatePlan> PlanRate(std::span<const int32_t> ranking, int64_t max_k, int height, int width,
+                            int compressed_channels, Quant quant, size_t budget,
                             std::vector<int32_t>* scratch) {
   const int64_t cells = int64_t{height} * width;
-  if (height <= 0 || width <= 0 || coded_channels <= 0)
+  if (height <= 0 || width <= 0 || compressed_channels <= 0)
     return Status(StatusCode::kInvalidArgument, "rate control on an empty grid");
   max_k = std::clamp<int64_t>(max_k, 0, static_cast<int64_t>(ranking.size()));
   RatePlan plan;
-  plan.bytes = SizeOfPrefix(ranking, 0, cells, coded_channels, quant, scratch, &plan.index_coding);
+  plan.bytes =
+      SizeOfPrefix(ranking, 0, cells, compressed_channels, quant, scratch, &plan.index_coding);
   if (plan.bytes > budget)
-    return Status(StatusCode::kResourceExhausted,
-                  "byte budget " + std::to_string(budget) + " is below the empty message (" +
-                      std::to_string(plan.bytes) + " bytes)");
+    return Status(StatusCode::kResourceExhausted, "byte budget " + std::to_string(budget) +
+                                                      " is below the empty message (" +
+                                                      std::to_string(plan.bytes) + " bytes)");
   IndexCoding coding;
-  size_t bytes = SizeOfPrefix(ranking, max_k, cells, coded_channels, quant, scratch, &coding);
+  size_t bytes = SizeOfPrefix(ranking, max_k, cells, compressed_channels, quant, scratch, &coding);
   if (bytes <= budget) {
     plan = {max_k, bytes, 0.0, coding};
   } else {
     int64_t lo = 0, hi = max_k;  // size(lo) fits, size(hi) does not
     while (hi - lo > 1) {
       const int64_t mid = lo + (hi - lo) / 2;
-      bytes = SizeOfPrefix(ranking, mid, cells, coded_channels, quant, scratch, &coding);
+      bytes = SizeOfPrefix(ranking, mid, cells, compressed_channels, quant, scratch, &coding);
       if (bytes <= budget) {
         lo = mid;
         plan = {mid, bytes, 0.0, coding};

@@ -111,16 +111,16 @@ size_t QuantValueBytes(Quant quant) {
   return 4;
 }
 
-size_t PayloadBytes(Quant quant, int64_t k, int coded_channels) {
-  const size_t values = static_cast<size_t>(k) * static_cast<size_t>(coded_channels);
-  if (quant == Quant::kInt8) return 5 * static_cast<size_t>(coded_channels) + values;
+size_t PayloadBytes(Quant quant, int64_t k, int compressed_channels) {
+  const size_t values = static_cast<size_t>(k) * static_cast<size_t>(compressed_channels);
+  if (quant == Quant::kInt8) return 5 * static_cast<size_t>(compressed_channels) + values;
   return values * QuantValueBytes(quant);
 }
 
-size_t MaxEncodedSize(int height, int width, int coded_channels, Quant quant) {
+size_t MaxEncodedSize(int height, int width, int compressed_channels, Quant quant) {
   const int64_t cells = int64_t{height} * width;
   return kHeaderSize + static_cast<size_t>((cells + 7) / 8) +
-         PayloadBytes(quant, cells, coded_channels) + kChecksumSize;
+         PayloadBytes(quant, cells, compressed_channels) + kChecksumSize;
 }
 
 namespace internal {
@@ -138,11 +138,11 @@ void WriteHeader(const MessageHeader& h, uint8_t* p) {
   Put<uint16_t>(p + 10, static_cast<uint16_t>(h.height));
   Put<uint16_t>(p + 12, static_cast<uint16_t>(h.width));
   Put<uint16_t>(p + 14, static_cast<uint16_t>(h.channels));
-  Put<uint16_t>(p + 16, static_cast<uint16_t>(h.coded_channels));
+  Put<uint16_t>(p + 16, static_cast<uint16_t>(h.compressed_channels));
   Put<uint32_t>(p + 18, static_cast<uint32_t>(h.k));
-  Put<uint32_t>(p + 22, h.meta.sender_id);
-  Put<uint32_t>(p + 26, h.meta.frame_seq);
-  Put<int64_t>(p + 30, h.meta.timestamp_ns);
+  Put<uint32_t>(p + 22, h.meta.sender);
+  Put<uint32_t>(p + 26, h.meta.sequence);
+  Put<int64_t>(p + 30, h.meta.stamp_ns);
   for (int i = 0; i < 12; ++i) Put<float>(p + 38 + 4 * i, h.meta.pose[i]);
   const core::BevGrid& g = h.meta.grid;
   const float grid[7] = {g.x_min, g.y_min, g.z_min, g.x_max, g.y_max, g.z_max, g.voxel_size};
@@ -204,14 +204,14 @@ Status ParseShape(const uint8_t* p, MessageHeader* hp) {
   h.height = Get<uint16_t>(p + 10);
   h.width = Get<uint16_t>(p + 12);
   h.channels = Get<uint16_t>(p + 14);
-  h.coded_channels = Get<uint16_t>(p + 16);
+  h.compressed_channels = Get<uint16_t>(p + 16);
   h.k = Get<uint32_t>(p + 18);
-  if (h.height == 0 || h.width == 0 || h.channels == 0 || h.coded_channels == 0)
+  if (h.height == 0 || h.width == 0 || h.channels == 0 || h.compressed_channels == 0)
     return Corrupt("empty grid or channels: H " + std::to_string(h.height) + " W " +
                    std::to_string(h.width) + " C " + std::to_string(h.channels) + " C' " +
-                   std::to_string(h.coded_channels));
-  if (h.coded_channels > h.channels)
-    return Status(StatusCode::kOutOfRange, "C' = " + std::to_string(h.coded_channels) +
+                   std::to_string(h.compressed_channels));
+  if (h.compressed_channels > h.channels)
+    return Status(StatusCode::kOutOfRange, "C' = " + std::to_string(h.compressed_channels) +
                                                " exceeds C = " + std::to_string(h.channels));
   if (h.k > h.cells())
     return Status(StatusCode::kOutOfRange,
@@ -222,9 +222,9 @@ Status ParseShape(const uint8_t* p, MessageHeader* hp) {
 // Bytes 22..85: sender, sequence, stamp, pose (3 x 4; the last row is implied).
 Status ParseSender(const uint8_t* p, MessageHeader* hp) {
   MessageHeader& h = *hp;
-  h.meta.sender_id = Get<uint32_t>(p + 22);
-  h.meta.frame_seq = Get<uint32_t>(p + 26);
-  h.meta.timestamp_ns = Get<int64_t>(p + 30);
+  h.meta.sender = Get<uint32_t>(p + 22);
+  h.meta.sequence = Get<uint32_t>(p + 26);
+  h.meta.stamp_ns = Get<int64_t>(p + 30);
   for (int i = 0; i < 12; ++i) {
     h.meta.pose[i] = Get<float>(p + 38 + 4 * i);
     if (!std::isfinite(h.meta.pose[i])) return Corrupt("sender pose has a non-finite entry");
@@ -264,11 +264,11 @@ Status ParseSections(const uint8_t* p, MessageHeader* hp) {
                    std::to_string(h.k) + " cells in " +
                    std::string(IndexCodingName(h.index_coding)) + " coding");
   const uint64_t payload =
-      static_cast<uint64_t>(h.k) * h.coded_channels * QuantValueBytes(h.quant) +
-      (h.quant == Quant::kInt8 ? 5u * h.coded_channels : 0u);
+      static_cast<uint64_t>(h.k) * h.compressed_channels * QuantValueBytes(h.quant) +
+      (h.quant == Quant::kInt8 ? 5u * h.compressed_channels : 0u);
   if (h.payload_bytes != payload)
     return Corrupt("payload section of " + std::to_string(h.payload_bytes) + " bytes, " +
-                   std::to_string(h.k) + " cells x " + std::to_string(h.coded_channels) + " " +
+                   std::to_string(h.k) + " cells x " + std::to_string(h.compressed_channels) + " " +
                    std::string(QuantName(h.quant)) + " need " + std::to_string(payload));
   const uint64_t raw = uint64_t{h.index_bytes} + h.payload_bytes;
   if (!h.zstd && h.body_bytes != raw)

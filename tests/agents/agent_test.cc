@@ -152,7 +152,7 @@ SceneMessages EncodeSceneFrame(const core::ChannelCompressor* compressor, float 
       continue;
     }
     codec::MessageMeta meta;
-    meta.sender_id = a.id;
+    meta.sender = a.id;
     PoseToRowMajor(a.reported_pose, meta.pose.data());
     meta.grid = enc.options().grid;
     codec::EncodeInput in;

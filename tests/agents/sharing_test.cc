@@ -98,8 +98,8 @@ TEST_CASE("neighbour points move into the ego frame, labelled shared", "[agents]
 
 TEST_CASE("shared payloads validate by kind against the transport header", "[agents]") {
   codec::SenderMeta meta;
-  meta.sender_id = 4;
-  meta.frame_seq = 9;
+  meta.sender = 4;
+  meta.sequence = 9;
   std::vector<uint8_t> objects, points;
   core::Box3d b;
   b.l = b.w = b.h = 1, b.score = 0.5f;

@@ -37,7 +37,7 @@ MessageHeader BaseHeader(int h, int w, int c, int64_t k) {
   hd.height = h;
   hd.width = w;
   hd.channels = c;
-  hd.coded_channels = c;
+  hd.compressed_channels = c;
   hd.k = k;
   hd.quant = Quant::kFp16;
   hd.meta = MakeMeta(h, w);
@@ -77,7 +77,7 @@ TEST_CASE("valid message decodes; PeekHeader reads it without the body", "[codec
   REQUIRE(h.ok());
   CHECK(h->k == 8);
   CHECK(h->total_bytes() == m.size());
-  CHECK(h->meta.sender_id == 7);
+  CHECK(h->meta.sender == 7);
 }
 
 TEST_CASE("truncated at every length: kTruncated", "[codec]") {
@@ -130,18 +130,18 @@ TEST_CASE("header fields outside v1: kCorrupt / kOutOfRange", "[codec]") {
     Reseal(&b);
     return Sparse(b);
   };
-  CHECK(field(18, uint32_t{81}) == StatusCode::kOutOfRange);   // k > H*W = 80
-  CHECK(field(16, uint16_t{5}) == StatusCode::kOutOfRange);    // C' > C
-  CHECK(field(10, uint16_t{0}) == StatusCode::kCorrupt);       // empty grid
+  CHECK(field(18, uint32_t{81}) == StatusCode::kOutOfRange);  // k > H*W = 80
+  CHECK(field(16, uint16_t{5}) == StatusCode::kOutOfRange);   // C' > C
+  CHECK(field(10, uint16_t{0}) == StatusCode::kCorrupt);      // empty grid
   CHECK(field(12, uint16_t{0}) == StatusCode::kCorrupt);
-  CHECK(field(14, uint16_t{0}) == StatusCode::kCorrupt);       // no channels
-  CHECK(field(10, uint16_t{9}) == StatusCode::kCorrupt);       // grid disagrees with H
-  CHECK(field(38, NAN) == StatusCode::kCorrupt);               // pose
-  CHECK(field(86, INFINITY) == StatusCode::kCorrupt);          // grid extent
-  CHECK(field(116, uint32_t{1000}) == StatusCode::kCorrupt);   // index size vs coding
-  CHECK(field(120, uint32_t{3}) == StatusCode::kCorrupt);      // payload size vs k * C'
-  CHECK(field(124, uint32_t{3}) == StatusCode::kCorrupt);      // body size vs sections
-  CHECK(field(18, uint32_t{7}) == StatusCode::kCorrupt);       // k disagrees with sizes
+  CHECK(field(14, uint16_t{0}) == StatusCode::kCorrupt);      // no channels
+  CHECK(field(10, uint16_t{9}) == StatusCode::kCorrupt);      // grid disagrees with H
+  CHECK(field(38, NAN) == StatusCode::kCorrupt);              // pose
+  CHECK(field(86, INFINITY) == StatusCode::kCorrupt);         // grid extent
+  CHECK(field(116, uint32_t{1000}) == StatusCode::kCorrupt);  // index size vs coding
+  CHECK(field(120, uint32_t{3}) == StatusCode::kCorrupt);     // payload size vs k * C'
+  CHECK(field(124, uint32_t{3}) == StatusCode::kCorrupt);     // body size vs sections
+  CHECK(field(18, uint32_t{7}) == StatusCode::kCorrupt);      // k disagrees with sizes
 }
 
 TEST_CASE("cells out of range, unsorted or duplicated", "[codec]") {
@@ -149,11 +149,11 @@ TEST_CASE("cells out of range, unsorted or duplicated", "[codec]") {
   MessageHeader h = BaseHeader(8, 10, 4, 2);
   h.index_coding = IndexCoding::kRawU16;
   CHECK(Sparse(Craft(h, {3, 0, 9, 0}, payload)) == StatusCode::kOk);
-  CHECK(Sparse(Craft(h, {9, 0, 3, 0}, payload)) == StatusCode::kCorrupt);     // unsorted
-  CHECK(Sparse(Craft(h, {3, 0, 3, 0}, payload)) == StatusCode::kCorrupt);     // duplicated
-  CHECK(Sparse(Craft(h, {3, 0, 80, 0}, payload)) == StatusCode::kOutOfRange); // >= H*W
+  CHECK(Sparse(Craft(h, {9, 0, 3, 0}, payload)) == StatusCode::kCorrupt);      // unsorted
+  CHECK(Sparse(Craft(h, {3, 0, 3, 0}, payload)) == StatusCode::kCorrupt);      // duplicated
+  CHECK(Sparse(Craft(h, {3, 0, 80, 0}, payload)) == StatusCode::kOutOfRange);  // >= H*W
   h.index_coding = IndexCoding::kDeltaVarint;
-  CHECK(Sparse(Craft(h, {3, 0}, payload)) == StatusCode::kCorrupt);           // duplicated
+  CHECK(Sparse(Craft(h, {3, 0}, payload)) == StatusCode::kCorrupt);  // duplicated
   CHECK(Sparse(Craft(h, {3, 77}, payload)) == StatusCode::kOutOfRange);
   h.index_coding = IndexCoding::kBitmask;
   std::vector<uint8_t> mask(10, 0);

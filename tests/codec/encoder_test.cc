@@ -112,9 +112,9 @@ TEST_CASE("every policy and quantisation round-trips within the quantisation bou
       const MessageHeader& hd = sparse.header;
       CHECK(hd.policy == p);
       CHECK(hd.quant == q);
-      CHECK(hd.meta.sender_id == meta.sender_id);
-      CHECK(hd.meta.frame_seq == meta.frame_seq);
-      CHECK(hd.meta.timestamp_ns == meta.timestamp_ns);
+      CHECK(hd.meta.sender == meta.sender);
+      CHECK(hd.meta.sequence == meta.sequence);
+      CHECK(hd.meta.stamp_ns == meta.stamp_ns);
       CHECK(hd.meta.pose == meta.pose);
       CHECK(hd.meta.grid == meta.grid);
       CHECK(hd.index_coding == stats.index_coding);
@@ -208,7 +208,7 @@ TEST_CASE("linear channel compression: C -> C' on the wire, expanded by the deco
   REQUIRE(plain.DecodeSparse(bytes, &coded, Channels::kCoded).ok());
   CHECK(coded.channels == cp);
   CHECK(coded.header.channels == c);
-  CHECK(coded.header.coded_channels == cp);
+  CHECK(coded.header.compressed_channels == cp);
   DenseMessage dense;
   CHECK(plain.DecodeDense(bytes, &dense, Channels::kExpanded).code() ==
         StatusCode::kFailedPrecondition);

@@ -14,9 +14,9 @@ namespace fadelink::codec::testing {
 
 inline SenderMeta GoldenSenderMeta() {
   SenderMeta m;
-  m.sender_id = 7;
-  m.frame_seq = 42;
-  m.timestamp_ns = 1'700'000'000'123'456'789;
+  m.sender = 7;
+  m.sequence = 42;
+  m.stamp_ns = 1'700'000'000'123'456'789;
   m.pose = {0.f, -1.f, 0.f, 10.5f, 1.f, 0.f, 0.f, -3.25f, 0.f, 0.f, 1.f, 1.5f, 0.f, 0.f, 0.f, 1.f};
   return m;
 }
@@ -55,8 +55,8 @@ inline std::vector<GoldenObjectList> GoldenObjectLists() {
                {1.0f, 2.0f, 3.0f, 2.0f, 0.8f, 1.75f, 1.5708f, 0.5f},
                {-1.0f, -2.0f, -3.0f, 12.0f, 2.5f, 3.5f, -1.5708f, 0.5f},
                {-0.006f, 0.004f, -327.67f, 5.0f, 2.0f, 2.0f, 0.00004f, 0.25f}};
-    g.classes = {C::kCar, C::kVan, C::kTruck, C::kPedestrian, C::kCyclist, C::kUnknown, C::kCar,
-                 C::kVan};
+    g.classes = {C::kCar,     C::kVan,     C::kTruck, C::kPedestrian,
+                 C::kCyclist, C::kUnknown, C::kCar,   C::kVan};
     out.push_back(std::move(g));
   }
   {
@@ -78,12 +78,12 @@ inline std::vector<GoldenPointCloud> GoldenPointClouds() {
   // (400 m, and -327.68 m: i16 could hold it, the format's range stops at -327.67 m).
   GoldenPointCloud& edge = out.emplace_back();
   edge.file = "v1_points_edge.flpc";
-  edge.xyz = {327.67f, -327.67f, 0.0f,    //
-              0.004f, -0.004f, -0.006f,   //
-              -1.234f, 5.678f, -1.9f,     //
-              400.0f, 0.0f, 0.0f,         //
-              0.0f, 0.0f, -327.68f,       //
-              12.34f, -6.78f, 0.5f};
+  edge.xyz = {327.67f, -327.67f, 0.0f,      //
+              0.004f,  -0.004f,  -0.006f,   //
+              -1.234f, 5.678f,   -1.9f,     //
+              400.0f,  0.0f,     0.0f,      //
+              0.0f,    0.0f,     -327.68f,  //
+              12.34f,  -6.78f,   0.5f};
   {
     // 120 points, 40 fit the budget: the 18 above z = -1 first, then 22 of the rest evenly.
     GoldenPointCloud& g = out.emplace_back();

@@ -3,14 +3,13 @@
 // point clouds must also be what the encoder still writes for their inputs (golden_payloads.h),
 // byte for byte.
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <fstream>
 #include <iterator>
+#include <nlohmann/json.hpp>
 #include <numeric>
 #include <set>
-
-#include <catch2/catch.hpp>
-#include <nlohmann/json.hpp>
 
 #include "fadelink/codec/codec.h"
 #include "golden_payloads.h"
@@ -39,9 +38,9 @@ const nlohmann::json& Entry(const nlohmann::json& manifest, const std::string& f
 }
 
 void CheckSender(const SenderMeta& m, const nlohmann::json& e) {
-  CHECK(m.sender_id == e["sender_id"].get<uint32_t>());
-  CHECK(m.frame_seq == e["frame_seq"].get<uint32_t>());
-  CHECK(m.timestamp_ns == e["timestamp_ns"].get<int64_t>());
+  CHECK(m.sender == e["sender_id"].get<uint32_t>());
+  CHECK(m.sequence == e["frame_seq"].get<uint32_t>());
+  CHECK(m.stamp_ns == e["timestamp_ns"].get<int64_t>());
   CHECK(m.pose == e["pose"].get<std::array<float, 16>>());
 }
 
@@ -68,15 +67,15 @@ TEST_CASE("golden v1 messages decode to their recorded contents", "[codec]") {
     CHECK(h.height == e["height"].get<int>());
     CHECK(h.width == e["width"].get<int>());
     CHECK(h.channels == e["channels"].get<int>());
-    CHECK(h.coded_channels == e["coded_channels"].get<int>());
+    CHECK(h.compressed_channels == e["coded_channels"].get<int>());
     CHECK(h.k == e["k"].get<int64_t>());
     CHECK(QuantName(h.quant) == e["quant"].get<std::string>());
     CHECK(PolicyName(h.policy) == e["policy"].get<std::string>());
     CHECK(IndexCodingName(h.index_coding) == e["index_coding"].get<std::string>());
     CHECK(h.zstd == e["zstd"].get<bool>());
-    CHECK(h.meta.sender_id == e["sender_id"].get<uint32_t>());
-    CHECK(h.meta.frame_seq == e["frame_seq"].get<uint32_t>());
-    CHECK(h.meta.timestamp_ns == e["timestamp_ns"].get<int64_t>());
+    CHECK(h.meta.sender == e["sender_id"].get<uint32_t>());
+    CHECK(h.meta.sequence == e["frame_seq"].get<uint32_t>());
+    CHECK(h.meta.stamp_ns == e["timestamp_ns"].get<int64_t>());
     CHECK(h.meta.pose == e["pose"].get<std::array<float, 16>>());
     CHECK(s.cells == e["cells"].get<std::vector<int32_t>>());
     CHECK(s.values == e["values"].get<std::vector<float>>());
@@ -233,8 +232,8 @@ TEST_CASE("golden point clouds decode to their recorded points and re-encode to 
   const auto edge = ReadFile(std::string(FADELINK_TESTDATA_DIR) + "/codec/v1_points_edge.flpc");
   CHECK(Slice(edge, 0, 8) == Bytes({'F', 'L', 'P', 'C', 1, 0, 0, 0}));
   CHECK(Slice(edge, 72, 12) == Bytes({6, 0, 0, 0, 4, 0, 0, 0, 24, 0, 0, 0}));
-  CHECK(Slice(edge, 84, 24) == Bytes({0xff, 0x7f, 0x00, 0x00, 0x85, 0xff, 0xd2, 0x04,    // x
-                                      0x01, 0x80, 0x00, 0x00, 0x38, 0x02, 0x5a, 0xfd,    // y
+  CHECK(Slice(edge, 84, 24) == Bytes({0xff, 0x7f, 0x00, 0x00, 0x85, 0xff, 0xd2, 0x04,     // x
+                                      0x01, 0x80, 0x00, 0x00, 0x38, 0x02, 0x5a, 0xfd,     // y
                                       0x00, 0x00, 0xff, 0xff, 0x42, 0xff, 0x32, 0x00}));  // z
 }
 

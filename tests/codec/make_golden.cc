@@ -5,9 +5,8 @@
 //   fadelink_codec_make_golden <output dir>
 #include <cstdio>
 #include <fstream>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "codec_internal.h"
 #include "fadelink/codec/codec.h"
@@ -36,15 +35,15 @@ nlohmann::json Describe(const std::string& file, const std::vector<uint8_t>& byt
   j["height"] = h.height;
   j["width"] = h.width;
   j["channels"] = h.channels;
-  j["coded_channels"] = h.coded_channels;
+  j["coded_channels"] = h.compressed_channels;
   j["k"] = h.k;
   j["quant"] = fc::QuantName(h.quant);
   j["policy"] = fc::PolicyName(h.policy);
   j["index_coding"] = fc::IndexCodingName(h.index_coding);
   j["zstd"] = h.zstd;
-  j["sender_id"] = h.meta.sender_id;
-  j["frame_seq"] = h.meta.frame_seq;
-  j["timestamp_ns"] = h.meta.timestamp_ns;
+  j["sender_id"] = h.meta.sender;
+  j["frame_seq"] = h.meta.sequence;
+  j["timestamp_ns"] = h.meta.stamp_ns;
   j["pose"] = h.meta.pose;
   j["cells"] = s.cells;
   j["values"] = s.values;  // float -> double is exact
@@ -53,7 +52,8 @@ nlohmann::json Describe(const std::string& file, const std::vector<uint8_t>& byt
 
 void Save(const std::string& dir, const std::string& file, const std::vector<uint8_t>& bytes) {
   std::ofstream(dir + "/" + file, std::ios::binary)
-      .write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+      .write(reinterpret_cast<const char*>(bytes.data()),
+             static_cast<std::streamsize>(bytes.size()));
   std::printf("%-28s %6zu bytes\n", file.c_str(), bytes.size());
 }
 
@@ -72,8 +72,12 @@ void Fail(const std::string& file, const fadelink::Status& st) {
 nlohmann::json SavePayload(const std::string& dir, const std::string& file,
                            const std::vector<uint8_t>& bytes, const fc::SenderMeta& m) {
   Save(dir, file, bytes);
-  return {{"file", file}, {"bytes", bytes.size()}, {"sender_id", m.sender_id},
-          {"frame_seq", m.frame_seq}, {"timestamp_ns", m.timestamp_ns}, {"pose", m.pose}};
+  return {{"file", file},
+          {"bytes", bytes.size()},
+          {"sender_id", m.sender},
+          {"frame_seq", m.sequence},
+          {"timestamp_ns", m.stamp_ns},
+          {"pose", m.pose}};
 }
 
 // The object lists (golden_objects_v1.json): encoder stats and every decoded box.
@@ -92,8 +96,14 @@ nlohmann::json WriteObjectLists(const std::string& dir) {
     j["objects"] = nlohmann::json::array();
     for (size_t i = 0; i < msg.boxes.size(); ++i) {
       const fadelink::core::Box3d& b = msg.boxes[i];
-      j["objects"].push_back({{"x", b.x}, {"y", b.y}, {"z", b.z}, {"l", b.l}, {"w", b.w},
-                              {"h", b.h}, {"yaw", b.yaw}, {"score", b.score},
+      j["objects"].push_back({{"x", b.x},
+                              {"y", b.y},
+                              {"z", b.z},
+                              {"l", b.l},
+                              {"w", b.w},
+                              {"h", b.h},
+                              {"yaw", b.yaw},
+                              {"score", b.score},
                               {"class", fc::ObjectClassName(msg.classes[i])}});
     }
     manifest.push_back(std::move(j));
@@ -196,7 +206,7 @@ int main(int argc, char** argv) {
     for (int64_t i = 0; i < ew.size(); ++i) ew.data()[i] = rng.Uniform() - 0.5f;
     for (int64_t i = 0; i < dw.size(); ++i) dw.data()[i] = rng.Uniform() - 0.5f;
     auto lc = fadelink::model::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(3), dw,
-                                                            Eigen::VectorXf::Zero(8));
+                                                             Eigen::VectorXf::Zero(8));
     fc::EncoderOptions o;
     o.policy = fc::Policy::kFadeLead;
     o.ratio = 0.2f;
@@ -220,7 +230,7 @@ int main(int argc, char** argv) {
     // is too large to encode from maps in a test).
     fc::MessageHeader hd;
     hd.height = hd.width = 20000;
-    hd.channels = hd.coded_channels = 1;
+    hd.channels = hd.compressed_channels = 1;
     hd.k = 2;
     hd.quant = fc::Quant::kFp32;
     hd.policy = fc::Policy::kTopK;

@@ -2,9 +2,8 @@
 // byte budget, determinism, every malformed case with its code, and a mutation loop.
 #include "fadelink/codec/object_list.h"
 
-#include <cmath>
-
 #include <catch2/catch.hpp>
+#include <cmath>
 
 #include "codec_internal.h"
 #include "test_util.h"
@@ -14,9 +13,9 @@ namespace {
 
 SenderMeta Meta() {
   SenderMeta m;
-  m.sender_id = 7;
-  m.frame_seq = 42;
-  m.timestamp_ns = 1'700'000'000'123'456'789;
+  m.sender = 7;
+  m.sequence = 42;
+  m.stamp_ns = 1'700'000'000'123'456'789;
   m.pose[3] = 12.5f;
   m.pose[7] = -3.25f;
   m.pose[11] = 1.7f;
@@ -47,9 +46,9 @@ TEST_CASE("object list round trip within cm / 1e-4 rad / 1/255, highest score fi
 
   ObjectListMessage msg;
   REQUIRE(DecodeObjectList(bytes, &msg).ok());
-  CHECK(msg.meta.sender_id == 7);
-  CHECK(msg.meta.frame_seq == 42);
-  CHECK(msg.meta.timestamp_ns == 1'700'000'000'123'456'789);
+  CHECK(msg.meta.sender == 7);
+  CHECK(msg.meta.sequence == 42);
+  CHECK(msg.meta.stamp_ns == 1'700'000'000'123'456'789);
   CHECK(msg.meta.pose == Meta().pose);
   REQUIRE(msg.boxes.size() == 40);
   std::vector<bool> matched(boxes.size(), false);
@@ -83,7 +82,8 @@ TEST_CASE("object list round trip within cm / 1e-4 rad / 1/255, highest score fi
   CHECK(again == bytes);
 }
 
-TEST_CASE("object list keeps the best boxes that fit the byte budget and drops low scores", "[codec]") {
+TEST_CASE("object list keeps the best boxes that fit the byte budget and drops low scores",
+          "[codec]") {
   const auto boxes = Boxes(30);
   std::vector<uint8_t> bytes;
   ObjectListStats st;
@@ -98,13 +98,15 @@ TEST_CASE("object list keeps the best boxes that fit the byte budget and drops l
   std::vector<float> scores;
   for (const auto& b : boxes) scores.push_back(b.score);
   std::sort(scores.rbegin(), scores.rend());
-  for (int j = 0; j < 10; ++j) CHECK(std::fabs(msg.boxes[j].score - scores[j]) <= 0.5f / 255 + 1e-6f);
+  for (int j = 0; j < 10; ++j)
+    CHECK(std::fabs(msg.boxes[j].score - scores[j]) <= 0.5f / 255 + 1e-6f);
   for (auto c : msg.classes) CHECK(c == ObjectClass::kUnknown);
 
   o.byte_budget = 0;
   o.min_score = 0.5f;
   REQUIRE(EncodeObjectList(boxes, {}, Meta(), o, &bytes, &st).ok());
-  const auto expected = std::count_if(boxes.begin(), boxes.end(), [](auto& b) { return b.score >= 0.5f; });
+  const auto expected =
+      std::count_if(boxes.begin(), boxes.end(), [](auto& b) { return b.score >= 0.5f; });
   CHECK(st.sent == static_cast<size_t>(expected));
   CHECK(bytes.size() == 80 + 16 * static_cast<size_t>(expected));
 
@@ -124,7 +126,8 @@ TEST_CASE("object list encoder rejects bad input with specific codes", "[codec]"
   std::vector<ObjectClass> two(2);
   CHECK(EncodeObjectList(boxes, two, Meta(), {}, &bytes).code() == StatusCode::kInvalidArgument);
   std::vector<ObjectClass> bad_class(3, static_cast<ObjectClass>(9));
-  CHECK(EncodeObjectList(boxes, bad_class, Meta(), {}, &bytes).code() == StatusCode::kInvalidArgument);
+  CHECK(EncodeObjectList(boxes, bad_class, Meta(), {}, &bytes).code() ==
+        StatusCode::kInvalidArgument);
   auto b = boxes;
   b[1].yaw = NAN;
   CHECK(EncodeObjectList(b, {}, Meta(), {}, &bytes).code() == StatusCode::kInvalidArgument);

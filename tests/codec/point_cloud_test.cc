@@ -3,10 +3,9 @@
 // with its code, and a mutation loop.
 #include "fadelink/codec/point_cloud.h"
 
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <set>
-
-#include <catch2/catch.hpp>
 
 #include "codec_internal.h"
 #include "test_util.h"
@@ -16,9 +15,9 @@ namespace {
 
 SenderMeta Meta() {
   SenderMeta m;
-  m.sender_id = 3;
-  m.frame_seq = 17;
-  m.timestamp_ns = 123456789;
+  m.sender = 3;
+  m.sequence = 17;
+  m.stamp_ns = 123456789;
   m.pose[3] = -40.0f;
   m.pose[11] = 1.9f;
   return m;
@@ -47,8 +46,8 @@ TEST_CASE("point cloud round trip within 0.5 cm, same bytes twice", "[codec]") {
   PointCloudHeader h;
   std::vector<float> out;
   REQUIRE(dec.Decode(bytes, &h, &out).ok());
-  CHECK(h.meta.sender_id == 3);
-  CHECK(h.meta.frame_seq == 17);
+  CHECK(h.meta.sender == 3);
+  CHECK(h.meta.sequence == 17);
   CHECK(h.meta.pose == Meta().pose);
   CHECK(h.points == 5000);
   REQUIRE(out.size() == xyz.size());
@@ -86,7 +85,8 @@ TEST_CASE("point cloud subsamples to the byte budget, above-ground points first"
     // Points come back in scan order: azimuth index increases along each ring of 1800.
     std::set<std::pair<int, int>> seen;
     for (size_t i = 0; i < h.points; ++i)
-      seen.insert({static_cast<int>(std::lround(out[3 * i] * 100)), static_cast<int>(std::lround(out[3 * i + 1] * 100))});
+      seen.insert({static_cast<int>(std::lround(out[3 * i] * 100)),
+                   static_cast<int>(std::lround(out[3 * i + 1] * 100))});
     CHECK(seen.size() == h.points);  // no point sent twice
   }
   SECTION("room for part of the high points only") {

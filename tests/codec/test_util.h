@@ -54,7 +54,8 @@ inline Maps MakeMaps(int c, int h, int w, uint64_t seed = 1) {
   m.density = core::Tensor(1, h, w);
   m.receiver_confidence = core::Tensor(1, h, w);
   m.receiver_density = core::Tensor(1, h, w);
-  for (int64_t i = 0; i < m.features.size(); ++i) m.features.data()[i] = 4.0f * rng.Uniform() - 2.0f;
+  for (int64_t i = 0; i < m.features.size(); ++i)
+    m.features.data()[i] = 4.0f * rng.Uniform() - 2.0f;
   for (int64_t i = 0; i < int64_t{h} * w; ++i) {
     m.confidence.data()[i] = rng.Uniform();
     m.density.data()[i] = static_cast<float>(rng.Next() % 20);
@@ -66,10 +67,11 @@ inline Maps MakeMaps(int c, int h, int w, uint64_t seed = 1) {
 
 inline MessageMeta MakeMeta(int h, int w) {
   MessageMeta meta;
-  meta.sender_id = 7;
-  meta.frame_seq = 42;
-  meta.timestamp_ns = 1'700'000'000'123'456'789;
-  meta.pose = {0.f, -1.f, 0.f, 10.5f, 1.f, 0.f, 0.f, -3.25f, 0.f, 0.f, 1.f, 1.5f, 0.f, 0.f, 0.f, 1.f};
+  meta.sender = 7;
+  meta.sequence = 42;
+  meta.stamp_ns = 1'700'000'000'123'456'789;
+  meta.pose = {0.f, -1.f, 0.f, 10.5f, 1.f, 0.f, 0.f, -3.25f,
+               0.f, 0.f,  1.f, 1.5f,  0.f, 0.f, 0.f, 1.f};
   meta.grid = SmallGrid(h, w);
   return meta;
 }
@@ -112,9 +114,15 @@ inline std::vector<float> RingCloud(size_t n, uint64_t seed, size_t per_ring) {
 inline void MutateOnce(Lcg& rng, size_t header_bytes, std::vector<uint8_t>* m) {
   const size_t n = m->size();
   switch (rng.Next() % 4) {
-    case 0: if (n) (*m)[rng.Next() % n] ^= static_cast<uint8_t>(1u << (rng.Next() % 8)); break;
-    case 1: if (n) (*m)[rng.Next() % std::min(n, header_bytes)] = rng.Next() & 0xff; break;
-    case 2: m->resize(n ? rng.Next() % n : 0); break;
+    case 0:
+      if (n) (*m)[rng.Next() % n] ^= static_cast<uint8_t>(1u << (rng.Next() % 8));
+      break;
+    case 1:
+      if (n) (*m)[rng.Next() % std::min(n, header_bytes)] = rng.Next() & 0xff;
+      break;
+    case 2:
+      m->resize(n ? rng.Next() % n : 0);
+      break;
     case 3:
       m->insert(m->begin() + (n ? rng.Next() % (n + 1) : 0), 1 + rng.Next() % 12,
                 static_cast<uint8_t>(rng.Next()));

@@ -148,9 +148,9 @@ int main(int argc, char** argv) {
       fadelink::codec::EncoderOptions o = (*encoder)->options();
       ft::ApplyShare(*p, &o);
       fadelink::codec::MessageMeta meta;
-      meta.sender_id = id;
-      meta.frame_seq = static_cast<uint32_t>(f);
-      meta.timestamp_ns = start;
+      meta.sender = id;
+      meta.sequence = static_cast<uint32_t>(f);
+      meta.stamp_ns = start;
       meta.grid = grid;
       meta.pose[3] = static_cast<float>(x), meta.pose[7] = static_cast<float>(y);
       if (!(*encoder)->SetOptions(o).ok() ||

@@ -19,13 +19,13 @@ Pose PoseFromMatrix(const std::array<float, 16>& m) {
 
 BevHeader HeaderFromCodec(const codec::MessageHeader& h) {
   BevHeader b;
-  b.stamp_ns = h.meta.timestamp_ns;
-  b.sequence = h.meta.frame_seq;
+  b.stamp_ns = h.meta.stamp_ns;
+  b.sequence = h.meta.sequence;
   b.pose = PoseFromMatrix(h.meta.pose);
   b.grid = h.meta.grid;
   b.codec.format_version = h.version;
   b.codec.channels = static_cast<uint16_t>(h.channels);
-  b.codec.compressed_channels = static_cast<uint16_t>(h.coded_channels);
+  b.codec.compressed_channels = static_cast<uint16_t>(h.compressed_channels);
   b.codec.dtype = static_cast<uint8_t>(h.quant);
   b.codec.policy = static_cast<uint8_t>(h.policy);
   b.codec.k = static_cast<uint32_t>(h.k);
@@ -40,12 +40,12 @@ Validator CodecValidator(bool full) {
     StatusOr<codec::MessageHeader> peek = codec::Decoder::PeekHeader(payload);
     if (!peek.ok()) return peek.status().WithContext("SparseBev payload");
     const codec::MessageHeader& h = *peek;
-    if (h.meta.sender_id != dds.sender || h.meta.frame_seq != dds.sequence) {
-      return Status(StatusCode::kCorrupt, "SparseBev: codec sender/sequence " + std::to_string(h.meta.sender_id) + "/" +
-                                              std::to_string(h.meta.frame_seq) + " disagree with the DDS header " +
+    if (h.meta.sender != dds.sender || h.meta.sequence != dds.sequence) {
+      return Status(StatusCode::kCorrupt, "SparseBev: codec sender/sequence " + std::to_string(h.meta.sender) + "/" +
+                                              std::to_string(h.meta.sequence) + " disagree with the DDS header " +
                                               std::to_string(dds.sender) + "/" + std::to_string(dds.sequence));
     }
-    if (h.channels != dds.codec.channels || h.coded_channels != dds.codec.compressed_channels ||
+    if (h.channels != dds.codec.channels || h.compressed_channels != dds.codec.compressed_channels ||
         h.k != static_cast<int64_t>(dds.codec.k) || static_cast<uint8_t>(h.quant) != dds.codec.dtype) {
       return Status(StatusCode::kCorrupt, "SparseBev: codec fields disagree with the DDS header");
     }

@@ -49,7 +49,7 @@ struct RatePlan {
 };
 // kResourceExhausted when even k = 0 does not fit; kInvalidArgument on an empty grid.
 StatusOr<RatePlan> PlanRate(std::span<const int32_t> ranking, int64_t max_k, int height, int width,
-                            int coded_channels, Quant quant, size_t budget,
+                            int compressed_channels, Quant quant, size_t budget,
                             std::vector<int32_t>* scratch);
 
 }  // namespace fadelink::codec

@@ -120,7 +120,7 @@ class Encoder {
   // Exact size of the message that sending `cells` (any order) would produce without zstd, with
   // this encoder's quantisation. Allocates (a sorted copy).
   size_t EncodedSize(std::span<const int32_t> cells, int height, int width,
-                     int coded_channels) const;
+                     int compressed_channels) const;
 
  private:
   struct Impl;

@@ -43,11 +43,13 @@ inline constexpr uint8_t kPolicyMarkerPointCloud = 0x41;
 PayloadKind PayloadKindOf(std::span<const uint8_t> bytes);
 std::string_view PayloadKindName(PayloadKind kind);  // "unknown", "bev", "objects", "points"
 
-// Identity of the sender and of the frame, copied into the shared block verbatim.
+// Identity of the sender and of the frame, the same in all three formats (the BEV header's
+// MessageMeta adds the grid), copied into the message verbatim. The names match transport's
+// BevHeader: sender, sequence, stamp_ns.
 struct SenderMeta {
-  uint32_t sender_id = 0;
-  uint32_t frame_seq = 0;
-  int64_t timestamp_ns = 0;
+  uint32_t sender = 0;
+  uint32_t sequence = 0;
+  int64_t stamp_ns = 0;
   // World from sensor, row-major 4x4; the last row must be 0 0 0 1 (kInvalidArgument otherwise).
   std::array<float, 16> pose = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
 };

@@ -42,6 +42,7 @@
 #include <cstdint>
 #include <string_view>
 
+#include "fadelink/codec/payload.h"
 #include "fadelink/core/bev_grid.h"
 #include "fadelink/core/status.h"
 
@@ -55,34 +56,33 @@ inline constexpr uint8_t kFlagZstd = 0x01;
 
 enum class Quant : uint8_t { kFp32 = 0, kFp16 = 1, kBf16 = 2, kInt8 = 3 };
 enum class Policy : uint8_t {
-  kNone = 0,       // send no cells (a heartbeat carrying pose and time)
-  kDense = 1,      // every cell
-  kTopK = 2,       // k = floor(ratio * H * W) highest-confidence cells
-  kThreshold = 3,  // confidence > threshold, capped at floor(ratio * H * W)
-  kWhere2comm = 4, // Gaussian-smoothed confidence (x (1 - receiver confidence) when given)
-  kCosdh = 5,      // cells where the receiver has < 4 points, ranked by smoothed confidence
-  kFadeLead = 6,   // (1 - minmax(density)) * confidence
-  kCbp = 7,        // FadeLead foreground + background mined by Algorithm 1 (MineBG)
+  kNone = 0,        // send no cells (a heartbeat carrying pose and time)
+  kDense = 1,       // every cell
+  kTopK = 2,        // k = floor(ratio * H * W) highest-confidence cells
+  kThreshold = 3,   // confidence > threshold, capped at floor(ratio * H * W)
+  kWhere2comm = 4,  // Gaussian-smoothed confidence (x (1 - receiver confidence) when given)
+  kCosdh = 5,       // cells where the receiver has < 4 points, ranked by smoothed confidence
+  kFadeLead = 6,    // (1 - minmax(density)) * confidence
+  kCbp = 7,         // FadeLead foreground + background mined by Algorithm 1 (MineBG)
 };
 enum class IndexCoding : uint8_t {
-  kAll = 0, kBitmask = 1, kDeltaVarint = 2, kRawU16 = 3, kRawU32 = 4,
+  kAll = 0,
+  kBitmask = 1,
+  kDeltaVarint = 2,
+  kRawU16 = 3,
+  kRawU32 = 4,
 };
 
-std::string_view QuantName(Quant quant);          // "fp32", "fp16", "bf16", "int8"
-std::string_view PolicyName(Policy policy);       // "none", "dense", "topk", "threshold", ...
-std::string_view IndexCodingName(IndexCoding c);  // "all", "bitmask", "delta", "u16", "u32"
-StatusOr<Quant> QuantFromName(std::string_view name);    // kInvalidArgument listing the options
+std::string_view QuantName(Quant quant);               // "fp32", "fp16", "bf16", "int8"
+std::string_view PolicyName(Policy policy);            // "none", "dense", "topk", "threshold", ...
+std::string_view IndexCodingName(IndexCoding c);       // "all", "bitmask", "delta", "u16", "u32"
+StatusOr<Quant> QuantFromName(std::string_view name);  // kInvalidArgument listing the options
 StatusOr<Policy> PolicyFromName(std::string_view name);  // kInvalidArgument listing the options
 // Bytes per value on the wire (4, 2, 2, 1).
 size_t QuantValueBytes(Quant quant);
 
-// Identity of the sender and of the frame; copied into the header verbatim.
-struct MessageMeta {
-  uint32_t sender_id = 0;
-  uint32_t frame_seq = 0;
-  int64_t timestamp_ns = 0;
-  // World from sensor, row-major 4x4; the last row must be 0 0 0 1 (kInvalidArgument otherwise).
-  std::array<float, 16> pose = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+// The sender meta (payload.h) and the BEV grid; copied into the header verbatim.
+struct MessageMeta : SenderMeta {
   core::BevGrid grid;  // its width() x height() must equal the feature map's W x H
 };
 
@@ -94,8 +94,8 @@ struct MessageHeader {
   Policy policy = Policy::kNone;
   IndexCoding index_coding = IndexCoding::kDeltaVarint;
   int height = 0, width = 0;
-  int channels = 0;        // C
-  int coded_channels = 0;  // C'
+  int channels = 0;             // C
+  int compressed_channels = 0;  // C'
   int64_t k = 0;
   MessageMeta meta;
   uint32_t index_bytes = 0;
@@ -108,9 +108,9 @@ struct MessageHeader {
 };
 
 // Size of the payload section for k cells of C' channels.
-size_t PayloadBytes(Quant quant, int64_t k, int coded_channels);
+size_t PayloadBytes(Quant quant, int64_t k, int compressed_channels);
 // Upper bound of any encoded message for this shape: header + bitmask-or-smaller index section +
 // every cell's payload + checksum. Encoders never exceed it (zstd is kept only when it shrinks).
-size_t MaxEncodedSize(int height, int width, int coded_channels, Quant quant);
+size_t MaxEncodedSize(int height, int width, int compressed_channels, Quant quant);
 
 }  // namespace fadelink::codec
