@@ -33,5 +33,5 @@ fadelink_add_layer(agents STATIC
 )
 target_include_directories(fadelink_agents PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(fadelink_agents
-  PUBLIC fadelink::core fadelink::codec fadelink::transport
+  PUBLIC fadelink::core fadelink::model fadelink::codec fadelink::transport
   PRIVATE nlohmann_json::nlohmann_json PNG::PNG Threads::Threads OpenSSL::Crypto)

@@ -17,7 +17,7 @@ add_executable(fadelink
   src/all_bench.cc
 )
 target_include_directories(fadelink PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/cli)
-target_link_libraries(fadelink PRIVATE fadelink::core fadelink::options CLI11::CLI11
+target_link_libraries(fadelink PRIVATE fadelink::core fadelink::model fadelink::options CLI11::CLI11
   nlohmann_json::nlohmann_json)
 # bench codec and the codec commands (encode, decode, inspect, fit).
 target_link_libraries(fadelink PRIVATE fadelink::agents fadelink::codec)

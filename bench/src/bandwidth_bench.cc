@@ -21,7 +21,7 @@
 #include "fadelink/agents/sim/lidar.h"
 #include "fadelink/agents/sim/scene.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 #include "fadelink/core/pose.h"
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/participant.h"
@@ -86,13 +86,13 @@ class Lcg {
 };
 
 // A 1x1 compressor C -> C' with fixed pseudo-random weights: message sizes depend on C' only.
-std::unique_ptr<core::LinearCompressor> MakeCompressor(int c, int c_out, uint64_t seed) {
+std::unique_ptr<model::LinearCompressor> MakeCompressor(int c, int c_out, uint64_t seed) {
   Lcg rng(seed);
   core::RowMatrixXf enc(c_out, c), dec(c, c_out);
   const float scale = 1.0f / std::sqrt(static_cast<float>(c));
   for (int64_t i = 0; i < enc.size(); ++i) enc.data()[i] = rng.Uniform() * scale;
   for (int64_t i = 0; i < dec.size(); ++i) dec.data()[i] = rng.Uniform() * scale;
-  auto made = core::LinearCompressor::FromWeights(std::move(enc), Eigen::VectorXf::Zero(c_out),
+  auto made = model::LinearCompressor::FromWeights(std::move(enc), Eigen::VectorXf::Zero(c_out),
                                                   std::move(dec), Eigen::VectorXf::Zero(c));
   FADELINK_CHECK(made.ok(), made.status().ToString());
   return std::move(made).value();
@@ -200,7 +200,7 @@ class Accumulator {
 };
 
 struct Encoders {
-  std::unique_ptr<core::LinearCompressor> to16, to32;
+  std::unique_ptr<model::LinearCompressor> to16, to32;
   std::unique_ptr<codec::Encoder> dense, where2comm, core, cosdh, fadelead;
 };
 
@@ -245,9 +245,9 @@ Status MeasureDataset(const Dataset& ds, const Options& opt, Encoders* enc, Accu
     FADELINK_RETURN_IF_ERROR(Sense(scene, agents_now[receiver_id], ds.grid, &lidar, &bev_encoder,
                                    opt.seed * 1000 + f + 500, &receiver));
     codec::MessageMeta meta;
-    meta.sender_id = sender_id;
-    meta.frame_seq = f;
-    meta.timestamp_ns = static_cast<int64_t>(scene.frame().time * 1e9);
+    meta.sender = sender_id;
+    meta.sequence = f;
+    meta.stamp_ns = static_cast<int64_t>(scene.frame().time * 1e9);
     meta.pose = sender.pose;
     meta.grid = ds.grid;
     // The receiver's maps stand in for their warp into the sender's frame: sizes do not depend on

@@ -18,7 +18,7 @@
 #include "bench_suites.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 
 namespace fadelink::bench {
 namespace {
@@ -91,13 +91,13 @@ Scene MakeScene(int c, int h, int w, uint64_t seed) {
   return s;
 }
 
-std::unique_ptr<core::LinearCompressor> RandomCompressor(int c, int cp) {
+std::unique_ptr<model::LinearCompressor> RandomCompressor(int c, int cp) {
   Rng rng(99);
   core::RowMatrixXf ew(cp, c), dw(c, cp);
   const float scale = 1.0f / std::sqrt(static_cast<float>(c));
   for (int64_t i = 0; i < ew.size(); ++i) ew.data()[i] = (rng.Uniform() - 0.5f) * 2 * scale;
   for (int64_t i = 0; i < dw.size(); ++i) dw.data()[i] = (rng.Uniform() - 0.5f) * 2 * scale;
-  auto lc = core::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(cp), dw,
+  auto lc = model::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(cp), dw,
                                                 Eigen::VectorXf::Zero(c));
   return lc.ok() ? std::move(lc).value() : nullptr;
 }
@@ -179,11 +179,11 @@ int RunCodecBench(const CodecBenchOptions& opt) {
             const double enc_us =
                 MedianUs(iters, [&] { (*enc)->Encode(input, meta, &bytes, &stats).IgnoreError(); });
             const double dense_us =
-                MedianUs(opt.iters, [&] { dec.DecodeDense(bytes, &dense).IgnoreError(); });
+                MedianUs(opt.iters, [&] { dec.DecodeDense(bytes, &dense, codec::Channels::kExpanded).IgnoreError(); });
             const double sparse_us =
-                MedianUs(opt.iters, [&] { dec.DecodeSparse(bytes, &sparse).IgnoreError(); });
+                MedianUs(opt.iters, [&] { dec.DecodeSparse(bytes, &sparse, codec::Channels::kCoded).IgnoreError(); });
             const double sparse_expand_us = MedianUs(
-                opt.iters, [&] { dec.DecodeSparse(bytes, &expanded, true).IgnoreError(); });
+                opt.iters, [&] { dec.DecodeSparse(bytes, &expanded, codec::Channels::kExpanded).IgnoreError(); });
             // Codec error on the sent cells.
             const int64_t n = int64_t{h} * w, k = static_cast<int64_t>(expanded.cells.size());
             core::RowMatrixXf ref(k, c);

@@ -159,7 +159,7 @@ struct ReceiverRecord {
   }
 
   void OnFadeLink(const ft::ReceivedBev& r) {
-    const bool ok = decoder.DecodeSparse(r.payload, &sparse).ok();
+    const bool ok = decoder.DecodeSparse(r.payload, &sparse, codec::Channels::kCoded).ok();
     const int64_t done = Now();
     std::lock_guard<std::mutex> lock(mu);
     ok ? ++decoded : ++decode_errors;
@@ -372,10 +372,10 @@ struct AlternatingSender {
 
   fc::MessageMeta Meta(int i) const {
     fc::MessageMeta m;
-    m.sender_id = 1;
+    m.sender = 1;
     m.grid = scene.grid;
-    m.frame_seq = static_cast<uint32_t>(i);
-    m.timestamp_ns = Now();
+    m.sequence = static_cast<uint32_t>(i);
+    m.stamp_ns = Now();
     return m;
   }
 };
@@ -517,9 +517,9 @@ json RunBudget(const Args& a, int agents) {
       ft::ApplyShare(*ps[i], &o);  // rate control to this agent's share
       encs[i]->SetOptions(o).IgnoreError();
       fc::MessageMeta meta;
-      meta.sender_id = static_cast<uint32_t>(i + 1);
-      meta.frame_seq = static_cast<uint32_t>(f);
-      meta.timestamp_ns = tick;
+      meta.sender = static_cast<uint32_t>(i + 1);
+      meta.sequence = static_cast<uint32_t>(f);
+      meta.stamp_ns = tick;
       meta.grid = scene.grid;
       meta.pose[3] = 5.0f * i;
       fc::EncodeStats es;

@@ -6,7 +6,7 @@
 
 #include "codec_internal.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/core/channel_compressor.h"
 
 namespace fadelink::codec {
 namespace {
@@ -15,12 +15,12 @@ constexpr int64_t kChunkRows = 64;
 
 struct Decoder::Impl {
   DecoderOptions options;
-  std::vector<uint8_t> body;   // zstd output
-  std::vector<int32_t> cells;  // dense decode
-  std::vector<float> coded;    // [rows, C'], rows = k rounded up to kChunkRows
-  std::vector<float> expanded; // [k, C]
-  core::RowMatrixXf chunk;     // fixed-size decompressor output (see encoder.cc)
-  core::Tensor coded_map, expanded_map;        // non-pointwise decompressors
+  std::vector<uint8_t> body;             // zstd output
+  std::vector<int32_t> cells;            // dense decode
+  std::vector<float> coded;              // [rows, C'], rows = k rounded up to kChunkRows
+  std::vector<float> expanded;           // [k, C]
+  core::RowMatrixXf chunk;               // fixed-size decompressor output (see encoder.cc)
+  core::Tensor coded_map, expanded_map;  // non-pointwise decompressors
   ZSTD_DCtx* zstd = nullptr;
 
   ~Impl() { ZSTD_freeDCtx(zstd); }
@@ -30,9 +30,10 @@ struct Decoder::Impl {
   Status DecodeCells(std::span<const uint8_t> bytes, MessageHeader* header,
                      std::vector<int32_t>* cells);
   // The decompressor to apply for expansion, or nullptr for identity.
-  StatusOr<const core::ChannelCompressor*> Expander(const MessageHeader& h, bool expand) const;
+  StatusOr<const core::ChannelCompressor*> Expander(const MessageHeader& h,
+                                                    Channels channels) const;
   // Expands coded rows to C channels (pointwise decompressors); returns the [rows, C] block.
-  const float* ExpandRows(const core::ChannelCompressor* comp, int64_t k, int coded_channels);
+  const float* ExpandRows(const core::ChannelCompressor* comp, int64_t k, int compressed_channels);
 };
 
 Decoder::Decoder(const DecoderOptions& options) : impl_(std::make_unique<Impl>()) {
@@ -77,39 +78,40 @@ Status Decoder::Impl::DecodeCells(std::span<const uint8_t> bytes, MessageHeader*
                                               " bytes, the header says " + std::to_string(raw));
     section = body.data();
   }
-  FADELINK_RETURN_IF_ERROR(internal::ReadIndex(
-      h.index_coding, {section, h.index_bytes}, h.k, h.cells(), cells));
+  FADELINK_RETURN_IF_ERROR(
+      internal::ReadIndex(h.index_coding, {section, h.index_bytes}, h.k, h.cells(), cells));
   const int64_t rows = (h.k + kChunkRows - 1) / kChunkRows * kChunkRows;
-  coded.resize(static_cast<size_t>(rows) * h.coded_channels);
+  coded.resize(static_cast<size_t>(rows) * h.compressed_channels);
   FADELINK_RETURN_IF_ERROR(internal::Dequantize(h.quant, {section + h.index_bytes, h.payload_bytes},
-                                                h.k, h.coded_channels, coded.data()));
-  std::fill(coded.begin() + h.k * h.coded_channels, coded.end(), 0.0f);
+                                                h.k, h.compressed_channels, coded.data()));
+  std::fill(coded.begin() + h.k * h.compressed_channels, coded.end(), 0.0f);
   return OkStatus();
 }
 
 StatusOr<const core::ChannelCompressor*> Decoder::Impl::Expander(const MessageHeader& h,
-                                                                 bool expand) const {
-  if (!expand || h.coded_channels == h.channels) return nullptr;
+                                                                 Channels channels) const {
+  if (channels == Channels::kCoded || h.compressed_channels == h.channels) return nullptr;
   const core::ChannelCompressor* comp = options.compressor;
   if (comp == nullptr)
     return Status(StatusCode::kFailedPrecondition,
-                  "message carries C' = " + std::to_string(h.coded_channels) + " of C = " +
+                  "message carries C' = " + std::to_string(h.compressed_channels) + " of C = " +
                       std::to_string(h.channels) + " channels and the decoder has no decompressor");
-  if (comp->in_channels() != h.channels || comp->out_channels() != h.coded_channels)
+  if (comp->in_channels() != h.channels || comp->out_channels() != h.compressed_channels)
     return Status(StatusCode::kShapeMismatch,
                   "decompressor maps " + std::to_string(comp->out_channels()) + " -> " +
                       std::to_string(comp->in_channels()) + " channels, message needs " +
-                      std::to_string(h.coded_channels) + " -> " + std::to_string(h.channels));
+                      std::to_string(h.compressed_channels) + " -> " + std::to_string(h.channels));
   return comp;
 }
 
 const float* Decoder::Impl::ExpandRows(const core::ChannelCompressor* comp, int64_t k,
-                                       int coded_channels) {
+                                       int compressed_channels) {
   const int channels = comp->in_channels();
   expanded.resize(static_cast<size_t>(k) * channels);
   for (int64_t r = 0; r < k; r += kChunkRows) {
-    comp->DecompressCells(
-        core::ConstMatrixMap(coded.data() + r * coded_channels, kChunkRows, coded_channels), &chunk);
+    comp->DecompressCells(core::ConstMatrixMap(coded.data() + r * compressed_channels, kChunkRows,
+                                               compressed_channels),
+                          &chunk);
     const int64_t m = std::min(kChunkRows, k - r);
     std::copy(chunk.data(), chunk.data() + m * channels, expanded.data() + r * channels);
   }
@@ -120,8 +122,8 @@ namespace {
 
 Status CheckOutput(size_t floats, size_t limit) {
   if (floats > limit / sizeof(float))
-    return Status(StatusCode::kResourceExhausted,
-                  "decoded output of " + std::to_string(floats) + " floats exceeds the decoder limit");
+    return Status(StatusCode::kResourceExhausted, "decoded output of " + std::to_string(floats) +
+                                                      " floats exceeds the decoder limit");
   return OkStatus();
 }
 
@@ -160,13 +162,14 @@ void ZeroAndScatter(const float* rows, const std::vector<int32_t>& cells, int ch
 
 }  // namespace
 
-Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, bool expand) {
+Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, Channels channels) {
   Impl& s = *impl_;
   FADELINK_ASSIGN_OR_RETURN(MessageHeader h, internal::ParseHeader(bytes));
-  FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, expand));
-  const int out_channels = comp != nullptr ? h.channels : h.coded_channels;
-  FADELINK_RETURN_IF_ERROR(CheckOutput(
-      static_cast<size_t>(out_channels) * static_cast<size_t>(h.cells()), s.options.max_output_bytes));
+  FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, channels));
+  const int out_channels = comp != nullptr ? h.channels : h.compressed_channels;
+  FADELINK_RETURN_IF_ERROR(
+      CheckOutput(static_cast<size_t>(out_channels) * static_cast<size_t>(h.cells()),
+                  s.options.max_output_bytes));
   FADELINK_RETURN_IF_ERROR(s.DecodeCells(bytes, &out->header, &s.cells));
   const int64_t num_cells = h.cells();
   out->mask.Resize({1, h.height, h.width});
@@ -175,25 +178,26 @@ Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, b
   out->features.Resize({out_channels, h.height, h.width});
   if (comp != nullptr && !comp->is_pointwise()) {
     // 3x3 decoders need the coded map, zero where nothing was sent, as OpenCOOD feeds them.
-    s.coded_map.Resize({h.coded_channels, h.height, h.width});
+    s.coded_map.Resize({h.compressed_channels, h.height, h.width});
     s.coded_map.SetZero();
-    Scatter(s.coded.data(), s.cells, h.coded_channels, num_cells, s.coded_map.data());
+    Scatter(s.coded.data(), s.cells, h.compressed_channels, num_cells, s.coded_map.data());
     comp->DecompressMap(s.coded_map, &out->features);
     return OkStatus();
   }
   const float* rows = s.coded.data();
-  if (comp != nullptr && h.k > 0) rows = s.ExpandRows(comp, h.k, h.coded_channels);
+  if (comp != nullptr && h.k > 0) rows = s.ExpandRows(comp, h.k, h.compressed_channels);
   ZeroAndScatter(rows, s.cells, out_channels, num_cells, out->features.data());
   return OkStatus();
 }
 
-Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out, bool expand) {
+Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out,
+                             Channels channels) {
   Impl& s = *impl_;
   FADELINK_ASSIGN_OR_RETURN(MessageHeader h, internal::ParseHeader(bytes));
-  FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, expand));
-  const int out_channels = comp != nullptr ? h.channels : h.coded_channels;
-  FADELINK_RETURN_IF_ERROR(CheckOutput(
-      static_cast<size_t>(out_channels) * static_cast<size_t>(h.k), s.options.max_output_bytes));
+  FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, channels));
+  const int out_channels = comp != nullptr ? h.channels : h.compressed_channels;
+  FADELINK_RETURN_IF_ERROR(CheckOutput(static_cast<size_t>(out_channels) * static_cast<size_t>(h.k),
+                                       s.options.max_output_bytes));
   FADELINK_RETURN_IF_ERROR(s.DecodeCells(bytes, &out->header, &out->cells));
   out->channels = out_channels;
   const size_t n = static_cast<size_t>(h.k) * out_channels;
@@ -202,15 +206,16 @@ Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out,
     std::copy(s.coded.begin(), s.coded.begin() + n, out->values.begin());
   } else if (comp->is_pointwise()) {
     if (h.k > 0) {
-      const float* rows = s.ExpandRows(comp, h.k, h.coded_channels);
+      const float* rows = s.ExpandRows(comp, h.k, h.compressed_channels);
       std::copy(rows, rows + n, out->values.begin());
     }
   } else {
-    FADELINK_RETURN_IF_ERROR(CheckOutput(
-        static_cast<size_t>(h.channels + h.coded_channels) * h.cells(), s.options.max_output_bytes));
-    s.coded_map.Resize({h.coded_channels, h.height, h.width});
+    FADELINK_RETURN_IF_ERROR(
+        CheckOutput(static_cast<size_t>(h.channels + h.compressed_channels) * h.cells(),
+                    s.options.max_output_bytes));
+    s.coded_map.Resize({h.compressed_channels, h.height, h.width});
     s.coded_map.SetZero();
-    Scatter(s.coded.data(), out->cells, h.coded_channels, h.cells(), s.coded_map.data());
+    Scatter(s.coded.data(), out->cells, h.compressed_channels, h.cells(), s.coded_map.data());
     comp->DecompressMap(s.coded_map, &s.expanded_map);
     for (int c = 0; c < h.channels; ++c) {
       const float* plane = s.expanded_map.channel_data(c);

@@ -8,7 +8,7 @@
 #include <catch2/catch.hpp>
 
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/compressor.h"
+#include "fadelink/model/compressor.h"
 #include "test_util.h"
 
 namespace {
@@ -95,12 +95,12 @@ using testing::MakeMaps;
 using testing::MakeMeta;
 using testing::Maps;
 
-std::unique_ptr<core::LinearCompressor> Linear(int c, int cp) {
+std::unique_ptr<model::LinearCompressor> Linear(int c, int cp) {
   testing::Lcg rng(9);
   core::RowMatrixXf ew(cp, c), dw(c, cp);
   for (int64_t i = 0; i < ew.size(); ++i) ew.data()[i] = rng.Uniform() - 0.5f;
   for (int64_t i = 0; i < dw.size(); ++i) dw.data()[i] = rng.Uniform() - 0.5f;
-  auto lc = core::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(cp), dw,
+  auto lc = model::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(cp), dw,
                                                 Eigen::VectorXf::Zero(c));
   REQUIRE(lc.ok());
   return std::move(lc).value();
@@ -131,8 +131,8 @@ void CheckSteadyState(const std::vector<Case>& cases, const core::ChannelCompres
     EncodeStats stats;
     auto round = [&](const Maps& m) {
       REQUIRE((*enc)->Encode(m.input(), meta, &bytes, &stats).ok());
-      REQUIRE(dec.DecodeDense(bytes, &dense).ok());
-      REQUIRE(dec.DecodeSparse(bytes, &sparse, /*expand=*/true).ok());
+      REQUIRE(dec.DecodeDense(bytes, &dense, Channels::kExpanded).ok());
+      REQUIRE(dec.DecodeSparse(bytes, &sparse, Channels::kExpanded).ok());
     };
     for (int rep = 0; rep < 2; ++rep)
       for (const Maps& m : frames) round(m);

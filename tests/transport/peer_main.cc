@@ -74,7 +74,7 @@ class Receiver {
   explicit Receiver(bool use_codec) : use_codec_(use_codec) {}
 
   void OnMessage(const ft::ReceivedBev& r) {
-    const bool ok = use_codec_ ? decoder_.DecodeSparse(r.payload, &sparse_).ok()
+    const bool ok = use_codec_ ? decoder_.DecodeSparse(r.payload, &sparse_, fadelink::codec::Channels::kCoded).ok()
                                : fadelink::transport_test::CheckPeerPayload(
                                      r.header.sender, r.header.sequence, r.payload, /*full=*/true)
                                      .ok();
@@ -181,9 +181,9 @@ struct CodecSource {
     fadelink::codec::EncoderOptions opts = encoder->options();
     ft::ApplyShare(p, &opts);
     fadelink::codec::MessageMeta meta;
-    meta.sender_id = o.id;
-    meta.frame_seq = static_cast<uint32_t>(f);
-    meta.timestamp_ns = start;
+    meta.sender = o.id;
+    meta.sequence = static_cast<uint32_t>(f);
+    meta.stamp_ns = start;
     meta.grid = grid;
     meta.pose[3] = static_cast<float>(o.x), meta.pose[7] = static_cast<float>(o.y);
     if (!encoder->SetOptions(opts).ok() ||

@@ -42,7 +42,7 @@ class BoxSharer : public Sharer {
 
   // Features are not fused (boxes are, in Detect); the fused map is the ego's own for the images.
   Status Fuse(Frame& f) override {
-    return core::MaxFusion(f.bev.features, std::span<const core::ConstTensorView>(), &f.fused);
+    return model::MaxFusion(f.bev.features, std::span<const core::ConstTensorView>(), &f.fused);
   }
 
   // Own boxes were detected when they were shared: fused = own + neighbours' after NMS.

@@ -29,10 +29,7 @@ class FeatureSharer : public Sharer {
       FADELINK_RETURN_IF_ERROR(encoder_->SetOptions(options_));
     }
     codec::MessageMeta meta;
-    meta.sender_id = static_cast<uint32_t>(ctx_.config->agent_id);
-    meta.frame_seq = static_cast<uint32_t>(f.index);
-    meta.timestamp_ns = f.stamp_ns;
-    core::PoseToRowMajor(f.ego_pose, meta.pose.data());
+    static_cast<codec::SenderMeta&>(meta) = SharedMeta(*ctx_.config, f);
     meta.grid = ctx_.grid;
     codec::EncodeInput input;
     input.features = f.bev.features;
@@ -58,7 +55,7 @@ class FeatureSharer : public Sharer {
 
   bool Consume(const Frame& f, const Inbound& in) override {
     // Sparse all the way: the sent cells are decoded, warped and fused without a dense plane.
-    if (!decoder_->DecodeSparse(in.payload, &decoded_, /*expand=*/true).ok()) return false;
+    if (!decoder_->DecodeSparse(in.payload, &decoded_, codec::Channels::kExpanded).ok()) return false;
     if (decoded_.map().shape() != f.bev.features.shape()) return false;
     const Eigen::Matrix4d neighbour_pose = core::PoseFromRowMajor(decoded_.header.meta.pose.data());
     core::SparseMapView map = decoded_.map();
@@ -85,9 +82,9 @@ class FeatureSharer : public Sharer {
     if (ctx_.geometry_only) {
       const core::ConstTensorView geometry(
           f.bev.features.data(), {bev::kGeometric, ctx_.grid.height(), ctx_.grid.width()});
-      return core::MaxFusion(geometry, shared, &f.fused);
+      return model::MaxFusion(geometry, shared, &f.fused);
     }
-    return core::MaxFusion(f.bev.features, shared, &f.fused);
+    return model::MaxFusion(f.bev.features, shared, &f.fused);
   }
 
   const core::SparseMap* Contribution(size_t i) const override {

@@ -15,9 +15,9 @@ transport::Pose TransportPose(const Eigen::Matrix4d& m) {
 
 codec::SenderMeta SharedMeta(const AgentConfig& config, const Frame& f) {
   codec::SenderMeta meta;
-  meta.sender_id = static_cast<uint32_t>(config.agent_id);
-  meta.frame_seq = static_cast<uint32_t>(f.index);
-  meta.timestamp_ns = f.stamp_ns;
+  meta.sender = static_cast<uint32_t>(config.agent_id);
+  meta.sequence = static_cast<uint32_t>(f.index);
+  meta.stamp_ns = f.stamp_ns;
   core::PoseToRowMajor(f.ego_pose, meta.pose.data());
   return meta;
 }

@@ -19,9 +19,9 @@
 #include "fadelink/agents/sim/lidar.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/codec/payload.h"
-#include "fadelink/core/compressor.h"
-#include "fadelink/core/detection.h"
-#include "fadelink/core/fusion.h"
+#include "fadelink/model/compressor.h"
+#include "fadelink/model/detection.h"
+#include "fadelink/model/fusion.h"
 #include "fadelink/core/sparse_map.h"
 #include "fadelink/core/tensor.h"
 #include "fadelink/transport/participant.h"
@@ -44,7 +44,7 @@ struct Frame {
 // Runs the detector the agent has on a BEV map: the learned head, else the heuristic one, else
 // (user maps without a head) none, which leaves no boxes.
 struct MapDetector {
-  core::DetectionHead* head = nullptr;
+  model::DetectionHead* head = nullptr;
   HeuristicDetector* heuristic = nullptr;
   Status Run(core::ConstTensorView map, double sensor_height,
              std::vector<core::Box3d>* boxes) const;
@@ -55,7 +55,7 @@ struct SharerContext {
   const AgentConfig* config = nullptr;
   core::BevGrid grid;
   const core::ChannelCompressor* compressor = nullptr;  // null: all C channels coded
-  core::Faf* faf = nullptr;                             // null: max fusion
+  model::Faf* faf = nullptr;                             // null: max fusion
   BevEncoder* encoder = nullptr;                        // early fusion re-encodes the merged cloud
   MapDetector detector;
   // The heuristic detector and the images read channels 0..63 only (bev_encoder.h), so without

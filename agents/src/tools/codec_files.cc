@@ -9,8 +9,8 @@
 #include <memory>
 #include <optional>
 
-#include "fadelink/core/compressor.h"
-#include "fadelink/core/confidence.h"
+#include "fadelink/model/compressor.h"
+#include "fadelink/model/confidence.h"
 #include "fadelink/core/npy.h"
 #include "fadelink/core/safetensors.h"
 
@@ -40,7 +40,7 @@ Status WriteBytes(const std::string& path, const std::vector<uint8_t>& bytes) {
 StatusOr<std::unique_ptr<core::ChannelCompressor>> LoadCompressorFile(const std::string& path,
                                                                       const std::string& prefix) {
   FADELINK_ASSIGN_OR_RETURN(auto file, core::SafetensorsFile::Open(path));
-  return core::LoadCompressor(*file, prefix);
+  return model::LoadCompressor(*file, prefix);
 }
 
 // The planes an encode reads besides the features: empty spec -> no plane.
@@ -103,12 +103,12 @@ StatusOr<EncodeFileResult> EncodeFeatureFile(const EncodeFileOptions& a) {
     o.compressor = comp.get();
   }
   std::unique_ptr<core::SafetensorsFile> head_file;
-  std::optional<core::ConfidenceGenerator> head;
+  std::optional<model::ConfidenceGenerator> head;
   if (!a.confidence_head.empty()) {
     auto file = core::SafetensorsFile::Open(a.confidence_head);
     if (!file.ok()) return file.status().WithContext("opening " + a.confidence_head);
     head_file = std::move(file).value();
-    auto gen = core::ConfidenceGenerator::Load(*head_file);
+    auto gen = model::ConfidenceGenerator::Load(*head_file);
     if (!gen.ok()) return gen.status().WithContext("loading the confidence head");
     head.emplace(std::move(gen).value());
     o.confidence_fn = [&](core::ConstTensorView f, core::Tensor* out) { return head->Run(f, out); };
@@ -116,9 +116,9 @@ StatusOr<EncodeFileResult> EncodeFeatureFile(const EncodeFileOptions& a) {
   auto encoder = codec::Encoder::Create(o);
   if (!encoder.ok()) return encoder.status().WithContext("encoder options");
   codec::MessageMeta meta;
-  meta.sender_id = a.sender;
-  meta.frame_seq = a.frame;
-  meta.timestamp_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+  meta.sender = a.sender;
+  meta.sequence = a.frame;
+  meta.stamp_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
                           std::chrono::system_clock::now().time_since_epoch())
                           .count();
   auto grid = GridFor(a.grid, features.height(), features.width());
@@ -137,7 +137,7 @@ StatusOr<EncodeFileResult> EncodeFeatureFile(const EncodeFileOptions& a) {
   dopt.compressor = comp.get();
   codec::Decoder decoder(dopt);
   codec::SparseMessage sparse;
-  FADELINK_RETURN_IF_ERROR(decoder.DecodeSparse(r.message, &sparse, /*expand=*/true)
+  FADELINK_RETURN_IF_ERROR(decoder.DecodeSparse(r.message, &sparse, codec::Channels::kExpanded)
                                .WithContext("decoding the message back"));
   MeasureError(features, sparse, &r);
   return r;
@@ -155,14 +155,15 @@ StatusOr<DecodeFileResult> DecodeMessageFile(const DecodeFileOptions& a) {
   codec::DecoderOptions dopt;
   dopt.compressor = comp.get();
   codec::Decoder decoder(dopt);
-  const bool expand = comp != nullptr;
+  // With the compressor at hand the message's C' channels are expanded back to C.
+  const codec::Channels channels = comp != nullptr ? codec::Channels::kExpanded : codec::Channels::kCoded;
   DecodeFileResult r;
   r.bytes = bytes->size();
   r.sparse = a.sparse;
   if (a.sparse) {
     codec::SparseMessage s;
     FADELINK_RETURN_IF_ERROR(
-        decoder.DecodeSparse(*bytes, &s, expand).WithContext("decoding " + a.input));
+        decoder.DecodeSparse(*bytes, &s, channels).WithContext("decoding " + a.input));
     r.header = s.header;
     r.cells = s.cells.size();
     r.channels = s.channels;
@@ -175,7 +176,7 @@ StatusOr<DecodeFileResult> DecodeMessageFile(const DecodeFileOptions& a) {
   }
   codec::DenseMessage d;
   FADELINK_RETURN_IF_ERROR(
-      decoder.DecodeDense(*bytes, &d, expand).WithContext("decoding " + a.input));
+      decoder.DecodeDense(*bytes, &d, channels).WithContext("decoding " + a.input));
   r.header = d.header;
   r.channels = d.features.channels();
   r.height = d.features.height();
@@ -198,7 +199,7 @@ StatusOr<InspectFileResult> InspectMessageFile(const std::string& input) {
   r.bytes = bytes->size();
   codec::Decoder decoder;
   codec::SparseMessage s;
-  r.full_decode = decoder.DecodeSparse(*bytes, &s);
+  r.full_decode = decoder.DecodeSparse(*bytes, &s, codec::Channels::kCoded);
   return r;
 }
 

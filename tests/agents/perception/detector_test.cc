@@ -5,7 +5,7 @@
 
 #include "fadelink/agents/perception/bev_encoder.h"
 #include "fadelink/agents/sim/ground_truth.h"
-#include "fadelink/core/evaluation.h"
+#include "fadelink/model/evaluation.h"
 #include "fadelink/core/pose.h"
 
 namespace fadelink::agents {
@@ -66,7 +66,7 @@ TEST_CASE("the heuristic detector finds most visible vehicles of a scene", "[age
   auto scene = Scene::Create(so);
   REQUIRE(scene.ok());
   Pipeline p;
-  core::ApEvaluator ap;
+  model::ApEvaluator ap;
   std::vector<Obstacle> obstacles;
   std::vector<core::Box3d> gt;
   for (int f = 0; f < 10; ++f) {

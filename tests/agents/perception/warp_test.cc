@@ -9,7 +9,7 @@
 #include "fadelink/agents/perception/detector.h"
 #include "fadelink/agents/sim/ground_truth.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/core/fusion.h"
+#include "fadelink/model/fusion.h"
 #include "fadelink/core/pose.h"
 #include "fadelink/core/sparse_map.h"
 
@@ -121,7 +121,7 @@ SceneMessages EncodeSceneFrame(const core::ChannelCompressor* compressor, float 
       continue;
     }
     codec::MessageMeta meta;
-    meta.sender_id = a.id;
+    meta.sender = a.id;
     core::PoseToRowMajor(a.reported_pose, meta.pose.data());
     meta.grid = enc.options().grid;
     codec::EncodeInput in;
@@ -155,13 +155,13 @@ TEST_CASE("the sparse neighbour path fuses the same map as the dense path on a s
     SparseNeighbourWarp warp;
     for (size_t i = 0; i < 4; ++i) {
       codec::DenseMessage dm;
-      REQUIRE(decoder.DecodeDense(scene.messages[i], &dm).ok());
+      REQUIRE(decoder.DecodeDense(scene.messages[i], &dm, codec::Channels::kExpanded).ok());
       const Eigen::Matrix4d pose = core::PoseFromRowMajor(dm.header.meta.pose.data());
       WarpIntoEgo(dm.features, scene.ego_pose, pose, grid.cell_size(), &dense[i]);
       RegridSubcells(dm.features, scene.ego_pose, pose, grid, &dense[i]);
       WarpIntoEgo(dm.mask, scene.ego_pose, pose, grid.cell_size(), &dense_masks[i]);
       codec::SparseMessage sm;
-      REQUIRE(decoder.DecodeSparse(scene.messages[i], &sm, true).ok());
+      REQUIRE(decoder.DecodeSparse(scene.messages[i], &sm, codec::Channels::kExpanded).ok());
       warp.Run(sm.map(), scene.ego_pose, pose, grid, true, &sparse[i]);
       REQUIRE(core::ValidateSparseMap(sparse[i]).ok());
       // Each contribution, scattered, is the dense one: features and mask.
@@ -182,8 +182,8 @@ TEST_CASE("the sparse neighbour path fuses the same map as the dense path on a s
     core::Tensor fused_dense, fused_sparse;
     std::vector<core::ConstTensorView> dv(dense.begin(), dense.end());
     std::vector<core::SparseMapView> sv(sparse.begin(), sparse.end());
-    REQUIRE(core::MaxFusion(scene.ego.features, dv, &fused_dense).ok());
-    REQUIRE(core::MaxFusion(scene.ego.features, sv, &fused_sparse).ok());
+    REQUIRE(model::MaxFusion(scene.ego.features, dv, &fused_dense).ok());
+    REQUIRE(model::MaxFusion(scene.ego.features, sv, &fused_sparse).ok());
     REQUIRE(fused_dense.shape() == fused_sparse.shape());
     int64_t diffs = 0, gained = 0;
     for (int64_t j = 0; j < fused_dense.size(); ++j) {

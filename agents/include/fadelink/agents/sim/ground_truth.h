@@ -12,7 +12,7 @@
 #include "fadelink/agents/sim/lidar.h"
 #include "fadelink/agents/sim/scene.h"
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/core/detection.h"
+#include "fadelink/core/box.h"
 
 namespace fadelink::agents {
 
