@@ -5,7 +5,7 @@
   * nms_rotated: rotated BEV NMS, a box removes later ones with IoU > threshold (top 1000 by
     score first; sorts are stable, ties keep input order).
   * evaluate_ap: OpenCOOD eval_utils (greedy per-frame matching in score order, each GT matched
-    once, global score sort, VOC all-point AP). core/src/evaluation.cc is its C++ twin
+    once, global score sort, VOC all-point AP). core/model/src/evaluation.cc is its C++ twin
     (tests/testdata/model/ap.safetensors checks both).
 """
 

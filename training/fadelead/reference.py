@@ -26,7 +26,7 @@ Definitions (fixed here and in the C++ headers):
         F_fused= F_ego + proj_out(F_merge * F_r * M)
   * Max fusion ("w/o FAF"): max over [F_ego, F_sh_1, ..., F_sh_N] element-wise, zeros of
     non-shared cells included, as OpenCOOD's MaxFusion (torch.max over the stacked agents).
-  * NaiveCompressor (OpenCOOD naive_compress.py; core/src/compressor.cc folds its BNs at load):
+  * NaiveCompressor (OpenCOOD naive_compress.py; core/model/src/compressor.cc folds its BNs at load):
     encoder = [Conv2d(C, C', 3, pad 1), BN(eps 1e-3), ReLU]; decoder = [Conv2d(C', C, 3, pad 1),
     BN, ReLU, Conv2d(C, C, 3, pad 1), BN, ReLU] (state_dict: encoder.{0,1}, decoder.{0,1,3,4}).
   * Detection head (OpenCOOD PointPillars): cls_head Conv2d(C, 2, 1), reg_head Conv2d(C, 14, 1),

@@ -2,7 +2,7 @@
 // BEV topic (kBevTopic), so a test or a fault run can put what no well-behaved agent sends on
 // the wire: undeserialisable CDR, well-formed samples claiming made-up sender ids. Receivers
 // count what does not deserialise as malformed (AgentStats::malformed_rejected) and account
-// the rest like any sample. Users: `fadelink inject` (agents/src/inject.cc, the garbage
+// the rest like any sample. Users: `fadelink inject` (agents/src/launcher/inject.cc, the garbage
 // sender of fault runs) and the transport tests (tests/transport/peer_payload.h).
 #pragma once
 
