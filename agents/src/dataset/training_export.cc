@@ -318,36 +318,8 @@ Json SeedList(const std::vector<uint64_t>& seeds) {
   return list;
 }
 
-}  // namespace
-
-StatusOr<TrainingExportSummary> ExportTrainingData(const TrainingExportOptions& options) {
-  FADELINK_RETURN_IF_ERROR(Validate(options));
-  FADELINK_ASSIGN_OR_RETURN(const std::vector<SceneSplit> scenes, ScenesOf(options));
-  const fs::path root(options.out_dir);
-  std::error_code ec;
-  if (fs::exists(root / "manifest.json", ec) && !options.overwrite)
-    return Status(StatusCode::kFailedPrecondition,
-                  "'" + (root / "manifest.json").string() +
-                      "' exists: an export is there already (overwrite it?)");
-  fs::remove(root / "manifest.json", ec);
-  fs::create_directories(root, ec);
-  if (ec) return IoError("cannot create", root, ec);
-
-  BevEncoderOptions bev_options;
-  bev_options.grid = options.grid;
-  bev_options.channels = bev::kGeometric;
-  FADELINK_ASSIGN_OR_RETURN(BevEncoder encoder, BevEncoder::Create(bev_options));
-  SceneExporter exporter(options, std::move(encoder));
-
-  const auto start = std::chrono::steady_clock::now();
-  TrainingExportProgress progress;
-  Json entries = Json::array();
-  for (size_t i = 0; i < scenes.size(); ++i) {
-    FADELINK_ASSIGN_OR_RETURN(Json entry,
-                              exporter.Export(scenes[i], root, static_cast<int>(i),
-                                              static_cast<int>(scenes.size()), &progress));
-    entries.push_back(std::move(entry));
-  }
+// The manifest: what was exported with which options, and each scene's entry.
+Json ManifestJson(const TrainingExportOptions& options, Json entries) {
   const core::BevGrid& g = options.grid;
   // The grid's floats as the decimals they were written as (140.8, not 140.8000030517578).
   const auto dec = [](float v) { return std::round(static_cast<double>(v) * 1e5) / 1e5; };
@@ -389,13 +361,46 @@ StatusOr<TrainingExportSummary> ExportTrainingData(const TrainingExportOptions& 
                     {{"train", SeedList(options.train_seeds)},
                      {"val", SeedList(options.val_seeds)},
                      {"test", SeedList(options.test_seeds)}}},
-                   {"scenes", entries}};
-  FADELINK_RETURN_IF_ERROR(WriteJson(root / "manifest.json", manifest));
+                   {"scenes", std::move(entries)}};
+  return manifest;
+}
 
+}  // namespace
+
+StatusOr<TrainingExportSummary> ExportTrainingData(const TrainingExportOptions& options) {
+  FADELINK_RETURN_IF_ERROR(Validate(options));
+  FADELINK_ASSIGN_OR_RETURN(const std::vector<SceneSplit> scenes, ScenesOf(options));
+  const fs::path root(options.out_dir);
+  std::error_code ec;
+  if (fs::exists(root / "manifest.json", ec) && !options.overwrite)
+    return Status(StatusCode::kFailedPrecondition,
+                  "'" + (root / "manifest.json").string() +
+                      "' exists: an export is there already (overwrite it?)");
+  fs::remove(root / "manifest.json", ec);
+  fs::create_directories(root, ec);
+  if (ec) return IoError("cannot create", root, ec);
+
+  BevEncoderOptions bev_options;
+  bev_options.grid = options.grid;
+  bev_options.channels = bev::kGeometric;
+  FADELINK_ASSIGN_OR_RETURN(BevEncoder encoder, BevEncoder::Create(bev_options));
+  SceneExporter exporter(options, std::move(encoder));
+
+  const auto start = std::chrono::steady_clock::now();
+  TrainingExportProgress progress;
   TrainingExportSummary summary;
+  Json entries = Json::array();
+  for (size_t i = 0; i < scenes.size(); ++i) {
+    FADELINK_ASSIGN_OR_RETURN(Json entry,
+                              exporter.Export(scenes[i], root, static_cast<int>(i),
+                                              static_cast<int>(scenes.size()), &progress));
+    summary.boxes += entry["boxes"].get<int64_t>();
+    entries.push_back(std::move(entry));
+  }
+  FADELINK_RETURN_IF_ERROR(
+      WriteJson(root / "manifest.json", ManifestJson(options, std::move(entries))));
   summary.scenes = static_cast<int>(scenes.size());
   summary.agent_frames = progress.agent_frames;
-  for (const Json& e : entries) summary.boxes += e["boxes"].get<int64_t>();
   summary.bytes = progress.bytes + fs::file_size(root / "manifest.json", ec);
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
