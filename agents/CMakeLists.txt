@@ -25,6 +25,7 @@ fadelink_add_layer(agents STATIC
   src/pipeline/point_sharer.cc
   src/pipeline/agent.cc
   src/launcher/agent_flags.cc
+  src/launcher/child_process.cc
   src/launcher/demo.cc
   src/launcher/inject.cc
   src/render/image.cc

@@ -15,6 +15,9 @@ add_executable(fadelink
   src/detection_bench.cc
   src/bandwidth_bench.cc
   src/all_bench.cc
+  src/all_peer.cc
+  src/all_plots.cc
+  src/all_report.cc
 )
 target_include_directories(fadelink PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/cli)
 target_link_libraries(fadelink PRIVATE fadelink::core fadelink::options CLI11::CLI11

@@ -16,14 +16,13 @@
 #include <nlohmann/json.hpp>
 
 #include "bench_suites.h"
+#include "timing.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
 #include "fadelink/core/compressor.h"
 
 namespace fadelink::bench {
 namespace {
-
-using Clock = std::chrono::steady_clock;
 
 struct CodecBenchOptions {
   bool json = false;
@@ -32,6 +31,7 @@ struct CodecBenchOptions {
   std::string shape = "all";
   std::string policy = "all";
   std::string quant = "all";
+  bool quick = false;
 };
 
 class Rng {
@@ -102,22 +102,98 @@ std::unique_ptr<core::LinearCompressor> RandomCompressor(int c, int cp) {
   return lc.ok() ? std::move(lc).value() : nullptr;
 }
 
-template <typename F>
-double MedianUs(int iters, F&& f) {
-  std::vector<double> t(static_cast<size_t>(iters));
-  for (int i = 0; i < iters; ++i) {
-    const auto a = Clock::now();
-    f();
-    t[i] = std::chrono::duration<double, std::micro>(Clock::now() - a).count();
-  }
-  std::nth_element(t.begin(), t.begin() + iters / 2, t.end());
-  return t[iters / 2];
-}
-
 struct Suite {
   const char* name;
   core::BevGrid grid;
 };
+
+// The codec's error on the sent cells: the decoded values against the features (through the
+// compressor's round trip when it codes the channels).
+double MaxSentCellError(const core::Tensor& features, int c, int64_t n,
+                        const codec::SparseMessage& expanded,
+                        const core::ChannelCompressor* compressor) {
+  const int64_t k = static_cast<int64_t>(expanded.cells.size());
+  core::RowMatrixXf ref(k, c);
+  for (int64_t i = 0; i < k; ++i)
+    for (int ch = 0; ch < c; ++ch) ref(i, ch) = features.data()[ch * n + expanded.cells[i]];
+  if (compressor != nullptr && k > 0) {
+    core::RowMatrixXf z, back;
+    compressor->CompressCells(ref, &z);
+    compressor->DecompressCells(z, &back);
+    ref = back;
+  }
+  double max_err = 0;
+  for (int64_t i = 0; i < k; ++i)
+    for (int ch = 0; ch < c; ++ch)
+      max_err = std::max(max_err, double(std::fabs(expanded.values[i * c + ch] - ref(i, ch))));
+  return max_err;
+}
+
+// One figure: the message's size, encode and decode medians, and the error on the sent cells.
+StatusOr<nlohmann::json> MeasureFigure(const CodecBenchOptions& opt, const Suite& suite,
+                                       const Scene& scene, const codec::EncoderOptions& o,
+                                       int c, int cp, double zero_us) {
+  const int h = suite.grid.height(), w = suite.grid.width();
+  const codec::EncodeInput input{scene.features, scene.confidence, scene.density,
+                                 scene.receiver_confidence, scene.receiver_density};
+  codec::MessageMeta meta;
+  meta.grid = suite.grid;
+  auto enc = codec::Encoder::Create(o);
+  if (!enc.ok()) return enc.status();
+  codec::DecoderOptions dopt;
+  dopt.compressor = o.compressor;
+  codec::Decoder dec(dopt);
+  std::vector<uint8_t> bytes;
+  codec::EncodeStats stats;
+  codec::DenseMessage dense;
+  codec::SparseMessage sparse, expanded;
+  FADELINK_RETURN_IF_ERROR((*enc)->Encode(input, meta, &bytes, &stats));
+  const int iters = o.policy == codec::Policy::kCbp ? opt.cbp_iters : opt.iters;
+  const double enc_us =
+      MedianUs(iters, [&] { (*enc)->Encode(input, meta, &bytes, &stats).IgnoreError(); });
+  const double dense_us =
+      MedianUs(opt.iters, [&] { dec.DecodeDense(bytes, &dense).IgnoreError(); });
+  const double sparse_us =
+      MedianUs(opt.iters, [&] { dec.DecodeSparse(bytes, &sparse).IgnoreError(); });
+  const double sparse_expand_us = MedianUs(
+      opt.iters, [&] { dec.DecodeSparse(bytes, &expanded, true).IgnoreError(); });
+  const double max_err =
+      MaxSentCellError(scene.features, c, int64_t{h} * w, expanded, o.compressor);
+  const std::string shape = std::to_string(c) + "x" + std::to_string(h) + "x" + std::to_string(w);
+  return nlohmann::json{{"suite", suite.name},
+                        {"shape", shape},
+                        {"policy", codec::PolicyName(o.policy)},
+                        {"ratio", o.ratio},
+                        {"quant", codec::QuantName(o.quant)},
+                        {"coded_channels", cp},
+                        {"bytes", bytes.size()},
+                        {"k", stats.k},
+                        {"index_coding", codec::IndexCodingName(stats.index_coding)},
+                        {"encode_us", enc_us},
+                        {"decode_dense_us", dense_us},
+                        {"zero_fill_us", zero_us},
+                        {"dense_over_zero_fill", dense_us / zero_us},
+                        {"decode_sparse_us", sparse_us},
+                        {"decode_sparse_expand_us", sparse_expand_us},
+                        {"max_abs_err", max_err},
+                        {"iters", iters}};
+}
+
+void PrintFigure(bool json, const nlohmann::json& j) {
+  if (json) {
+    std::printf("%s\n", j.dump().c_str());
+  } else {
+    std::printf("%-6s %-10s %4.0f%% %-5s %3d %9zu %6lld %9.1f %9.1f %9.1f %9.1f %10.3g %6s\n",
+                j["suite"].get<std::string>().c_str(), j["policy"].get<std::string>().c_str(),
+                j["ratio"].get<float>() * 100, j["quant"].get<std::string>().c_str(),
+                j["coded_channels"].get<int>(), j["bytes"].get<size_t>(),
+                static_cast<long long>(j["k"].get<int64_t>()), j["encode_us"].get<double>(),
+                j["decode_dense_us"].get<double>(), j["zero_fill_us"].get<double>(),
+                j["decode_sparse_us"].get<double>(), j["max_abs_err"].get<double>(),
+                j["index_coding"].get<std::string>().c_str());
+  }
+  std::fflush(stdout);
+}
 
 int RunCodecBench(const CodecBenchOptions& opt) {
   std::vector<Suite> suites;
@@ -139,16 +215,10 @@ int RunCodecBench(const CodecBenchOptions& opt) {
                 "ratio", "quant", "C'", "bytes", "k", "enc_us", "dense_us", "zero_us",
                 "sparse_us", "max_err", "index");
   for (const Suite& suite : suites) {
-    const int h = suite.grid.height(), w = suite.grid.width();
-    const Scene scene = MakeScene(c, h, w, 7);
-    const codec::EncodeInput input{scene.features, scene.confidence, scene.density,
-                                   scene.receiver_confidence, scene.receiver_density};
-    codec::MessageMeta meta;
-    meta.grid = suite.grid;
+    const Scene scene = MakeScene(c, suite.grid.height(), suite.grid.width(), 7);
     // The reference the dense decode is held to: zero-filling the C x H x W output.
-    core::Tensor zero(c, h, w);
+    core::Tensor zero(c, suite.grid.height(), suite.grid.width());
     const double zero_us = MedianUs(opt.iters, [&] { zero.SetZero(); });
-    const std::string shape = std::to_string(c) + "x" + std::to_string(h) + "x" + std::to_string(w);
     for (codec::Policy policy : policies) {
       for (float ratio : {0.01f, 0.05f, 0.10f}) {
         for (codec::Quant quant : quants) {
@@ -161,71 +231,12 @@ int RunCodecBench(const CodecBenchOptions& opt) {
             o.quant = quant;
             o.compressor = cp == c ? nullptr : compressor.get();
             o.cbp.tau = ratio;
-            auto enc = codec::Encoder::Create(o);
-            if (!enc.ok()) return 1;
-            codec::DecoderOptions dopt;
-            dopt.compressor = o.compressor;
-            codec::Decoder dec(dopt);
-            std::vector<uint8_t> bytes;
-            codec::EncodeStats stats;
-            codec::DenseMessage dense;
-            codec::SparseMessage sparse, expanded;
-            Status st = (*enc)->Encode(input, meta, &bytes, &stats);
-            if (!st.ok()) {
-              std::fprintf(stderr, "encode: %s\n", st.ToString().c_str());
+            auto figure = MeasureFigure(opt, suite, scene, o, c, cp, zero_us);
+            if (!figure.ok()) {
+              std::fprintf(stderr, "encode: %s\n", figure.status().ToString().c_str());
               return 1;
             }
-            const int iters = policy == codec::Policy::kCbp ? opt.cbp_iters : opt.iters;
-            const double enc_us =
-                MedianUs(iters, [&] { (*enc)->Encode(input, meta, &bytes, &stats).IgnoreError(); });
-            const double dense_us =
-                MedianUs(opt.iters, [&] { dec.DecodeDense(bytes, &dense).IgnoreError(); });
-            const double sparse_us =
-                MedianUs(opt.iters, [&] { dec.DecodeSparse(bytes, &sparse).IgnoreError(); });
-            const double sparse_expand_us = MedianUs(
-                opt.iters, [&] { dec.DecodeSparse(bytes, &expanded, true).IgnoreError(); });
-            // Codec error on the sent cells.
-            const int64_t n = int64_t{h} * w, k = static_cast<int64_t>(expanded.cells.size());
-            core::RowMatrixXf ref(k, c);
-            for (int64_t i = 0; i < k; ++i)
-              for (int ch = 0; ch < c; ++ch) ref(i, ch) = scene.features.data()[ch * n + expanded.cells[i]];
-            if (o.compressor != nullptr && k > 0) {
-              core::RowMatrixXf z, back;
-              o.compressor->CompressCells(ref, &z);
-              o.compressor->DecompressCells(z, &back);
-              ref = back;
-            }
-            double max_err = 0;
-            for (int64_t i = 0; i < k; ++i)
-              for (int ch = 0; ch < c; ++ch)
-                max_err = std::max(max_err, double(std::fabs(expanded.values[i * c + ch] - ref(i, ch))));
-            if (opt.json) {
-              nlohmann::json j = {{"suite", suite.name},
-                                  {"shape", shape},
-                                  {"policy", codec::PolicyName(policy)},
-                                  {"ratio", ratio},
-                                  {"quant", codec::QuantName(quant)},
-                                  {"coded_channels", cp},
-                                  {"bytes", bytes.size()},
-                                  {"k", stats.k},
-                                  {"index_coding", codec::IndexCodingName(stats.index_coding)},
-                                  {"encode_us", enc_us},
-                                  {"decode_dense_us", dense_us},
-                                  {"zero_fill_us", zero_us},
-                                  {"dense_over_zero_fill", dense_us / zero_us},
-                                  {"decode_sparse_us", sparse_us},
-                                  {"decode_sparse_expand_us", sparse_expand_us},
-                                  {"max_abs_err", max_err},
-                                  {"iters", iters}};
-              std::printf("%s\n", j.dump().c_str());
-            } else {
-              std::printf("%-6s %-10s %4.0f%% %-5s %3d %9zu %6lld %9.1f %9.1f %9.1f %9.1f %10.3g %6s\n",
-                          suite.name, std::string(codec::PolicyName(policy)).c_str(), ratio * 100,
-                          std::string(codec::QuantName(quant)).c_str(), cp, bytes.size(),
-                          static_cast<long long>(stats.k), enc_us, dense_us, zero_us, sparse_us,
-                          max_err, std::string(codec::IndexCodingName(stats.index_coding)).c_str());
-            }
-            std::fflush(stdout);
+            PrintFigure(opt.json, figure.value());
           }
         }
       }
@@ -245,8 +256,15 @@ void AddCodecSuite(CLI::App& bench) {
   cmd->add_option("--shape", opt->shape, "opv2v, dair or all")->capture_default_str();
   cmd->add_option("--policy", opt->policy, "One policy or all")->capture_default_str();
   cmd->add_option("--quant", opt->quant, "One quantisation or all")->capture_default_str();
+  cmd->add_flag("--quick", opt->quick, "3 repetitions (cbp 1), fp16 only unless --quant is given");
   cmd->callback([opt] {
-    if (RunCodecBench(*opt) != 0) throw CLI::RuntimeError(1);
+    CodecBenchOptions o = *opt;
+    if (o.quick) {
+      o.iters = std::min(o.iters, 3);
+      o.cbp_iters = std::min(o.cbp_iters, 1);
+      if (o.quant == "all") o.quant = "fp16";
+    }
+    if (RunCodecBench(o) != 0) throw CLI::RuntimeError(1);
   });
 }
 

@@ -32,6 +32,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bench_suites.h"
+#include "timing.h"
 #include "fadelink/core/half.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/tensor.h"
@@ -59,17 +60,6 @@ struct CoreBenchOptions {
 struct Timing {
   double median_s = 0, min_s = 0, max_s = 0, cpu_median_s = 0;
 };
-
-double ThreadCpuSeconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + ts.tv_nsec * 1e-9;
-}
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
 
 // Times `fn` per call: `repeats` repeats of as many calls as fill `min_repeat_s` (calibrated on
 // a first untimed call, which also warms caches and scratch buffers).

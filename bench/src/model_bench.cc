@@ -24,6 +24,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bench_suites.h"
+#include "timing.h"
 #include "fadelink/core/fca.h"
 #include "fadelink/core/fusion.h"
 #include "fadelink/core/ops.h"
@@ -158,29 +159,20 @@ Timing Summarise(std::vector<double> ms, std::vector<double> cpu) {
   t.median_ms = ms[ms.size() / 2];
   t.min_ms = ms.front();
   t.cpu_ms = cpu.empty() ? 0.0 : std::accumulate(cpu.begin(), cpu.end(), 0.0) / cpu.size();
-  if (!cpu.empty()) {
-    std::sort(cpu.begin(), cpu.end());
-    t.cpu_median_ms = cpu[cpu.size() / 2];
-  }
+  t.cpu_median_ms = Median(cpu);
   return t;
-}
-
-double ThreadCpuMs() {
-  timespec ts;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
 }
 
 Timing TimeIt(int frames, const std::function<void()>& fn, int warmup = 2) {
   for (int i = 0; i < warmup; ++i) fn();  // scratch buffers grow, caches fill
   std::vector<double> ms, cpu;
   for (int i = 0; i < frames; ++i) {
-    const double cpu_start = ThreadCpuMs();
+    const double cpu_start = ThreadCpuSeconds() * 1e3;
     const auto start = std::chrono::steady_clock::now();
     fn();
     ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
                      .count());
-    cpu.push_back(ThreadCpuMs() - cpu_start);
+    cpu.push_back(ThreadCpuSeconds() * 1e3 - cpu_start);
   }
   return Summarise(ms, cpu);
 }

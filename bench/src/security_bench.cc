@@ -44,6 +44,7 @@
 
 #include "SparseBevPubSubTypes.h"
 #include "bench_suites.h"
+#include "timing.h"
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/participant.h"
 #include "fadelink/transport/security.h"
@@ -193,13 +194,6 @@ Totals Sum(const WireTap& a, const WireTap& b, bool odd) {
     }
   }
   return t;
-}
-
-double Percentile(std::vector<int64_t> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
-  return static_cast<double>(v[i]);
 }
 
 Result Run(const SecurityConfig& writer_security, const SecurityConfig& reader_security,

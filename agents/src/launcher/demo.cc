@@ -1,13 +1,9 @@
-// The demo launcher: child processes (fork + exec, pipes, reaping), the live table, the faults
+// The demo launcher: its child processes (child_process.h), the live table, the faults
 // it injects and the report. Over 600 lines because one run's steps (DemoRun) share the children
 // and what the launcher saw of them.
 #include "fadelink/agents/launcher/demo.h"
 
-#include <fcntl.h>
 #include <poll.h>
-#include <sys/resource.h>
-#include <sys/stat.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -26,6 +22,7 @@
 #include <vector>
 
 #include "fadelink/agents/launcher/agent_flags.h"
+#include "fadelink/agents/launcher/child_process.h"
 
 namespace fadelink::agents {
 namespace {
@@ -60,56 +57,22 @@ struct Child {
   std::ofstream frames_log;           // every frame line, across incarnations
 };
 
-// fork + exec of `binary args`, stdout into a non-blocking pipe (*fd), stderr into `log`
-// (appended when `append`: a restarted agent keeps its first life's log).
+// `binary args` (child_process.h), stderr into `log` (appended when `append`: a restarted agent
+// keeps its first life's log); Ctrl-C reaches the launcher, which stops the children.
 Status Launch(const std::string& binary, const std::vector<std::string>& args,
               const std::string& log, bool append, pid_t* pid, int* fd) {
-  int fds[2];
-  if (pipe(fds) != 0)
-    return Status(StatusCode::kUnavailable,
-                  "demo: pipe failed: " + std::string(std::strerror(errno)));
-  const pid_t child = fork();
-  if (child == 0) {
-    dup2(fds[1], STDOUT_FILENO);
-    close(fds[0]);
-    close(fds[1]);
-    const int log_fd = open(log.c_str(), O_WRONLY | O_CREAT | (append ? O_APPEND : O_TRUNC), 0644);
-    if (log_fd >= 0) dup2(log_fd, STDERR_FILENO);
-    signal(SIGINT, SIG_IGN);  // Ctrl-C reaches the launcher, which stops the children
-    std::vector<char*> argv;
-    argv.push_back(const_cast<char*>(binary.c_str()));
-    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(binary.c_str(), argv.data());
-    std::fprintf(stderr, "exec %s failed: %s\n", binary.c_str(), std::strerror(errno));
-    _exit(127);
-  }
-  close(fds[1]);
-  if (child < 0) {
-    close(fds[0]);
-    return Status(StatusCode::kUnavailable,
-                  "demo: fork failed: " + std::string(std::strerror(errno)));
-  }
-  fcntl(fds[0], F_SETFL, fcntl(fds[0], F_GETFL) | O_NONBLOCK);
-  *pid = child;
-  *fd = fds[0];
+  std::vector<std::string> argv = {binary};
+  argv.insert(argv.end(), args.begin(), args.end());
+  ChildOptions options;
+  options.stderr_path = log;
+  options.append_stderr = append;
+  options.ignore_sigint = true;
+  ChildHandle child;
+  const Status started = StartChild(argv, options, &child);
+  if (!started.ok()) return Status(started.code(), "demo: " + started.message());
+  *pid = child.pid;
+  *fd = child.stdout_fd;
   return OkStatus();
-}
-
-// Reads what a child printed; complete lines go to `on_line`.
-template <typename OnLine>
-void DrainPipe(int fd, std::string* buffer, OnLine on_line) {
-  char buf[65536];
-  while (true) {
-    const ssize_t n = read(fd, buf, sizeof(buf));
-    if (n <= 0) break;
-    buffer->append(buf, static_cast<size_t>(n));
-  }
-  size_t pos;
-  while ((pos = buffer->find('\n')) != std::string::npos) {
-    on_line(buffer->substr(0, pos));
-    buffer->erase(0, pos + 1);
-  }
 }
 
 // Fast DDS shared-memory files that no live process has open or mapped and that appeared
@@ -176,7 +139,7 @@ void PrintTable(const std::vector<Child>& children, int frames, bool tty, double
 }
 
 void ReadLines(Child* c) {
-  DrainPipe(c->fd, &c->buffer, [c](const std::string& line) {
+  ReadChildLines(c->fd, &c->buffer, [c](const std::string& line) {
     Json j = Json::parse(line, nullptr, false);
     if (j.is_discarded() || !j.is_object()) return;
     if (j.value("type", "") == "frame") {
@@ -226,7 +189,7 @@ class DemoRun {
     return base_.output_dir + "/agent_" + std::to_string(id) + ".log";
   }
   void ReadInjector();
-  void Reap(Child& c, int status, const rusage& ru);
+  void Reap(Child& c, const ChildExit& exit);
   // Reads every child's lines; the highest frame any agent reported.
   int ReadAll();
   void InjectFaults(int max_frame);
@@ -325,22 +288,21 @@ void DemoRun::LaunchAll() {
 }
 
 void DemoRun::ReadInjector() {
-  DrainPipe(injector_.fd, &injector_.buffer, [this](const std::string& line) {
+  ReadChildLines(injector_.fd, &injector_.buffer, [this](const std::string& line) {
     Json j = Json::parse(line, nullptr, false);
     if (j.is_object() && j.value("type", "") == "inject_summary") injector_.summary = j;
   });
 }
 
-void DemoRun::Reap(Child& c, int status, const rusage& ru) {
+void DemoRun::Reap(Child& c, const ChildExit& exit) {
   c.running = false;
-  c.cpu_s += ru.ru_utime.tv_sec + ru.ru_utime.tv_usec * 1e-6 + ru.ru_stime.tv_sec +
-             ru.ru_stime.tv_usec * 1e-6;
-  c.max_rss_kb = std::max(c.max_rss_kb, ru.ru_maxrss);
+  c.cpu_s += exit.cpu_s;
+  c.max_rss_kb = std::max(c.max_rss_kb, exit.max_rss_kb);
   ReadLines(&c);
   close(c.fd);
   c.fd = -1;
-  c.signal = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
-  c.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 0;
+  c.signal = exit.signal;
+  c.exit_code = exit.signal ? 0 : exit.exit_code;
 }
 
 int DemoRun::ReadAll() {
@@ -387,10 +349,9 @@ void DemoRun::InjectFaults(int max_frame) {
 void DemoRun::ReapExited() {
   for (Child& c : children_) {
     if (!c.running) continue;
-    int status = 0;
-    rusage ru{};
-    if (wait4(c.pid, &status, WNOHANG, &ru) != c.pid) continue;
-    Reap(c, status, ru);
+    ChildExit exit;
+    if (!ReapChild(c.pid, false, &exit)) continue;
+    Reap(c, exit);
     if ((c.signal || c.exit_code) && !c.killed_by_us)
       faults_.push_back({{"agent", c.id},
                          {"event", c.signal ? "crashed (signal " + std::to_string(c.signal) + ")"
@@ -465,19 +426,18 @@ void DemoRun::StopAll() {
     bool left = false;
     for (Child& c : children_) {
       if (!c.running) continue;
-      int status = 0;
-      rusage ru{};
-      if (wait4(c.pid, &status, WNOHANG, &ru) == c.pid)
-        Reap(c, status, ru);
+      ChildExit exit;
+      if (ReapChild(c.pid, false, &exit))
+        Reap(c, exit);
       else
         left = true;
     }
     if (injector_.running) {
-      int status = 0;
-      if (waitpid(injector_.pid, &status, WNOHANG) == injector_.pid) {
+      ChildExit exit;
+      if (ReapChild(injector_.pid, false, &exit)) {
         injector_.running = false;
-        injector_.signal = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
-        injector_.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 0;
+        injector_.signal = exit.signal;
+        injector_.exit_code = exit.signal ? 0 : exit.exit_code;
       } else {
         left = true;
       }
@@ -488,14 +448,14 @@ void DemoRun::StopAll() {
   for (Child& c : children_)
     if (c.running) {
       kill(c.pid, SIGKILL);
-      int status = 0;
-      rusage ru{};
-      wait4(c.pid, &status, 0, &ru);
-      Reap(c, status, ru);
+      ChildExit exit;
+      ReapChild(c.pid, true, &exit);
+      Reap(c, exit);
     }
   if (injector_.running) {
     kill(injector_.pid, SIGKILL);
-    waitpid(injector_.pid, nullptr, 0);
+    ChildExit exit;
+    ReapChild(injector_.pid, true, &exit);
     injector_.running = false;
     injector_.signal = SIGKILL;
   }
