@@ -67,6 +67,7 @@ add_executable(fadelink_agents_tests
   agents/pipeline/inbox_test.cc
   agents/pipeline/feature_source_test.cc
   agents/pipeline/sharing_test.cc
+  agents/launcher/child_process_test.cc
   agents/launcher/demo_test.cc
   agents/launcher/fault_test.cc
   agents/tools/codec_files_test.cc

@@ -16,6 +16,8 @@
 #include <functional>
 #include <iostream>
 #include <limits>
+#include <memory>
+#include <optional>
 #include <numeric>
 #include <random>
 #include <string>
@@ -222,89 +224,162 @@ Json RunPeer(const ModelBenchOptions& o, const std::string& in, const std::strin
   return j;
 }
 
-Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
-  const int c = o.channels;
-  const int k = static_cast<int>(o.ratio * kHeight * kWidth);
-  std::mt19937 rng(2026);
-  std::vector<std::array<float, 2>> objects(20);
-  std::uniform_real_distribution<float> ox(4.0f, kWidth - 4.0f), oy(2.0f, kHeight - 2.0f);
-  for (auto& obj : objects) obj = {ox(rng), oy(rng)};
+// One run of the selection benchmark (RunSelection's steps): the inputs, written to one
+// safetensors file with the weights; the C++ timings; the figures; the PyTorch peer on the same
+// file. The steps share the tensors, the loaded modules and the timings.
+class SelectionRun {
+ public:
+  SelectionRun(const ModelBenchOptions& o, const std::string& mode)
+      : o_(o), mode_(mode), c_(o.channels), k_(static_cast<int>(o.ratio * kHeight * kWidth)) {}
 
-  Tensor ego(c, kHeight, kWidth);
-  FillNormal(&ego, rng);
-  std::vector<Tensor> shared;
-  std::vector<core::SparseMap> shared_cells(o.neighbours);  // the same maps as sent cells
-  Tensor masks(o.neighbours, kHeight, kWidth);
-  for (int j = 0; j < o.neighbours; ++j) {
-    Tensor s(c, kHeight, kWidth);
-    std::normal_distribution<float> normal(0.0f, 1.0f);
-    shared_cells[j].Reset(c, kHeight, kWidth);
-    for (int32_t cell : Select(mode, objects, k, rng)) {
-      masks.channel_data(j)[cell] = 1.0f;
-      float* row = shared_cells[j].Append(cell, 1.0f);
-      for (int ch = 0; ch < c; ++ch) row[ch] = s.channel_data(ch)[cell] = normal(rng);
-    }
-    shared.push_back(std::move(s));
+  Status Run() {
+    MakeInputs();
+    FADELINK_RETURN_IF_ERROR(WriteAndLoad());
+    FADELINK_RETURN_IF_ERROR(TimeFusion());
+    FADELINK_RETURN_IF_ERROR(TimeWarped());
+    FADELINK_RETURN_IF_ERROR(TimeFca());
+    common_ = {{"suite", "model"},     {"selection", mode_}, {"c", c_},
+               {"h", kHeight},         {"w", kWidth},        {"neighbours", o_.neighbours},
+               {"cells_per_agent", k_}, {"threads", 1}};
+    EmitFigures();
+    if (o_.torch && !o_.quick) EmitPeer();
+    std::filesystem::remove(in_path_);
+    std::filesystem::remove(out_path_);
+    return OkStatus();
   }
-  const std::vector<int32_t> queries = Select(mode, objects, k, rng);
 
+ private:
+  void MakeInputs();
   // Weights and inputs in one file: the C++ modules and the PyTorch peer load the same bytes.
-  core::SafetensorsWriter writer;
-  FADELINK_RETURN_IF_ERROR(AddWeights(&writer, o, rng));
-  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.ego", {c, kHeight, kWidth},
-                                           std::span<const float>(ego.data(), ego.size())));
-  std::vector<float> all_shared;
-  for (const Tensor& s : shared) all_shared.insert(all_shared.end(), s.data(), s.data() + s.size());
-  FADELINK_RETURN_IF_ERROR(
-      writer.AddFloat("input.shared", {o.neighbours, c, kHeight, kWidth}, all_shared));
-  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.masks", {o.neighbours, kHeight, kWidth},
-                                           std::span<const float>(masks.data(), masks.size())));
-  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.fca_features", {c, kHeight, kWidth},
-                                           std::span<const float>(ego.data(), ego.size())));
-  FADELINK_RETURN_IF_ERROR(writer.Add(
-      "input.fca_cells", core::DType::kI32, {static_cast<int64_t>(queries.size())},
-      std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(queries.data()),
-                               queries.size() * sizeof(int32_t))));
-  writer.SetMetadata("heads", std::to_string(o.heads));
-  writer.SetMetadata("points", std::to_string(o.points));
-  const std::string base = (std::filesystem::temp_directory_path() /
-                            ("fadelink_model_bench_" + std::to_string(getpid()) + "_" + mode))
-                               .string();
-  const std::string in_path = base + "_in.safetensors", out_path = base + "_out.safetensors";
-  FADELINK_RETURN_IF_ERROR(writer.Write(in_path));
-  FADELINK_ASSIGN_OR_RETURN(auto file, core::SafetensorsFile::Open(in_path));
-  FADELINK_ASSIGN_OR_RETURN(core::Faf faf, core::Faf::Load(*file, "faf."));
-  FADELINK_ASSIGN_OR_RETURN(core::Faf faf_masked,
-                            core::Faf::Load(*file, "faf.", {.shared_zero_outside_mask = true}));
-  FADELINK_ASSIGN_OR_RETURN(core::Fca fca, core::Fca::Load(*file, "fca.", {.heads = o.heads}));
-
-  std::vector<ConstTensorView> sv(shared.begin(), shared.end()), mv;
-  for (int j = 0; j < o.neighbours; ++j) mv.emplace_back(masks.channel_data(j), core::Shape3{1, kHeight, kWidth});
-  Tensor fused_sparse, fused_dense, enriched;
-  Status status;
-  const Timing sparse = TimeIt(o.frames, [&] { status = faf.Fuse(ego, sv, mv, &fused_sparse); });
-  FADELINK_RETURN_IF_ERROR(status);
-  const int64_t sparse_active = faf.last_active_cells(), sparse_dep = faf.last_dependency_cells();
-  Tensor fused_masked;
-  const Timing masked =
-      TimeIt(o.frames, [&] { status = faf_masked.Fuse(ego, sv, mv, &fused_masked); });
-  FADELINK_RETURN_IF_ERROR(status);
-  const int dense_frames = o.quick ? 1 : std::max(1, o.frames / 4);
-  const Timing dense = TimeIt(dense_frames,
-                              [&] { status = faf.FuseDense(ego, sv, mv, &fused_dense); }, 1);
-  FADELINK_RETURN_IF_ERROR(status);
-  // Sparse inputs: the neighbours' cells instead of their dense maps.
-  const std::vector<core::SparseMapView> cell_views(shared_cells.begin(), shared_cells.end());
-  Tensor fused_cells;
-  const Timing cells_t = TimeIt(o.frames, [&] { status = faf.Fuse(ego, cell_views, &fused_cells); });
-  FADELINK_RETURN_IF_ERROR(status);
-  const int64_t cells_active = faf.last_active_cells(), cells_dep = faf.last_dependency_cells();
-
+  Status WriteAndLoad();
+  Status TimeFusion();
   // The receive path with the neighbours in their own frames (yaw 20-80 deg, 6-24 m away):
   // dense = WarpAffine of each scattered map and mask + FAF on the dense maps (masked reads);
   // sparse = WarpAffineSparse of each neighbour's cells + sparse-input FAF.
-  std::vector<std::array<float, 16>> poses(o.neighbours);
-  for (int j = 0; j < o.neighbours; ++j) {
+  Status TimeWarped();
+  Status TimeFca();
+  void EmitFigures() const;
+  void EmitPeer() const;
+  void EmitTiming(const std::string& name, const Timing& t, const Json& extra) const {
+    Json j = common_;
+    j["case"] = name;
+    j["ms_per_frame"] = t.mean_ms;
+    j["median_ms"] = t.median_ms;
+    j["min_ms"] = t.min_ms;
+    j["cpu_ms_per_frame"] = t.cpu_ms;
+    j["cpu_median_ms"] = t.cpu_median_ms;
+    if (extra.is_object()) j.update(extra);
+    Emit(o_, j);
+  }
+
+  const ModelBenchOptions& o_;
+  const std::string mode_;
+  const int c_, k_;
+  std::mt19937 rng_{2026};
+  Json common_;
+  // Inputs.
+  Tensor ego_, masks_;
+  std::vector<Tensor> shared_;
+  std::vector<core::SparseMap> shared_cells_;  // the same maps as sent cells
+  std::vector<int32_t> queries_;
+  std::vector<ConstTensorView> sv_, mv_;
+  std::string in_path_, out_path_;
+  std::unique_ptr<core::SafetensorsFile> file_;
+  std::optional<core::Faf> faf_, faf_masked_;
+  std::optional<core::Fca> fca_;
+  // Outputs and timings.
+  Tensor fused_sparse_, fused_dense_, fused_masked_, fused_cells_, enriched_;
+  Tensor fused_warped_cells_, fused_warped_masked_, fused_warped_dense_, max_cells_, max_dense_;
+  Timing sparse_, masked_, dense_, cells_t_, warp_sparse_t_, warp_dense_t_, warped_cells_t_;
+  Timing warped_masked_t_, max_cells_t_, max_dense_t_, fca_net_;
+  double copy_ms_ = 0;
+  int64_t sparse_active_ = 0, sparse_dep_ = 0, cells_active_ = 0, cells_dep_ = 0;
+  int64_t warped_active_ = 0, warped_dep_ = 0, warped_touched_ = 0;
+};
+
+void SelectionRun::MakeInputs() {
+  std::vector<std::array<float, 2>> objects(20);
+  std::uniform_real_distribution<float> ox(4.0f, kWidth - 4.0f), oy(2.0f, kHeight - 2.0f);
+  for (auto& obj : objects) obj = {ox(rng_), oy(rng_)};
+  ego_ = Tensor(c_, kHeight, kWidth);
+  FillNormal(&ego_, rng_);
+  shared_cells_.resize(o_.neighbours);
+  masks_ = Tensor(o_.neighbours, kHeight, kWidth);
+  for (int j = 0; j < o_.neighbours; ++j) {
+    Tensor s(c_, kHeight, kWidth);
+    std::normal_distribution<float> normal(0.0f, 1.0f);
+    shared_cells_[j].Reset(c_, kHeight, kWidth);
+    for (int32_t cell : Select(mode_, objects, k_, rng_)) {
+      masks_.channel_data(j)[cell] = 1.0f;
+      float* row = shared_cells_[j].Append(cell, 1.0f);
+      for (int ch = 0; ch < c_; ++ch) row[ch] = s.channel_data(ch)[cell] = normal(rng_);
+    }
+    shared_.push_back(std::move(s));
+  }
+  queries_ = Select(mode_, objects, k_, rng_);
+  sv_.assign(shared_.begin(), shared_.end());
+  for (int j = 0; j < o_.neighbours; ++j)
+    mv_.emplace_back(masks_.channel_data(j), core::Shape3{1, kHeight, kWidth});
+}
+
+Status SelectionRun::WriteAndLoad() {
+  const int c = c_;
+  core::SafetensorsWriter writer;
+  FADELINK_RETURN_IF_ERROR(AddWeights(&writer, o_, rng_));
+  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.ego", {c, kHeight, kWidth},
+                                           std::span<const float>(ego_.data(), ego_.size())));
+  std::vector<float> all_shared;
+  for (const Tensor& s : shared_) all_shared.insert(all_shared.end(), s.data(), s.data() + s.size());
+  FADELINK_RETURN_IF_ERROR(
+      writer.AddFloat("input.shared", {o_.neighbours, c, kHeight, kWidth}, all_shared));
+  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.masks", {o_.neighbours, kHeight, kWidth},
+                                           std::span<const float>(masks_.data(), masks_.size())));
+  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.fca_features", {c, kHeight, kWidth},
+                                           std::span<const float>(ego_.data(), ego_.size())));
+  FADELINK_RETURN_IF_ERROR(writer.Add(
+      "input.fca_cells", core::DType::kI32, {static_cast<int64_t>(queries_.size())},
+      std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(queries_.data()),
+                               queries_.size() * sizeof(int32_t))));
+  writer.SetMetadata("heads", std::to_string(o_.heads));
+  writer.SetMetadata("points", std::to_string(o_.points));
+  const std::string base = (std::filesystem::temp_directory_path() /
+                            ("fadelink_model_bench_" + std::to_string(getpid()) + "_" + mode_))
+                               .string();
+  in_path_ = base + "_in.safetensors", out_path_ = base + "_out.safetensors";
+  FADELINK_RETURN_IF_ERROR(writer.Write(in_path_));
+  FADELINK_ASSIGN_OR_RETURN(file_, core::SafetensorsFile::Open(in_path_));
+  FADELINK_ASSIGN_OR_RETURN(core::Faf faf, core::Faf::Load(*file_, "faf."));
+  faf_.emplace(std::move(faf));
+  FADELINK_ASSIGN_OR_RETURN(core::Faf faf_masked,
+                            core::Faf::Load(*file_, "faf.", {.shared_zero_outside_mask = true}));
+  faf_masked_.emplace(std::move(faf_masked));
+  FADELINK_ASSIGN_OR_RETURN(core::Fca fca, core::Fca::Load(*file_, "fca.", {.heads = o_.heads}));
+  fca_.emplace(std::move(fca));
+  return OkStatus();
+}
+
+Status SelectionRun::TimeFusion() {
+  core::Faf& faf = *faf_;
+  Status status;
+  sparse_ = TimeIt(o_.frames, [&] { status = faf.Fuse(ego_, sv_, mv_, &fused_sparse_); });
+  FADELINK_RETURN_IF_ERROR(status);
+  sparse_active_ = faf.last_active_cells(), sparse_dep_ = faf.last_dependency_cells();
+  masked_ = TimeIt(o_.frames, [&] { status = faf_masked_->Fuse(ego_, sv_, mv_, &fused_masked_); });
+  FADELINK_RETURN_IF_ERROR(status);
+  const int dense_frames = o_.quick ? 1 : std::max(1, o_.frames / 4);
+  dense_ = TimeIt(dense_frames, [&] { status = faf.FuseDense(ego_, sv_, mv_, &fused_dense_); }, 1);
+  FADELINK_RETURN_IF_ERROR(status);
+  // Sparse inputs: the neighbours' cells instead of their dense maps.
+  const std::vector<core::SparseMapView> cell_views(shared_cells_.begin(), shared_cells_.end());
+  cells_t_ = TimeIt(o_.frames, [&] { status = faf.Fuse(ego_, cell_views, &fused_cells_); });
+  FADELINK_RETURN_IF_ERROR(status);
+  cells_active_ = faf.last_active_cells(), cells_dep_ = faf.last_dependency_cells();
+  return OkStatus();
+}
+
+Status SelectionRun::TimeWarped() {
+  std::vector<std::array<float, 16>> poses(o_.neighbours);
+  for (int j = 0; j < o_.neighbours; ++j) {
     const double yaw = (20.0 + 20.0 * j) * 3.14159265358979323846 / 180.0;
     auto& m = poses[j];
     m = {};
@@ -314,160 +389,158 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
     m[3] = 6.0f * (j + 1), m[7] = (j % 2 ? -1.0f : 1.0f) * 2.0f * (j + 1);
   }
   constexpr float kCellSize = 1.6f;  // 0.4 m voxels x 4 downsampling
-  std::vector<core::SparseMap> warped_cells(o.neighbours);
-  int64_t warped_touched = 0;
-  const Timing warp_sparse_t = TimeIt(o.frames, [&] {
-    warped_touched = 0;
-    for (int j = 0; j < o.neighbours; ++j) {
-      core::WarpAffineSparse(shared_cells[j], poses[j], kCellSize, &warped_cells[j]);
-      warped_touched += warped_cells[j].size();
+  std::vector<core::SparseMap> warped_cells(o_.neighbours);
+  warp_sparse_t_ = TimeIt(o_.frames, [&] {
+    warped_touched_ = 0;
+    for (int j = 0; j < o_.neighbours; ++j) {
+      core::WarpAffineSparse(shared_cells_[j], poses[j], kCellSize, &warped_cells[j]);
+      warped_touched_ += warped_cells[j].size();
     }
   });
-  std::vector<Tensor> warped_dense(o.neighbours), warped_masks(o.neighbours);
-  const Timing warp_dense_t = TimeIt(std::max(1, o.frames / 2), [&] {
-    for (int j = 0; j < o.neighbours; ++j) {
-      core::WarpAffine(shared[j], poses[j], kCellSize, &warped_dense[j]);
-      core::WarpAffine(mv[j], poses[j], kCellSize, &warped_masks[j]);
+  std::vector<Tensor> warped_dense(o_.neighbours), warped_masks(o_.neighbours);
+  warp_dense_t_ = TimeIt(std::max(1, o_.frames / 2), [&] {
+    for (int j = 0; j < o_.neighbours; ++j) {
+      core::WarpAffine(shared_[j], poses[j], kCellSize, &warped_dense[j]);
+      core::WarpAffine(mv_[j], poses[j], kCellSize, &warped_masks[j]);
     }
   }, 1);
   const std::vector<core::SparseMapView> warped_views(warped_cells.begin(), warped_cells.end());
   const std::vector<ConstTensorView> wsv(warped_dense.begin(), warped_dense.end()),
       wmv(warped_masks.begin(), warped_masks.end());
-  Tensor fused_warped_cells, fused_warped_masked, fused_warped_dense;
-  const Timing warped_cells_t =
-      TimeIt(o.frames, [&] { status = faf.Fuse(ego, warped_views, &fused_warped_cells); });
+  core::Faf& faf = *faf_;
+  Status status;
+  warped_cells_t_ =
+      TimeIt(o_.frames, [&] { status = faf.Fuse(ego_, warped_views, &fused_warped_cells_); });
   FADELINK_RETURN_IF_ERROR(status);
-  const int64_t warped_active = faf.last_active_cells(), warped_dep = faf.last_dependency_cells();
-  const Timing warped_masked_t = TimeIt(
-      o.frames, [&] { status = faf_masked.Fuse(ego, wsv, wmv, &fused_warped_masked); });
+  warped_active_ = faf.last_active_cells(), warped_dep_ = faf.last_dependency_cells();
+  warped_masked_t_ = TimeIt(
+      o_.frames, [&] { status = faf_masked_->Fuse(ego_, wsv, wmv, &fused_warped_masked_); });
   FADELINK_RETURN_IF_ERROR(status);
-  FADELINK_RETURN_IF_ERROR(faf.FuseDense(ego, wsv, wmv, &fused_warped_dense));
-  Tensor max_cells, max_dense;
-  const Timing max_cells_t = TimeIt(o.frames, [&] { status = core::MaxFusion(ego, warped_views, &max_cells); });
+  FADELINK_RETURN_IF_ERROR(faf.FuseDense(ego_, wsv, wmv, &fused_warped_dense_));
+  max_cells_t_ = TimeIt(o_.frames, [&] { status = core::MaxFusion(ego_, warped_views, &max_cells_); });
   FADELINK_RETURN_IF_ERROR(status);
-  const Timing max_dense_t = TimeIt(o.frames, [&] { status = core::MaxFusion(ego, wsv, &max_dense); });
-  FADELINK_RETURN_IF_ERROR(status);
-  const Timing fca_t = TimeIt(o.frames, [&] {
-    enriched = ego;  // a fresh copy each frame; its cost is reported separately below
-    status = fca.Apply(queries, enriched.view());
+  max_dense_t_ = TimeIt(o_.frames, [&] { status = core::MaxFusion(ego_, wsv, &max_dense_); });
+  return status;
+}
+
+Timing Plus(Timing a, const Timing& b) {
+  a.mean_ms += b.mean_ms, a.median_ms += b.median_ms, a.min_ms += b.min_ms;
+  a.cpu_ms += b.cpu_ms, a.cpu_median_ms += b.cpu_median_ms;
+  return a;
+}
+
+// a - b, at least 0, per figure.
+Timing Minus(Timing a, const Timing& b) {
+  a.mean_ms = std::max(0.0, a.mean_ms - b.mean_ms);
+  a.median_ms = std::max(0.0, a.median_ms - b.median_ms);
+  a.min_ms = std::max(0.0, a.min_ms - b.min_ms);
+  a.cpu_ms = std::max(0.0, a.cpu_ms - b.cpu_ms);
+  a.cpu_median_ms = std::max(0.0, a.cpu_median_ms - b.cpu_median_ms);
+  return a;
+}
+
+Status SelectionRun::TimeFca() {
+  Status status;
+  const Timing fca_t = TimeIt(o_.frames, [&] {
+    enriched_ = ego_;  // a fresh copy each frame; its cost is reported separately below
+    status = fca_->Apply(queries_, enriched_.view());
   });
   FADELINK_RETURN_IF_ERROR(status);
   Tensor copy;
-  const Timing copy_t = TimeIt(o.frames, [&] { copy = ego; });
+  const Timing copy_t = TimeIt(o_.frames, [&] { copy = ego_; });
+  fca_net_ = Minus(fca_t, copy_t);
+  copy_ms_ = copy_t.mean_ms;
+  return OkStatus();
+}
 
-  const Json common = {{"suite", "model"},      {"selection", mode},   {"c", c},
-                       {"h", kHeight},          {"w", kWidth},         {"neighbours", o.neighbours},
-                       {"cells_per_agent", k},  {"threads", 1}};
-  auto emit = [&](const std::string& name, const Timing& t, Json extra) {
-    Json j = common;
-    j["case"] = name;
-    j["ms_per_frame"] = t.mean_ms;
-    j["median_ms"] = t.median_ms;
-    j["min_ms"] = t.min_ms;
-    j["cpu_ms_per_frame"] = t.cpu_ms;
-    j["cpu_median_ms"] = t.cpu_median_ms;
-    if (extra.is_object()) j.update(extra);
-    Emit(o, j);
-  };
-  emit("faf_sparse", sparse, {{"active_cells", sparse_active},
-                              {"dependency_cells", sparse_dep},
-                              {"sparse_vs_dense_max_rel_err",
-                               MaxRelativeError(fused_sparse.data(), fused_dense.data(),
-                                                fused_dense.size())}});
-  emit("faf_sparse_masked_reads", masked,
-       {{"note", "FafOptions::shared_zero_outside_mask (maps are zero off their masks)"},
-        {"sparse_vs_dense_max_rel_err",
-         MaxRelativeError(fused_masked.data(), fused_dense.data(), fused_dense.size())}});
-  emit("faf_dense", dense, {});
-  emit("faf_sparse_input", cells_t,
-       {{"active_cells", cells_active}, {"dependency_cells", cells_dep},
-        {"note", "Fuse(ego, SparseMapView cells): neighbours as sent cells, no dense maps"},
-        {"sparse_vs_dense_max_rel_err",
-         MaxRelativeError(fused_cells.data(), fused_dense.data(), fused_dense.size())}});
-  emit("warp_sparse", warp_sparse_t,
-       {{"maps", o.neighbours}, {"touched_cells", warped_touched},
-        {"note", "WarpAffineSparse of every neighbour's cells per frame (yaw 20-80 deg)"}});
-  emit("warp_dense", warp_dense_t,
-       {{"maps", o.neighbours},
-        {"note", "WarpAffine of every neighbour's scattered map and mask per frame"}});
-  emit("faf_sparse_input_warped", warped_cells_t,
-       {{"active_cells", warped_active}, {"dependency_cells", warped_dep},
-        {"note", "sparse-input FAF on the warped neighbour cells"},
-        {"sparse_vs_dense_max_rel_err",
-         MaxRelativeError(fused_warped_cells.data(), fused_warped_dense.data(),
-                          fused_warped_dense.size())}});
-  emit("faf_sparse_masked_reads_warped", warped_masked_t,
-       {{"note", "dense-input FAF (masked reads) on the densely warped maps"},
-        {"sparse_vs_dense_max_rel_err",
-         MaxRelativeError(fused_warped_masked.data(), fused_warped_dense.data(),
-                          fused_warped_dense.size())}});
-  emit("max_fusion_sparse_input_warped", max_cells_t,
-       {{"equal_to_dense", MaxRelativeError(max_cells.data(), max_dense.data(), max_dense.size()) == 0.0}});
-  emit("max_fusion_dense_warped", max_dense_t, {});
-  {
-    Timing path = warp_sparse_t;
-    path.mean_ms += warped_cells_t.mean_ms, path.median_ms += warped_cells_t.median_ms;
-    path.min_ms += warped_cells_t.min_ms, path.cpu_ms += warped_cells_t.cpu_ms;
-    path.cpu_median_ms += warped_cells_t.cpu_median_ms;
-    emit("receive_path_sparse", path, {{"note", "warp_sparse + faf_sparse_input_warped"}});
-    path = warp_dense_t;
-    path.mean_ms += warped_masked_t.mean_ms, path.median_ms += warped_masked_t.median_ms;
-    path.min_ms += warped_masked_t.min_ms, path.cpu_ms += warped_masked_t.cpu_ms;
-    path.cpu_median_ms += warped_masked_t.cpu_median_ms;
-    emit("receive_path_dense", path, {{"note", "warp_dense + faf_sparse_masked_reads_warped"}});
+void SelectionRun::EmitFigures() const {
+  EmitTiming("faf_sparse", sparse_,
+             {{"active_cells", sparse_active_},
+              {"dependency_cells", sparse_dep_},
+              {"sparse_vs_dense_max_rel_err",
+               MaxRelativeError(fused_sparse_.data(), fused_dense_.data(), fused_dense_.size())}});
+  EmitTiming("faf_sparse_masked_reads", masked_,
+             {{"note", "FafOptions::shared_zero_outside_mask (maps are zero off their masks)"},
+              {"sparse_vs_dense_max_rel_err",
+               MaxRelativeError(fused_masked_.data(), fused_dense_.data(), fused_dense_.size())}});
+  EmitTiming("faf_dense", dense_, {});
+  EmitTiming("faf_sparse_input", cells_t_,
+             {{"active_cells", cells_active_}, {"dependency_cells", cells_dep_},
+              {"note", "Fuse(ego, SparseMapView cells): neighbours as sent cells, no dense maps"},
+              {"sparse_vs_dense_max_rel_err",
+               MaxRelativeError(fused_cells_.data(), fused_dense_.data(), fused_dense_.size())}});
+  EmitTiming("warp_sparse", warp_sparse_t_,
+             {{"maps", o_.neighbours}, {"touched_cells", warped_touched_},
+              {"note", "WarpAffineSparse of every neighbour's cells per frame (yaw 20-80 deg)"}});
+  EmitTiming("warp_dense", warp_dense_t_,
+             {{"maps", o_.neighbours},
+              {"note", "WarpAffine of every neighbour's scattered map and mask per frame"}});
+  EmitTiming("faf_sparse_input_warped", warped_cells_t_,
+             {{"active_cells", warped_active_}, {"dependency_cells", warped_dep_},
+              {"note", "sparse-input FAF on the warped neighbour cells"},
+              {"sparse_vs_dense_max_rel_err",
+               MaxRelativeError(fused_warped_cells_.data(), fused_warped_dense_.data(),
+                                fused_warped_dense_.size())}});
+  EmitTiming("faf_sparse_masked_reads_warped", warped_masked_t_,
+             {{"note", "dense-input FAF (masked reads) on the densely warped maps"},
+              {"sparse_vs_dense_max_rel_err",
+               MaxRelativeError(fused_warped_masked_.data(), fused_warped_dense_.data(),
+                                fused_warped_dense_.size())}});
+  EmitTiming("max_fusion_sparse_input_warped", max_cells_t_,
+             {{"equal_to_dense",
+               MaxRelativeError(max_cells_.data(), max_dense_.data(), max_dense_.size()) == 0.0}});
+  EmitTiming("max_fusion_dense_warped", max_dense_t_, {});
+  EmitTiming("receive_path_sparse", Plus(warp_sparse_t_, warped_cells_t_),
+             {{"note", "warp_sparse + faf_sparse_input_warped"}});
+  EmitTiming("receive_path_dense", Plus(warp_dense_t_, warped_masked_t_),
+             {{"note", "warp_dense + faf_sparse_masked_reads_warped"}});
+  EmitTiming("fca", fca_net_,
+             {{"queries", queries_.size()}, {"heads", o_.heads}, {"points", o_.points},
+              {"note", "per agent and frame, map copy (" + std::to_string(copy_ms_) +
+                           " ms) subtracted"}});
+}
+
+void SelectionRun::EmitPeer() const {
+  const Json peer = RunPeer(o_, in_path_, out_path_);
+  if (peer.contains("error")) {
+    Json j = common_;
+    j["case"] = "torch";
+    j["skipped"] = peer["error"];
+    Emit(o_, j);
+    return;
   }
-  Timing fca_net = fca_t;
-  fca_net.mean_ms = std::max(0.0, fca_t.mean_ms - copy_t.mean_ms);
-  fca_net.median_ms = std::max(0.0, fca_t.median_ms - copy_t.median_ms);
-  fca_net.min_ms = std::max(0.0, fca_t.min_ms - copy_t.min_ms);
-  fca_net.cpu_ms = std::max(0.0, fca_t.cpu_ms - copy_t.cpu_ms);
-  fca_net.cpu_median_ms = std::max(0.0, fca_t.cpu_median_ms - copy_t.cpu_median_ms);
-  emit("fca", fca_net,
-       {{"queries", queries.size()}, {"heads", o.heads}, {"points", o.points},
-        {"note", "per agent and frame, map copy (" + std::to_string(copy_t.mean_ms) +
-                     " ms) subtracted"}});
-
-  if (o.torch && !o.quick) {
-    const Json peer = RunPeer(o, in_path, out_path);
-    if (peer.contains("error")) {
-      Json j = common;
-      j["case"] = "torch";
-      j["skipped"] = peer["error"];
-      Emit(o, j);
-    } else {
-      const Timing t_faf = Summarise(peer["faf_dense_ms"].get<std::vector<double>>(),
-                                     peer["faf_dense_cpu_ms"].get<std::vector<double>>());
-      const Timing t_fca = Summarise(peer["fca_ms"].get<std::vector<double>>(),
-                                     peer["fca_cpu_ms"].get<std::vector<double>>());
-      Json extra = {{"torch", peer["torch"]}, {"torch_threads", peer["threads"]}};
-      emit("torch_faf", t_faf, extra);
-      emit("torch_fca", t_fca, extra);
-      Json ratio = common;
-      ratio["case"] = "speedup_vs_torch";
-      ratio["faf_sparse"] = t_faf.mean_ms / sparse.mean_ms;
-      ratio["faf_sparse_masked_reads"] = t_faf.mean_ms / masked.mean_ms;
-      ratio["faf_sparse_input"] = t_faf.mean_ms / cells_t.mean_ms;
-      ratio["faf_dense"] = t_faf.mean_ms / dense.mean_ms;
-      ratio["fca"] = t_fca.mean_ms / std::max(1e-9, fca_net.mean_ms);
-      ratio["faf_sparse_cpu"] = t_faf.cpu_ms / std::max(1e-9, sparse.cpu_ms);
-      ratio["fca_cpu"] = t_fca.cpu_ms / std::max(1e-9, fca_net.cpu_ms);
-      auto out = core::SafetensorsFile::Open(out_path);
-      if (out.ok()) {
-        auto torch_faf = (*out)->ReadTensor("output.faf");
-        auto torch_fca = (*out)->ReadTensor("output.fca");
-        if (torch_faf.ok() && torch_fca.ok()) {
-          ratio["faf_max_rel_err_vs_torch"] =
-              MaxRelativeError(fused_sparse.data(), torch_faf->data(), torch_faf->size());
-          ratio["fca_max_rel_err_vs_torch"] =
-              MaxRelativeError(enriched.data(), torch_fca->data(), torch_fca->size());
-        }
-      }
-      Emit(o, ratio);
+  const Timing t_faf = Summarise(peer["faf_dense_ms"].get<std::vector<double>>(),
+                                 peer["faf_dense_cpu_ms"].get<std::vector<double>>());
+  const Timing t_fca = Summarise(peer["fca_ms"].get<std::vector<double>>(),
+                                 peer["fca_cpu_ms"].get<std::vector<double>>());
+  Json extra = {{"torch", peer["torch"]}, {"torch_threads", peer["threads"]}};
+  EmitTiming("torch_faf", t_faf, extra);
+  EmitTiming("torch_fca", t_fca, extra);
+  Json ratio = common_;
+  ratio["case"] = "speedup_vs_torch";
+  ratio["faf_sparse"] = t_faf.mean_ms / sparse_.mean_ms;
+  ratio["faf_sparse_masked_reads"] = t_faf.mean_ms / masked_.mean_ms;
+  ratio["faf_sparse_input"] = t_faf.mean_ms / cells_t_.mean_ms;
+  ratio["faf_dense"] = t_faf.mean_ms / dense_.mean_ms;
+  ratio["fca"] = t_fca.mean_ms / std::max(1e-9, fca_net_.mean_ms);
+  ratio["faf_sparse_cpu"] = t_faf.cpu_ms / std::max(1e-9, sparse_.cpu_ms);
+  ratio["fca_cpu"] = t_fca.cpu_ms / std::max(1e-9, fca_net_.cpu_ms);
+  auto out = core::SafetensorsFile::Open(out_path_);
+  if (out.ok()) {
+    auto torch_faf = (*out)->ReadTensor("output.faf");
+    auto torch_fca = (*out)->ReadTensor("output.fca");
+    if (torch_faf.ok() && torch_fca.ok()) {
+      ratio["faf_max_rel_err_vs_torch"] =
+          MaxRelativeError(fused_sparse_.data(), torch_faf->data(), torch_faf->size());
+      ratio["fca_max_rel_err_vs_torch"] =
+          MaxRelativeError(enriched_.data(), torch_fca->data(), torch_fca->size());
     }
   }
-  std::filesystem::remove(in_path);
-  std::filesystem::remove(out_path);
-  return OkStatus();
+  Emit(o_, ratio);
+}
+
+Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
+  return SelectionRun(o, mode).Run();
 }
 
 }  // namespace
