@@ -16,10 +16,10 @@
 #include <nlohmann/json.hpp>
 
 #include "bench_suites.h"
-#include "timing.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
 #include "fadelink/core/compressor.h"
+#include "timing.h"
 
 namespace fadelink::bench {
 namespace {
@@ -131,8 +131,8 @@ double MaxSentCellError(const core::Tensor& features, int c, int64_t n,
 
 // One figure: the message's size, encode and decode medians, and the error on the sent cells.
 StatusOr<nlohmann::json> MeasureFigure(const CodecBenchOptions& opt, const Suite& suite,
-                                       const Scene& scene, const codec::EncoderOptions& o,
-                                       int c, int cp, double zero_us) {
+                                       const Scene& scene, const codec::EncoderOptions& o, int c,
+                                       int cp, double zero_us) {
   const int h = suite.grid.height(), w = suite.grid.width();
   const codec::EncodeInput input{scene.features, scene.confidence, scene.density,
                                  scene.receiver_confidence, scene.receiver_density};
@@ -155,8 +155,8 @@ StatusOr<nlohmann::json> MeasureFigure(const CodecBenchOptions& opt, const Suite
       MedianUs(opt.iters, [&] { dec.DecodeDense(bytes, &dense).IgnoreError(); });
   const double sparse_us =
       MedianUs(opt.iters, [&] { dec.DecodeSparse(bytes, &sparse).IgnoreError(); });
-  const double sparse_expand_us = MedianUs(
-      opt.iters, [&] { dec.DecodeSparse(bytes, &expanded, true).IgnoreError(); });
+  const double sparse_expand_us =
+      MedianUs(opt.iters, [&] { dec.DecodeSparse(bytes, &expanded, true).IgnoreError(); });
   const double max_err =
       MaxSentCellError(scene.features, c, int64_t{h} * w, expanded, o.compressor);
   const std::string shape = std::to_string(c) + "x" + std::to_string(h) + "x" + std::to_string(w);

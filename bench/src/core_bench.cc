@@ -32,10 +32,10 @@
 #include <nlohmann/json.hpp>
 
 #include "bench_suites.h"
-#include "timing.h"
 #include "fadelink/core/half.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/tensor.h"
+#include "timing.h"
 
 namespace fadelink::bench {
 namespace {

@@ -26,12 +26,12 @@
 #include <nlohmann/json.hpp>
 
 #include "bench_suites.h"
-#include "timing.h"
 #include "fadelink/core/fca.h"
 #include "fadelink/core/fusion.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/safetensors.h"
 #include "fadelink/core/sparse_map.h"
+#include "timing.h"
 
 namespace fadelink::bench {
 namespace {
@@ -238,8 +238,8 @@ class SelectionRun {
     FADELINK_RETURN_IF_ERROR(TimeFusion());
     FADELINK_RETURN_IF_ERROR(TimeWarped());
     FADELINK_RETURN_IF_ERROR(TimeFca());
-    common_ = {{"suite", "model"},     {"selection", mode_}, {"c", c_},
-               {"h", kHeight},         {"w", kWidth},        {"neighbours", o_.neighbours},
+    common_ = {{"suite", "model"},      {"selection", mode_}, {"c", c_},
+               {"h", kHeight},          {"w", kWidth},        {"neighbours", o_.neighbours},
                {"cells_per_agent", k_}, {"threads", 1}};
     EmitFigures();
     if (o_.torch && !o_.quick) EmitPeer();
@@ -329,17 +329,18 @@ Status SelectionRun::WriteAndLoad() {
   FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.ego", {c, kHeight, kWidth},
                                            std::span<const float>(ego_.data(), ego_.size())));
   std::vector<float> all_shared;
-  for (const Tensor& s : shared_) all_shared.insert(all_shared.end(), s.data(), s.data() + s.size());
+  for (const Tensor& s : shared_)
+    all_shared.insert(all_shared.end(), s.data(), s.data() + s.size());
   FADELINK_RETURN_IF_ERROR(
       writer.AddFloat("input.shared", {o_.neighbours, c, kHeight, kWidth}, all_shared));
   FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.masks", {o_.neighbours, kHeight, kWidth},
                                            std::span<const float>(masks_.data(), masks_.size())));
   FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.fca_features", {c, kHeight, kWidth},
                                            std::span<const float>(ego_.data(), ego_.size())));
-  FADELINK_RETURN_IF_ERROR(writer.Add(
-      "input.fca_cells", core::DType::kI32, {static_cast<int64_t>(queries_.size())},
-      std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(queries_.data()),
-                               queries_.size() * sizeof(int32_t))));
+  FADELINK_RETURN_IF_ERROR(
+      writer.Add("input.fca_cells", core::DType::kI32, {static_cast<int64_t>(queries_.size())},
+                 std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(queries_.data()),
+                                          queries_.size() * sizeof(int32_t))));
   writer.SetMetadata("heads", std::to_string(o_.heads));
   writer.SetMetadata("points", std::to_string(o_.points));
   const std::string base = (std::filesystem::temp_directory_path() /
@@ -367,7 +368,8 @@ Status SelectionRun::TimeFusion() {
   masked_ = TimeIt(o_.frames, [&] { status = faf_masked_->Fuse(ego_, sv_, mv_, &fused_masked_); });
   FADELINK_RETURN_IF_ERROR(status);
   const int dense_frames = o_.quick ? 1 : std::max(1, o_.frames / 4);
-  dense_ = TimeIt(dense_frames, [&] { status = faf.FuseDense(ego_, sv_, mv_, &fused_dense_); }, 1);
+  dense_ = TimeIt(
+      dense_frames, [&] { status = faf.FuseDense(ego_, sv_, mv_, &fused_dense_); }, 1);
   FADELINK_RETURN_IF_ERROR(status);
   // Sparse inputs: the neighbours' cells instead of their dense maps.
   const std::vector<core::SparseMapView> cell_views(shared_cells_.begin(), shared_cells_.end());
@@ -398,12 +400,15 @@ Status SelectionRun::TimeWarped() {
     }
   });
   std::vector<Tensor> warped_dense(o_.neighbours), warped_masks(o_.neighbours);
-  warp_dense_t_ = TimeIt(std::max(1, o_.frames / 2), [&] {
-    for (int j = 0; j < o_.neighbours; ++j) {
-      core::WarpAffine(shared_[j], poses[j], kCellSize, &warped_dense[j]);
-      core::WarpAffine(mv_[j], poses[j], kCellSize, &warped_masks[j]);
-    }
-  }, 1);
+  warp_dense_t_ = TimeIt(
+      std::max(1, o_.frames / 2),
+      [&] {
+        for (int j = 0; j < o_.neighbours; ++j) {
+          core::WarpAffine(shared_[j], poses[j], kCellSize, &warped_dense[j]);
+          core::WarpAffine(mv_[j], poses[j], kCellSize, &warped_masks[j]);
+        }
+      },
+      1);
   const std::vector<core::SparseMapView> warped_views(warped_cells.begin(), warped_cells.end());
   const std::vector<ConstTensorView> wsv(warped_dense.begin(), warped_dense.end()),
       wmv(warped_masks.begin(), warped_masks.end());
@@ -413,11 +418,12 @@ Status SelectionRun::TimeWarped() {
       TimeIt(o_.frames, [&] { status = faf.Fuse(ego_, warped_views, &fused_warped_cells_); });
   FADELINK_RETURN_IF_ERROR(status);
   warped_active_ = faf.last_active_cells(), warped_dep_ = faf.last_dependency_cells();
-  warped_masked_t_ = TimeIt(
-      o_.frames, [&] { status = faf_masked_->Fuse(ego_, wsv, wmv, &fused_warped_masked_); });
+  warped_masked_t_ =
+      TimeIt(o_.frames, [&] { status = faf_masked_->Fuse(ego_, wsv, wmv, &fused_warped_masked_); });
   FADELINK_RETURN_IF_ERROR(status);
   FADELINK_RETURN_IF_ERROR(faf.FuseDense(ego_, wsv, wmv, &fused_warped_dense_));
-  max_cells_t_ = TimeIt(o_.frames, [&] { status = core::MaxFusion(ego_, warped_views, &max_cells_); });
+  max_cells_t_ =
+      TimeIt(o_.frames, [&] { status = core::MaxFusion(ego_, warped_views, &max_cells_); });
   FADELINK_RETURN_IF_ERROR(status);
   max_dense_t_ = TimeIt(o_.frames, [&] { status = core::MaxFusion(ego_, wsv, &max_dense_); });
   return status;
@@ -465,18 +471,21 @@ void SelectionRun::EmitFigures() const {
                MaxRelativeError(fused_masked_.data(), fused_dense_.data(), fused_dense_.size())}});
   EmitTiming("faf_dense", dense_, {});
   EmitTiming("faf_sparse_input", cells_t_,
-             {{"active_cells", cells_active_}, {"dependency_cells", cells_dep_},
+             {{"active_cells", cells_active_},
+              {"dependency_cells", cells_dep_},
               {"note", "Fuse(ego, SparseMapView cells): neighbours as sent cells, no dense maps"},
               {"sparse_vs_dense_max_rel_err",
                MaxRelativeError(fused_cells_.data(), fused_dense_.data(), fused_dense_.size())}});
   EmitTiming("warp_sparse", warp_sparse_t_,
-             {{"maps", o_.neighbours}, {"touched_cells", warped_touched_},
+             {{"maps", o_.neighbours},
+              {"touched_cells", warped_touched_},
               {"note", "WarpAffineSparse of every neighbour's cells per frame (yaw 20-80 deg)"}});
   EmitTiming("warp_dense", warp_dense_t_,
              {{"maps", o_.neighbours},
               {"note", "WarpAffine of every neighbour's scattered map and mask per frame"}});
   EmitTiming("faf_sparse_input_warped", warped_cells_t_,
-             {{"active_cells", warped_active_}, {"dependency_cells", warped_dep_},
+             {{"active_cells", warped_active_},
+              {"dependency_cells", warped_dep_},
               {"note", "sparse-input FAF on the warped neighbour cells"},
               {"sparse_vs_dense_max_rel_err",
                MaxRelativeError(fused_warped_cells_.data(), fused_warped_dense_.data(),
@@ -494,10 +503,12 @@ void SelectionRun::EmitFigures() const {
              {{"note", "warp_sparse + faf_sparse_input_warped"}});
   EmitTiming("receive_path_dense", Plus(warp_dense_t_, warped_masked_t_),
              {{"note", "warp_dense + faf_sparse_masked_reads_warped"}});
-  EmitTiming("fca", fca_net_,
-             {{"queries", queries_.size()}, {"heads", o_.heads}, {"points", o_.points},
-              {"note", "per agent and frame, map copy (" + std::to_string(copy_ms_) +
-                           " ms) subtracted"}});
+  EmitTiming(
+      "fca", fca_net_,
+      {{"queries", queries_.size()},
+       {"heads", o_.heads},
+       {"points", o_.points},
+       {"note", "per agent and frame, map copy (" + std::to_string(copy_ms_) + " ms) subtracted"}});
 }
 
 void SelectionRun::EmitPeer() const {

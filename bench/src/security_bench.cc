@@ -44,11 +44,11 @@
 
 #include "SparseBevPubSubTypes.h"
 #include "bench_suites.h"
-#include "timing.h"
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/participant.h"
 #include "fadelink/transport/security.h"
 #include "fadelink/transport/testing/wire_tap.h"
+#include "timing.h"
 
 namespace fadelink::bench {
 namespace {

@@ -19,8 +19,7 @@ namespace {
 namespace fs = std::filesystem;
 
 std::string TempPath(const std::string& name) {
-  return (fs::temp_directory_path() /
-          ("fadelink_child_" + std::to_string(getpid()) + "_" + name))
+  return (fs::temp_directory_path() / ("fadelink_child_" + std::to_string(getpid()) + "_" + name))
       .string();
 }
 
@@ -37,10 +36,9 @@ TEST_CASE("child process: stdout by line, stderr to the log, exit code", "[agent
   ChildOptions options;
   options.stderr_path = log;
   std::vector<std::string> lines;
-  const ChildRunResult r =
-      RunChild({"/bin/sh", "-c", "echo one; echo two; echo oops >&2; printf tail; exit 3"},
-               options, 10.0, nullptr, [&](const std::string& l) { lines.push_back(l); },
-               nullptr);
+  const ChildRunResult r = RunChild(
+      {"/bin/sh", "-c", "echo one; echo two; echo oops >&2; printf tail; exit 3"}, options, 10.0,
+      nullptr, [&](const std::string& l) { lines.push_back(l); }, nullptr);
   CHECK_FALSE(r.spawn_failed);
   CHECK_FALSE(r.timed_out);
   CHECK_FALSE(r.interrupted);
@@ -68,16 +66,16 @@ TEST_CASE("child process: a timeout stops the child's whole group", "[agents][la
 
 TEST_CASE("child process: the interrupt flag stops it like a timeout", "[agents][launcher]") {
   std::atomic<bool> interrupted{true};
-  const ChildRunResult r = RunChild({"/bin/sleep", "30"}, ChildOptions{}, 60.0, &interrupted,
-                                    [](const std::string&) {}, nullptr);
+  const ChildRunResult r = RunChild(
+      {"/bin/sleep", "30"}, ChildOptions{}, 60.0, &interrupted, [](const std::string&) {}, nullptr);
   CHECK(r.interrupted);
   CHECK_FALSE(r.timed_out);
   CHECK(r.exit.signal == SIGTERM);
 }
 
 TEST_CASE("child process: a binary that cannot be executed", "[agents][launcher]") {
-  const ChildRunResult r = RunChild({"/nonexistent/fadelink"}, ChildOptions{}, 10.0, nullptr,
-                                    [](const std::string&) {}, nullptr);
+  const ChildRunResult r = RunChild(
+      {"/nonexistent/fadelink"}, ChildOptions{}, 10.0, nullptr, [](const std::string&) {}, nullptr);
   CHECK(r.spawn_failed);
   CHECK(r.exit.exit_code == 127);
 }
