@@ -220,6 +220,78 @@ Status SetRatio(codec::Encoder* encoder, float ratio) {
   return encoder->SetOptions(o);
 }
 
+// The methods that send the same at every ratio: dense maps, When2Com, raw points, boxes.
+Status MeasureWholeFrame(const std::string& dataset, const AgentView& sender,
+                         const codec::EncodeInput& in, const codec::MessageMeta& meta,
+                         Encoders* enc, Accumulator* acc) {
+  std::vector<uint8_t> msg;
+  codec::EncodeStats stats;
+  core::Tensor half, half_confidence;
+  // Dense intermediate fusion: the whole fp32 map.
+  FADELINK_RETURN_IF_ERROR(enc->dense->Encode(in, meta, &msg, &stats));
+  for (const char* m : {"V2VNet", "V2XViT", "AttFuse"}) {
+    acc->Add(dataset, m, 0, msg.size(), stats.k, sender.bev.features.channels(), "fp32",
+             "whole C x H x W map, fp32 (one codec message, dense policy)");
+  }
+  // When2Com: handshake + the map at half resolution.
+  HalfResolution(sender.bev.features, &half);
+  codec::MessageMeta half_meta = meta;
+  half_meta.grid.downsample *= 2;
+  HalfResolution(sender.bev.confidence, &half_confidence);
+  codec::EncodeInput half_in{half, half_confidence, {}, {}, {}};
+  FADELINK_RETURN_IF_ERROR(enc->dense->Encode(half_in, half_meta, &msg, &stats));
+  acc->Add(dataset, "When2Com", 0, msg.size() + 4 * (kWhen2ComQuery + kWhen2ComKey), stats.k,
+           half.channels(), "fp32",
+           "assumed: 32-d query + 1024-d key (fp32) + the C x H/2 x W/2 map, fp32");
+  // Early fusion: the raw point cloud.
+  const size_t points = sender.cloud.points.size();
+  acc->Add(dataset, "Early", 0, kPackedHeader + kPointBytes * points,
+           static_cast<int64_t>(points), 4, "fp32",
+           "raw LiDAR points of the simulated 32-beam scan, x y z intensity f32");
+  // Late fusion: boxes.
+  acc->Add(dataset, "Late", 0, kPackedHeader + kBoxBytes * sender.late_boxes,
+           static_cast<int64_t>(sender.late_boxes), 8, "fp32",
+           "boxes of the vehicles the sender sees: 7 f32 + score (ETSI CPM: tens of bytes per "
+           "object)");
+  return OkStatus();
+}
+
+// The sparse methods at each of kRatios.
+Status MeasureSparse(const std::string& dataset, const codec::EncodeInput& in,
+                     const codec::MessageMeta& meta, Encoders* enc, Accumulator* acc) {
+  std::vector<uint8_t> msg;
+  codec::EncodeStats stats;
+  for (float r : kRatios) {
+    FADELINK_RETURN_IF_ERROR(SetRatio(enc->where2comm.get(), r));
+    FADELINK_RETURN_IF_ERROR(enc->where2comm->Encode(
+        {in.features, in.confidence, in.density, {}, {}}, meta, &msg, &stats));
+    acc->Add(dataset, "Where2Comm", r, msg.size(), stats.k, 256, "fp32",
+             "smoothed-confidence top-k cells, 256 channels, fp32");
+
+    FADELINK_RETURN_IF_ERROR(SetRatio(enc->core.get(), r));
+    FADELINK_RETURN_IF_ERROR(enc->core->Encode(in, meta, &msg, &stats));
+    // Activation sampling keeps ceil(0.8 k C') values plus a k C'-bit mask of which.
+    const uint64_t values = static_cast<uint64_t>(stats.k) * kCoreChannels;
+    const uint64_t kept =
+        static_cast<uint64_t>(std::ceil(kCoreKeep * static_cast<double>(values)));
+    const uint64_t core_bytes = msg.size() - stats.payload_bytes + 4 * kept + (values + 7) / 8;
+    acc->Add(dataset, "CORE", r, core_bytes, stats.k, kCoreChannels, "fp32",
+             "assumed: request-aware top-k cells, autoencoder 256->32 ch, top-80% activations "
+             "(fp32 + bitmask)");
+
+    FADELINK_RETURN_IF_ERROR(SetRatio(enc->cosdh.get(), r));
+    FADELINK_RETURN_IF_ERROR(enc->cosdh->Encode(in, meta, &msg, &stats));
+    acc->Add(dataset, "CoSDH", r, msg.size(), stats.k, kSparseChannels, "fp16",
+             "demand x supply cells, 1x1 256->16 ch, fp16");
+
+    FADELINK_RETURN_IF_ERROR(SetRatio(enc->fadelead.get(), r));
+    FADELINK_RETURN_IF_ERROR(enc->fadelead->Encode(in, meta, &msg, &stats));
+    acc->Add(dataset, "FadeLead", r, msg.size(), stats.k, kSparseChannels, "fp16",
+             "density-refined confidence top-k cells, 1x1 256->16 ch, fp16");
+  }
+  return OkStatus();
+}
+
 // Measures every method on `frames` frames of one dataset's scene.
 Status MeasureDataset(const Dataset& ds, const Options& opt, Encoders* enc, Accumulator* acc) {
   agents::SceneOptions so;
@@ -233,9 +305,6 @@ Status MeasureDataset(const Dataset& ds, const Options& opt, Encoders* enc, Accu
                             agents::BevEncoder::Create({ds.grid, agents::bev::kWithContext}));
   const int sender_id = ds.rsu ? 1 : 0, receiver_id = ds.rsu ? 0 : 1;
   AgentView sender, receiver;
-  core::Tensor half, half_confidence;
-  std::vector<uint8_t> msg;
-  codec::EncodeStats stats;
   const std::string dataset = ds.key;
   for (int f = 0; f < opt.frames; ++f) {
     scene.AdvanceTo(5 + 10 * f);  // one frame a second, after the start
@@ -255,61 +324,8 @@ Status MeasureDataset(const Dataset& ds, const Options& opt, Encoders* enc, Accu
     codec::EncodeInput in{sender.bev.features, sender.bev.confidence, sender.bev.density,
                           receiver.bev.confidence, receiver.bev.density};
 
-    // Dense intermediate fusion: the whole fp32 map.
-    FADELINK_RETURN_IF_ERROR(enc->dense->Encode(in, meta, &msg, &stats));
-    for (const char* m : {"V2VNet", "V2XViT", "AttFuse"}) {
-      acc->Add(dataset, m, 0, msg.size(), stats.k, sender.bev.features.channels(), "fp32",
-               "whole C x H x W map, fp32 (one codec message, dense policy)");
-    }
-    // When2Com: handshake + the map at half resolution.
-    HalfResolution(sender.bev.features, &half);
-    codec::MessageMeta half_meta = meta;
-    half_meta.grid.downsample *= 2;
-    HalfResolution(sender.bev.confidence, &half_confidence);
-    codec::EncodeInput half_in{half, half_confidence, {}, {}, {}};
-    FADELINK_RETURN_IF_ERROR(enc->dense->Encode(half_in, half_meta, &msg, &stats));
-    acc->Add(dataset, "When2Com", 0, msg.size() + 4 * (kWhen2ComQuery + kWhen2ComKey), stats.k,
-             half.channels(), "fp32",
-             "assumed: 32-d query + 1024-d key (fp32) + the C x H/2 x W/2 map, fp32");
-    // Early fusion: the raw point cloud.
-    const size_t points = sender.cloud.points.size();
-    acc->Add(dataset, "Early", 0, kPackedHeader + kPointBytes * points,
-             static_cast<int64_t>(points), 4, "fp32",
-             "raw LiDAR points of the simulated 32-beam scan, x y z intensity f32");
-    // Late fusion: boxes.
-    acc->Add(dataset, "Late", 0, kPackedHeader + kBoxBytes * sender.late_boxes,
-             static_cast<int64_t>(sender.late_boxes), 8, "fp32",
-             "boxes of the vehicles the sender sees: 7 f32 + score (ETSI CPM: tens of bytes per "
-             "object)");
-
-    for (float r : kRatios) {
-      FADELINK_RETURN_IF_ERROR(SetRatio(enc->where2comm.get(), r));
-      FADELINK_RETURN_IF_ERROR(enc->where2comm->Encode(
-          {in.features, in.confidence, in.density, {}, {}}, meta, &msg, &stats));
-      acc->Add(dataset, "Where2Comm", r, msg.size(), stats.k, 256, "fp32",
-               "smoothed-confidence top-k cells, 256 channels, fp32");
-
-      FADELINK_RETURN_IF_ERROR(SetRatio(enc->core.get(), r));
-      FADELINK_RETURN_IF_ERROR(enc->core->Encode(in, meta, &msg, &stats));
-      // Activation sampling keeps ceil(0.8 k C') values plus a k C'-bit mask of which.
-      const uint64_t values = static_cast<uint64_t>(stats.k) * kCoreChannels;
-      const uint64_t kept =
-          static_cast<uint64_t>(std::ceil(kCoreKeep * static_cast<double>(values)));
-      const uint64_t core_bytes = msg.size() - stats.payload_bytes + 4 * kept + (values + 7) / 8;
-      acc->Add(dataset, "CORE", r, core_bytes, stats.k, kCoreChannels, "fp32",
-               "assumed: request-aware top-k cells, autoencoder 256->32 ch, top-80% activations "
-               "(fp32 + bitmask)");
-
-      FADELINK_RETURN_IF_ERROR(SetRatio(enc->cosdh.get(), r));
-      FADELINK_RETURN_IF_ERROR(enc->cosdh->Encode(in, meta, &msg, &stats));
-      acc->Add(dataset, "CoSDH", r, msg.size(), stats.k, kSparseChannels, "fp16",
-               "demand x supply cells, 1x1 256->16 ch, fp16");
-
-      FADELINK_RETURN_IF_ERROR(SetRatio(enc->fadelead.get(), r));
-      FADELINK_RETURN_IF_ERROR(enc->fadelead->Encode(in, meta, &msg, &stats));
-      acc->Add(dataset, "FadeLead", r, msg.size(), stats.k, kSparseChannels, "fp16",
-               "density-refined confidence top-k cells, 1x1 256->16 ch, fp16");
-    }
+    FADELINK_RETURN_IF_ERROR(MeasureWholeFrame(dataset, sender, in, meta, enc, acc));
+    FADELINK_RETURN_IF_ERROR(MeasureSparse(dataset, in, meta, enc, acc));
   }
   return OkStatus();
 }
