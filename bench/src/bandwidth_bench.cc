@@ -245,9 +245,8 @@ Status MeasureWholeFrame(const std::string& dataset, const AgentView& sender,
            "assumed: 32-d query + 1024-d key (fp32) + the C x H/2 x W/2 map, fp32");
   // Early fusion: the raw point cloud.
   const size_t points = sender.cloud.points.size();
-  acc->Add(dataset, "Early", 0, kPackedHeader + kPointBytes * points,
-           static_cast<int64_t>(points), 4, "fp32",
-           "raw LiDAR points of the simulated 32-beam scan, x y z intensity f32");
+  acc->Add(dataset, "Early", 0, kPackedHeader + kPointBytes * points, static_cast<int64_t>(points),
+           4, "fp32", "raw LiDAR points of the simulated 32-beam scan, x y z intensity f32");
   // Late fusion: boxes.
   acc->Add(dataset, "Late", 0, kPackedHeader + kBoxBytes * sender.late_boxes,
            static_cast<int64_t>(sender.late_boxes), 8, "fp32",
@@ -272,8 +271,7 @@ Status MeasureSparse(const std::string& dataset, const codec::EncodeInput& in,
     FADELINK_RETURN_IF_ERROR(enc->core->Encode(in, meta, &msg, &stats));
     // Activation sampling keeps ceil(0.8 k C') values plus a k C'-bit mask of which.
     const uint64_t values = static_cast<uint64_t>(stats.k) * kCoreChannels;
-    const uint64_t kept =
-        static_cast<uint64_t>(std::ceil(kCoreKeep * static_cast<double>(values)));
+    const uint64_t kept = static_cast<uint64_t>(std::ceil(kCoreKeep * static_cast<double>(values)));
     const uint64_t core_bytes = msg.size() - stats.payload_bytes + 4 * kept + (values + 7) / 8;
     acc->Add(dataset, "CORE", r, core_bytes, stats.k, kCoreChannels, "fp32",
              "assumed: request-aware top-k cells, autoencoder 256->32 ch, top-80% activations "
