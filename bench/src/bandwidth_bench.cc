@@ -449,15 +449,10 @@ void PrintText(const std::vector<Dataset>& datasets, Accumulator* acc, const Air
   }
 }
 
-int Run(const Options& opt) {
-  const std::vector<Dataset> datasets = {
-      {"opv2v", "OPV2V", core::BevGrid::Opv2v(), false},
-      {"v2xr", "V2X-R", core::BevGrid::V2xR(), false},
-      {"dair", "DAIR-V2X", core::BevGrid::DairV2x(), true},
-  };
-  Encoders enc;
-  enc.to16 = MakeCompressor(256, kSparseChannels, 16);
-  enc.to32 = MakeCompressor(256, kCoreChannels, 32);
+// The encoders every dataset reuses; false (with a line on stderr) when one cannot be made.
+bool MakeEncoders(Encoders* enc) {
+  enc->to16 = MakeCompressor(256, kSparseChannels, 16);
+  enc->to32 = MakeCompressor(256, kCoreChannels, 32);
   auto check = [](auto made, std::unique_ptr<codec::Encoder>* out) {
     if (!made.ok()) {
       std::fprintf(stderr, "bench bandwidth: %s\n", made.status().ToString().c_str());
@@ -466,38 +461,23 @@ int Run(const Options& opt) {
     *out = std::move(made).value();
     return true;
   };
-  if (!check(MakeEncoder(codec::Policy::kDense, codec::Quant::kFp32, nullptr), &enc.dense) ||
+  if (!check(MakeEncoder(codec::Policy::kDense, codec::Quant::kFp32, nullptr), &enc->dense) ||
       !check(MakeEncoder(codec::Policy::kWhere2comm, codec::Quant::kFp32, nullptr),
-             &enc.where2comm) ||
-      !check(MakeEncoder(codec::Policy::kWhere2comm, codec::Quant::kFp32, enc.to32.get()),
-             &enc.core) ||
-      !check(MakeEncoder(codec::Policy::kCosdh, codec::Quant::kFp16, enc.to16.get()), &enc.cosdh) ||
-      !check(MakeEncoder(codec::Policy::kFadeLead, codec::Quant::kFp16, enc.to16.get()),
-             &enc.fadelead)) {
-    return 1;
+             &enc->where2comm) ||
+      !check(MakeEncoder(codec::Policy::kWhere2comm, codec::Quant::kFp32, enc->to32.get()),
+             &enc->core) ||
+      !check(MakeEncoder(codec::Policy::kCosdh, codec::Quant::kFp16, enc->to16.get()),
+             &enc->cosdh) ||
+      !check(MakeEncoder(codec::Policy::kFadeLead, codec::Quant::kFp16, enc->to16.get()),
+             &enc->fadelead)) {
+    return false;
   }
-  const AirCounter air;
-  Accumulator acc(&air, opt.frames);
-  for (const Dataset& ds : datasets) {
-    const Status s = MeasureDataset(ds, opt, &enc, &acc);
-    if (!s.ok()) {
-      std::fprintf(stderr, "bench bandwidth: %s: %s\n", ds.name, s.ToString().c_str());
-      return 1;
-    }
-  }
-  std::vector<json> relations;
-  for (const Dataset& ds : datasets) {
-    for (float r : kRatios) {
-      for (json& j : CheckChain(&acc, ds.key, r)) {
-        if (j["verdict"] == "fails") j["explain"] = Explain(j["left"], j["right"]);
-        relations.push_back(std::move(j));
-      }
-    }
-  }
-  if (!opt.json) {
-    PrintText(datasets, &acc, air, relations);
-    return 0;
-  }
+  return true;
+}
+
+// The 28 Mbit/s limit, one record per method and dataset, then the relation records.
+void PrintJson(const Options& opt, const std::vector<Dataset>& datasets, const Accumulator& acc,
+               const AirCounter& air, const std::vector<json>& relations) {
   std::printf("%s\n", json({{"suite", "bandwidth"},
                             {"kind", "limit"},
                             {"name", "28 Mbit/s"},
@@ -532,6 +512,39 @@ int Run(const Options& opt) {
     }
   }
   for (const json& j : relations) std::printf("%s\n", j.dump().c_str());
+}
+
+int Run(const Options& opt) {
+  const std::vector<Dataset> datasets = {
+      {"opv2v", "OPV2V", core::BevGrid::Opv2v(), false},
+      {"v2xr", "V2X-R", core::BevGrid::V2xR(), false},
+      {"dair", "DAIR-V2X", core::BevGrid::DairV2x(), true},
+  };
+  Encoders enc;
+  if (!MakeEncoders(&enc)) return 1;
+  const AirCounter air;
+  Accumulator acc(&air, opt.frames);
+  for (const Dataset& ds : datasets) {
+    const Status s = MeasureDataset(ds, opt, &enc, &acc);
+    if (!s.ok()) {
+      std::fprintf(stderr, "bench bandwidth: %s: %s\n", ds.name, s.ToString().c_str());
+      return 1;
+    }
+  }
+  std::vector<json> relations;
+  for (const Dataset& ds : datasets) {
+    for (float r : kRatios) {
+      for (json& j : CheckChain(&acc, ds.key, r)) {
+        if (j["verdict"] == "fails") j["explain"] = Explain(j["left"], j["right"]);
+        relations.push_back(std::move(j));
+      }
+    }
+  }
+  if (!opt.json) {
+    PrintText(datasets, &acc, air, relations);
+    return 0;
+  }
+  PrintJson(opt, datasets, acc, air, relations);
   return 0;
 }
 

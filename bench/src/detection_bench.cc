@@ -202,13 +202,8 @@ std::string WireLabel(const Method& m, const Json& wire) {
   return label;
 }
 
-void Run(DetectionOptions o) {
-  if (o.quick) {
-    o.seeds.resize(1);
-    o.ratios = {0.01f};
-    o.frames = std::min(o.frames, 30);
-  }
-  SensorFigures(o);
+// Late and early fusion, dense maps, and the sparse methods at each of o.ratios.
+std::vector<Method> Methods(const DetectionOptions& o) {
   std::vector<Method> methods = {
       {"Late fusion (boxes)", agents::ShareMode::kLate, codec::Policy::kNone, 0.0f},
       {"Early fusion (points)", agents::ShareMode::kEarly, codec::Policy::kNone, 0.0f},
@@ -219,66 +214,72 @@ void Run(DetectionOptions o) {
     methods.push_back({"CoSDH", agents::ShareMode::kIntermediate, codec::Policy::kCosdh, r});
     methods.push_back({"FadeLead", agents::ShareMode::kIntermediate, codec::Policy::kFadeLead, r});
   }
-  const auto t_start = std::chrono::steady_clock::now();
-  // No fusion: every agent's own detections in every run (they do not depend on the method).
-  // ap30, ap50, ap70, agents, unseen targets, of them detected at IoU 0.5
-  std::map<uint64_t, std::array<double, 6>> alone_by_seed;
-  for (const Method& m : methods) {
-    const auto t0 = std::chrono::steady_clock::now();
-    double ap[3] = {0, 0, 0}, bytes = 0, fused = 0, fusable = 0, unseen = 0, unseen_found = 0;
-    int agents_total = 0;
-    Json per_seed = Json::array();
-    Json wire = Json::object();
-    std::vector<uint64_t> seeds_done;
-    for (uint64_t seed : o.seeds) {
-      RunTotals t;
-      if (!RunOne(o, m, seed, &t)) continue;
-      for (int i = 0; i < 3; ++i) ap[i] += t.ap[i];
-      bytes += t.bytes;
-      fused += t.neighbour_frames_fused;
-      unseen += t.unseen;
-      unseen_found += t.unseen_fused;
-      fusable += t.neighbour_frames;
-      agents_total += t.agents;
-      auto& a = alone_by_seed[seed];
-      for (int i = 0; i < 3; ++i) a[i] += t.alone[i];
-      a[3] += t.agents;
-      a[4] += t.unseen;
-      a[5] += t.unseen_alone;
-      if (wire.empty()) wire = t.wire;
-      seeds_done.push_back(seed);
-      per_seed.push_back({{"seed", seed},
-                          {"ap30", t.ap[0] / t.agents},
-                          {"ap50", t.ap[1] / t.agents},
-                          {"ap70", t.ap[2] / t.agents},
-                          {"bytes_per_frame", t.bytes / t.agents},
-                          {"agents", t.agents}});
-    }
-    if (agents_total == 0) continue;
-    Emit(o, {{"suite", "detection"},
-             {"method", m.name},
-             {"ratio", m.ratio},
-             {"share", std::string(agents::ShareModeName(m.share))},
-             {"policy", m.share == agents::ShareMode::kIntermediate
-                            ? std::string(codec::PolicyName(m.policy))
-                            : ""},
-             {"wire", WireLabel(m, wire)},
-             {"wire_detail", wire},
-             {"ap30", ap[0] / agents_total},
-             {"ap50", ap[1] / agents_total},
-             {"ap70", ap[2] / agents_total},
-             {"bytes_per_frame", bytes / agents_total},
-             {"seeds", seeds_done},
-             {"per_seed", per_seed},
-             {"neighbour_frames_fused", fusable > 0 ? fused / fusable : 0.0},
-             {"deadline_ms", o.deadline_ms},
-             {"unseen_targets", unseen},
-             {"unseen_recall50", unseen > 0 ? unseen_found / unseen : 0.0},
-             {"agents", o.connected + 1},
-             {"frames", o.frames},
-             {"run_time_s",
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()}});
+  return methods;
+}
+
+// No fusion: every agent's own detections in every run (they do not depend on the method).
+// Per seed: ap30, ap50, ap70, agents, unseen targets, of them detected at IoU 0.5.
+using AloneBySeed = std::map<uint64_t, std::array<double, 6>>;
+
+// One method over every seed: its figures, and the agents' own detections into *alone_by_seed.
+void MeasureMethod(const DetectionOptions& o, const Method& m, AloneBySeed* alone_by_seed) {
+  const auto t0 = std::chrono::steady_clock::now();
+  double ap[3] = {0, 0, 0}, bytes = 0, fused = 0, fusable = 0, unseen = 0, unseen_found = 0;
+  int agents_total = 0;
+  Json per_seed = Json::array();
+  Json wire = Json::object();
+  std::vector<uint64_t> seeds_done;
+  for (uint64_t seed : o.seeds) {
+    RunTotals t;
+    if (!RunOne(o, m, seed, &t)) continue;
+    for (int i = 0; i < 3; ++i) ap[i] += t.ap[i];
+    bytes += t.bytes;
+    fused += t.neighbour_frames_fused;
+    unseen += t.unseen;
+    unseen_found += t.unseen_fused;
+    fusable += t.neighbour_frames;
+    agents_total += t.agents;
+    auto& a = (*alone_by_seed)[seed];
+    for (int i = 0; i < 3; ++i) a[i] += t.alone[i];
+    a[3] += t.agents;
+    a[4] += t.unseen;
+    a[5] += t.unseen_alone;
+    if (wire.empty()) wire = t.wire;
+    seeds_done.push_back(seed);
+    per_seed.push_back({{"seed", seed},
+                        {"ap30", t.ap[0] / t.agents},
+                        {"ap50", t.ap[1] / t.agents},
+                        {"ap70", t.ap[2] / t.agents},
+                        {"bytes_per_frame", t.bytes / t.agents},
+                        {"agents", t.agents}});
   }
+  if (agents_total == 0) return;
+  Emit(o, {{"suite", "detection"},
+           {"method", m.name},
+           {"ratio", m.ratio},
+           {"share", std::string(agents::ShareModeName(m.share))},
+           {"policy", m.share == agents::ShareMode::kIntermediate
+                          ? std::string(codec::PolicyName(m.policy))
+                          : ""},
+           {"wire", WireLabel(m, wire)},
+           {"wire_detail", wire},
+           {"ap30", ap[0] / agents_total},
+           {"ap50", ap[1] / agents_total},
+           {"ap70", ap[2] / agents_total},
+           {"bytes_per_frame", bytes / agents_total},
+           {"seeds", seeds_done},
+           {"per_seed", per_seed},
+           {"neighbour_frames_fused", fusable > 0 ? fused / fusable : 0.0},
+           {"deadline_ms", o.deadline_ms},
+           {"unseen_targets", unseen},
+           {"unseen_recall50", unseen > 0 ? unseen_found / unseen : 0.0},
+           {"agents", o.connected + 1},
+           {"frames", o.frames},
+           {"run_time_s",
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()}});
+}
+
+void EmitNoFusion(const DetectionOptions& o, const AloneBySeed& alone_by_seed) {
   double alone[3] = {0, 0, 0}, n = 0, unseen = 0, unseen_found = 0;
   Json per_seed = Json::array();
   std::vector<uint64_t> seeds_done;
@@ -313,6 +314,20 @@ void Run(DetectionOptions o) {
              {"agents", o.connected + 1},
              {"frames", o.frames},
              {"note", "each agent's own detections, from every run above"}});
+}
+
+void Run(DetectionOptions o) {
+  if (o.quick) {
+    o.seeds.resize(1);
+    o.ratios = {0.01f};
+    o.frames = std::min(o.frames, 30);
+  }
+  SensorFigures(o);
+  const std::vector<Method> methods = Methods(o);
+  const auto t_start = std::chrono::steady_clock::now();
+  AloneBySeed alone_by_seed;
+  for (const Method& m : methods) MeasureMethod(o, m, &alone_by_seed);
+  EmitNoFusion(o, alone_by_seed);
   Emit(o, {{"suite", "detection"},
            {"figure", "run"},
            {"wall_time_s",
