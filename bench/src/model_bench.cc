@@ -158,7 +158,7 @@ Timing Summarise(std::vector<double> ms, std::vector<double> cpu) {
   if (ms.empty()) return t;
   std::sort(ms.begin(), ms.end());
   t.mean_ms = std::accumulate(ms.begin(), ms.end(), 0.0) / ms.size();
-  t.median_ms = ms[ms.size() / 2];
+  t.median_ms = Median(ms);
   t.min_ms = ms.front();
   t.cpu_ms = cpu.empty() ? 0.0 : std::accumulate(cpu.begin(), cpu.end(), 0.0) / cpu.size();
   t.cpu_median_ms = Median(cpu);
