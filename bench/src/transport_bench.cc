@@ -16,6 +16,7 @@
 
 #include "bare_dds_endpoint.h"
 #include "bench_suites.h"
+#include "fadelink/agents/launcher/child_process.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
 #include "fadelink/core/tensor.h"
@@ -237,21 +238,35 @@ int RunReceiver(const Args& a) {
 // ---- parent: latency ----------------------------------------------------------------------------
 // The receiver child (this binary, --role rx) for a latency run, its stdout readable; null
 // (and why in `*error`) when it cannot be started.
-FILE* StartReceiver(const Args& a, const Kind& k, int domain, int count, bool flow, bool control,
-                    std::string* error) {
+// The receiver child (child_process.h): its result line on stdout, its stderr the suite's.
+bool StartReceiver(const Args& a, const Kind& k, int domain, int count, bool flow, bool control,
+                   agents::ChildHandle* child, std::string* error) {
   *error = "could not start the receiver";
   char exe[4096];
   const ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
   if (n <= 0) {
     *error = "no /proc/self/exe";
-    return nullptr;
+    return false;
   }
   exe[n] = '\0';
-  const std::string cmd =
-      std::string(exe) + " bench transport --role rx --kind " + k.name + " --domain " +
-      std::to_string(domain) + " --count " + std::to_string(count) + (flow ? " --flow" : "") +
-      (a.quick ? " --quick" : "") + (a.samples ? " --samples" : "") + (control ? " --control" : "");
-  return popen(cmd.c_str(), "r");
+  std::vector<std::string> argv = {exe,
+                                   "bench",
+                                   "transport",
+                                   "--role",
+                                   "rx",
+                                   "--kind",
+                                   k.name,
+                                   "--domain",
+                                   std::to_string(domain),
+                                   "--count",
+                                   std::to_string(count)};
+  if (flow) argv.push_back("--flow");
+  if (a.quick) argv.push_back("--quick");
+  if (a.samples) argv.push_back("--samples");
+  if (control) argv.push_back("--control");
+  agents::ChildOptions options;
+  options.inherit_stderr = true;
+  return agents::StartChild(argv, options, child).ok();
 }
 
 // Side A on `domain` (FadeLink, or a second bare endpoint with `control`) and the bare
@@ -380,11 +395,14 @@ struct AlternatingSender {
   }
 };
 
-std::string ReadAll(FILE* child) {
-  std::string line;
-  char buf[1 << 16];
-  while (fgets(buf, sizeof buf, child) != nullptr) line += buf;
-  return line;
+// Everything the receiver printed, then the receiver reaped.
+std::string ReadAll(const agents::ChildHandle& child) {
+  std::string text;
+  agents::ReadChildToEnd(child.stdout_fd, [&](const std::string& l) { text += l + "\n"; });
+  close(child.stdout_fd);
+  agents::ChildExit exit;
+  agents::ReapChild(child.pid, true, &exit);
+  return text;
 }
 
 // The receiver's figures into the run's record.
@@ -409,8 +427,9 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool con
   const double rate = a.rate > 0 ? a.rate : dense ? 2.0 : 20.0;
   const int domain = 150 + static_cast<int>(getpid() % 40) * 2;
   std::string start_error;
-  FILE* child = StartReceiver(a, k, domain, count, flow, control, &start_error);
-  if (child == nullptr) return {{"error", start_error}};
+  agents::ChildHandle child;
+  if (!StartReceiver(a, k, domain, count, flow, control, &child, &start_error))
+    return {{"error", start_error}};
   json out = {{"suite", "transport"},
               {"test", control ? "latency_control" : "latency"},
               {"kind", k.name},
@@ -420,7 +439,7 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool con
   SideA side;
   std::unique_ptr<BareDdsEndpoint> bare;
   if (Status st = CreateSenders(k, domain, flow, control, &side, &bare); !st.ok()) {
-    pclose(child);
+    ReadAll(child);
     out["error"] = st.ToString();
     return out;
   }
@@ -431,7 +450,6 @@ json RunLatency(const Args& a, const std::string& kind_name, bool flow, bool con
   sender.Run(total, rate);
   const double sender_cpu = CpuSeconds() - cpu0;
   const std::string line = ReadAll(child);
-  pclose(child);
   if (!sender.side_a_error.ok()) out["error"] = sender.side_a_error.ToString();
   out["matched"] = matched;
   out["bytes"] = sender.message_bytes;

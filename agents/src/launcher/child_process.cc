@@ -27,7 +27,8 @@ double Seconds(Clock::time_point since) {
   if (options.own_group) setpgid(0, 0);
   dup2(out_fd, STDOUT_FILENO);
   const int err =
-      options.stderr_path.empty()
+      options.inherit_stderr ? -1
+      : options.stderr_path.empty()
           ? open("/dev/null", O_WRONLY)
           : open(options.stderr_path.c_str(),
                  O_WRONLY | O_CREAT | (options.append_stderr ? O_APPEND : O_TRUNC), 0644);
@@ -91,6 +92,16 @@ bool ReadChildLines(int fd, std::string* buffer,
     buffer->erase(0, pos + 1);
   }
   return open_pipe;
+}
+
+void ReadChildToEnd(int fd, const std::function<void(const std::string&)>& on_line) {
+  std::string buffer;
+  while (true) {
+    pollfd pfd{fd, POLLIN, 0};
+    if (poll(&pfd, 1, -1) < 0 && errno != EINTR) break;
+    if (!ReadChildLines(fd, &buffer, on_line)) break;
+  }
+  if (!buffer.empty()) on_line(buffer);
 }
 
 void SignalChild(const ChildHandle& child, int sig, bool group) {

@@ -114,5 +114,20 @@ TEST_CASE("child process: started, read without blocking, signalled and reaped",
   fs::remove(log);
 }
 
+TEST_CASE("child process: read to the end, then reaped", "[agents][launcher]") {
+  ChildOptions options;
+  options.inherit_stderr = true;
+  ChildHandle child;
+  REQUIRE(StartChild({"/bin/sh", "-c", "echo a; sleep 0.2; printf b"}, options, &child).ok());
+  std::vector<std::string> lines;
+  ReadChildToEnd(child.stdout_fd, [&](const std::string& l) { lines.push_back(l); });
+  close(child.stdout_fd);
+  CHECK(lines == std::vector<std::string>{"a", "b"});
+  ChildExit exit;
+  REQUIRE(ReapChild(child.pid, true, &exit));
+  CHECK(exit.exit_code == 0);
+  CHECK(exit.signal == 0);
+}
+
 }  // namespace
 }  // namespace fadelink::agents

@@ -16,7 +16,8 @@
 namespace fadelink::agents {
 
 struct ChildOptions {
-  std::string stderr_path;     // empty: /dev/null
+  std::string stderr_path;      // empty: /dev/null (unless inherit_stderr)
+  bool inherit_stderr = false;  // stderr stays the launcher's; stderr_path is ignored
   bool append_stderr = true;   // false: the log is truncated at start
   bool own_group = false;      // the child leads a process group; signals reach its helpers
   bool ignore_sigint = false;  // Ctrl-C reaches the launcher only, which stops the children
@@ -46,6 +47,10 @@ Status StartChild(const std::vector<std::string>& argv, const ChildOptions& opti
 // *buffer. Returns false once the pipe is at end of file (or failed).
 bool ReadChildLines(int fd, std::string* buffer,
                     const std::function<void(const std::string&)>& on_line);
+
+// Reads the child's stdout to end of file (blocking), every line to on_line, an unfinished
+// last line too.
+void ReadChildToEnd(int fd, const std::function<void(const std::string&)>& on_line);
 
 // Sends sig to the child (to its whole group when it leads one).
 void SignalChild(const ChildHandle& child, int sig, bool group);
