@@ -53,7 +53,7 @@ TEST_CASE("child process: a timeout stops the child's whole group", "[agents][la
   std::vector<std::string> lines;
   int ticks = 0;
   const ChildRunResult r = RunChild(
-      {"/bin/sh", "-c", "sleep 30 & echo started; wait"}, ChildOptions{}, 0.5, nullptr,
+      {"/bin/sh", "-c", "sleep 30 & echo started; wait"}, ChildOptions{}, 2.0, nullptr,
       [&](const std::string& l) { lines.push_back(l); }, [&](double) { ++ticks; });
   CHECK(r.timed_out);
   CHECK_FALSE(r.interrupted);
@@ -88,11 +88,12 @@ TEST_CASE("child process: started, read without blocking, signalled and reaped",
   options.stderr_path = log;
   options.append_stderr = false;
   ChildHandle child;
-  REQUIRE(StartChild({"/bin/sh", "-c", "echo ready; echo new >&2; exec sleep 30"}, options, &child)
+  REQUIRE(StartChild({"/bin/sh", "-c", "echo new >&2; echo ready; exec sleep 30"}, options, &child)
               .ok());
   std::string buffer;
   std::vector<std::string> lines;
-  // Non-blocking: an empty read returns at once with the pipe still open.
+  // Non-blocking: an empty read returns at once with the pipe still open. (stderr is written
+  // before "ready", so the log holds it once the line is read.)
   for (int i = 0; i < 100 && lines.empty(); ++i) {
     pollfd pfd{child.stdout_fd, POLLIN, 0};
     poll(&pfd, 1, 100);
