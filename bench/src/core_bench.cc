@@ -11,6 +11,9 @@
 //                Target <= 3 ms.
 // Each figure is the median over --repeats timed repeats; one repeat runs the operation enough
 // times to last a few milliseconds and reports the time per call. Figures, never assertions.
+#include <time.h>
+
+#include <Eigen/Core>
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -19,6 +22,7 @@
 #include <cstring>
 #include <functional>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <numbers>
 #include <random>
 #include <span>
@@ -26,15 +30,11 @@
 #include <thread>
 #include <vector>
 
-#include <time.h>
-
-#include <Eigen/Core>
-#include <nlohmann/json.hpp>
-
 #include "bench_suites.h"
 #include "fadelink/core/half.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/tensor.h"
+#include "timing.h"
 
 namespace fadelink::bench {
 namespace {
@@ -59,17 +59,6 @@ struct CoreBenchOptions {
 struct Timing {
   double median_s = 0, min_s = 0, max_s = 0, cpu_median_s = 0;
 };
-
-double ThreadCpuSeconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + ts.tv_nsec * 1e-9;
-}
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
 
 // Times `fn` per call: `repeats` repeats of as many calls as fill `min_repeat_s` (calibrated on
 // a first untimed call, which also warms caches and scratch buffers).
