@@ -2,6 +2,8 @@
 // same bytes (FadeLead 1 % and dense maps, receiver in a child process), end to end with
 // encode and decode, budget accuracy of rate control to the share, and the capacity table.
 // Figures only; nothing is asserted. --json prints one object per line.
+// One file of ~650 lines: the latency, budget and capacity runs share the message kinds, encoders,
+// participant configurations and the receiver child defined at the top.
 #include <sys/resource.h>
 #include <unistd.h>
 

@@ -36,9 +36,8 @@ const char* InjectModeName(InjectMode mode) {
 
 namespace {
 constexpr int64_t kCatchUpNs = 10'000'000;
-}  // namespace
 
-StatusOr<InjectStats> RunInject(const InjectConfig& config, const std::atomic<bool>* stop) {
+Status ValidateInject(const InjectConfig& config) {
   if (!(config.rate_bps > 0))
     return Status(StatusCode::kInvalidArgument, "inject: rate must be > 0");
   if (config.message_bytes < 16 || config.message_bytes > transport::kMaxPayloadBytes)
@@ -47,7 +46,10 @@ StatusOr<InjectStats> RunInject(const InjectConfig& config, const std::atomic<bo
                       " outside 16.." + std::to_string(transport::kMaxPayloadBytes));
   if (!(config.seconds > 0))
     return Status(StatusCode::kInvalidArgument, "inject: seconds must be > 0");
+  return OkStatus();
+}
 
+StatusOr<std::unique_ptr<transport::Participant>> InjectParticipant(const InjectConfig& config) {
   transport::ParticipantConfig pc;
   pc.agent_id = config.sender_id;
   pc.domain_id = config.domain_id;
@@ -59,9 +61,43 @@ StatusOr<InjectStats> RunInject(const InjectConfig& config, const std::atomic<bo
   // It announces itself as rarely as the participant allows: receivers would otherwise count it
   // as a neighbour and shrink their shares (a hostile sender need not announce at all).
   pc.status_rate_hz = 0.01;
-  auto participant_or = transport::Participant::Create(pc);
-  if (!participant_or.ok()) return participant_or.status().WithContext("inject: starting DDS");
-  std::unique_ptr<transport::Participant> participant = std::move(participant_or).value();
+  auto participant = transport::Participant::Create(pc);
+  if (!participant.ok()) return participant.status().WithContext("inject: starting DDS");
+  return participant;
+}
+
+// Message i: random bytes, as undeserialisable CDR (through `raw`) or as a well-formed BEV sample
+// whose codec payload is garbage (through the participant), by the mode.
+Status SendGarbage(const InjectConfig& config, uint32_t i, int64_t now, internal::Rng& rng,
+                   transport::Participant& participant, transport::RawPublisher& raw,
+                   std::vector<uint8_t>& bytes, bool* cdr) {
+  for (size_t b = 0; b < bytes.size(); b += 8) {
+    const uint64_t r = rng.Next();
+    for (size_t k = 0; k < 8 && b + k < bytes.size(); ++k)
+      bytes[b + k] = static_cast<uint8_t>(r >> (8 * k));
+  }
+  *cdr = config.mode == InjectMode::kCdr || (config.mode == InjectMode::kMixed && i % 2 == 0);
+  if (*cdr) {
+    // A little-endian CDR encapsulation, so DDS gets as far as the first length fields.
+    bytes[0] = 0x00;
+    bytes[1] = 0x01;
+    bytes[2] = bytes[3] = 0x00;
+    return raw.Publish(bytes);
+  }
+  transport::BevHeader header;
+  header.stamp_ns = now;
+  header.sequence = i;
+  header.codec.channels = 256;
+  header.codec.compressed_channels = 256;
+  return participant.Publish(header, bytes);
+}
+
+}  // namespace
+
+StatusOr<InjectStats> RunInject(const InjectConfig& config, const std::atomic<bool>* stop) {
+  FADELINK_RETURN_IF_ERROR(ValidateInject(config));
+  FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<transport::Participant> participant,
+                            InjectParticipant(config));
   transport::RawPublisher raw(*participant);  // the undeserialisable samples
 
   const transport::Clock& clock = *transport::SystemClock::Instance();
@@ -85,29 +121,8 @@ StatusOr<InjectStats> RunInject(const InjectConfig& config, const std::atomic<bo
     // Behind schedule (late wake-ups on a loaded machine): catch up on at most 10 ms of sends
     // back to back, so the average holds the rate without long bursts.
     next_ns = std::max(next_ns + spacing_ns, now - kCatchUpNs);
-    for (size_t b = 0; b < bytes.size(); b += 8) {
-      const uint64_t r = rng.Next();
-      for (size_t k = 0; k < 8 && b + k < bytes.size(); ++k)
-        bytes[b + k] = static_cast<uint8_t>(r >> (8 * k));
-    }
-    const bool cdr =
-        config.mode == InjectMode::kCdr || (config.mode == InjectMode::kMixed && i % 2 == 0);
-    Status st;
-    if (cdr) {
-      // A little-endian CDR encapsulation, so DDS gets as far as the first length fields.
-      bytes[0] = 0x00;
-      bytes[1] = 0x01;
-      bytes[2] = bytes[3] = 0x00;
-      st = raw.Publish(bytes);
-    } else {
-      transport::BevHeader header;
-      header.stamp_ns = now;
-      header.sequence = i;
-      header.codec.channels = 256;
-      header.codec.compressed_channels = 256;
-      st = participant->Publish(header, bytes);
-    }
-    if (!st.ok()) {
+    bool cdr = false;
+    if (!SendGarbage(config, i, now, rng, *participant, raw, bytes, &cdr).ok()) {
       ++stats.failed;
       continue;
     }
