@@ -150,6 +150,114 @@ TEST_CASE("AP evaluator on hand-made frames", "[model]") {
   }
 }
 
+TEST_CASE("AP evaluator: global and frame order give different AP on hand-made frames", "[model]") {
+  const core::Box3d a{0, 0, -1, 4, 2, 1.5f, 0, 0};
+  core::Box3d b = a, far = a;
+  b.x = 20;
+  far.x = 60;  // IoU 0 with both
+  core::Box3d d1 = a, d2 = far, d3 = b;
+  d1.score = 0.5f;  // frame 1: a TP at 0.5
+  d2.score = 0.9f;  // frame 2: an FP at 0.9, then a TP at 0.8
+  d3.score = 0.8f;
+  const core::Box3d gt1[] = {a}, gt2[] = {b};
+  const core::Box3d frame1[] = {d1}, frame2[] = {d2, d3};
+  for (ApSort sort : {ApSort::kGlobal, ApSort::kFrame}) {
+    for (int bins : {0, 64}) {
+      ApEvaluator eval({0.3, 0.5, 0.7}, bins, sort);
+      CHECK(eval.sort() == sort);
+      eval.AddFrame(frame1, gt1);
+      eval.AddFrame(frame2, gt2);
+      // #GT 2. Global: FP(.9) TP(.8) TP(.5): rec [0, .5, 1], prec [0, 1/2, 2/3]; envelope
+      // 2/3 everywhere: AP = .5 * 2/3 + .5 * 2/3 = 2/3.
+      // Frame: TP(.5) FP(.9) TP(.8): rec [.5, .5, 1], prec [1, 1/2, 2/3]; envelope
+      // [1, 2/3, 2/3]: AP = .5 * 1 + .5 * 2/3 = 5/6.
+      const double want = sort == ApSort::kGlobal ? 2.0 / 3.0 : 5.0 / 6.0;
+      for (size_t i = 0; i < 3; ++i) {
+        CAPTURE(ApSortName(sort), bins, i);
+        CHECK(eval.AveragePrecision(i) == Approx(want).epsilon(1e-15));
+      }
+      // Bins cannot keep frame order: frame order keeps TP bits and no bins.
+      CHECK(eval.score_bins() == (sort == ApSort::kFrame ? 0 : bins));
+      eval.Reset();
+      CHECK(eval.detection_count() == 0);
+      CHECK(eval.AveragePrecision(0) == 0.0);
+    }
+  }
+  CHECK(std::string(ApSortName(ApSort::kFrame)) == "frame");
+  CHECK(ParseApSort("global").value() == ApSort::kGlobal);
+  CHECK(ParseApSort("frame").value() == ApSort::kFrame);
+  CHECK(ParseApSort("heal").status().code() == StatusCode::kInvalidArgument);
+}
+
+TEST_CASE("AP evaluator range filter drops boxes by their BEV corners, not centres", "[model]") {
+  const EvalRange opv2v = EvalRange::Opv2v();
+  const core::Box3d a{0, 0, -1, 4, 2, 1.5f, 0, 0};
+  core::Box3d edge = a, touch = a, outside = a;
+  edge.x = 140;  // centre inside, front corners at x = 142 > 140.8: dropped
+  touch.y = 38;  // w 4, yaw 0: corners at y = 40 exactly, kept (bounds included)
+  touch.w = 4;
+  outside.x = 150;
+  CHECK(opv2v.Contains(a));
+  CHECK_FALSE(opv2v.Contains(edge));
+  CHECK(opv2v.Contains(touch));
+  CHECK_FALSE(opv2v.Contains(outside));
+  core::Box3d rotated = a;
+  rotated.y = 38.5f;  // corners at y = 39.5 along the axes, beyond 40 when turned 45 degrees
+  CHECK(opv2v.Contains(rotated));
+  rotated.yaw = static_cast<float>(M_PI / 4);
+  CHECK_FALSE(opv2v.Contains(rotated));
+
+  core::Box3d d_a = a, d_edge = edge, d_out = outside;
+  d_out.score = 0.95f;  // an FP outside the range
+  d_a.score = 0.9f;
+  d_edge.score = 0.8f;
+  const core::Box3d gt[] = {a, edge, touch};
+  const uint8_t marked[] = {0, 1, 1};
+  const core::Box3d dets[] = {d_out, d_a, d_edge};
+  ApEvaluator all;
+  all.AddFrame(dets, gt, marked);
+  // Unfiltered: #GT 3, FP TP TP: rec [0, 1/3, 2/3], prec [0, 1/2, 2/3] -> AP 2/3 * 2/3 = 4/9.
+  CHECK(all.AveragePrecision(0) == Approx(4.0 / 9.0).epsilon(1e-15));
+  CHECK(all.marked_count() == 2);
+  ApEvaluator ranged;
+  ranged.set_range(opv2v);
+  REQUIRE(ranged.range().has_value());
+  ranged.AddFrame(dets, gt, marked);
+  // Filtered: GT {a, touch}, detections {d_a}: rec [1/2], prec [1] -> AP 1/2; edge's mark goes
+  // with it.
+  CHECK(ranged.ground_truth_count() == 2);
+  CHECK(ranged.detection_count() == 1);
+  CHECK(ranged.marked_count() == 1);
+  CHECK(ranged.AveragePrecision(0) == 0.5);
+  CHECK(ranged.MarkedRecall(0) == 0.0);
+}
+
+TEST_CASE("AP evaluator matches the Python OpenCOOD reference in both sort modes and ranges",
+          "[model]") {
+  // tests/testdata/model/make_ap_opencood.py wrote the file with training/fadelead/boxes.py.
+  auto file = core::testing::OpenGolden("ap_opencood.safetensors");
+  const int frames = std::stoi(file->metadata().at("frames"));
+  for (ApSort sort : {ApSort::kGlobal, ApSort::kFrame}) {
+    for (bool ranged : {false, true}) {
+      ApEvaluator eval({0.3, 0.5, 0.7}, 0, sort);
+      if (ranged) eval.set_range(EvalRange::Opv2v());
+      for (int f = 0; f < frames; ++f) {
+        const std::string p = "input.frame" + std::to_string(f) + ".";
+        const std::vector<float> scores = core::testing::ReadValues(*file, p + "score");
+        eval.AddFrame(Boxes(core::testing::ReadValues(*file, p + "det"), &scores),
+                      Boxes(core::testing::ReadValues(*file, p + "gt"), nullptr));
+      }
+      const std::string key = std::string("ap_") + ApSortName(sort) + (ranged ? "_range_" : "_");
+      const char* thr[] = {"30", "50", "70"};
+      for (size_t i = 0; i < 3; ++i) {
+        const double want = std::stod(file->metadata().at(key + thr[i]));
+        CAPTURE(key + thr[i], eval.AveragePrecision(i), want);
+        CHECK(std::abs(eval.AveragePrecision(i) - want) <= 1e-12);
+      }
+    }
+  }
+}
+
 TEST_CASE("AP evaluator counts the recall of marked targets with the same matching", "[model]") {
   const core::Box3d car{0, 0, -1, 4, 2, 1.5f, 0, 0};
   core::Box3d hidden = car, far = car;

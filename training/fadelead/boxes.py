@@ -5,8 +5,10 @@
   * nms_rotated: rotated BEV NMS, a box removes later ones with IoU > threshold (top 1000 by
     score first; sorts are stable, ties keep input order).
   * evaluate_ap: OpenCOOD eval_utils (greedy per-frame matching in score order, each GT matched
-    once, global score sort, VOC all-point AP). core/model/src/evaluation.cc is its C++ twin
-    (tests/testdata/model/ap.safetensors checks both).
+    once, VOC all-point AP), with the pooled lists sorted by score (global_sort=True, HEAL's
+    way) or kept in frame order (global_sort=False, OpenCOOD's default), optionally after
+    OpenCOOD's range filter (in_range). core/model/src/evaluation.cc is its C++ twin
+    (tests/testdata/model/ap.safetensors and ap_opencood.safetensors check both).
 """
 
 import math
@@ -95,8 +97,26 @@ def voc_ap(rec, prec):
     return ap
 
 
-def evaluate_ap(frames, thresholds=(0.3, 0.5, 0.7)):
-    """frames: list of (det_boxes (N,7), det_scores (N,), gt_boxes (M,7)) -> {thr: AP}."""
+def in_range(box, eval_range):
+    """OpenCOOD's range filter: all four BEV corners inside (x_min, x_max, y_min, y_max),
+    bounds included."""
+    x_min, x_max, y_min, y_max = eval_range
+    return all(x_min <= x <= x_max and y_min <= y <= y_max for x, y in box_corners_bev(box))
+
+
+def evaluate_ap(frames, thresholds=(0.3, 0.5, 0.7), global_sort=True, eval_range=None):
+    """frames: list of (det_boxes (N,7), det_scores (N,), gt_boxes (M,7)) -> {thr: AP}.
+
+    global_sort: OpenCOOD's calculate_ap(global_sort_detections); eval_range: drop boxes
+    outside (x_min, x_max, y_min, y_max) before matching (see in_range)."""
+    if eval_range is not None:
+        kept = []
+        for det, score, gt in frames:
+            d = [i for i in range(len(det)) if in_range(det[i], eval_range)]
+            g = [i for i in range(len(gt)) if in_range(gt[i], eval_range)]
+            kept.append((np.asarray(det)[d].reshape(-1, 7), np.asarray(score)[d],
+                         np.asarray(gt)[g].reshape(-1, 7)))
+        frames = kept
     result = {}
     for thr in thresholds:
         tps, fps, scs, gt_total = [], [], [], 0
@@ -113,7 +133,7 @@ def evaluate_ap(frames, thresholds=(0.3, 0.5, 0.7)):
                     fps.append(0)
                     remaining.pop(int(np.argmax(ious)))
                 scs.append(float(score[i]))
-        order = stable_desc(scs)
+        order = stable_desc(scs) if global_sort else np.arange(len(scs))
         tp = np.cumsum(np.asarray(tps, dtype=np.int64)[order]) if tps else np.zeros(0)
         fp = np.cumsum(np.asarray(fps, dtype=np.int64)[order]) if fps else np.zeros(0)
         if gt_total == 0:
