@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "bench_suites.h"
+#include "fadelink/agents/launcher/agent_flags.h"
 #include "fadelink/agents/launcher/demo.h"
 #include "fadelink/agents/perception/bev_encoder.h"
 #include "fadelink/agents/pipeline/sharing.h"
@@ -46,6 +47,7 @@ struct DetectionOptions {
   // Later messages are stale. 300 ms by default: this suite measures accuracy, not
   // timeliness; the demo's 80 ms shows what a real-time agent gets.
   double deadline_ms = 300;
+  std::string ap_sort = "global";  // model::ParseApSort; recorded in every record
 };
 
 void Emit(const DetectionOptions& o, const Json& j) {
@@ -138,6 +140,7 @@ bool RunOne(const DetectionOptions& o, const Method& m, uint64_t seed, RunTotals
   if (m.ratio > 0) d.agent.ratio = m.ratio;
   if (!o.compressor.empty()) d.agent.compressor_path = o.compressor;
   d.agent.deadline_ms = o.deadline_ms;
+  d.agent.ap_sort = model::ParseApSort(o.ap_sort).value();  // checked by the option
   d.agent.image_frames.clear();
   std::string tag = std::string(agents::ShareModeName(m.share));
   if (m.share == agents::ShareMode::kIntermediate)
@@ -263,6 +266,7 @@ void MeasureMethod(const DetectionOptions& o, const Method& m, AloneBySeed* alon
                           : ""},
            {"wire", WireLabel(m, wire)},
            {"wire_detail", wire},
+           {"ap_sort", o.ap_sort},
            {"ap30", ap[0] / agents_total},
            {"ap50", ap[1] / agents_total},
            {"ap70", ap[2] / agents_total},
@@ -303,6 +307,7 @@ void EmitNoFusion(const DetectionOptions& o, const AloneBySeed& alone_by_seed) {
              {"share", "none"},
              {"policy", ""},
              {"wire", "-"},
+             {"ap_sort", o.ap_sort},
              {"ap30", alone[0] / n},
              {"ap50", alone[1] / n},
              {"ap70", alone[2] / n},
@@ -357,6 +362,13 @@ void AddDetectionSuite(CLI::App& bench) {
                   "Frame deadline of the agents (the demo's is 80 ms)")
       ->capture_default_str()
       ->check(CLI::Range(1.0, 10000.0));
+  const agents::FlagSpec ap_sort = agents::ApSortFlag();
+  cmd->add_option(ap_sort.name, o->ap_sort, ap_sort.help)
+      ->capture_default_str()
+      ->check([](const std::string& v) {
+        auto s = model::ParseApSort(v);
+        return s.ok() ? std::string() : s.status().message();
+      });
   cmd->add_option(
       "--compressor", o->compressor,
       "Channel compressor for the intermediate rows (bev16, none, FILE; default: the demo's)");

@@ -46,6 +46,7 @@ AgentFlagValues AgentFlagValuesFor(const AgentConfig& config) {
   }
   v.link_mbps = config.rate_bps / 1e6;
   v.clock_offset_ms = config.clock_offset_ns / 1e6;
+  v.ap_sort = model::ApSortName(config.ap_sort);
   return v;
 }
 
@@ -63,6 +64,9 @@ Status FinishAgentFlags(AgentFlagValues* v) {
   auto grid = core::BevGrid::FromName(v->grid);
   if (!grid.ok()) return grid.status().WithContext("--grid");
   c.bev.grid = *grid;
+  auto ap_sort = model::ParseApSort(v->ap_sort);
+  if (!ap_sort.ok()) return ap_sort.status().WithContext("--ap-sort");
+  c.ap_sort = *ap_sort;
   c.rate_bps = v->link_mbps * 1e6;
   c.clock_offset_ns = static_cast<int64_t>(std::llround(v->clock_offset_ms * 1e6));
   c.image_frames.clear();

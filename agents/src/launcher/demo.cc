@@ -529,6 +529,8 @@ Status DemoRun::WriteReport() {
                  {"timed_out", timed_out_},
                  {"faults", faults_},
                  {"shm_files_removed", shm_removed_},
+                 // The AP pooling the means below (and every agent's summary) used.
+                 {"ap_sort", std::string(model::ApSortName(base_.ap_sort))},
                  {"mean_ap50_fused", with_summary ? ap_fused / with_summary : 0.0},
                  {"mean_ap50_alone", with_summary ? ap_alone / with_summary : 0.0},
                  // Targets the ego's own LiDAR misses, over all agents and frames, and the share

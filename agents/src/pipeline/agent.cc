@@ -29,15 +29,15 @@
 #include "fadelink/agents/render/image.h"
 #include "fadelink/agents/sim/ground_truth.h"
 #include "fadelink/codec/codec.h"
+#include "fadelink/core/ops.h"
+#include "fadelink/core/pose.h"
+#include "fadelink/core/safetensors.h"
+#include "fadelink/core/sparse_map.h"
 #include "fadelink/model/compressor.h"
 #include "fadelink/model/confidence.h"
 #include "fadelink/model/detection.h"
 #include "fadelink/model/evaluation.h"
 #include "fadelink/model/fusion.h"
-#include "fadelink/core/ops.h"
-#include "fadelink/core/pose.h"
-#include "fadelink/core/safetensors.h"
-#include "fadelink/core/sparse_map.h"
 #include "fadelink/transport/clock.h"
 #include "fadelink/transport/participant.h"
 #include "pipeline/sharer.h"
@@ -102,6 +102,7 @@ Json ApJson(const model::ApEvaluator& ap) {
           {"ap70", ap.AveragePrecision(2)},
           {"ground_truth", ap.ground_truth_count()},
           {"detections", ap.detection_count()},
+          {"sort", model::ApSortName(ap.sort())},
           {"score_bins", ap.score_bins()},
           // Recall of the targets the ego's own LiDAR does not see (every detection counts).
           {"unseen_targets", ap.marked_count()},
@@ -230,10 +231,11 @@ class AgentPipeline {
 
   // The run.
   // Score bins keep the run's AP in fixed memory (an agent may run for hours; the exact
-  // evaluator keeps 7 B per detection): bins 6e-5 wide, 256 KB per evaluator.
+  // evaluator keeps 7 B per detection): bins 6e-5 wide, 256 KB per evaluator. Frame order
+  // cannot use bins and keeps 1 bit per threshold and detection instead.
   static constexpr int kApScoreBins = 1 << 14;
-  model::ApEvaluator ap_fused_{{0.3, 0.5, 0.7}, kApScoreBins},
-      ap_alone_{{0.3, 0.5, 0.7}, kApScoreBins};
+  model::ApEvaluator ap_fused_{{0.3, 0.5, 0.7}, kApScoreBins, config_.ap_sort},
+      ap_alone_{{0.3, 0.5, 0.7}, kApScoreBins, config_.ap_sort};
   Timings t_;
   std::map<uint32_t, int> last_frame_from_;  // neighbour -> last frame fused from it
   std::map<uint32_t, uint64_t> fused_from_;  // neighbour -> frames fused

@@ -83,6 +83,11 @@ TEST_CASE("demo defaults: 4 connected vehicles + RSU, 40 vehicles, 400 frames, i
   CHECK(Parse({"agent", "--id", "0", "--rsu"}).agent->scene.roadside_unit);
   CHECK(Parse({"agent", "--id", "0", "--clock-offset-ms", "-2.5"}).agent->clock_offset_ns ==
         -2'500'000);
+  // OpenCOOD's frame-order AP on both commands; HEAL's global sort by default.
+  CHECK(a.ap_sort == model::ApSort::kGlobal);
+  CHECK(Parse({"agent", "--id", "0", "--ap-sort", "frame"}).agent->ap_sort ==
+        model::ApSort::kFrame);
+  CHECK(Parse({"demo", "--ap-sort", "frame"}).demo->agent.ap_sort == model::ApSort::kFrame);
 }
 
 TEST_CASE("--help shows the defaults the commands really use", "[agents][commands]") {

@@ -36,7 +36,15 @@ struct AgentFlagValues {
   std::string images;
   double link_mbps = 28.0;
   double clock_offset_ms = 0.0;
+  std::string ap_sort = "global";
 };
+
+// --ap-sort (model::ParseApSort reads its value); `bench detection` registers it too.
+inline FlagSpec ApSortFlag() {
+  return {"--ap-sort",
+          "AP pooling: global (detections sorted by score, HEAL) or frame (frame order, "
+          "OpenCOOD's default global_sort_detections=False)"};
+}
 
 // The text form of `config` (the grid by name: the presets are the only grids flags carry; a
 // grid that is no preset keeps the default name).
@@ -93,6 +101,7 @@ void VisitAgentFlags(AgentFlagValues& v, Visitor& visitor) {
   visitor.Option({"--grid", "BEV grid: opv2v, v2xr or dair"}, v.grid);
   visitor.Option({"--domain", "DDS domain id"}, c.domain_id);
   visitor.Option({"--link-mbps", "Shared channel rate (Mbit/s)"}, v.link_mbps);
+  visitor.Option(ApSortFlag(), v.ap_sort);
   visitor.Option({"--range", "Radio range (m)"}, c.range_m);
   visitor.NegatedFlag({"--no-link-model", "Deliver what DDS delivers (no DSRC model)"},
                       c.link_model);

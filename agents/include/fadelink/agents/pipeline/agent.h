@@ -35,6 +35,7 @@
 #include "fadelink/core/sparse_map.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
+#include "fadelink/model/evaluation.h"
 
 namespace fadelink::agents {
 
@@ -88,6 +89,9 @@ struct AgentConfig {
   // LiDAR hits (the ego's own scan plus the other agents' sensors re-cast without noise at half
   // the azimuth resolution, summed) that make a vehicle in the grid range a target.
   int gt_min_points = 1;
+  // How the run's AP pools detections (model/evaluation.h): by score (HEAL) or in frame order
+  // (OpenCOOD's default); recorded next to the AP in the summary.
+  model::ApSort ap_sort = model::ApSort::kGlobal;
   std::vector<int> image_frames;
   std::string output_dir = "results/demo";
   int expected_agents = 0;  // wait (up to 5 s) to discover this many before frame 0
