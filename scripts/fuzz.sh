@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Builds the codec decoder's libFuzzer harness with clang-14 (ASan + UBSan, outside the default
-# gcc build) and runs it, seeded with the golden v1 messages.
+# gcc build) and runs it, seeded with the golden v1 messages and tests/fuzz/corpus/codec/.
 # Usage: scripts/fuzz.sh [SECONDS=300] [OUT_DIR=build/fuzz]
 # FUZZ_TARGET=objects or FUZZ_TARGET=points fuzzes the object-list / point-cloud decoder instead
 # (late / early fusion payloads), seeded with small hand-made messages (re-sealed by the harness).
@@ -52,5 +52,8 @@ for f in tests/testdata/codec/*.flnk; do
   { printf '\x00'; cat "$f"; } > "$out/corpus/${name}_raw"
   { printf '\x01'; cat "$f"; } > "$out/corpus/${name}_seal"
 done
+# Regression seeds kept in the repository (first byte is the harness's mode): zstd bodies of
+# two frames or with a skippable frame, refused since the decoder checks for exactly one frame.
+cp tests/fuzz/corpus/codec/* "$out/corpus/"
 "$out/codec_decoder_fuzz" "$out/corpus" -max_total_time="$seconds" -max_len=8192 \
   -rss_limit_mb=2048 -artifact_prefix="$out/artifacts/" -print_final_stats=1

@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "bench_suites.h"
+#include "fadelink/codec/codec.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/safetensors.h"
 #include "fadelink/core/sparse_map.h"
@@ -48,7 +49,7 @@ struct ModelBenchOptions {
   int heads = 8;
   int points = 4;
   bool torch = true;
-  bool quick = false;  // --quick: 3 frames, one dense frame, no PyTorch peer
+  bool quick = false;              // --quick: 3 frames, one dense frame, no PyTorch peer
   std::string selection = "both";  // objects, uniform or both
   std::string python = "/usr/bin/python3";
   std::string peer;  // empty: PeerScript()
@@ -89,8 +90,9 @@ std::vector<int32_t> TopK(const std::vector<float>& score, int k) {
 // One agent's selected cells: "objects" ranks a confidence made of car-sized Gaussian blobs
 // around the objects it sees (as a trained generator would), "uniform" picks cells at random
 // (the worst case for the sparse FAF: no overlap, maximal 3x3 spread).
-std::vector<int32_t> Select(const std::string& mode, const std::vector<std::array<float, 2>>& objects,
-                            int k, std::mt19937& rng) {
+std::vector<int32_t> Select(const std::string& mode,
+                            const std::vector<std::array<float, 2>>& objects, int k,
+                            std::mt19937& rng) {
   std::vector<float> score(kHeight * kWidth);
   std::uniform_real_distribution<float> noise(0.0f, 0.02f);
   for (float& s : score) s = noise(rng);
@@ -127,22 +129,35 @@ Status AddRandom(core::SafetensorsWriter* w, const std::string& name, std::vecto
 Status AddWeights(core::SafetensorsWriter* w, const ModelBenchOptions& o, std::mt19937& rng) {
   const int64_t c = o.channels;
   const float s1 = 1.0f / std::sqrt(float(c)), s2 = 1.0f / std::sqrt(2.0f * c);
-  struct Spec { const char* name; std::vector<int64_t> shape; float scale, mean; };
+  struct Spec {
+    const char* name;
+    std::vector<int64_t> shape;
+    float scale, mean;
+  };
   const Spec specs[] = {
-      {"faf.ln_r.weight", {c}, 0.1f, 1.0f},       {"faf.ln_r.bias", {c}, 0.1f, 0.0f},
-      {"faf.proj_r.weight", {c, c, 1, 1}, s1, 0}, {"faf.proj_r.bias", {c}, 0.1f, 0.0f},
-      {"faf.ln_cat.weight", {2 * c}, 0.1f, 1.0f}, {"faf.ln_cat.bias", {2 * c}, 0.1f, 0.0f},
-      {"faf.proj_cat.weight", {c, 2 * c, 1, 1}, s2, 0}, {"faf.proj_cat.bias", {c}, 0.1f, 0},
-      {"faf.conv.weight", {c, c, 3, 3}, s1 / 3, 0},     {"faf.conv.bias", {c}, 0.1f, 0.0f},
-      {"faf.proj_out.weight", {c, c, 1, 1}, s1, 0}, {"faf.proj_out.bias", {c}, 0.1f, 0.0f},
-      {"fca.value_proj.weight", {c, c}, s1, 0},     {"fca.value_proj.bias", {c}, 0.1f, 0.0f},
+      {"faf.ln_r.weight", {c}, 0.1f, 1.0f},
+      {"faf.ln_r.bias", {c}, 0.1f, 0.0f},
+      {"faf.proj_r.weight", {c, c, 1, 1}, s1, 0},
+      {"faf.proj_r.bias", {c}, 0.1f, 0.0f},
+      {"faf.ln_cat.weight", {2 * c}, 0.1f, 1.0f},
+      {"faf.ln_cat.bias", {2 * c}, 0.1f, 0.0f},
+      {"faf.proj_cat.weight", {c, 2 * c, 1, 1}, s2, 0},
+      {"faf.proj_cat.bias", {c}, 0.1f, 0},
+      {"faf.conv.weight", {c, c, 3, 3}, s1 / 3, 0},
+      {"faf.conv.bias", {c}, 0.1f, 0.0f},
+      {"faf.proj_out.weight", {c, c, 1, 1}, s1, 0},
+      {"faf.proj_out.bias", {c}, 0.1f, 0.0f},
+      {"fca.value_proj.weight", {c, c}, s1, 0},
+      {"fca.value_proj.bias", {c}, 0.1f, 0.0f},
       {"fca.sampling_offsets.weight", {2 * o.heads * o.points, c}, 0.1f, 0},
       {"fca.sampling_offsets.bias", {2 * o.heads * o.points}, 2.0f, 0},
       {"fca.attention_weights.weight", {o.heads * o.points, c}, s1, 0},
       {"fca.attention_weights.bias", {o.heads * o.points}, 0.1f, 0},
-      {"fca.output_proj.weight", {c, c}, s1, 0},    {"fca.output_proj.bias", {c}, 0.1f, 0.0f},
+      {"fca.output_proj.weight", {c, c}, s1, 0},
+      {"fca.output_proj.bias", {c}, 0.1f, 0.0f},
   };
-  for (const Spec& s : specs) FADELINK_RETURN_IF_ERROR(AddRandom(w, s.name, s.shape, s.scale, s.mean, rng));
+  for (const Spec& s : specs)
+    FADELINK_RETURN_IF_ERROR(AddRandom(w, s.name, s.shape, s.scale, s.mean, rng));
   return OkStatus();
 }
 
@@ -229,7 +244,11 @@ Json RunPeer(const ModelBenchOptions& o, const std::string& in, const std::strin
 class SelectionRun {
  public:
   SelectionRun(const ModelBenchOptions& o, const std::string& mode)
-      : o_(o), mode_(mode), c_(o.channels), k_(static_cast<int>(o.ratio * kHeight * kWidth)) {}
+      : o_(o),
+        mode_(mode),
+        c_(o.channels),
+        k_(static_cast<int>(
+            codec::CellsForRatio(static_cast<float>(o.ratio), int64_t{kHeight} * kWidth))) {}
 
   Status Run() {
     MakeInputs();
@@ -560,18 +579,20 @@ void AddModelSuite(CLI::App& bench) {
   CLI::App* cmd = bench.add_subcommand(
       "model", "FAF (sparse and dense) and FCA at the OPV2V shape, against PyTorch on CPU");
   cmd->add_flag("--json", options->json, "One JSON object per line");
-  cmd->add_option("--frames", options->frames, "Timed frames per case")->check(CLI::Range(1, 10000));
+  cmd->add_option("--frames", options->frames, "Timed frames per case")
+      ->check(CLI::Range(1, 10000));
   cmd->add_option("--neighbours", options->neighbours, "Collaborators")->check(CLI::Range(1, 16));
   cmd->add_option("--ratio", options->ratio, "Shared fraction of the cells per agent")
       ->check(CLI::Range(0.0001, 1.0));
   cmd->add_option("--selection", options->selection, "objects, uniform or both")
       ->check(CLI::IsMember({"objects", "uniform", "both"}));
   cmd->add_option("--python", options->python, "Interpreter with torch for the peer");
-  cmd->add_option("--peer", options->peer, "Path of model_peer.py (default: found as bench all does)");
+  cmd->add_option("--peer", options->peer,
+                  "Path of model_peer.py (default: found as bench all does)");
   cmd->add_flag("--quick", options->quick,
                 "Smoke run: 3 frames per case, one dense frame, no PyTorch peer");
-  cmd->add_flag("--no-torch", [options](int64_t) { options->torch = false; },
-                "Skip the PyTorch comparison");
+  cmd->add_flag(
+      "--no-torch", [options](int64_t) { options->torch = false; }, "Skip the PyTorch comparison");
   cmd->callback([options] {
     if (options->quick) options->frames = std::min(options->frames, 3);
     for (const char* mode : {"objects", "uniform"}) {

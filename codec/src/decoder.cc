@@ -45,6 +45,29 @@ StatusOr<MessageHeader> Decoder::PeekHeader(std::span<const uint8_t> bytes) {
   return internal::ParseHeader(bytes);
 }
 
+namespace {
+
+// The wire format's body is exactly one zstd frame: ZSTD_decompressDCtx alone would also accept
+// concatenated frames and skippable frames, so two encodings of one message would both verify.
+// kUnsupported, a code no other decode failure uses, so a receiver can tell it apart.
+Status CheckOneZstdFrame(std::span<const uint8_t> body) {
+  if (body.size() >= 4 && (internal::Get<uint32_t>(body.data()) & ZSTD_MAGIC_SKIPPABLE_MASK) ==
+                              ZSTD_MAGIC_SKIPPABLE_START)
+    return Status(StatusCode::kUnsupported,
+                  "zstd body starts with a skippable frame; the format is one zstd frame");
+  const size_t first = ZSTD_findFrameCompressedSize(body.data(), body.size());
+  if (ZSTD_isError(first))
+    return Status(StatusCode::kCorrupt,
+                  std::string("zstd body does not decode: ") + ZSTD_getErrorName(first));
+  if (first != body.size())
+    return Status(StatusCode::kUnsupported,
+                  "zstd body has " + std::to_string(body.size() - first) +
+                      " bytes after its first frame; the format is one frame");
+  return OkStatus();
+}
+
+}  // namespace
+
 Status Decoder::Impl::DecodeCells(std::span<const uint8_t> bytes, MessageHeader* header,
                                   std::vector<int32_t>* cells) {
   FADELINK_ASSIGN_OR_RETURN(*header, internal::ParseHeader(bytes));
@@ -68,6 +91,7 @@ Status Decoder::Impl::DecodeCells(std::span<const uint8_t> bytes, MessageHeader*
   if (h.zstd) {
     if (zstd == nullptr) zstd = ZSTD_createDCtx();
     if (zstd == nullptr) return Status(StatusCode::kInternal, "ZSTD_createDCtx failed");
+    FADELINK_RETURN_IF_ERROR(CheckOneZstdFrame({section, h.body_bytes}));
     body.resize(raw);
     const size_t n = ZSTD_decompressDCtx(zstd, body.data(), raw, section, h.body_bytes);
     if (ZSTD_isError(n))

@@ -75,16 +75,21 @@ Status Quantize(Quant quant, const float* values, int64_t k, int channels, uint8
           return Status(StatusCode::kInvalidArgument,
                         "int8: value range of channel " + std::to_string(c) + " overflows float");
         // A constant channel gets scale 1; a subnormal range the smallest normal scale, so
-        // 1 / scale stays finite.
-        if (hi == lo) scale = 1.0f;
-        else if (scale < std::numeric_limits<float>::min()) scale = std::numeric_limits<float>::min();
-        const float inv = 1.0f / scale;
-        const int zp = static_cast<int>(std::clamp(-128.0f - std::nearbyint(lo * inv), -128.0f, 127.0f));
+        // x / scale stays finite.
+        if (hi == lo)
+          scale = 1.0f;
+        else if (scale < std::numeric_limits<float>::min())
+          scale = std::numeric_limits<float>::min();
+        // round(x / scale) as documented, the quotient of the two floats in double: x * (1 / scale)
+        // in float rounds twice and missed the nearest step by up to 4e-6 scale. The double
+        // quotient of two floats is never close enough to a half step to round the wrong way.
+        const double s = scale;
+        const int zp = static_cast<int>(std::clamp(-128.0 - std::nearbyint(lo / s), -128.0, 127.0));
         Put<float>(scales + 4 * c, scale);
         zero_points[c] = static_cast<uint8_t>(static_cast<int8_t>(zp));
         for (int64_t i = 0; i < k; ++i) {
-          const float r = std::nearbyint(values[i * channels + c] * inv) + static_cast<float>(zp);
-          q[i * channels + c] = static_cast<int8_t>(std::clamp(r, -128.0f, 127.0f));
+          const double r = std::nearbyint(values[i * channels + c] / s) + zp;
+          q[i * channels + c] = static_cast<int8_t>(std::clamp(r, -128.0, 127.0));
         }
       }
       return OkStatus();
@@ -113,10 +118,13 @@ Status Dequantize(Quant quant, std::span<const uint8_t> in, int64_t k, int chann
         for (size_t j = 0; j < m; ++j) all_ones |= ((bits[j] & exp_mask) == exp_mask);
         if (all_ones != 0) {
           for (size_t j = 0; j < m; ++j)
-            if ((bits[j] & exp_mask) == exp_mask) return NonFinite(static_cast<int64_t>(i + j), channels);
+            if ((bits[j] & exp_mask) == exp_mask)
+              return NonFinite(static_cast<int64_t>(i + j), channels);
         }
-        if (quant == Quant::kFp16) core::HalfToFloatRow(bits, out + i, m);
-        else core::Bf16ToFloatRow(bits, out + i, m);
+        if (quant == Quant::kFp16)
+          core::HalfToFloatRow(bits, out + i, m);
+        else
+          core::Bf16ToFloatRow(bits, out + i, m);
       }
       return OkStatus();
     }
@@ -130,8 +138,8 @@ Status Dequantize(Quant quant, std::span<const uint8_t> in, int64_t k, int chann
           scale_buf[j] = Get<float>(p + 4 * (c0 + j));
           // 255 steps of the scale must stay finite.
           if (!(scale_buf[j] > 0.0f) || !(scale_buf[j] <= std::numeric_limits<float>::max() / 256))
-            return Status(StatusCode::kCorrupt,
-                          "int8 scale of channel " + std::to_string(c0 + j) + " is not a positive finite number");
+            return Status(StatusCode::kCorrupt, "int8 scale of channel " + std::to_string(c0 + j) +
+                                                    " is not a positive finite number");
         }
         for (int64_t i = 0; i < k; ++i)
           for (int j = 0; j < m; ++j) {

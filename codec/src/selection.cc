@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <charconv>
 #include <cmath>
 #include <numeric>
 #include <string>
@@ -73,8 +74,8 @@ void GatherNormalised(core::ConstTensorView f, const int32_t* cells, int64_t n, 
 
 }  // namespace
 
-Status ValidateInput(const EncoderOptions& options, const EncodeInput& input,
-                     core::Tensor* scratch, core::ConstTensorView* confidence) {
+Status ValidateInput(const EncoderOptions& options, const EncodeInput& input, core::Tensor* scratch,
+                     core::ConstTensorView* confidence) {
   const core::ConstTensorView& f = input.features;
   if (Empty(f) || f.channels() <= 0 || f.height() <= 0 || f.width() <= 0)
     return Status(StatusCode::kInvalidArgument,
@@ -128,15 +129,12 @@ Status Selector::Run(const EncoderOptions& options, const EncodeInput& input, Se
   FADELINK_RETURN_IF_ERROR(ValidateInput(options, input, &confidence_, &conf));
   const int h = input.features.height(), w = input.features.width();
   const int64_t cells = int64_t{h} * w;
-  // floor(ratio * H * W) of the decimal ratio the user meant: the float 0.01f is 0.0099999998,
-  // so the product is taken in double and nudged up by 1e-6 relative (a float's error is 6e-8).
-  const double want = static_cast<double>(options.ratio) * static_cast<double>(cells);
-  const int64_t cap =
-      std::clamp<int64_t>(static_cast<int64_t>(std::floor(want * (1.0 + 1e-6))), 0, cells);
+  const int64_t cap = CellsForRatio(options.ratio, cells);
   out->ranking.clear();
   out->ranking.reserve(static_cast<size_t>(cells));
   switch (options.policy) {
-    case Policy::kNone: break;
+    case Policy::kNone:
+      break;
     case Policy::kDense:
       out->ranking.resize(static_cast<size_t>(cells));
       std::iota(out->ranking.begin(), out->ranking.end(), 0);
@@ -166,8 +164,7 @@ Status Selector::Run(const EncoderOptions& options, const EncodeInput& input, Se
       eligible_.resize(static_cast<size_t>(cells));
       const float* rd = input.receiver_density.data();
       for (int64_t i = 0; i < cells; ++i) eligible_[i] = rd[i] < options.cosdh_demand_points;
-      RankByScore(smoothed_.data(), eligible_.data(), cells, options.threshold, cap,
-                  &out->ranking);
+      RankByScore(smoothed_.data(), eligible_.data(), cells, options.threshold, cap, &out->ranking);
       break;
     }
     case Policy::kFadeLead:
@@ -192,8 +189,7 @@ void Selector::MineBackground(const EncoderOptions& options, const EncodeInput& 
   const float* conf = confidence.data();
   const float* dens = input.density.data();
   for (int64_t i = 0; i < cells; ++i) score_[i] = (1.0f - conf[i]) * dens[i];
-  const int64_t k_a = std::clamp<int64_t>(
-      static_cast<int64_t>(std::floor(static_cast<double>(options.cbp.r) * cells)), 0, cells);
+  const int64_t k_a = CellsForRatio(options.cbp.r, cells);
   anchors_.clear();
   RankByScore(score_.data(), eligible_.data(), cells, std::nullopt, k_a, &anchors_);
   for (int32_t c : anchors_) eligible_[c] = 0;
@@ -215,11 +211,43 @@ void Selector::MineBackground(const EncoderOptions& options, const EncodeInput& 
   }
   keys_.clear();
   for (int64_t i = 0; i < n_pool; ++i) keys_.push_back(Key(similarity_[i], pool_[i]));
-  const int64_t k_tau = std::clamp<int64_t>(
-      static_cast<int64_t>(std::floor(static_cast<double>(options.cbp.tau) * cells)), 0, n_pool);
+  const int64_t k_tau = std::min(CellsForRatio(options.cbp.tau, cells), n_pool);
   const bool budget = options.cbp.budget_mode && options.byte_budget > 0;
   KeepBest(&keys_, budget ? n_pool : k_tau, &out->ranking);
   out->selected += budget ? n_pool : k_tau;
 }
 
 }  // namespace fadelink::codec::internal
+
+namespace fadelink::codec {
+
+// GCC / Clang's 128-bit integer; __extension__ keeps -Wpedantic quiet.
+__extension__ using U128 = unsigned __int128;
+
+int64_t CellsForRatio(float ratio, int64_t cells) {
+  if (!(ratio > 0.0f) || cells <= 0) return 0;
+  if (ratio >= 1.0f) return cells;
+  // Shortest round-trip decimal: digits m and exponent e with ratio = m.ddd * 10^e, e < 0 here.
+  char buf[32];
+  const auto end = std::to_chars(buf, buf + sizeof buf, ratio, std::chars_format::scientific).ptr;
+  U128 mantissa = 0;
+  int fraction_digits = -1;  // digits after the first one
+  const char* p = buf;
+  for (; p != end && *p != 'e'; ++p) {
+    if (*p == '.') continue;
+    mantissa = mantissa * 10 + static_cast<unsigned>(*p - '0');
+    ++fraction_digits;
+  }
+  int exponent = 0;
+  std::from_chars(p + 1, end, exponent);
+  // ratio = mantissa / 10^shift, shift = fraction_digits - exponent >= 1.
+  const int shift = fraction_digits - exponent;
+  // mantissa < 10^9 and cells < 2^63, so the product stays below 10^28 < 10^38.
+  if (shift > 38) return 0;
+  U128 denominator = 1;
+  for (int i = 0; i < shift; ++i) denominator *= 10;
+  const U128 k = mantissa * static_cast<U128>(cells) / denominator;
+  return static_cast<int64_t>(std::min<U128>(k, static_cast<U128>(cells)));
+}
+
+}  // namespace fadelink::codec

@@ -188,6 +188,40 @@ TEST_CASE("non-finite payload values, broken zstd, oversized claims", "[codec]")
   CHECK(Dense(Valid(), 100) == StatusCode::kResourceExhausted);
 }
 
+// A zstd body sealed under a header for all 80 cells of an 8 x 10 x 2 fp16 map (index coding
+// kAll): its 320 payload bytes are zeros, which one RLE frame holds in 13 bytes.
+std::vector<uint8_t> ZstdMessage(const std::vector<uint8_t>& body) {
+  MessageHeader h = BaseHeader(8, 10, 2, 80);
+  h.index_coding = IndexCoding::kAll;
+  h.zstd = true;
+  h.index_bytes = 0;
+  h.payload_bytes = 80 * 2 * 2;
+  h.body_bytes = static_cast<uint32_t>(body.size());
+  std::vector<uint8_t> m(kHeaderSize);
+  internal::WriteHeader(h, m.data());
+  m.insert(m.end(), body.begin(), body.end());
+  m.resize(m.size() + kChecksumSize);
+  Reseal(&m);
+  return m;
+}
+
+TEST_CASE("a zstd body is exactly one zstd frame: a second or a skippable frame is refused",
+          "[codec]") {
+  using testing::Concat;
+  using testing::SkippableZstdFrame;
+  using testing::ZstdFrame;
+  CHECK(Sparse(ZstdMessage(ZstdFrame(0, 320))) == StatusCode::kOk);
+  // Each decodes to the same 320 bytes, so before the check they were accepted.
+  const auto two = ZstdMessage(Concat(ZstdFrame(0, 100), ZstdFrame(0, 220)));
+  const auto empty_second = ZstdMessage(Concat(ZstdFrame(0, 320), ZstdFrame(0, 0)));
+  const auto skip_first = ZstdMessage(Concat(SkippableZstdFrame({1, 2, 3}), ZstdFrame(0, 320)));
+  const auto skip_last = ZstdMessage(Concat(ZstdFrame(0, 320), SkippableZstdFrame({})));
+  for (const auto& m : {two, empty_second, skip_first, skip_last}) {
+    CHECK(Sparse(m) == StatusCode::kUnsupported);
+    CHECK(Dense(m) == StatusCode::kUnsupported);
+  }
+}
+
 // Fuzzer finding: an fp32 message with k = 0 passed null to memcpy in a fresh decoder (UB).
 TEST_CASE("regression: fp32 messages without cells, fresh decoder and encoder", "[codec]") {
   MessageHeader h = BaseHeader(8, 10, 2, 0);

@@ -2,13 +2,12 @@
 // and spliced thousands of times, half of them re-sealed with a fresh checksum so the checks
 // behind it are reached. The decoder must return OK or a specific error, never crash (this runs
 // under ASan + UBSan in CI), and anything it accepts must be well formed.
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <map>
-
-#include <catch2/catch.hpp>
 
 #include "codec_internal.h"
 #include "fadelink/codec/codec.h"
@@ -40,7 +39,9 @@ void Mutate(testing::Lcg& rng, std::vector<uint8_t>* m) {
         if (n) (*m)[rng.Next() % n] ^= static_cast<uint8_t>(1u << (rng.Next() % 8));
         break;
       case 1:  // overwrite a byte, biased to the header
-        if (n) (*m)[rng.Next() % std::min<size_t>(n, rng.Next() % 2 ? kHeaderSize : n)] = rng.Next() & 0xff;
+        if (n)
+          (*m)[rng.Next() % std::min<size_t>(n, rng.Next() % 2 ? kHeaderSize : n)] =
+              rng.Next() & 0xff;
         break;
       case 2:  // truncate
         m->resize(n ? rng.Next() % n : 0);
@@ -107,7 +108,56 @@ TEST_CASE("decoder survives thousands of mutated golden messages", "[codec]") {
   }
   // Mutations must reach well past the checksum: structural errors dominate among re-sealed ones.
   CHECK(codes[StatusCode::kChecksumMismatch] < kMutations);
-  CHECK(codes[StatusCode::kCorrupt] + codes[StatusCode::kOutOfRange] + codes[StatusCode::kTruncated] > kMutations / 4);
+  CHECK(codes[StatusCode::kCorrupt] + codes[StatusCode::kOutOfRange] +
+            codes[StatusCode::kTruncated] >
+        kMutations / 4);
+}
+
+// The zstd golden with a second frame or a skippable frame around its one frame, re-sealed:
+// `variant` 0 keeps it canonical, 1 appends an empty frame, 2 prepends a skippable frame, 3
+// appends one. The body decodes to the same sections in every variant.
+std::vector<uint8_t> Reframe(testing::Lcg& rng, const std::vector<uint8_t>& golden, int variant) {
+  MessageHeader h = internal::ParseHeader(golden).value();
+  std::vector<uint8_t> body(golden.begin() + kHeaderSize,
+                            golden.begin() + kHeaderSize + h.body_bytes);
+  if (variant == 1) body = testing::Concat(body, testing::ZstdFrame(0, 0));
+  if (variant == 2)
+    body = testing::Concat(testing::SkippableZstdFrame({static_cast<uint8_t>(rng.Next())}), body);
+  if (variant == 3) body = testing::Concat(body, testing::SkippableZstdFrame({}));
+  h.body_bytes = static_cast<uint32_t>(body.size());
+  std::vector<uint8_t> out(kHeaderSize);
+  internal::WriteHeader(h, out.data());
+  out = testing::Concat(out, body);
+  out.resize(out.size() + kChecksumSize);
+  internal::Put<uint64_t>(out.data() + out.size() - kChecksumSize,
+                          internal::Checksum(out.data(), out.size() - kChecksumSize));
+  return out;
+}
+
+TEST_CASE("zstd bodies of more than one frame are refused, mutated or not", "[codec]") {
+  const auto corpus = Corpus();
+  DecoderOptions opt;
+  opt.max_output_bytes = 64 << 20;
+  Decoder dec(opt);
+  SparseMessage sparse;
+  testing::Lcg rng(19);
+  int zstd_goldens = 0;
+  for (const auto& golden : corpus) {
+    if (!internal::ParseHeader(golden).value().zstd) continue;
+    ++zstd_goldens;
+    for (int variant = 0; variant < 4; ++variant) {
+      const std::vector<uint8_t> m = Reframe(rng, golden, variant);
+      const StatusCode want = variant == 0 ? StatusCode::kOk : StatusCode::kUnsupported;
+      CHECK(dec.DecodeSparse(m, &sparse, Channels::kCoded).code() == want);
+      for (int i = 0; i < 500; ++i) {  // and mutated: OK or a specific error, never a crash
+        std::vector<uint8_t> mutated = m;
+        Mutate(rng, &mutated);
+        const Status s = dec.DecodeSparse(mutated, &sparse, Channels::kCoded);
+        if (!s.ok()) CHECK_FALSE(s.message().empty());
+      }
+    }
+  }
+  CHECK(zstd_goldens >= 1);
 }
 
 }  // namespace

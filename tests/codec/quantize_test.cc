@@ -1,7 +1,8 @@
-#include <cmath>
-#include <limits>
-
+#include <algorithm>
 #include <catch2/catch.hpp>
+#include <cmath>
+#include <cstring>
+#include <limits>
 
 #include "codec_internal.h"
 #include "fadelink/core/half.h"
@@ -46,6 +47,54 @@ TEST_CASE("quantisation error stays within each format's documented bound", "[co
     for (int64_t i = 0; i < k; ++i)
       CHECK(std::fabs(q[i * c + ch] - v[i * c + ch]) <= scale * 0.5f * 1.001f);
   }
+}
+
+// Checks every value of a one-channel int8 quantisation against the documented bound: the step
+// (q - zp) * scale, exact in double, is within scale / 2 of x; the f32 decoded value adds the
+// rounding of the f32 product, at most 2^-24 of its magnitude.
+void CheckInt8Bound(const std::vector<float>& v, double* worst) {
+  const int64_t k = static_cast<int64_t>(v.size());
+  std::vector<uint8_t> bytes(PayloadBytes(Quant::kInt8, k, 1));
+  REQUIRE(Quantize(Quant::kInt8, v.data(), k, 1, bytes.data()).ok());
+  std::vector<float> back(v.size());
+  REQUIRE(Dequantize(Quant::kInt8, bytes, k, 1, back.data()).ok());
+  float scale;
+  std::memcpy(&scale, bytes.data(), 4);
+  const int zp = static_cast<int8_t>(bytes[4]);
+  for (int64_t i = 0; i < k; ++i) {
+    const int q = static_cast<int8_t>(bytes[5 + i]);
+    const double err = std::fabs(double{v[i]} - double(q - zp) * scale);
+    *worst = std::max(*worst, err / scale);
+    REQUIRE(err <= 0.5 * scale);
+    REQUIRE(std::fabs(double{v[i]} - back[i]) <= 0.5 * scale + 0x1p-24 * std::fabs(back[i]));
+  }
+}
+
+TEST_CASE("int8 error is at most scale / 2 over many values, half steps included", "[codec]") {
+  double worst = 0;
+  // x * (1 / scale) in float put these 0.5000219 scale from their step: hi sets the scale.
+  CheckInt8Bound({0.0f, 0x1.f19a64p+0f, 0x1.ecb984p+0f}, &worst);
+  CheckInt8Bound({0.0f, 0x1.f787fp+0f, 0x1.eab22ap+0f}, &worst);
+  testing::Lcg rng(19);
+  for (int trial = 0; trial < 3000; ++trial) {
+    // Magnitudes 2^-20 .. 2^20, ranges one-sided or straddling 0.
+    const float a = std::ldexp(1.0f, trial % 41 - 20);
+    const float shift = trial % 2 ? 0.0f : 0.3f * a;
+    std::vector<float> v;
+    for (int i = 0; i < 32; ++i) v.push_back((2.0f * rng.Uniform() - 1.0f) * a + shift);
+    float lo = 0, hi = 0;
+    for (float x : v) lo = std::min(lo, x), hi = std::max(hi, x);
+    const float scale = (hi - lo) / 255.0f;
+    // Half steps and their float neighbours, where the rounding decides.
+    for (int i = 0; i < 32; ++i) {
+      const float h =
+          std::min(hi, (std::floor(lo / scale) + 1.5f + static_cast<float>(i * 8)) * scale);
+      v.insert(v.end(), {h, std::nextafter(h, hi), std::nextafter(h, lo)});
+    }
+    CheckInt8Bound(v, &worst);
+  }
+  CHECK(worst <= 0.5);
+  CHECK(worst > 0.49);  // the half steps were reached
 }
 
 TEST_CASE("int8 handles constant and all-zero channels; 0 is exact", "[codec]") {

@@ -1,9 +1,8 @@
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <numeric>
 #include <optional>
-
-#include <catch2/catch.hpp>
 
 #include "fadelink/codec/advanced.h"
 #include "fadelink/core/ops.h"
@@ -25,7 +24,8 @@ std::vector<int32_t> Reference(const std::vector<float>& score, int64_t cap,
     if (threshold && !(score[i] > *threshold)) continue;
     idx.push_back(i);
   }
-  std::stable_sort(idx.begin(), idx.end(), [&](int32_t a, int32_t b) { return score[a] > score[b]; });
+  std::stable_sort(idx.begin(), idx.end(),
+                   [&](int32_t a, int32_t b) { return score[a] > score[b]; });
   if (static_cast<int64_t>(idx.size()) > cap) idx.resize(cap);
   return idx;
 }
@@ -45,7 +45,8 @@ Selection Run(const EncoderOptions& options, const EncodeInput& input) {
 TEST_CASE("topk keeps floor(ratio * H * W) cells, ties broken by cell index", "[codec]") {
   Maps m = MakeMaps(4, 6, 10);
   // Many ties: confidence quantised to 4 levels.
-  for (int64_t i = 0; i < 60; ++i) m.confidence.data()[i] = std::floor(m.confidence.data()[i] * 4) / 4;
+  for (int64_t i = 0; i < 60; ++i)
+    m.confidence.data()[i] = std::floor(m.confidence.data()[i] * 4) / 4;
   EncoderOptions o;
   o.policy = Policy::kTopK;
   o.ratio = 0.25f;  // 15 cells
@@ -71,6 +72,33 @@ TEST_CASE("the cell count of a ratio is the decimal ratio's floor (float ratios 
   CHECK(Run(o, small.input()).selected == 29);
   o.ratio = 1.0f;
   CHECK(Run(o, small.input()).selected == 100);
+}
+
+TEST_CASE("CellsForRatio is the exact floor of the typed four-digit ratio on the OPV2V grid",
+          "[codec]") {
+  // 176 x 48 = 8448 cells. The old floor(double(r) * HW * (1 + 1e-6)) sent one cell too many at
+  // 32 of these ratios, e.g. 0.2558 -> 2161 and 0.5799 -> 4899.
+  constexpr int64_t kCells = 176 * 48;
+  for (int n = 0; n <= 10000; ++n)
+    REQUIRE(CellsForRatio(static_cast<float>(n / 10000.0), kCells) == n * kCells / 10000);
+  CHECK(CellsForRatio(0.2558f, kCells) == 2160);
+  CHECK(CellsForRatio(0.3183f, kCells) == 2688);
+  CHECK(CellsForRatio(0.4491f, kCells) == 3793);
+  CHECK(CellsForRatio(0.5799f, kCells) == 4898);
+  CHECK(CellsForRatio(0.01f, 6300) == 63);  // the float is 0.0099999998
+  CHECK(CellsForRatio(1e-30f, kCells) == 0);
+  CHECK(CellsForRatio(-0.5f, kCells) == 0);
+  CHECK(CellsForRatio(std::nanf(""), kCells) == 0);
+  CHECK(CellsForRatio(2.0f, kCells) == kCells);
+  CHECK(CellsForRatio(0.5f, int64_t{1} << 62) == int64_t{1} << 61);
+  // Selection sends exactly that many.
+  EncoderOptions o;
+  o.policy = Policy::kTopK;
+  Maps opv2v = MakeMaps(2, 48, 176);
+  o.ratio = 0.2558f;
+  CHECK(Run(o, opv2v.input()).selected == 2160);
+  o.ratio = 0.5799f;
+  CHECK(Run(o, opv2v.input()).selected == 4898);
 }
 
 TEST_CASE("threshold selects score > t capped by ratio; default t = 0.5", "[codec]") {
@@ -145,8 +173,8 @@ TEST_CASE("cbp: foreground then background mined by max cosine to the anchors", 
   Maps m = MakeMaps(c, h, w, 21);
   EncoderOptions o;
   o.policy = Policy::kCbp;
-  o.ratio = 0.05f;  // 6 foreground cells
-  o.cbp.r = 0.1f;   // 12 anchors
+  o.ratio = 0.05f;    // 6 foreground cells
+  o.cbp.r = 0.1f;     // 12 anchors
   o.cbp.tau = 0.08f;  // 9 mined
   const Selection sel = Run(o, m.input());
 

@@ -130,4 +130,27 @@ inline void MutateOnce(Lcg& rng, size_t header_bytes, std::vector<uint8_t>* m) {
   }
 }
 
+// A zstd frame of n copies of `byte` in one RLE block (an empty raw block when n = 0), and a
+// skippable frame (RFC 8878: single segment, 4-byte content size, no checksum). The bodies a
+// canonical decoder must refuse are made of these.
+inline std::vector<uint8_t> ZstdFrame(uint8_t byte, uint32_t n) {  // n < 128 KiB: one block
+  std::vector<uint8_t> f = {0x28, 0xb5, 0x2f, 0xfd, 0xa0};
+  for (int i = 0; i < 4; ++i) f.push_back(static_cast<uint8_t>(n >> (8 * i)));
+  const uint32_t block = 1u | (n ? 2u : 0u) | (n << 3);  // last block, RLE (raw when empty)
+  for (int i = 0; i < 3; ++i) f.push_back(static_cast<uint8_t>(block >> (8 * i)));
+  if (n) f.push_back(byte);
+  return f;
+}
+inline std::vector<uint8_t> SkippableZstdFrame(const std::vector<uint8_t>& content) {
+  const uint32_t n = static_cast<uint32_t>(content.size());
+  std::vector<uint8_t> f = {0x50, 0x2a, 0x4d, 0x18};
+  for (int i = 0; i < 4; ++i) f.push_back(static_cast<uint8_t>(n >> (8 * i)));
+  f.insert(f.end(), content.begin(), content.end());
+  return f;
+}
+inline std::vector<uint8_t> Concat(std::vector<uint8_t> a, const std::vector<uint8_t>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
 }  // namespace fadelink::codec::testing

@@ -48,6 +48,13 @@ struct CbpOptions {
   bool budget_mode = false;
 };
 
+// The cell count of a ratio: floor(d * cells) in exact integer arithmetic, where d is the
+// shortest decimal that reads back as `ratio` (std::to_chars), i.e. the decimal the user typed
+// when it has at most 7 significant digits: 0.2558f gives floor(0.2558 * 8448) = 2160 although
+// the float is 0.25580000877; 0.01f (0.0099999998) gives 63 of 6300. Clamped to [0, cells]; NaN
+// gives 0. Selection, CBP and every tool that turns a ratio into k use this one function.
+int64_t CellsForRatio(float ratio, int64_t cells);
+
 struct EncoderOptions {
   Policy policy = Policy::kFadeLead;
   // Cap on the cells sent: k <= floor(ratio * H * W). Top-k policies send exactly that many.
@@ -183,7 +190,8 @@ class Decoder {
   // malformed, unsorted or duplicated cells, popcount != k, non-canonical varint, non-finite
   // values or int8 scales), kOutOfRange (a cell >= H*W), kFailedPrecondition (C' < C, kExpanded
   // asked and no compressor given), kShapeMismatch (decompressor does not map C' -> C),
-  // kResourceExhausted (output larger than max_output_bytes). On error *out is unspecified.
+  // kResourceExhausted (output larger than max_output_bytes), kUnsupported (a zstd body that is
+  // not exactly one zstd frame: two frames, a skippable frame). On error *out is unspecified.
   // C' == C is always decoded as identity (no decompressor needed).
   Status DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, Channels channels);
   Status DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out, Channels channels);
