@@ -234,7 +234,7 @@ TEST_CASE("AP evaluator range filter drops boxes by their BEV corners, not centr
 
 TEST_CASE("AP evaluator matches the Python OpenCOOD reference in both sort modes and ranges",
           "[model]") {
-  // tests/testdata/model/make_ap_opencood.py wrote the file with training/fadelead/boxes.py.
+  // tests/python/make_ap_opencood.py wrote the file with training/fadelead/boxes.py.
   auto file = core::testing::OpenGolden("ap_opencood.safetensors");
   const int frames = std::stoi(file->metadata().at("frames"));
   for (ApSort sort : {ApSort::kGlobal, ApSort::kFrame}) {

@@ -1,5 +1,5 @@
-"""tests/python/make_golden_model.py and make_golden_ops.py build on training/fadelead and must
-still write the golden files byte for byte."""
+"""tests/python/make_golden_model.py, make_ap_opencood.py and make_golden_ops.py build on
+training/fadelead and must still write the golden files byte for byte."""
 
 import filecmp
 import os
@@ -12,10 +12,12 @@ from training.tests.common import REPO, TempDir
 
 class GoldenTest(unittest.TestCase):
     def test_goldens_regenerate_byte_identical(self):
-        for script, folder in (("make_golden_model.py", "model"), ("make_golden_ops.py", "ops")):
+        for scripts, folder in ((("make_golden_model.py", "make_ap_opencood.py"), "model"),
+                                (("make_golden_ops.py",), "ops")):
             with TempDir() as d:
-                subprocess.run([sys.executable, script, "--out", d], check=True,
-                               cwd=os.path.join(REPO, "tests", "python"), capture_output=True)
+                for script in scripts:
+                    subprocess.run([sys.executable, script, "--out", d], check=True,
+                                   cwd=os.path.join(REPO, "tests", "python"), capture_output=True)
                 ref = os.path.join(REPO, "tests", "testdata", folder)
                 names = sorted(n for n in os.listdir(ref) if n.endswith(".safetensors"))
                 self.assertEqual(sorted(os.listdir(d)), names)

@@ -5,15 +5,17 @@ with and without the global score sort, with and without OPV2V's range filter (x
 y +-40 m). tests/model/evaluation_test.cc matches ApEvaluator against it.
 
 Run from anywhere with Debian's python3 (numpy only): deterministic by its seed.
+    /usr/bin/python3 tests/python/make_ap_opencood.py [--out tests/testdata/model]
 """
 
+import argparse
 import os
 import sys
 
 import numpy as np
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(_HERE, "..", "..", "..", "training"))
+sys.path.insert(0, os.path.join(_HERE, "..", "..", "training"))
 
 from fadelead.boxes import evaluate_ap  # noqa: E402
 from fadelead.safetensors_io import write_safetensors  # noqa: E402
@@ -60,6 +62,9 @@ def make_frames(rng, count):
 
 
 def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=os.path.join(_HERE, "..", "testdata", "model"))
+    out = parser.parse_args().out
     rng = np.random.default_rng(14)
     frames = make_frames(rng, 6)
     t, meta = {}, {"module": "ApEvaluator", "frames": str(len(frames)),
@@ -78,7 +83,7 @@ def main():
     for thr in ("30", "50", "70"):  # the fixture must separate the modes
         assert meta[f"ap_global_{thr}"] != meta[f"ap_frame_{thr}"], thr
         assert meta[f"ap_global_{thr}"] != meta[f"ap_global_range_{thr}"], thr
-    write_safetensors(os.path.join(_HERE, "ap_opencood.safetensors"), t, meta)
+    write_safetensors(os.path.join(out, "ap_opencood.safetensors"), t, meta)
     for key in sorted(k for k in meta if k.startswith("ap_")):
         print(key, meta[key])
 
