@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs every Debian bookworm package FadeLink needs to build, test and benchmark.
 # Idempotent and non-interactive: runs `apt-get update` once, then installs only what is missing.
-# Usage: scripts/setup.sh [--with-torch]   (--with-torch adds python3-torch for golden files and the PyTorch peer)
+# Usage: scripts/setup.sh [--with-torch]   (--with-torch adds python3-torch for training, golden
+# files and the PyTorch peer, and OpenBLAS: Debian's torch calls libblas.so.3, and the reference
+# BLAS it otherwise gets makes a training step several times slower)
 set -euo pipefail
 
 packages=(
@@ -13,7 +15,7 @@ packages=(
   tshark  # tests/transport/capture_check.sh: the on-air byte count against a packet capture
   python3-matplotlib  # bench all: plots of the report (bench/python/plot_report.py)
 )
-if [[ "${1:-}" == "--with-torch" ]]; then packages+=(python3-torch python3-numpy); fi
+if [[ "${1:-}" == "--with-torch" ]]; then packages+=(python3-torch python3-numpy libopenblas0-pthread); fi
 
 missing=()
 for p in "${packages[@]}"; do

@@ -223,17 +223,21 @@ class TrainExport(torch.utils.data.Dataset):
       bev [A, 64, H, W] float32, density [A, H, W] float32, center [A, H, W] uint8,
       world_from_sensor [A, 4, 4] float64, pairwise [A, A, 4, 4] float32 (T[i, j]: i -> j),
       boxes [n, 7] float32 ego targets (x, y, z, l, w, h, yaw), box_ids [n] int64,
-      scene, frame, kinds.
+      scene, frame, ego, kinds.
+    every_ego: False: agent 0 is the ego of every sample; True: each (scene, frame) gives one
+    sample per agent as the ego, the agents reordered [ego, the others in order] (boxes, maps,
+    poses and pairwise alike), as every agent process detects for itself.
     flip: None, or a numpy Generator: each sample is mirrored in y and/or x with probability
     1/2 each (consistently across agents); needs a grid symmetric about the sensor."""
 
-    def __init__(self, root, split, max_agents=None, flip=None, verify=False):
+    def __init__(self, root, split, max_agents=None, flip=None, verify=False, every_ego=False):
         self.manifest, self.grid, scenes = load_manifest(root, verify)
         if split not in SPLITS:
             raise ValueError(f"split {split!r} is not one of {SPLITS}")
         self.scenes = [s for s in scenes if s.split == split]
-        self.index = [(i, f) for i, s in enumerate(self.scenes) for f in range(s.frames)]
         self.max_agents = max_agents
+        self.index = [(i, f, e) for i, s in enumerate(self.scenes) for f in range(s.frames)
+                      for e in range(self._kept(s) if every_ego else 1)]
         self.set_flip(flip)
 
     def set_flip(self, rng):
@@ -245,21 +249,26 @@ class TrainExport(torch.utils.data.Dataset):
     def __len__(self):
         return len(self.index)
 
+    def _kept(self, scene):
+        return scene.agents if self.max_agents is None else min(scene.agents, self.max_agents)
+
     def __getitem__(self, i):
-        si, f = self.index[i]
+        si, f, ego = self.index[i]
         s = self.scenes[si]
-        a = s.agents if self.max_agents is None else min(s.agents, self.max_agents)
+        order = [ego] + [j for j in range(self._kept(s)) if j != ego]
         arr = s.arrays
-        rows = np.asarray(s.targets.get((f, 0), np.zeros((0, 12), np.float32)), dtype=np.float32)
+        rows = np.asarray(s.targets.get((f, ego), np.zeros((0, 12), np.float32)),
+                          dtype=np.float32)
         sample = {
-            "bev": np.asarray(arr["bev.npy"][f, :a], dtype=np.float32),
-            "density": np.asarray(arr["density.npy"][f, :a], dtype=np.float32),
-            "center": np.array(arr["center.npy"][f, :a]),
-            "world_from_sensor": np.array(arr["world_from_sensor.npy"][f, :a]),
-            "pairwise": np.array(arr["pairwise.npy"][f, :a, :a]),
+            "bev": np.asarray(arr["bev.npy"][f, order], dtype=np.float32),
+            "density": np.asarray(arr["density.npy"][f, order], dtype=np.float32),
+            "center": np.array(arr["center.npy"][f, order]),
+            "world_from_sensor": np.array(arr["world_from_sensor.npy"][f, order]),
+            "pairwise": np.array(arr["pairwise.npy"][f][np.ix_(order, order)]),
             "boxes": rows[:, B_BOX].reshape(-1, 7).copy(),
             "box_ids": rows[:, B_ID].astype(np.int64),
-            "scene": s.dir, "frame": f, "kinds": [x["kind"] for x in s.agent_info[:a]],
+            "scene": s.dir, "frame": f, "ego": ego,
+            "kinds": [s.agent_info[j]["kind"] for j in order],
         }
         if self.flip is not None:
             for axis in ("y", "x"):

@@ -23,12 +23,27 @@ RATIOS = (0.01, 0.05, 0.10)
 IOUS = (0.3, 0.5, 0.7)
 
 
-def detect(model, sample, anchors, ratio):
+def detect(model, sample, anchors, ratios):
+    """[(boxes, scores, model output)] of one sample at each ratio; the agents' maps are
+    encoded once."""
     with torch.no_grad():
-        out = model(torch.from_numpy(sample["bev"]), torch.from_numpy(sample["density"]),
-                    torch.from_numpy(sample["pairwise"]), ratio=ratio)
-        boxes, scores, keep = postprocess(out["cls"], out["reg"], out["dir"], anchors)
-    return boxes[keep], scores[keep], out
+        bev = torch.from_numpy(sample["bev"])
+        feats = model.encode(bev if model.v["selection"] else bev[:1])
+        result = []
+        for r in ratios:
+            out = model(bev, torch.from_numpy(sample["density"]),
+                        torch.from_numpy(sample["pairwise"]), ratio=r, feats=feats)
+            boxes, scores, keep = postprocess(out["cls"], out["reg"], out["dir"], anchors)
+            result.append((boxes[keep], scores[keep], out))
+    return result
+
+
+def spread(count, at_most=None):
+    """Indices of at most `at_most` samples evenly spaced over `count` (all when None), so a
+    short validation sees every scene of the split."""
+    if at_most is None or at_most >= count:
+        return list(range(count))
+    return sorted({int(round(x)) for x in np.linspace(0, count - 1, at_most)})
 
 
 def evaluate(model, dataset, ratios=RATIOS, max_samples=None):
@@ -38,18 +53,17 @@ def evaluate(model, dataset, ratios=RATIOS, max_samples=None):
     anchors = make_anchors(g.anchor_grid(), g.H, g.W, tuple(model.cfg["anchors"]["yaws"]),
                            model.cfg["anchors"]["l"], model.cfg["anchors"]["w"],
                            model.cfg["anchors"]["h"], model.cfg["anchors"]["z"])
-    n = len(dataset) if max_samples is None else min(len(dataset), max_samples)
+    frames, sent = [[] for _ in ratios], [[] for _ in ratios]
+    for i in spread(len(dataset), max_samples):
+        s = dataset[i]
+        for k, (boxes, scores, out) in enumerate(detect(model, s, anchors, ratios)):
+            frames[k].append((boxes, scores, s["boxes"]))
+            sent[k].extend(out["sent_cells"])
     result = {}
-    for r in ratios:
-        frames, sent = [], []
-        for i in range(n):
-            s = dataset[i]
-            boxes, scores, out = detect(model, s, anchors, r)
-            frames.append((boxes, scores, s["boxes"]))
-            sent.extend(out["sent_cells"])
-        ap = evaluate_ap(frames, IOUS)
+    for k, r in enumerate(ratios):
+        ap = evaluate_ap(frames[k], IOUS)
         result[f"{r:g}"] = {"ap": {f"{k:g}": v for k, v in ap.items()},
-                            "cells_sent": float(np.mean(sent)) if sent else 0.0}
+                            "cells_sent": float(np.mean(sent[k])) if sent[k] else 0.0}
     return result
 
 
@@ -76,12 +90,15 @@ def main(argv=None):
     p.add_argument("--split", default="test")
     p.add_argument("--ratios", type=float, nargs="+", default=list(RATIOS))
     p.add_argument("--max-samples", type=int)
+    p.add_argument("--first-ego", action="store_true",
+                   help="agent 0 is the only ego (default: every agent in turn, as in the agents)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", help="write the result as JSON here")
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     model = load_model(a.model)
-    ds = TrainExport(a.export, a.split, max_agents=model.cfg["max_agents"])
+    ds = TrainExport(a.export, a.split, max_agents=model.cfg["max_agents"],
+                     every_ego=not a.first_ego)
     start = time.time()
     result = {"split": a.split, "samples": len(ds) if a.max_samples is None
               else min(len(ds), a.max_samples), "variant": model.cfg["variant"],

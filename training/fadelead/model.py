@@ -127,16 +127,6 @@ class BaseBEVBackbone(nn.Module):
         return torch.cat(ups, 1)
 
 
-def use_onednn_for_1x1(module):
-    """Sets dilation 2 on every 1x1 Conv2d: a 1x1 kernel has one tap, so the output is the same
-    (up to fp32 rounding), but torch 1.13 then runs it with oneDNN on one thread instead of
-    im2col + the BLAS gemm (Debian's torch links the netlib reference BLAS: 10-20x slower).
-    Parameters and state_dict are unchanged."""
-    for m in module.modules():
-        if isinstance(m, nn.Conv2d) and m.kernel_size == (1, 1):
-            m.dilation = (2, 2)
-
-
 def fp16_round(x):
     """Forward: x rounded to fp16 (what goes on the wire); backward: identity."""
     return x + (x.half().float() - x).detach()
@@ -223,9 +213,6 @@ class FadeLeadModel(nn.Module):
         self.faf = Faf(c) if self.v["fusion"] == "faf" else None
         self.compressor = (NaiveCompressor(c, cfg["compressed"], BN_EPS, cfg["bn_momentum"])
                            if cfg["compressor"] and self.v["fusion"] else None)
-        use_onednn_for_1x1(self)
-        if self.fca is not None:
-            self.fca.value_as_conv = True
 
     # -- pieces
     def encode(self, bev):
@@ -255,12 +242,16 @@ class FadeLeadModel(nn.Module):
         return ratio, threshold
 
     # -- forward
-    def forward(self, bev, density, pairwise, ratio=None, threshold=None, cbp_r=0.0):
-        """bev A x 64 x H x W, density A x H x W, pairwise A x A x 4 x 4 (T[i, j]: i -> j).
+    def forward(self, bev, density, pairwise, ratio=None, threshold=None, cbp_r=0.0, feats=None):
+        """bev A x 64 x H x W, density A x H x W, pairwise A x A x 4 x 4 (T[i, j]: i -> j);
+        feats: encode(bev) when the caller has it (evaluation at several ratios).
         Returns dict: cls, reg, dir (1 x . x H x W), conf_logits (A x 1 x H x W or None),
         masks (N x 1 x H x W in the ego frame), sent_cells (per neighbour, in its frame)."""
         ratio, threshold = self._selection(ratio, threshold)
-        feats = self.encode(bev)
+        if self.v["selection"] is None:
+            bev = bev[:1]  # single agent: the neighbours' maps are never used
+        if feats is None:
+            feats = self.encode(bev)
         a, c, h, w = feats.shape
         out = {"conf_logits": None, "masks": torch.zeros(0, 1, h, w), "sent_cells": []}
         if self.confidence is not None:

@@ -95,21 +95,13 @@ class Fca(nn.Module):
         self.sampling_offsets = nn.Linear(channels, heads * points * 2)
         self.attention_weights = nn.Linear(channels, heads * points)
         self.output_proj = nn.Linear(channels, channels)
-        # value_proj over the whole map as a 1x1 convolution (the same map up to fp32 rounding;
-        # with dilation 2, which a 1x1 kernel ignores, torch 1.13 takes its oneDNN path on one
-        # thread instead of the BLAS gemm). The golden files keep the nn.Linear path.
-        self.value_as_conv = False
 
     def forward(self, feats, cells):  # feats 1 x C x H x W, cells (n,) long (flat y * W + x)
         _, c, h, w = feats.shape
         n = cells.shape[0]
         flat = feats[0].reshape(c, h * w).t()                       # HW x C
         query = flat[cells]                                         # n x C
-        if self.value_as_conv:
-            value = F.conv2d(feats, self.value_proj.weight[:, :, None, None], self.value_proj.bias,
-                             dilation=2).reshape(self.heads, c // self.heads, h, w)
-        else:
-            value = self.value_proj(flat).t().reshape(self.heads, c // self.heads, h, w)
+        value = self.value_proj(flat).t().reshape(self.heads, c // self.heads, h, w)
         off = self.sampling_offsets(query).view(n, self.heads, self.points, 2)
         attn = self.attention_weights(query).view(n, self.heads, self.points).softmax(-1)
         ys = torch.div(cells, w, rounding_mode="floor")

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from .dataset import TrainExport
-from .evaluate import evaluate
+from .evaluate import evaluate, spread
 from .losses import LOSS_DEFAULTS, center_loss, detection_loss
 from .model import VARIANTS, FadeLeadModel, cbp_ratio, make_config, parameter_count
 from .reference import make_anchors
@@ -27,6 +27,7 @@ TRAIN_DEFAULTS = {
     "ctr_target": "footprint",  # L_ctr target: "footprint" (bits 0|1) or "centre" (bit 0)
     "val_ratio": 0.05,          # neighbours' ratio for the per-epoch validation AP
     "val_max_samples": 20,      # validation frames per epoch (None: the whole split)
+    "every_ego": True,          # one sample per agent as the ego (dataset.TrainExport)
     "losses": dict(LOSS_DEFAULTS),
 }
 
@@ -150,11 +151,11 @@ def validate(model, dataset, anchors, train_cfg):
     model.eval()
     if not len(dataset):
         return float("nan"), {}
-    n = len(dataset) if train_cfg["val_max_samples"] is None else min(
-        len(dataset), train_cfg["val_max_samples"])
+    n = train_cfg["val_max_samples"]
     with torch.no_grad():
         loss = float(np.mean([float(sum(sample_loss(model, dataset[i], anchors, train_cfg,
-                                                    0.0).values())) for i in range(n)]))
+                                                    0.0).values()))
+                              for i in spread(len(dataset), n)]))
     ratio = train_cfg["val_ratio"]
     return loss, evaluate(model, dataset, (ratio,), n)[f"{ratio:g}"]["ap"]
 
@@ -189,8 +190,8 @@ def run(a):
     model_over, train_cfg = split_overrides(load_overrides(a.config))
     model_over["variant"] = a.variant
     cfg = make_config(model_over)
-    train_ds = TrainExport(a.export, "train", max_agents=cfg["max_agents"])
-    val_ds = TrainExport(a.export, "val", max_agents=cfg["max_agents"])
+    train_ds, val_ds = (TrainExport(a.export, split, max_agents=cfg["max_agents"],
+                                    every_ego=train_cfg["every_ego"]) for split in ("train", "val"))
     if len(train_ds) == 0:
         raise ValueError(f"{a.export}: the train split is empty")
     model = FadeLeadModel(cfg, train_ds.grid.cell)

@@ -40,6 +40,23 @@ class DatasetTest(unittest.TestCase):
                     self.assertTrue(s["center"][0, row, col] & ds.CENTER_BIT)
             self.assertEqual(len(ds.TrainExport(d, "train", max_agents=2)[0]["kinds"]), 2)
 
+    def test_every_ego_reorders_the_agents(self):
+        with TempDir() as d:
+            export(d, frames=2, agents=3)
+            first = ds.TrainExport(d, "train")
+            every = ds.TrainExport(d, "train", every_ego=True)
+            self.assertEqual(len(every), 3 * len(first))
+            s0, s2 = every[3], every[5]  # frame 1 as seen by agent 0 and by agent 2 (the RSU)
+            self.assertEqual((s0["ego"], s2["ego"], s2["kinds"]), (0, 2, ["rsu", "cav", "cav"]))
+            for k in ("bev", "density", "center", "world_from_sensor"):
+                np.testing.assert_array_equal(s2[k], s0[k][[2, 0, 1]], err_msg=k)
+            np.testing.assert_array_equal(s2["pairwise"][1, 0], s0["pairwise"][0, 2])
+            np.testing.assert_array_equal(s2["pairwise"][0, 2], s0["pairwise"][2, 1])
+            scene = first.scenes[0]
+            ego2 = np.asarray(scene.targets.get((1, 2), np.zeros((0, 12))), np.float32)
+            np.testing.assert_array_equal(s2["boxes"], ego2[:, ds.B_BOX].reshape(-1, 7))
+            np.testing.assert_array_equal(s0["boxes"], first[1]["boxes"])
+
     def test_flip_is_consistent_and_an_involution(self):
         with TempDir() as d:
             export(d, frames=1, agents=3, cars=8, seed=3)

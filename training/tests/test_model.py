@@ -6,7 +6,7 @@ import torch
 
 from training.fadelead import model as M
 from training.fadelead.dataset import make_synthetic_export, TrainExport
-from training.fadelead.reference import Fca, warp_affine
+from training.fadelead.reference import warp_affine
 from training.tests.common import TINY_GRID, TINY_MODEL, TempDir
 
 
@@ -108,21 +108,6 @@ class ModelTest(unittest.TestCase):
         w2c = tiny("where2comm").export_tensors()
         np.testing.assert_array_equal(w2c["confidence.conv.weight"], w2c["head.cls_head.weight"])
         self.assertNotIn("faf.conv.weight", w2c)
-
-    def test_training_fca_matches_the_reference(self):
-        torch.manual_seed(1)
-        ref = Fca(16, 4, 2)
-        fast = Fca(16, 4, 2)
-        fast.load_state_dict(ref.state_dict())
-        fast.value_as_conv = True
-        M.use_onednn_for_1x1(fast)
-        x = torch.randn(1, 16, 6, 9)
-        cells = torch.tensor([0, 7, 20, 53])
-        torch.testing.assert_close(fast(x, cells), ref(x, cells), atol=1e-5, rtol=1e-5)
-        conv = torch.nn.Conv2d(8, 4, 1)
-        y = conv(x[:, :8])
-        M.use_onednn_for_1x1(conv)
-        torch.testing.assert_close(conv(x[:, :8]), y, atol=1e-5, rtol=1e-5)
 
     def test_selection_and_mine_background(self):
         torch.manual_seed(2)

@@ -22,7 +22,8 @@ class TrainSmokeTest(unittest.TestCase):
             # One training frame, so 4 steps are 4 passes over the same sample.
             make_synthetic_export(data, scenes=(("train", 1), ("val", 2), ("test", 3)),
                                   grid=TINY_GRID, frames=1, agents=3, cars=6, seed=5)
-            config = dict(TINY_MODEL, train={"flip": False, "val_max_samples": 1})
+            config = dict(TINY_MODEL, train={"flip": False, "val_max_samples": 1,
+                                             "every_ego": False})
             args = train.parser().parse_args(
                 ["--export", data, "--variant", "fadelead", "--epochs", "4", "--out", out,
                  "--log-every", "1", "--config", json.dumps(config)])
@@ -96,7 +97,7 @@ class OverfitTest(unittest.TestCase):
                 sum(train.sample_loss(model, s, anchors, tc, 0.0).values()).backward()
                 opt.step()
             model.eval()
-            boxes, scores, _ = evaluate.detect(model, s, torch.from_numpy(anchors), 0.05)
+            (boxes, scores, _), = evaluate.detect(model, s, torch.from_numpy(anchors), (0.05,))
             ap = evaluate_ap([(boxes, scores, s["boxes"])])
             self.assertEqual(ap, {0.3: 1.0, 0.5: 1.0, 0.7: 1.0})
 
