@@ -57,6 +57,7 @@ else
   epochs=10 single_steps=600 coop_steps=120 config=training/configs/fadelink.json
 fi
 data=$work/export
+((smoke)) && rm -rf "$data" "$work/runs"  # a smoke run always starts from nothing
 if [[ ! -f "$data/manifest.json" ]]; then
   rm -rf "$data"
   "$fadelink" dataset export --out "$data" --connected 2 "${export_args[@]}"
@@ -83,9 +84,18 @@ for v in $variants; do
   /usr/bin/python3 training/evaluate.py --export "$data" --model "$out/model.safetensors" \
     --split test --threads "$threads" --out "$out/test_ap.json.partial" >/dev/null
   mv "$out/test_ap.json.partial" "$out/test_ap.json"
+  if ((smoke)); then  # the same validation samples every epoch: their loss must fall
+    /usr/bin/python3 - "$out/log.jsonl" <<'PY'
+import json, sys
+losses = [r["val_loss"] for r in map(json.loads, open(sys.argv[1])) if r["type"] == "epoch"]
+if not losses[-1] < losses[0]:
+    sys.exit(f"train.sh: {sys.argv[1]}: validation loss did not fall: {losses}")
+print(f"validation loss {losses[0]:.4f} -> {losses[-1]:.4f}")
+PY
+  fi
 done
 
 if ((install)); then
-  /usr/bin/python3 training/model_cards.py --runs "$work/runs" --models "$repo/models"
+  /usr/bin/python3 training/model_cards.py --runs "$work/runs" --models "$repo/models" --export "$data"
 fi
 echo "train.sh: runs in $work/runs"

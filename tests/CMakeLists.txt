@@ -169,5 +169,13 @@ if(fadelink_python_torch EQUAL 0)
     COMMAND /usr/bin/python3 -m unittest discover -s training/tests -t .
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(training:python PROPERTIES LABELS training TIMEOUT 180
-    ENVIRONMENT "OMP_NUM_THREADS=1;PYTHONDONTWRITEBYTECODE=1")
+    ENVIRONMENT "OMP_NUM_THREADS=1;OPENBLAS_NUM_THREADS=1;PYTHONDONTWRITEBYTECODE=1")
+  # scripts/train.sh --smoke: a tiny export by this build's fadelink, every variant a few steps
+  # (the loss falls, each run's test AP is evaluated), the model cards written.
+  add_test(NAME training:smoke
+    COMMAND ${CMAKE_COMMAND} -E env PYTHONDONTWRITEBYTECODE=1
+      bash ${PROJECT_SOURCE_DIR}/scripts/train.sh --smoke --threads 1
+        --work ${CMAKE_CURRENT_BINARY_DIR}/training_smoke --fadelink $<TARGET_FILE:fadelink>)
+  set_tests_properties(training:smoke PROPERTIES LABELS training TIMEOUT 600
+    FIXTURES_SETUP training_smoke_run)
 endif()

@@ -162,7 +162,7 @@ def validate(model, dataset, anchors, train_cfg):
 
 def restore(a, model, opt, sched, cfg, train_cfg):
     """--resume: the state after the checkpoint's epoch; else a fresh log (and --init).
-    Returns (first epoch, step, history, steps)."""
+    Returns (first epoch, step, history, steps, wall seconds of the earlier sessions)."""
     ckpt_path = os.path.join(a.out, "checkpoint.pt")
     if a.resume and os.path.exists(ckpt_path):
         ck = torch.load(ckpt_path)
@@ -172,13 +172,14 @@ def restore(a, model, opt, sched, cfg, train_cfg):
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
         print(f"resumed from {ckpt_path} after epoch {ck['epoch'] + 1}", flush=True)
-        return ck["epoch"] + 1, ck["step"], ck["history"], ck["steps"]
+        return (ck["epoch"] + 1, ck["step"], ck["history"], ck["steps"],
+                ck.get("wall_seconds", 0.0))
     log_path = os.path.join(a.out, "log.jsonl")
     if os.path.exists(log_path):
         os.remove(log_path)
     if a.init:
         print(init_from(model, a.init), flush=True)
-    return 0, 0, [], []
+    return 0, 0, [], [], 0.0
 
 
 def run(a):
@@ -199,7 +200,7 @@ def run(a):
                            weight_decay=train_cfg["weight_decay"])
     sched = torch.optim.lr_scheduler.MultiStepLR(opt, train_cfg["milestones"],
                                                  train_cfg["lr_gamma"])
-    start_epoch, step, history, steps = restore(a, model, opt, sched, cfg, train_cfg)
+    start_epoch, step, history, steps, wall_before = restore(a, model, opt, sched, cfg, train_cfg)
     anchors = anchors_for(train_ds.grid, cfg)
     nb = train_cfg["batch"]
     per_epoch = len(train_ds) if a.max_steps is None else min(len(train_ds), a.max_steps * nb)
@@ -213,6 +214,9 @@ def run(a):
         log.flush()
 
     t_start, train_seconds, done_here = time.time(), 0.0, 0
+
+    def wall():  # over every session of the run (a resume adds to the checkpoint's)
+        return wall_before + time.time() - t_start
     for epoch in range(start_epoch, a.epochs):
         model.train()
         # Per-epoch generators: the order and flips of epoch e do not depend on a resume.
@@ -231,7 +235,7 @@ def run(a):
                 steps.append({"type": "step", "epoch": epoch, "step": step, "loss": sums,
                               "lr": opt.param_groups[0]["lr"], "cbp_r": cbp_r,
                               "steps_per_s": rate, "eta_s": left / rate,
-                              "seconds": time.time() - t_start})
+                              "seconds": wall()})
                 record(steps[-1])
                 print(f"epoch {epoch + 1}/{a.epochs} step {k + 1}/{steps_per_epoch} "
                       + " ".join(f"{n} {v:.4f}" for n, v in sums.items())
@@ -239,7 +243,7 @@ def run(a):
         sched.step()
         val_loss, val_ap = validate(model, val_ds, anchors, train_cfg)
         history.append({"type": "epoch", "epoch": epoch, "step": step, "val_loss": val_loss,
-                        "val_ap": val_ap, "cbp_r": cbp_r, "seconds": time.time() - t_start})
+                        "val_ap": val_ap, "cbp_r": cbp_r, "seconds": wall()})
         record(history[-1])
         print(f"epoch {epoch + 1}/{a.epochs} done: val loss {val_loss:.4f} AP "
               + " ".join(f"@{k} {v:.3f}" for k, v in val_ap.items()), flush=True)
@@ -247,14 +251,15 @@ def run(a):
         torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(),
                     "scheduler": sched.state_dict(), "epoch": epoch, "step": step,
                     "history": history, "steps": steps, "config": cfg,
-                    "train_config": train_cfg}, ckpt_path + ".tmp")
+                    "train_config": train_cfg, "wall_seconds": wall()}, ckpt_path + ".tmp")
         os.replace(ckpt_path + ".tmp", ckpt_path)  # a crash never leaves half a checkpoint
         plot(history, steps, a.out)
     log.close()
     scenes = {s: sorted(x.seed for x in TrainExport(a.export, s).scenes)
               for s in ("train", "val", "test")}
     model.export(os.path.join(a.out, "model.safetensors"), os.path.join(a.out, "config.json"),
-                 extra={"epochs": a.epochs, "steps": step, "seed": a.seed,
+                 extra={"epochs": a.epochs, "steps": step, "seed": a.seed, "threads": a.threads,
+                        "wall_seconds": round(wall(), 1), "init": a.init,
                         "train_config": train_cfg, "scenes": scenes,
                         "exporter": train_ds.manifest.get("exporter", "")},
                  fp16=a.fp16_weights)
