@@ -44,6 +44,13 @@ void Conv1x1AtCells(ConstTensorView in, std::span<const int32_t> cells, const Co
 // Nine GEMMs over strided views of a padded copy of the input (no im2col buffer).
 void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out);
 
+// Transposed convolution with kernel = stride = s and no padding (ConvTranspose2d(k=s, stride=s)):
+// output H s x W s, out[o, y s + ky, x s + kx] = sum_i W[o, i, ky, kx] in[i, y, x] + b[o]. `w` is
+// in the conv layout [C_out, C_in * s * s] (w.kernel = s), i.e. PyTorch's [C_in, C_out, s, s]
+// weight transposed in its first two dimensions (model::LoadConvTranspose does that), so
+// FoldBatchNorm applies unchanged. s^2 GEMMs, one per tap; s = 1 is Conv1x1.
+void ConvTranspose(ConstTensorView in, const ConvWeights& w, Tensor* out);
+
 // LayerNorm over the channel dimension at every cell (as nn.LayerNorm(C) applied to the
 // channel-last tensor): gamma, beta of size C. When given, `mean` and `inv_std` receive each
 // cell's statistics (1 / sqrt(var + eps)), resized to H * W.

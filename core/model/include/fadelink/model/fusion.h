@@ -57,6 +57,15 @@ Status MaxFusion(core::ConstTensorView ego, std::span<const core::ConstTensorVie
 Status MaxFusion(core::ConstTensorView ego, std::span<const core::SparseMapView> shared,
                  core::Tensor* out);
 
+// Where2comm's attention fusion (training/fadelead/model.py, attention_fusion): at every cell,
+// with x_0 = F_ego and x_j = F_sh_j the C-vectors of the N + 1 agents,
+//   out = sum_j softmax_j(x_0 . x_j / sqrt(C)) x_j
+// (the ego's row of scaled dot-product self-attention over the agents, no projections). Cells a
+// collaborator did not send are zeros and still take part (score 0). With no shared maps
+// out = ego. kShapeMismatch when a shared map's shape differs from the ego map's.
+Status AttentionFusion(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared,
+                       core::Tensor* out);
+
 struct FafOptions {
   // The caller guarantees F_sh_j = 0 wherever M_j = 0 (true for maps scattered from the sent
   // cells, and for maps and masks warped by the same bilinear sampler). Fuse then reads map j

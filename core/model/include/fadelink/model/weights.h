@@ -21,6 +21,13 @@ inline constexpr int kAnyDim = -1;
 StatusOr<core::ConvWeights> LoadConv(const core::SafetensorsFile& file, std::string_view name,
                                      int kernel, int out_channels = kAnyDim,
                                      int in_channels = kAnyDim, bool bias_required = true);
+// nn.ConvTranspose2d `name`.weight [in, out, k, k] (and `name`.bias [out] when present) in the
+// conv layout core::ConvTranspose takes: weight [out, in * k * k], kernel k. k = kAnyDim takes it
+// from the file (kShapeMismatch when the kernel is not square).
+StatusOr<core::ConvWeights> LoadConvTranspose(const core::SafetensorsFile& file,
+                                              std::string_view name, int kernel = kAnyDim,
+                                              int out_channels = kAnyDim,
+                                              int in_channels = kAnyDim);
 // nn.Linear `name`.weight [out, in] and `name`.bias [out], as a kernel-1 ConvWeights (the ops'
 // Linear takes its weight and bias).
 StatusOr<core::ConvWeights> LoadLinear(const core::SafetensorsFile& file, std::string_view name,
