@@ -31,6 +31,7 @@ add_executable(fadelink_model_tests
   model/detection_test.cc
   model/evaluation_test.cc
   model/compressor_test.cc
+  model/backbone_test.cc
 )
 target_include_directories(fadelink_model_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core)
 target_link_libraries(fadelink_model_tests PRIVATE fadelink::model fadelink::options Catch2::Catch2WithMain)

@@ -162,6 +162,47 @@ void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out) 
   }
 }
 
+// Each tap (ky, kx) is one GEMM W_tap [C_out, C_in] x in [C_in, H W] whose result lands on the
+// output's (ky, kx) phase: rows y s + ky, columns x s + kx.
+void ConvTranspose(ConstTensorView in, const ConvWeights& w, Tensor* out) {
+  const int s = w.kernel;
+  FADELINK_CHECK(s >= 1, "ConvTranspose kernel (= stride) must be positive");
+  if (s == 1) {
+    Conv1x1(in, w, out);
+    return;
+  }
+  CheckConv(w, s, in.channels());
+  FADELINK_CHECK(out->data() != in.data() || out->size() == 0, "ConvTranspose cannot run in place");
+  const int c_in = in.channels(), h = in.height(), wd = in.width();
+  const int c_out = w.out_channels();
+  const int taps = s * s;
+  out->Resize({c_out, h * s, wd * s});
+  const int64_t hw = int64_t{h} * wd;
+  if (hw == 0) return;
+  std::vector<float>& tap_buffer = Scratch(0, size_t(c_out) * hw);
+  MatrixMap tap_out(tap_buffer.data(), c_out, hw);
+  const int out_w = wd * s;
+  for (int ky = 0; ky < s; ++ky) {
+    for (int kx = 0; kx < s; ++kx) {
+      const int tap = ky * s + kx;
+      StridedConstMap w_tap(w.weight.data() + tap, c_out, c_in,
+                            Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(int64_t{taps} * c_in,
+                                                                          taps));
+      tap_out.noalias() = w_tap * in.matrix();
+      for (int o = 0; o < c_out; ++o) {
+        const float b = w.bias.size() == 0 ? 0.0f : w.bias[o];
+        const float* src = tap_buffer.data() + o * hw;
+        float* dst = out->channel_data(o);
+        for (int y = 0; y < h; ++y) {
+          float* row = dst + int64_t{y * s + ky} * out_w + kx;
+          const float* src_row = src + int64_t{y} * wd;
+          for (int x = 0; x < wd; ++x) row[int64_t{x} * s] = src_row[x] + b;
+        }
+      }
+    }
+  }
+}
+
 void LayerNormChannels(ConstTensorView in, const Eigen::VectorXf& gamma,
                        const Eigen::VectorXf& beta, float eps, Tensor* out,
                        Eigen::ArrayXf* mean_out, Eigen::ArrayXf* inv_std_out) {

@@ -122,3 +122,40 @@ TEST_CASE("GaussianSmooth matches Where2Comm's smoothing conv", "[core][ops][par
 
 }  // namespace
 }  // namespace fadelink::core
+
+namespace fadelink::core {
+namespace {
+
+TEST_CASE("ConvTranspose matches PyTorch conv_transpose2d (kernel = stride)", "[core][ops][parity]") {
+  const auto file = OpenGolden("convtranspose.safetensors");
+  const int cases = CaseCount(*file);
+  REQUIRE(cases >= 4);
+  for (int i = 0; i < cases; ++i) {
+    const std::string p = "case" + std::to_string(i) + ".";
+    INFO("case " << i);
+    const GoldenCase golden = ReadCase(*file, p);
+    const TensorInfo* info = file->Find(p + "weight");
+    REQUIRE(info != nullptr);
+    const int64_t c_in = info->shape[0], c_out = info->shape[1], s = info->shape[2];
+    REQUIRE(static_cast<float>(s) == Scalar(*file, p + "stride"));
+    std::vector<float> weight, bias;
+    REQUIRE(file->ReadFloat(p + "weight", {}, &weight).ok());
+    REQUIRE(file->ReadFloat(p + "bias", {}, &bias).ok());
+    // PyTorch's [in, out, s, s] into the op's conv layout [out, in * s * s].
+    ConvWeights w;
+    w.kernel = static_cast<int>(s);
+    w.weight.resize(c_out, c_in * s * s);
+    for (int64_t ci = 0; ci < c_in; ++ci)
+      for (int64_t o = 0; o < c_out; ++o)
+        for (int64_t t = 0; t < s * s; ++t)
+          w.weight(o, ci * s * s + t) = weight[(ci * c_out + o) * s * s + t];
+    w.bias = Eigen::Map<const Eigen::VectorXf>(bias.data(), c_out);
+    Tensor out;
+    ConvTranspose(golden.input, w, &out);
+    REQUIRE(out.shape() == golden.expected.shape());
+    CHECK(MaxError(out, golden.expected) <= 1e-5);
+  }
+}
+
+}  // namespace
+}  // namespace fadelink::core

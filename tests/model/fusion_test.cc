@@ -316,3 +316,32 @@ TEST_CASE("Max fusion of sparse maps equals max fusion of the scattered maps", "
 
 }  // namespace
 }  // namespace fadelink::model
+
+namespace fadelink::model {
+namespace {
+
+TEST_CASE("AttentionFusion matches Where2comm's per-cell attention in PyTorch", "[model]") {
+  auto file = core::testing::OpenGolden("attention.safetensors");
+  const core::Tensor ego = core::testing::ReadGolden(*file, "input.ego");
+  const core::Tensor expected = core::testing::ReadGolden(*file, "output.fused");
+  const std::vector<float> all = core::testing::ReadValues(*file, "input.shared");
+  const core::Shape3 s = ego.shape();
+  const int n = static_cast<int>(all.size() / s.size());
+  REQUIRE(n == 3);
+  std::vector<core::ConstTensorView> shared;
+  for (int j = 0; j < n; ++j) shared.emplace_back(all.data() + j * s.size(), s);
+  core::Tensor out;
+  REQUIRE(AttentionFusion(ego, shared, &out).ok());
+  CHECK(core::testing::MaxRelativeError(out, expected) <= core::testing::kGoldenTolerance);
+
+  // Alone, the ego attends only to itself.
+  core::Tensor alone;
+  REQUIRE(AttentionFusion(ego, {}, &alone).ok());
+  CHECK(core::testing::MaxRelativeError(alone, ego) == 0.0);
+  const core::Tensor wrong(s.c, s.h + 1, s.w);
+  const core::ConstTensorView bad[] = {wrong};
+  CHECK(AttentionFusion(ego, bad, &out).code() == StatusCode::kShapeMismatch);
+}
+
+}  // namespace
+}  // namespace fadelink::model

@@ -29,6 +29,7 @@ from fadelead.boxes import evaluate_ap, rotated_iou  # noqa: E402
 from fadelead.reference import (ConfidenceGenerator, DetectionHead, Faf, Fca,  # noqa: E402,F401
                                 gaussian_smooth, make_anchors, max_fusion, postprocess,
                                 refine_confidence, warp_affine)
+from fadelead.model import BaseBEVBackbone, attention_fusion  # noqa: E402
 from fadelead.safetensors_io import np32, write_safetensors  # noqa: E402,F401
 
 __all__ = ["ConfidenceGenerator", "DetectionHead", "Faf", "Fca", "gaussian_smooth",
@@ -198,6 +199,59 @@ def golden_ap(out, rng):
     return ap
 
 
+def randomize_batch_norms(module, gen):
+    """Eval-mode BNs with non-trivial statistics and affine parameters (folded by the C++ loader)."""
+    with torch.no_grad():
+        for m in module.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                n = m.num_features
+                m.weight.copy_(1 + 0.3 * torch.randn(n, generator=gen))
+                m.bias.copy_(0.2 * torch.randn(n, generator=gen))
+                m.running_mean.copy_(0.3 * torch.randn(n, generator=gen))
+                m.running_var.copy_(0.5 + torch.rand(n, generator=gen))
+    module.eval()
+
+
+def golden_backbone(out, gen):
+    """BaseBEVBackbone + shrink_conv + ReLU (model.py's encode) for two layouts: OpenCOOD's
+    (strides 1, 2) and one with a strided first block and three deblocks (strides 2, 1, 2);
+    tensors "<case>.backbone.*", "<case>.shrink_conv.*", "<case>.input", "<case>.output"."""
+    cases = {  # name: (C_in, H, W, backbone config, C)
+        "a": (8, 12, 20, {"layer_nums": [1, 2], "layer_strides": [1, 2], "num_filters": [8, 12],
+                          "upsample_strides": [1, 2], "num_upsample_filters": [6, 10]}, 16),
+        "b": (5, 16, 24, {"layer_nums": [0, 1, 1], "layer_strides": [2, 1, 2],
+                          "num_filters": [6, 8, 8], "upsample_strides": [2, 2, 4],
+                          "num_upsample_filters": [4, 4, 6]}, 8),
+    }
+    t = {}
+    for name, (c_in, h, w, cfg, c) in cases.items():
+        backbone = BaseBEVBackbone(cfg, c_in)
+        shrink = torch.nn.Conv2d(backbone.out_channels, c, 1)
+        randomize_batch_norms(backbone, gen)
+        x = torch.relu(torch.randn(1, c_in, h, w, generator=gen))  # BEV-like: non-negative
+        with torch.no_grad():
+            y = torch.relu(shrink(backbone(x)))
+        t.update({f"{name}.backbone.{k}": v for k, v in state(backbone).items()
+                  if not k.endswith("num_batches_tracked")})
+        t.update({f"{name}.shrink_conv.{k}": v for k, v in state(shrink).items()})
+        t[f"{name}.input"], t[f"{name}.output"] = np32(x[0]), np32(y[0])
+    write_safetensors(os.path.join(out, "backbone.safetensors"), t,
+                      {"module": "BevBackbone", "cases": ",".join(cases)})
+
+
+def golden_attention(out, gen, c, h, w, neighbours):
+    """Where2comm's per-cell attention fusion (model.py attention_fusion); the neighbours' maps
+    are zero off a few sent cells, as after the scatter."""
+    ego = torch.randn(1, c, h, w, generator=gen)
+    masks = sparse_masks(gen, neighbours, h, w, 0.3)
+    shared = torch.randn(neighbours, c, h, w, generator=gen) * 1.5 * masks
+    with torch.no_grad():
+        fused = attention_fusion(torch.cat([ego, shared], 0))
+    write_safetensors(os.path.join(out, "attention.safetensors"),
+                      {"input.ego": np32(ego[0]), "input.shared": np32(shared),
+                       "output.fused": np32(fused[0])}, {"module": "AttentionFusion"})
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default=os.path.join(_HERE, "..", "testdata", "model"))
@@ -211,6 +265,10 @@ def main():
     golden_faf(args.out, gen, c, h, w, neighbours=3)
     golden_detection(args.out, gen, c, h, w)
     ap = golden_ap(args.out, np.random.default_rng(7))
+    # Their own generator, so the files above stay byte-identical.
+    learned = torch.Generator().manual_seed(16)
+    golden_backbone(args.out, learned)
+    golden_attention(args.out, learned, 16, 12, 20, neighbours=3)
     print("wrote", sorted(os.listdir(args.out)), "AP", ap)
 
 

@@ -12,6 +12,9 @@ Writes (safetensors, float32):
                       grid_sample(bilinear, zeros, align_corners=False); metadata "cases".
   smooth.safetensors  case<i>.input [1, H, W], case<i>.kernel_size [1], case<i>.sigma [1],
                       case<i>.output [1, H, W] (Where2Comm's fixed Gaussian conv).
+  convtranspose.safetensors  case<i>.input [C_in, H, W], case<i>.weight [C_in, C_out, s, s]
+                      (PyTorch's layout), case<i>.bias [C_out], case<i>.output [C_out, H s, W s] =
+                      conv_transpose2d(kernel = stride = s), s = case<i>.stride [1].
 The reference functions and the safetensors writer are training/fadelead's, imported through
 make_golden_model.py.
 """
@@ -78,6 +81,24 @@ def golden_smooth(out, gen):
     write_safetensors(os.path.join(out, "smooth.safetensors"), tensors, {"cases": len(cases)})
 
 
+def golden_conv_transpose(out, gen):
+    cases = [(6, 5, 4, 7, 1), (6, 5, 4, 7, 2), (3, 8, 5, 3, 3), (16, 16, 12, 20, 2)]  # in, out, H, W, s
+    tensors = {}
+    for i, (c_in, c_out, h, w, s) in enumerate(cases):
+        x = torch.randn(1, c_in, h, w, generator=gen)
+        weight = torch.randn(c_in, c_out, s, s, generator=gen) / math.sqrt(c_in)
+        bias = torch.randn(c_out, generator=gen)
+        with torch.no_grad():
+            y = torch.nn.functional.conv_transpose2d(x, weight, bias, stride=s)
+        tensors[f"case{i}.input"] = np32(x[0])
+        tensors[f"case{i}.weight"] = np32(weight)
+        tensors[f"case{i}.bias"] = np32(bias)
+        tensors[f"case{i}.stride"] = np.array([s], dtype=np.float32)
+        tensors[f"case{i}.output"] = np32(y[0])
+    write_safetensors(os.path.join(out, "convtranspose.safetensors"), tensors,
+                      {"cases": len(cases)})
+
+
 def main():
     here = os.path.dirname(os.path.abspath(__file__))
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -87,6 +108,7 @@ def main():
     gen = torch.Generator().manual_seed(20261213)
     golden_warp(args.out, gen)
     golden_smooth(args.out, gen)
+    golden_conv_transpose(args.out, torch.Generator().manual_seed(16))
     print("wrote", sorted(os.listdir(args.out)))
 
 

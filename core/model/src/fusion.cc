@@ -5,8 +5,10 @@
 #include "fadelink/model/fusion.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "fadelink/core/ops.h"
 
@@ -65,6 +67,50 @@ Status MaxFusion(core::ConstTensorView ego, std::span<const core::ConstTensorVie
   ArrayMap y(out->data(), ego.size());
   y = ConstArrayMap(ego.data(), ego.size());
   for (const core::ConstTensorView& s : shared) y = y.max(ConstArrayMap(s.data(), s.size()));
+  return OkStatus();
+}
+
+// Vectorised across cells: one pass per (agent, channel) row for the scores, a softmax over
+// the agents per cell, one more pass per row for the weighted sum.
+Status AttentionFusion(core::ConstTensorView ego, std::span<const core::ConstTensorView> shared,
+                       core::Tensor* out) {
+  FADELINK_RETURN_IF_ERROR(CheckShared(ego, shared));
+  FADELINK_CHECK(out->data() != ego.data() || out->size() == 0, "AttentionFusion in place");
+  const int c = ego.channels();
+  const int64_t hw = ego.shape().cells();
+  const int agents = static_cast<int>(shared.size()) + 1;
+  out->Resize(ego.shape());
+  thread_local std::vector<float> weights;  // [agents, hw]: scores, then softmax weights
+  if (weights.size() < size_t(agents) * hw) weights.resize(size_t(agents) * hw);
+  auto agent = [&](int j) { return j == 0 ? ego : shared[j - 1]; };
+  const float scale = 1.0f / std::sqrt(static_cast<float>(c));
+  for (int j = 0; j < agents; ++j) {
+    ArrayMap score(weights.data() + j * hw, hw);
+    score.setZero();
+    for (int ch = 0; ch < c; ++ch) {
+      score += ConstArrayMap(ego.channel_data(ch), hw) * ConstArrayMap(agent(j).channel_data(ch), hw);
+    }
+    score *= scale;
+  }
+  thread_local Eigen::ArrayXf peak, total;
+  peak = ConstArrayMap(weights.data(), hw);
+  for (int j = 1; j < agents; ++j) peak = peak.max(ConstArrayMap(weights.data() + j * hw, hw));
+  total.setZero(hw);
+  for (int j = 0; j < agents; ++j) {
+    ArrayMap w(weights.data() + j * hw, hw);
+    w = (w - peak).exp();
+    total += w;
+  }
+  total = total.inverse();
+  for (int j = 0; j < agents; ++j) ArrayMap(weights.data() + j * hw, hw) *= total;
+  for (int ch = 0; ch < c; ++ch) {
+    ArrayMap dst(out->channel_data(ch), hw);
+    dst = ConstArrayMap(weights.data(), hw) * ConstArrayMap(ego.channel_data(ch), hw);
+    for (int j = 1; j < agents; ++j) {
+      dst += ConstArrayMap(weights.data() + j * hw, hw) *
+             ConstArrayMap(shared[j - 1].channel_data(ch), hw);
+    }
+  }
   return OkStatus();
 }
 
