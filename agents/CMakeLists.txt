@@ -15,6 +15,7 @@ fadelink_add_layer(agents STATIC
   src/perception/bev_encoder.cc
   src/perception/bev_compressor.cc
   src/perception/detector.cc
+  src/perception/learned_perception.cc
   src/perception/warp.cc
   src/pipeline/feature_source.cc
   src/pipeline/sharing.cc

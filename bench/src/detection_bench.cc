@@ -10,6 +10,13 @@
 // by rate control to the share), Where2Comm, CoSDH and FadeLead at each ratio. Intermediate
 // rows use the demo's default channel compressor and quantisation, and each row says what went
 // on the wire (C', quantisation) as the agents report it.
+//
+// With --models DIR (the shipped models/ folder) the learned rows follow, each run by the
+// agents on a trained model (agent --model DIR/<variant>): no fusion and late fusion (single),
+// dense (fadelead's features, cut to the share; and uncut, with the link model off and a
+// 10 Gbit/s channel, the accuracy ceiling), Where2comm / CoSDH / FadeLead at every ratio and the
+// ablations (no_cbp, no_fca, no_faf) at the first. Every record names its model ("hand-made"
+// for the built-in perception); the seeds default to the models' test split.
 #include <unistd.h>
 
 #include <chrono>
@@ -48,7 +55,12 @@ struct DetectionOptions {
   // timeliness; the demo's 80 ms shows what a real-time agent gets.
   double deadline_ms = 300;
   std::string ap_sort = "global";  // model::ParseApSort; recorded in every record
+  std::string models;  // --models: the learned rows' folder (models/)
+  bool hand_made = true;  // --no-hand-made: the learned rows only
 };
+
+// The built-in (untrained) perception's label in the records' "model" field.
+constexpr const char* kHandMade = "hand-made";
 
 void Emit(const DetectionOptions& o, const Json& j) {
   if (o.json) {
@@ -114,7 +126,13 @@ struct Method {
   agents::ShareMode share;
   codec::Policy policy;
   float ratio;  // 0 for the methods that send no BEV cells
+  std::string model;  // a trained model folder (models/<variant>); empty: hand-made
+  bool uncut = false;  // no link model and a 10 Gbit/s channel: the byte budget never binds
 };
+
+std::string ModelLabel(const Method& m) {
+  return m.model.empty() ? kHandMade : std::filesystem::path(m.model).filename().string();
+}
 
 // Sums over the agents of one run.
 struct RunTotals {
@@ -138,13 +156,22 @@ bool RunOne(const DetectionOptions& o, const Method& m, uint64_t seed, RunTotals
   d.agent.share = m.share;
   d.agent.policy = m.policy;
   if (m.ratio > 0) d.agent.ratio = m.ratio;
-  if (!o.compressor.empty()) d.agent.compressor_path = o.compressor;
+  if (!m.model.empty()) {
+    d.agent.model_dir = m.model;
+  } else if (!o.compressor.empty()) {
+    d.agent.compressor_path = o.compressor;
+  }
+  if (m.uncut) {
+    d.agent.link_model = false;
+    d.agent.rate_bps = 10e9;
+  }
   d.agent.deadline_ms = o.deadline_ms;
   d.agent.ap_sort = model::ParseApSort(o.ap_sort).value();  // checked by the option
   d.agent.image_frames.clear();
-  std::string tag = std::string(agents::ShareModeName(m.share));
+  std::string tag = ModelLabel(m) + "_" + std::string(agents::ShareModeName(m.share));
   if (m.share == agents::ShareMode::kIntermediate)
     tag += "_" + std::string(codec::PolicyName(m.policy)) + "_" + std::to_string(m.ratio);
+  if (m.uncut) tag += "_uncut";
   d.agent.output_dir = o.output + "/" + tag + "_seed" + std::to_string(seed);
   // The demo prints its table; keep this suite's output clean.
   std::fflush(stdout);
@@ -205,27 +232,65 @@ std::string WireLabel(const Method& m, const Json& wire) {
   return label;
 }
 
-// Late and early fusion, dense maps, and the sparse methods at each of o.ratios.
+// Late and early fusion, dense maps, and the sparse methods at each of o.ratios (hand-made),
+// then the learned rows of the models in o.models that exist.
 std::vector<Method> Methods(const DetectionOptions& o) {
-  std::vector<Method> methods = {
-      {"Late fusion (boxes)", agents::ShareMode::kLate, codec::Policy::kNone, 0.0f},
-      {"Early fusion (points)", agents::ShareMode::kEarly, codec::Policy::kNone, 0.0f},
-      {"Dense intermediate", agents::ShareMode::kIntermediate, codec::Policy::kDense, 1.0f}};
+  using agents::ShareMode;
+  using codec::Policy;
+  std::vector<Method> methods;
+  if (o.hand_made) {
+    methods = {{"Late fusion (boxes)", ShareMode::kLate, Policy::kNone, 0.0f},
+               {"Early fusion (points)", ShareMode::kEarly, Policy::kNone, 0.0f},
+               {"Dense intermediate", ShareMode::kIntermediate, Policy::kDense, 1.0f}};
+    for (float r : o.ratios) {
+      methods.push_back({"Where2Comm", ShareMode::kIntermediate, Policy::kWhere2comm, r});
+      methods.push_back({"CoSDH", ShareMode::kIntermediate, Policy::kCosdh, r});
+      methods.push_back({"FadeLead", ShareMode::kIntermediate, Policy::kFadeLead, r});
+    }
+  }
+  if (o.models.empty()) return methods;
+  std::vector<Method> learned;
+  const auto model = [&](const char* variant) { return o.models + "/" + variant; };
+  learned.push_back({"Late fusion (boxes)", ShareMode::kLate, Policy::kNone, 0.0f, model("single")});
+  learned.push_back(
+      {"Dense intermediate", ShareMode::kIntermediate, Policy::kDense, 1.0f, model("fadelead")});
+  learned.push_back({"Dense, uncut (no link model)", ShareMode::kIntermediate, Policy::kDense,
+                     1.0f, model("fadelead"), true});
   for (float r : o.ratios) {
-    methods.push_back(
-        {"Where2Comm", agents::ShareMode::kIntermediate, codec::Policy::kWhere2comm, r});
-    methods.push_back({"CoSDH", agents::ShareMode::kIntermediate, codec::Policy::kCosdh, r});
-    methods.push_back({"FadeLead", agents::ShareMode::kIntermediate, codec::Policy::kFadeLead, r});
+    // The policy follows the model's variant (agent.h); it is set here for the records.
+    learned.push_back(
+        {"Where2Comm", ShareMode::kIntermediate, Policy::kWhere2comm, r, model("where2comm")});
+    learned.push_back({"CoSDH", ShareMode::kIntermediate, Policy::kCosdh, r, model("cosdh")});
+    learned.push_back(
+        {"FadeLead", ShareMode::kIntermediate, Policy::kFadeLead, r, model("fadelead")});
+  }
+  const float first = o.ratios.empty() ? 0.01f : o.ratios.front();
+  learned.push_back(
+      {"FadeLead w/o CBP", ShareMode::kIntermediate, Policy::kFadeLead, first, model("no_cbp")});
+  learned.push_back(
+      {"FadeLead w/o FCA", ShareMode::kIntermediate, Policy::kTopK, first, model("no_fca")});
+  learned.push_back(
+      {"FadeLead w/o FAF", ShareMode::kIntermediate, Policy::kFadeLead, first, model("no_faf")});
+  for (Method& m : learned) {
+    std::error_code ec;
+    if (std::filesystem::exists(m.model + "/model.safetensors", ec)) {
+      methods.push_back(std::move(m));
+    } else {
+      std::fprintf(stderr, "bench detection: %s: no %s/model.safetensors, row skipped\n",
+                   m.name.c_str(), m.model.c_str());
+    }
   }
   return methods;
 }
 
-// No fusion: every agent's own detections in every run (they do not depend on the method).
-// Per seed: ap30, ap50, ap70, agents, unseen targets, of them detected at IoU 0.5.
+// No fusion: every agent's own detections in every run (they do not depend on the method, only
+// on the model). Per seed: ap30, ap50, ap70, agents, unseen targets, of them detected at IoU 0.5.
 using AloneBySeed = std::map<uint64_t, std::array<double, 6>>;
+using AloneByModel = std::map<std::string, AloneBySeed>;
 
 // One method over every seed: its figures, and the agents' own detections into *alone_by_seed.
-void MeasureMethod(const DetectionOptions& o, const Method& m, AloneBySeed* alone_by_seed) {
+void MeasureMethod(const DetectionOptions& o, const Method& m, AloneByModel* alone_by_model) {
+  AloneBySeed* alone_by_seed = &(*alone_by_model)[ModelLabel(m)];
   const auto t0 = std::chrono::steady_clock::now();
   double ap[3] = {0, 0, 0}, bytes = 0, fused = 0, fusable = 0, unseen = 0, unseen_found = 0;
   int agents_total = 0;
@@ -259,6 +324,7 @@ void MeasureMethod(const DetectionOptions& o, const Method& m, AloneBySeed* alon
   if (agents_total == 0) return;
   Emit(o, {{"suite", "detection"},
            {"method", m.name},
+           {"model", ModelLabel(m)},
            {"ratio", m.ratio},
            {"share", std::string(agents::ShareModeName(m.share))},
            {"policy", m.share == agents::ShareMode::kIntermediate
@@ -275,6 +341,7 @@ void MeasureMethod(const DetectionOptions& o, const Method& m, AloneBySeed* alon
            {"per_seed", per_seed},
            {"neighbour_frames_fused", fusable > 0 ? fused / fusable : 0.0},
            {"deadline_ms", o.deadline_ms},
+           {"link_model", !m.uncut},
            {"unseen_targets", unseen},
            {"unseen_recall50", unseen > 0 ? unseen_found / unseen : 0.0},
            {"agents", o.connected + 1},
@@ -283,7 +350,8 @@ void MeasureMethod(const DetectionOptions& o, const Method& m, AloneBySeed* alon
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()}});
 }
 
-void EmitNoFusion(const DetectionOptions& o, const AloneBySeed& alone_by_seed) {
+void EmitNoFusion(const DetectionOptions& o, const std::string& model,
+                  const AloneBySeed& alone_by_seed) {
   double alone[3] = {0, 0, 0}, n = 0, unseen = 0, unseen_found = 0;
   Json per_seed = Json::array();
   std::vector<uint64_t> seeds_done;
@@ -303,6 +371,7 @@ void EmitNoFusion(const DetectionOptions& o, const AloneBySeed& alone_by_seed) {
   if (n > 0)
     Emit(o, {{"suite", "detection"},
              {"method", "No fusion"},
+             {"model", model},
              {"ratio", 0.0},
              {"share", "none"},
              {"policy", ""},
@@ -321,6 +390,31 @@ void EmitNoFusion(const DetectionOptions& o, const AloneBySeed& alone_by_seed) {
              {"note", "each agent's own detections, from every run above"}});
 }
 
+// The test split's seeds the models were evaluated on (config.json "scenes": {"test": [...]},
+// written by training/train.py), from the first variant folder that has them.
+StatusOr<std::vector<uint64_t>> ModelTestSeeds(const std::string& models) {
+  for (const char* v : {"fadelead", "single", "where2comm", "cosdh", "no_cbp", "no_fca", "no_faf"}) {
+    std::ifstream in(models + "/" + v + "/config.json");
+    if (!in) continue;
+    const Json j = Json::parse(in, nullptr, false);
+    const Json* test = j.is_object() && j.contains("scenes") && j["scenes"].is_object() &&
+                               j["scenes"].contains("test")
+                           ? &j["scenes"]["test"]
+                           : nullptr;
+    if (!test || !test->is_array() || test->empty()) continue;
+    std::vector<uint64_t> seeds;
+    for (const Json& s : *test) {
+      if (!s.is_number_unsigned())
+        return Status(StatusCode::kInvalidArgument,
+                      models + "/" + v + "/config.json: scenes.test holds " + s.dump());
+      seeds.push_back(s.get<uint64_t>());
+    }
+    return seeds;
+  }
+  return Status(StatusCode::kNotFound,
+                models + ": no <variant>/config.json with scenes.test (pass --seeds)");
+}
+
 void Run(DetectionOptions o) {
   if (o.quick) {
     o.seeds.resize(1);
@@ -330,9 +424,9 @@ void Run(DetectionOptions o) {
   SensorFigures(o);
   const std::vector<Method> methods = Methods(o);
   const auto t_start = std::chrono::steady_clock::now();
-  AloneBySeed alone_by_seed;
-  for (const Method& m : methods) MeasureMethod(o, m, &alone_by_seed);
-  EmitNoFusion(o, alone_by_seed);
+  AloneByModel alone;
+  for (const Method& m : methods) MeasureMethod(o, m, &alone);
+  for (const auto& [model, by_seed] : alone) EmitNoFusion(o, model, by_seed);
   Emit(o, {{"suite", "detection"},
            {"figure", "run"},
            {"wall_time_s",
@@ -371,8 +465,21 @@ void AddDetectionSuite(CLI::App& bench) {
       });
   cmd->add_option(
       "--compressor", o->compressor,
-      "Channel compressor for the intermediate rows (bev16, none, FILE; default: the demo's)");
-  cmd->callback([o] { Run(*o); });
+      "Channel compressor for the hand-made intermediate rows (bev16, none, FILE; default: the "
+      "demo's)");
+  cmd->add_option("--models", o->models,
+                  "The trained models' folder (models/): adds the learned rows, on the models' "
+                  "test seeds unless --seeds is given")
+      ->check(CLI::ExistingDirectory);
+  cmd->add_flag("!--no-hand-made", o->hand_made, "Only the learned rows (with --models)");
+  cmd->callback([o, cmd] {
+    if (!o->models.empty() && cmd->count("--seeds") == 0) {
+      auto seeds = ModelTestSeeds(o->models);
+      if (!seeds.ok()) throw CLI::ValidationError("--models", seeds.status().ToString());
+      o->seeds = *seeds;
+    }
+    Run(*o);
+  });
 }
 
 }  // namespace fadelink::bench

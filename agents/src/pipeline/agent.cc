@@ -24,6 +24,7 @@
 
 #include "fadelink/agents/perception/bev_compressor.h"
 #include "fadelink/agents/perception/detector.h"
+#include "fadelink/agents/perception/learned_perception.h"
 #include "fadelink/agents/pipeline/feature_source.h"
 #include "fadelink/agents/pipeline/inbox.h"
 #include "fadelink/agents/render/image.h"
@@ -74,8 +75,8 @@ double ProcessCpuMs() {
 }
 
 struct Timings {
-  double lidar = 0, bev = 0, encode = 0, publish = 0, decode_warp = 0, fuse = 0, detect = 0,
-         ground_truth = 0, frame = 0;
+  double lidar = 0, bev = 0, backbone = 0, fca = 0, encode = 0, publish = 0, decode_warp = 0,
+         fuse = 0, detect = 0, ground_truth = 0, frame = 0;
   // CPU, not wall: the frame loop's busy stages, and the process (DDS threads included) over
   // the frames run; comparable on a loaded machine.
   double busy_cpu = 0, process_cpu = 0;
@@ -84,6 +85,8 @@ struct Timings {
     const double n = std::max(1, frames);
     return {{"lidar_ms", lidar / n},
             {"bev_ms", bev / n},
+            {"backbone_ms", backbone / n},  // a learned model's backbone and confidence
+            {"fca_ms", fca / n},            // its FCA on a copy of the features to send
             {"encode_ms", encode / n},
             {"publish_ms", publish / n},
             {"decode_warp_ms", decode_warp / n},
@@ -189,7 +192,7 @@ class AgentPipeline {
   // The heuristic detector and the images read channels 0..63 only (bev_encoder.h), so without
   // learned fusion or head the fused map keeps just those: the same detections for a quarter of
   // the fusion's memory traffic.
-  bool GeometryOnly() const { return !models_.faf && !models_.head && !source_; }
+  bool GeometryOnly() const { return !models_.faf && !models_.head && !source_ && !learned_; }
 
   const AgentConfig config_;
   const std::string where_;
@@ -201,7 +204,9 @@ class AgentPipeline {
   VisibilityCounter visibility_;
   std::unique_ptr<core::SafetensorsFile> compressor_file_;
   std::unique_ptr<core::ChannelCompressor> compressor_;
+  const core::ChannelCompressor* coder_ = nullptr;  // compressor_, the model's, or none
   Models models_;
+  std::unique_ptr<LearnedPerception> learned_;  // --model
   std::optional<FeatureSource> source_;
   std::unique_ptr<Sharer> sharer_;  // features, boxes or points (sharer.h)
   // The frame schedule and the stamps sent use this agent's (possibly offset) clock; the
@@ -249,6 +254,7 @@ class AgentPipeline {
 bool NeedsBevContext(const AgentConfig& config) {
   const bool bev16 = config.compressor_path.empty() || config.compressor_path == kBuiltinCompressor;
   const bool cbp = config.share == ShareMode::kIntermediate && config.policy == codec::Policy::kCbp;
+  if (!config.model_dir.empty()) return false;
   return !config.weights_path.empty() || !config.features_dir.empty() || !bev16 || cbp;
 }
 
@@ -266,12 +272,29 @@ StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig
                   where + "first frame " + std::to_string(config.first_frame) + " outside 0.." +
                       std::to_string(config.frames - 1));
   FADELINK_RETURN_IF_ERROR(config.lidar.Validate());
-  BevEncoderOptions bev = config.bev;
-  bev.context = bev.context && NeedsBevContext(config);
+  // A trained model reads the BevEncoder's geometric channels and chooses the codec policy.
+  AgentConfig effective = config;
+  std::unique_ptr<LearnedPerception> learned;
+  if (!config.model_dir.empty()) {
+    if (!config.weights_path.empty() || !config.features_dir.empty() ||
+        !config.compressor_path.empty())
+      return Status(StatusCode::kInvalidArgument,
+                    where + "--model brings its own modules: no --weights, --features or "
+                            "--compressor with it");
+    auto loaded = LearnedPerception::Load(config.model_dir, config.bev.grid);
+    if (!loaded.ok()) return loaded.status().WithContext(where + "--model");
+    learned = std::move(loaded).value();
+    // Dense stays dense (every cell of the model's features: the accuracy ceiling).
+    if (config.policy != codec::Policy::kDense) effective.policy = learned->CodecPolicy();
+    effective.bev.channels = bev::kGeometric;
+  }
+  BevEncoderOptions bev = effective.bev;
+  bev.context = bev.context && NeedsBevContext(effective);
   FADELINK_ASSIGN_OR_RETURN(BevEncoder encoder, BevEncoder::Create(bev));
   FADELINK_ASSIGN_OR_RETURN(HeuristicDetector detector, HeuristicDetector::Create(config.bev.grid));
   std::unique_ptr<AgentPipeline> p(
-      new AgentPipeline(config, std::move(scene), std::move(encoder), std::move(detector)));
+      new AgentPipeline(effective, std::move(scene), std::move(encoder), std::move(detector)));
+  p->learned_ = std::move(learned);
   FADELINK_RETURN_IF_ERROR(p->LoadModels());
   FADELINK_RETURN_IF_ERROR(p->CreateSharer());
   FADELINK_RETURN_IF_ERROR(p->StartTransport());
@@ -307,7 +330,9 @@ Status AgentPipeline::LoadModels() {
 
 Status AgentPipeline::CreateSharer() {
   const std::string& name = config_.compressor_path;
-  if (name == kBuiltinCompressor || (name.empty() && !source_)) {
+  if (learned_) {
+    coder_ = learned_->model().compressor();
+  } else if (name == kBuiltinCompressor || (name.empty() && !source_)) {
     if (source_)
       return Status(StatusCode::kInvalidArgument,
                     where_ + "--compressor bev16 needs the built-in BEV, not --features maps");
@@ -316,14 +341,17 @@ Status AgentPipeline::CreateSharer() {
     FADELINK_ASSIGN_OR_RETURN(compressor_file_, core::SafetensorsFile::Open(name));
     FADELINK_ASSIGN_OR_RETURN(compressor_, model::LoadCompressor(*compressor_file_, "compressor."));
   }
+  if (!learned_) coder_ = compressor_.get();
   SharerContext ctx;
   ctx.config = &config_;
   ctx.grid = grid_;
-  ctx.compressor = compressor_.get();
+  ctx.compressor = coder_;
   ctx.faf = models_.faf ? &*models_.faf : nullptr;
+  ctx.learned = learned_ ? &learned_->model() : nullptr;
   ctx.encoder = &encoder_;
+  ctx.detector.learned = ctx.learned;
   ctx.detector.head = models_.head ? &*models_.head : nullptr;
-  ctx.detector.heuristic = source_ ? nullptr : &detector_;
+  ctx.detector.heuristic = source_ || learned_ ? nullptr : &detector_;
   ctx.geometry_only = GeometryOnly();
   ctx.user_maps = source_.has_value();
   FADELINK_ASSIGN_OR_RETURN(sharer_, agents::CreateSharer(ctx));
@@ -448,6 +476,11 @@ Status AgentPipeline::Sense() {
   t0 = SteadyClock::now();
   FADELINK_RETURN_IF_ERROR(encoder_.Encode(f_.cloud, ego_->sensor_height, &f_.bev));
   t_.bev += MsSince(t0);
+  if (learned_) {
+    t0 = SteadyClock::now();
+    FADELINK_RETURN_IF_ERROR(learned_->Perceive(&f_.bev, &f_.geometry));
+    t_.backbone += MsSince(t0);
+  }
   return OkStatus();
 }
 
@@ -455,6 +488,12 @@ Status AgentPipeline::Share() {
   auto t0 = SteadyClock::now();
   f_.stamp_ns = clock_.NowNs();
   transport::BevHeader header;
+  if (learned_ && config_.share == ShareMode::kIntermediate &&
+      config_.policy != codec::Policy::kNone) {
+    FADELINK_RETURN_IF_ERROR(learned_->FeaturesToSend(f_.bev, config_.ratio, &f_.sent_features));
+    t_.fca += MsSince(t0);
+    t0 = SteadyClock::now();
+  }
   const uint64_t budget = participant_->CodecByteBudget();
   const Status encoded = budget == 0
                              ? Status(StatusCode::kResourceExhausted, "no share")
@@ -551,15 +590,22 @@ Status AgentPipeline::Report(std::FILE* status_out) {
     static constexpr uint8_t kColours[6][3] = {{255, 80, 80},  {80, 200, 255}, {255, 180, 40},
                                                {200, 80, 255}, {80, 255, 120}, {255, 255, 255}};
     static constexpr uint8_t kGreen[3] = {0, 255, 0}, kRed[3] = {255, 40, 40};
+    // Panels: ego BEV; fused BEV (with a learned model, whose features are no picture: its
+    // confidence); the cells each neighbour sent over the ego BEV; detections against truth.
+    const core::Tensor& ego = learned_ ? f_.geometry : f_.bev.features;
     std::vector<RgbImage> panels(4);
-    RenderBev(f_.bev.features, &panels[0]);
-    RenderBev(f_.fused, &panels[1]);
-    RenderBev(f_.bev.features, &panels[2]);
+    RenderBev(ego, &panels[0]);
+    if (learned_ && f_.bev.confidence.size()) {
+      RenderHeat(f_.bev.confidence, &panels[1]);
+    } else {
+      RenderBev(learned_ ? ego : f_.fused, &panels[1]);
+    }
+    RenderBev(ego, &panels[2]);
     for (size_t i = 0; i < senders_.size() && sharer_->Contribution(i); ++i) {
       core::ScatterSparse(*sharer_->Contribution(i), &scattered_, &scattered_mask_);
       TintCells(scattered_mask_, kColours[senders_[i] % 6], 0.6f, &panels[2]);
     }
-    RenderBev(f_.fused, &panels[3]);
+    RenderBev(learned_ ? ego : f_.fused, &panels[3]);
     DrawBoxes(grid_, gt_, kGreen, &panels[3]);
     DrawBoxes(grid_, f_.boxes_fused, kRed, &panels[3]);
     RgbImage composite;
@@ -612,8 +658,10 @@ Status AgentPipeline::WriteSummary(std::FILE* status_out) {
                   {"policy", std::string(codec::PolicyName(config_.policy))},
                   {"ratio", config_.ratio},
                   {"quant", std::string(codec::QuantName(config_.quant))},
-                  {"fusion", models_.faf ? "faf" : "max"},
-                  {"detector", models_.head ? "learned" : (source_ ? "none" : "heuristic")},
+                  {"fusion", learned_ ? model::FusionKindName(learned_->config().fusion)
+                                      : (models_.faf ? "faf" : "max")},
+                  {"detector", learned_ || models_.head ? "learned"
+                                                        : (source_ ? "none" : "heuristic")},
                   {"features", source_ ? config_.features_dir : "built-in LiDAR + BevEncoder"},
                   {"ap_fused", ApJson(ap_fused_)},
                   {"ap_alone", ApJson(ap_alone_)},
@@ -634,8 +682,9 @@ Status AgentPipeline::WriteSummary(std::FILE* status_out) {
   summary["share"] = std::string(ShareModeName(config_.share));
   summary["channels"] = f_.bev.features.channels();
   summary["bev_context"] = encoder_.options().context;
-  summary["coded_channels"] =
-      compressor_ ? compressor_->out_channels() : f_.bev.features.channels();
+  summary["coded_channels"] = coder_ ? coder_->out_channels() : f_.bev.features.channels();
+  if (learned_)
+    summary["model"] = {{"dir", learned_->dir()}, {"variant", learned_->config().variant}};
   if (status_out) {
     std::fprintf(status_out, "%s\n", summary.dump().c_str());
     std::fflush(status_out);

@@ -32,12 +32,12 @@ class FeatureSharer : public Sharer {
     static_cast<codec::SenderMeta&>(meta) = SharedMeta(*ctx_.config, f);
     meta.grid = ctx_.grid;
     codec::EncodeInput input;
-    input.features = f.bev.features;
+    input.features = f.sent_features.size() ? f.sent_features : f.bev.features;
     input.confidence = f.bev.confidence;
     input.density = f.bev.density;
     if (ctx_.config->policy == codec::Policy::kCosdh) {
-      PredictDemand(f.bev.features, Receivers(f, participant), ctx_.grid, kCosdhDemandRange,
-                    &demand_);
+      PredictDemand(f.geometry.size() ? f.geometry : f.bev.features, Receivers(f, participant),
+                    ctx_.grid, kCosdhDemandRange, &demand_);
       input.receiver_density = demand_;
     }
     codec::EncodeStats stats;
@@ -69,8 +69,9 @@ class FeatureSharer : public Sharer {
       map.values = narrowed_.data();
     }
     if (contributions_.size() <= accepted_) contributions_.resize(accepted_ + 1);
-    warper_.Run(map, f.ego_pose, neighbour_pose, ctx_.grid, /*regrid=*/!ctx_.user_maps,
-                &contributions_[accepted_]);
+    // Learned or user features are whole-cell maps: no sub-cell channels to re-grid.
+    warper_.Run(map, f.ego_pose, neighbour_pose, ctx_.grid,
+                /*regrid=*/!ctx_.user_maps && !ctx_.learned, &contributions_[accepted_]);
     ++accepted_;
     return true;
   }
@@ -78,6 +79,7 @@ class FeatureSharer : public Sharer {
   Status Fuse(Frame& f) override {
     std::vector<core::SparseMapView> shared;
     for (size_t i = 0; i < accepted_; ++i) shared.push_back(contributions_[i]);
+    if (ctx_.learned) return ctx_.learned->Fuse(f.bev.features, shared, &f.fused);
     if (ctx_.faf) return ctx_.faf->Fuse(f.bev.features, shared, &f.fused);
     if (ctx_.geometry_only) {
       const core::ConstTensorView geometry(

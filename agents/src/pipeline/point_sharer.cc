@@ -37,9 +37,11 @@ class PointSharer : public Sharer {
     return true;
   }
 
-  // The ego's BevEncoder on its scan plus the neighbours' points.
+  // The ego's BevEncoder (and a learned model's backbone) on its scan plus the neighbours'
+  // points.
   Status Fuse(Frame& f) override {
     FADELINK_RETURN_IF_ERROR(ctx_.encoder->Encode(merged_cloud_, f.sensor_height, &merged_bev_));
+    if (ctx_.learned) return ctx_.learned->Encode(merged_bev_.features, &f.fused);
     std::swap(f.fused, merged_bev_.features);  // both keep their storage across frames
     return OkStatus();
   }

@@ -35,6 +35,7 @@ transport::BevHeader SharedPayloadHeader(const Frame& f, const core::BevGrid& gr
 
 Status MapDetector::Run(core::ConstTensorView map, double sensor_height,
                         std::vector<core::Box3d>* boxes) const {
+  if (learned) return learned->Detect(map, boxes);
   if (head) return head->Detect(map, boxes);
   if (heuristic) return heuristic->Detect(map, sensor_height, boxes);
   boxes->clear();

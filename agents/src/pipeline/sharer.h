@@ -22,6 +22,7 @@
 #include "fadelink/model/compressor.h"
 #include "fadelink/model/detection.h"
 #include "fadelink/model/fusion.h"
+#include "fadelink/model/learned_model.h"
 #include "fadelink/core/sparse_map.h"
 #include "fadelink/core/tensor.h"
 #include "fadelink/transport/participant.h"
@@ -36,14 +37,18 @@ struct Frame {
   double sensor_height = 0;
   Eigen::Matrix4d ego_pose = Eigen::Matrix4d::Identity();
   PointCloud cloud;  // the ego's scan (empty with user maps)
-  BevFrame bev;      // the ego's map
+  BevFrame bev;      // the ego's map (with a learned model: its features and confidence)
+  // With a learned model: the BevEncoder's map the model read (images, CoSDH's demand), and
+  // the features the codec encodes (FCA applied; LearnedPerception::FeaturesToSend).
+  core::Tensor geometry, sent_features;
   core::Tensor fused;
   std::vector<core::Box3d> boxes_fused, boxes_alone;
 };
 
-// Runs the detector the agent has on a BEV map: the learned head, else the heuristic one, else
-// (user maps without a head) none, which leaves no boxes.
+// Runs the detector the agent has on a BEV map: the learned model's, the learned head, else the
+// heuristic one, else (user maps without a head) none, which leaves no boxes.
 struct MapDetector {
+  model::LearnedModel* learned = nullptr;
   model::DetectionHead* head = nullptr;
   HeuristicDetector* heuristic = nullptr;
   Status Run(core::ConstTensorView map, double sensor_height,
@@ -56,6 +61,9 @@ struct SharerContext {
   core::BevGrid grid;
   const core::ChannelCompressor* compressor = nullptr;  // null: all C channels coded
   model::Faf* faf = nullptr;                             // null: max fusion
+  // A trained model (--model): its fusion and detector, no sub-cell re-gridding in the warp,
+  // and early fusion runs its backbone on the merged cloud's BEV.
+  model::LearnedModel* learned = nullptr;
   BevEncoder* encoder = nullptr;                        // early fusion re-encodes the merged cloud
   MapDetector detector;
   // The heuristic detector and the images read channels 0..63 only (bev_encoder.h), so without

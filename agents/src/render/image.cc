@@ -88,6 +88,23 @@ void RenderBev(core::ConstTensorView f, RgbImage* out) {
     }
 }
 
+void RenderHeat(core::ConstTensorView plane, RgbImage* out) {
+  constexpr int kS = bev::kSub;
+  const int hh = plane.height(), ww = plane.width();
+  out->Resize(ww * kS, hh * kS, 0);
+  for (int y = 0; y < hh; ++y)
+    for (int x = 0; x < ww; ++x) {
+      // Three linear ramps (red, then green, then blue) over thirds of [0, 1].
+      const float v = std::clamp(plane.at(0, y, x), 0.0f, 1.0f) * 3.0f;
+      const auto ramp = [v](float from) {
+        return static_cast<uint8_t>(255.0f * std::clamp(v - from, 0.0f, 1.0f));
+      };
+      const uint8_t r = ramp(0), g = ramp(1), b = ramp(2);
+      for (int s = 0; s < kS * kS; ++s)
+        out->Set(x * kS + s % kS, (hh * kS - 1) - (y * kS + s / kS), r, g, b);
+    }
+}
+
 void TintCells(core::ConstTensorView mask, const uint8_t rgb[3], float alpha, RgbImage* image) {
   constexpr int kS = bev::kSub;
   const int hh = mask.height(), ww = mask.width();

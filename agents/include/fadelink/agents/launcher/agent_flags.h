@@ -89,6 +89,11 @@ void VisitAgentFlags(AgentFlagValues& v, Visitor& visitor) {
       c.compressor_path);
   visitor.Option({"--weights", "Model weights (prefixes confidence., faf., head.)", false},
                  c.weights_path);
+  visitor.Option({"--model",
+                  "A trained model folder (models/<variant>): backbone, selection, FCA, "
+                  "compressor, fusion and head; the policy follows its variant",
+                  false},
+                 c.model_dir);
   visitor.Option(
       {"--features", "Stream feature maps + poses from DIR/agent_<id>/ instead of LiDAR", false},
       c.features_dir);

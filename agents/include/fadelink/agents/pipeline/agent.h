@@ -74,6 +74,12 @@ struct AgentConfig {
   // Optional model weights (safetensors) with optional prefixes "confidence." (confidence head),
   // "faf." (FAF fusion) and "head." (detection head).
   std::string weights_path;
+  // A trained model folder (models/<variant>: model.safetensors + config.json;
+  // learned_perception.h): the BevEncoder's 64 geometric channels feed its backbone, and its
+  // confidence, selection (the codec policy follows the variant; `policy` is read only to keep
+  // kDense), FCA, compressor, fusion and head replace the hand-made ones. Excludes
+  // weights_path, compressor_path and features_dir.
+  std::string model_dir;
   // Stream the user's own feature maps and poses from files instead of LiDAR + BevEncoder
   // (feature_source.h). There is no ground truth for them: detection runs only with a learned
   // head ("head." weights) and nothing is evaluated.
@@ -100,6 +106,7 @@ struct AgentConfig {
 // Whether the agent reads the BEV encoder's context channels (64..255): with learned modules
 // (--weights), a user's maps (--features), a compressor other than bev16 (the message carries
 // them) or CBP (its background mining compares all channels). Otherwise the encoder skips them.
+// A trained model (--model) reads the 64 geometric channels only.
 bool NeedsBevContext(const AgentConfig& config);
 
 // Runs the agent to completion, or until `stop` becomes true (SIGTERM). Errors: bad

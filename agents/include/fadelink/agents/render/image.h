@@ -28,6 +28,9 @@ Status WritePng(const std::string& path, const RgbImage& image);
 // One pixel per sub-cell: dark background, seen cells grey, ground evidence dim blue, occupied
 // sub-cells bright by height (BevEncoder channel layout; needs >= 64 channels).
 void RenderBev(core::ConstTensorView features, RgbImage* out);
+// A 1 x H x W map in [0, 1] (a confidence) as a heat map at the same scale as RenderBev: black
+// through red and yellow to white; values outside [0, 1] are clamped.
+void RenderHeat(core::ConstTensorView plane, RgbImage* out);
 // Tints the cells of `mask` (1 x H x W, > 0 where shared) with `rgb` over an existing render.
 void TintCells(core::ConstTensorView mask, const uint8_t rgb[3], float alpha, RgbImage* image);
 // Outlines boxes (sensor frame) on a render of `grid`.
