@@ -54,7 +54,7 @@ if ((smoke)); then
   epochs=2 single_steps=3 coop_steps=3 config=training/configs/smoke.json
 else
   export_args=(--train-seeds 1-16 --val-seeds 17-18 --test-seeds 19-20 --frames 100 --stride 2)
-  epochs=10 single_steps=600 coop_steps=120 config=training/configs/fadelink.json
+  epochs=10 single_steps=600 coop_steps=100 config=training/configs/fadelink.json
 fi
 data=$work/export
 ((smoke)) && rm -rf "$data" "$work/runs"  # a smoke run always starts from nothing
