@@ -56,7 +56,7 @@ Status LearnedPerception::FeaturesToSend(const BevFrame& bev, float ratio, core:
   if (!config().fca) return OkStatus();
   FADELINK_RETURN_IF_ERROR(model_->SelectionScore(bev.features, bev.density, &score_));
   model_->SelectCells(score_, codec::CellsForRatio(ratio, score_.size()), &cells_);
-  return model_->Enrich(cells_, *out);
+  return model_->Enrich(cells_, out->view());
 }
 
 }  // namespace fadelink::agents
