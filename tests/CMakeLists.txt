@@ -102,7 +102,8 @@ add_executable(fadelink_agent_runner bench/cli/agent_runner_main.cc
 target_include_directories(fadelink_agent_runner PRIVATE ${PROJECT_SOURCE_DIR}/bench/cli)
 target_link_libraries(fadelink_agent_runner PRIVATE fadelink::agents fadelink::options CLI11::CLI11)
 target_compile_definitions(fadelink_agents_tests PRIVATE
-  FADELINK_AGENT_RUNNER="$<TARGET_FILE:fadelink_agent_runner>")
+  FADELINK_AGENT_RUNNER="$<TARGET_FILE:fadelink_agent_runner>"
+  FADELINK_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
 add_dependencies(fadelink_agents_tests fadelink_agent_runner)
 # Serial: the demo tests run several agent processes against real time.
 catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABELS agents RUN_SERIAL TRUE)

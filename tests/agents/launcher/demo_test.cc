@@ -63,6 +63,34 @@ TEST_CASE("demo: three agent processes share, fuse and report", "[agents][demo][
   fs::remove_all(dir);
 }
 
+// The shipped FadeLead model (models/fadelead, scripts/train.sh) in every agent process.
+TEST_CASE("demo: the agents run the trained FadeLead model", "[agents][demo][multiprocess]") {
+  const std::string dir = testing::FreshTempDir("demo_learned");
+  DemoConfig d = SmallDemo(dir);
+  d.agent.model_dir = std::string(FADELINK_MODELS_DIR) + "/fadelead";
+  REQUIRE(RunDemo(d).ok());
+  const auto report = ReadReport(dir);
+  REQUIRE(report["agents"].size() == 3);
+  for (const auto& a : report["agents"]) {
+    INFO(a.dump());
+    CHECK(a["exit_code"] == 0);
+    CHECK(a["model"]["variant"] == "fadelead");
+    CHECK(a["policy"] == "fadelead");
+    CHECK(a["fusion"] == "faf");
+    CHECK(a["detector"] == "learned");
+    CHECK(a["coded_channels"] == 16);
+    CHECK(a["channels"] == 64);
+    CHECK(a["bytes_per_frame"].get<double>() > 0);
+    CHECK(a["timings"]["backbone_ms"].get<double>() > 0);
+    CHECK(a["timings"]["fca_ms"].get<double>() > 0);
+    // The agent's own detections do not depend on timing: the trained head finds vehicles
+    // (random or mis-loaded weights score ~0 here).
+    CHECK(a["ap_alone"]["ap30"].get<double>() > 0.3);
+    CHECK(fs::exists(dir + "/agent_" + std::to_string(a["agent"].get<int>()) + "_frame_20.png"));
+  }
+  fs::remove_all(dir);
+}
+
 TEST_CASE("demo: a killed agent is recorded and the others go on", "[agents][demo][multiprocess]") {
   const std::string dir =
       (fs::temp_directory_path() / ("fadelink_demo_kill_" + std::to_string(getpid()))).string();
