@@ -51,10 +51,10 @@ mkdir -p "$work"
 # happen inside the machine's budget (training/configs/fadelink.json, models/README.md).
 if ((smoke)); then
   export_args=(--train-seeds 1 --val-seeds 17 --test-seeds 19 --frames 2 --stride 2)
-  epochs=2 single_steps=3 coop_steps=3 config=training/configs/smoke.json
+  epochs=2 single_steps=3 coop_steps=3 test_samples=6 config=training/configs/smoke.json
 else
   export_args=(--train-seeds 1-16 --val-seeds 17-18 --test-seeds 19-20 --frames 100 --stride 2)
-  epochs=10 single_steps=600 coop_steps=100 config=training/configs/fadelink.json
+  epochs=10 single_steps=600 coop_steps=60 test_samples=300 config=training/configs/fadelink.json
 fi
 data=$work/export
 ((smoke)) && rm -rf "$data" "$work/runs"  # a smoke run always starts from nothing
@@ -82,7 +82,8 @@ for v in $variants; do
     --max-steps "$steps" --threads "$threads" --config "$config" --out "$out" --seed 1 \
     "${init[@]}" "${resume[@]}"
   /usr/bin/python3 training/evaluate.py --export "$data" --model "$out/model.safetensors" \
-    --split test --threads "$threads" --out "$out/test_ap.json.partial" >/dev/null
+    --split test --threads "$threads" --max-samples "$test_samples" \
+    --out "$out/test_ap.json.partial" >/dev/null
   mv "$out/test_ap.json.partial" "$out/test_ap.json"
   if ((smoke)); then  # the same validation samples every epoch: their loss must fall
     /usr/bin/python3 - "$out/log.jsonl" <<'PY'

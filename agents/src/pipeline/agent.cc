@@ -187,6 +187,7 @@ class AgentPipeline {
   Status Detect();
   void Evaluate();
   Status Report(std::FILE* status_out);
+  Status WriteFrameImage();
   Status WriteSummary(std::FILE* status_out);
 
   // The heuristic detector and the images read channels 0..63 only (bev_encoder.h), so without
@@ -583,37 +584,65 @@ void AgentPipeline::Evaluate() {
   ap_alone_.AddFrame(f_.boxes_alone, gt_, unseen_);
 }
 
+// Four titled panels: the ego's BEV with the frame's figures and a scale bar; the fused BEV
+// (with a learned model, whose features are no picture: its confidence); the cells each
+// neighbour sent over the ego's BEV, with a legend of senders; detections against truth.
+Status AgentPipeline::WriteFrameImage() {
+  static constexpr std::array<uint8_t, 3> kColours[6] = {
+      {{255, 80, 80}}, {{80, 200, 255}}, {{255, 180, 40}},
+      {{200, 80, 255}}, {{80, 255, 120}}, {{255, 255, 255}}};
+  static constexpr uint8_t kGreen[3] = {0, 255, 0}, kRed[3] = {255, 40, 40};
+  const core::Tensor& ego = learned_ ? f_.geometry : f_.bev.features;
+  const bool rsu = ego_->kind == AgentKind::kRoadsideUnit;
+  char text[160];
+  std::vector<RgbImage> panels(4);
+  RenderBev(ego, &panels[0]);
+  DrawScaleBar(grid_, 20.0, &panels[0]);
+  std::snprintf(text, sizeof(text), "AGENT %d %s, FRAME %d: %zu B SENT, %zu/%zu FUSED",
+                config_.agent_id, rsu ? "RSU" : "VEHICLE", f_.index,
+                shared_ok_ ? message_.size() : size_t{0}, senders_.size(), in_range_);
+  AddTitle(text, &panels[0]);
+  if (learned_ && learned_->config().selection != model::SelectionKind::kNone) {
+    RenderHeat(f_.bev.confidence, &panels[1]);
+    AddTitle("LEARNED CONFIDENCE: BLACK 0, RED, YELLOW, WHITE 1", &panels[1]);
+  } else if (learned_) {
+    RenderBev(ego, &panels[1]);
+    AddTitle("EGO BEV (A SINGLE-AGENT MODEL FUSES NOTHING)", &panels[1]);
+  } else {
+    RenderBev(f_.fused, &panels[1]);
+    AddTitle("FUSED BEV: EGO + NEIGHBOURS' CELLS", &panels[1]);
+  }
+  RenderBev(ego, &panels[2]);
+  std::vector<LegendEntry> legend;
+  for (size_t i = 0; i < senders_.size() && sharer_->Contribution(i); ++i) {
+    core::ScatterSparse(*sharer_->Contribution(i), &scattered_, &scattered_mask_);
+    const auto& colour = kColours[senders_[i] % 6];
+    TintCells(scattered_mask_, colour.data(), 0.6f, &panels[2]);
+    legend.push_back({colour, "AGENT " + std::to_string(senders_[i])});
+  }
+  AddTitle("CELLS EACH NEIGHBOUR SENT, IN THE EGO FRAME", &panels[2]);
+  if (legend.empty()) legend.push_back({{{48, 48, 48}}, "NOTHING FUSED THIS FRAME"});
+  AddLegend(legend, &panels[2]);
+  RenderBev(learned_ ? ego : f_.fused, &panels[3]);
+  DrawBoxes(grid_, gt_, kGreen, &panels[3]);
+  DrawBoxes(grid_, f_.boxes_fused, kRed, &panels[3]);
+  model::ApEvaluator frame_ap({0.5});
+  frame_ap.AddFrame(f_.boxes_fused, gt_, unseen_);
+  std::snprintf(text, sizeof(text), "DETECTED (RED), TRUTH (GREEN): FRAME AP50 %.2f",
+                frame_ap.AveragePrecision(0));
+  AddTitle(text, &panels[3]);
+  RgbImage composite;
+  StackVertically(panels, 6, &composite);
+  return WritePng(config_.output_dir + "/agent_" + std::to_string(config_.agent_id) + "_frame_" +
+                      std::to_string(f_.index) + ".png",
+                  composite);
+}
+
 Status AgentPipeline::Report(std::FILE* status_out) {
   const bool image = std::find(config_.image_frames.begin(), config_.image_frames.end(),
                                f_.index) != config_.image_frames.end();
-  if (image && !config_.output_dir.empty() && !source_) {
-    static constexpr uint8_t kColours[6][3] = {{255, 80, 80},  {80, 200, 255}, {255, 180, 40},
-                                               {200, 80, 255}, {80, 255, 120}, {255, 255, 255}};
-    static constexpr uint8_t kGreen[3] = {0, 255, 0}, kRed[3] = {255, 40, 40};
-    // Panels: ego BEV; fused BEV (with a learned model, whose features are no picture: its
-    // confidence); the cells each neighbour sent over the ego BEV; detections against truth.
-    const core::Tensor& ego = learned_ ? f_.geometry : f_.bev.features;
-    std::vector<RgbImage> panels(4);
-    RenderBev(ego, &panels[0]);
-    if (learned_ && f_.bev.confidence.size()) {
-      RenderHeat(f_.bev.confidence, &panels[1]);
-    } else {
-      RenderBev(learned_ ? ego : f_.fused, &panels[1]);
-    }
-    RenderBev(ego, &panels[2]);
-    for (size_t i = 0; i < senders_.size() && sharer_->Contribution(i); ++i) {
-      core::ScatterSparse(*sharer_->Contribution(i), &scattered_, &scattered_mask_);
-      TintCells(scattered_mask_, kColours[senders_[i] % 6], 0.6f, &panels[2]);
-    }
-    RenderBev(learned_ ? ego : f_.fused, &panels[3]);
-    DrawBoxes(grid_, gt_, kGreen, &panels[3]);
-    DrawBoxes(grid_, f_.boxes_fused, kRed, &panels[3]);
-    RgbImage composite;
-    StackVertically(panels, 6, &composite);
-    const std::string path = config_.output_dir + "/agent_" + std::to_string(config_.agent_id) +
-                             "_frame_" + std::to_string(f_.index) + ".png";
-    FADELINK_RETURN_IF_ERROR(WritePng(path, composite));
-  }
+  if (image && !config_.output_dir.empty() && !source_)
+    FADELINK_RETURN_IF_ERROR(WriteFrameImage());
   if (!status_out) return OkStatus();
   const transport::AgentStats st = participant_->Stats();
   const transport::LinkStats total = st.Total();

@@ -8,6 +8,7 @@
 #include <memory>
 
 #include "fadelink/agents/perception/bev_encoder.h"
+#include "render/font.h"
 
 namespace fadelink::agents {
 
@@ -26,8 +27,10 @@ void RgbImage::Set(int x, int y, uint8_t r, uint8_t g, uint8_t b) {
 }
 
 Status WritePng(const std::string& path, const RgbImage& image) {
-  std::unique_ptr<FILE, int (*)(FILE*)> file(std::fopen(path.c_str(), "wb"), &std::fclose);
-  if (!file) return Status(StatusCode::kIoError, "cannot open " + path + " for writing");
+  // Written beside the target and renamed over it: a reader never sees half a PNG.
+  const std::string partial = path + ".partial";
+  std::unique_ptr<FILE, int (*)(FILE*)> file(std::fopen(partial.c_str(), "wb"), &std::fclose);
+  if (!file) return Status(StatusCode::kIoError, "cannot open " + partial + " for writing");
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
   png_infop info = png ? png_create_info_struct(png) : nullptr;
   if (!png || !info) {
@@ -36,6 +39,7 @@ Status WritePng(const std::string& path, const RgbImage& image) {
   }
   if (setjmp(png_jmpbuf(png))) {
     png_destroy_write_struct(&png, &info);
+    std::remove(partial.c_str());
     return Status(StatusCode::kIoError, "libpng failed writing " + path);
   }
   png_init_io(png, file.get());
@@ -46,6 +50,10 @@ Status WritePng(const std::string& path, const RgbImage& image) {
     png_write_row(png, image.rgb.data() + static_cast<size_t>(y) * image.width * 3);
   png_write_end(png, nullptr);
   png_destroy_write_struct(&png, &info);
+  if (std::fclose(file.release()) != 0 || std::rename(partial.c_str(), path.c_str()) != 0) {
+    std::remove(partial.c_str());
+    return Status(StatusCode::kIoError, "cannot write " + path);
+  }
   return OkStatus();
 }
 
@@ -139,6 +147,70 @@ void DrawBoxes(const core::BevGrid& grid, std::span<const core::Box3d> boxes, co
         image->Set(px, py, rgb[0], rgb[1], rgb[2]);
       }
     }
+  }
+}
+
+int DrawText(int x, int y, std::string_view text, const uint8_t rgb[3], int scale,
+             RgbImage* image) {
+  for (char c : text) {
+    if (const auto* rows = font::Find(c)) {
+      for (int r = 0; r < font::kHeight; ++r)
+        for (int b = 0; b < font::kWidth; ++b) {
+          if (!((*rows)[r] & (0x10 >> b))) continue;
+          for (int dy = 0; dy < scale; ++dy)
+            for (int dx = 0; dx < scale; ++dx)
+              image->Set(x + b * scale + dx, y + r * scale + dy, rgb[0], rgb[1], rgb[2]);
+        }
+    }
+    x += font::kAdvance * scale;
+  }
+  return x;
+}
+
+namespace {
+
+constexpr uint8_t kWhite[3] = {255, 255, 255};
+constexpr int kTextScale = 2;
+constexpr int kStrip = font::kHeight * kTextScale + 8;  // a title or legend strip's height
+
+// `image` grown by `strip` rows of `fill` above (top) or below it.
+void Extend(int strip, bool top, uint8_t fill, RgbImage* image) {
+  RgbImage grown;
+  grown.Resize(image->width, image->height + strip, fill);
+  const int y0 = top ? strip : 0;
+  std::copy(image->rgb.begin(), image->rgb.end(), grown.at(0, y0));
+  *image = std::move(grown);
+}
+
+}  // namespace
+
+void AddTitle(std::string_view title, RgbImage* image) {
+  Extend(kStrip, /*top=*/true, 48, image);
+  DrawText(6, 4, title, kWhite, kTextScale, image);
+}
+
+void DrawScaleBar(const core::BevGrid& grid, double metres, RgbImage* image) {
+  const int len = static_cast<int>(std::lround(metres * bev::kSub / grid.cell_size()));
+  const int x0 = 8, y0 = image->height - 10;
+  for (int x = x0; x < x0 + len; ++x)
+    for (int t = 0; t < 3; ++t) image->Set(x, y0 + t, 255, 255, 255);
+  for (int t = -4; t < 3; ++t) {  // end ticks
+    image->Set(x0, y0 + t, 255, 255, 255);
+    image->Set(x0 + len - 1, y0 + t, 255, 255, 255);
+  }
+  char label[32];
+  std::snprintf(label, sizeof(label), "%g M", metres);
+  DrawText(x0 + len + 6, y0 - 5, label, kWhite, 1, image);
+}
+
+void AddLegend(std::span<const LegendEntry> entries, RgbImage* image) {
+  Extend(kStrip, /*top=*/false, 48, image);
+  int x = 6;
+  const int y = image->height - kStrip + 4;
+  for (const LegendEntry& e : entries) {
+    for (int dy = 0; dy < font::kHeight * kTextScale; ++dy)
+      for (int dx = 0; dx < 14; ++dx) image->Set(x + dx, y + dy, e.rgb[0], e.rgb[1], e.rgb[2]);
+    x = DrawText(x + 20, y, e.label, kWhite, kTextScale, image) + 18;
   }
 }
 

@@ -2,9 +2,11 @@
 // resolution (one pixel per 0.4 m), x to the right, y up, written as PNG with libpng.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "fadelink/core/bev_grid.h"
@@ -36,6 +38,21 @@ void TintCells(core::ConstTensorView mask, const uint8_t rgb[3], float alpha, Rg
 // Outlines boxes (sensor frame) on a render of `grid`.
 void DrawBoxes(const core::BevGrid& grid, std::span<const core::Box3d> boxes, const uint8_t rgb[3],
                RgbImage* image);
+// Text in a 5 x 7 bitmap font (upper case, digits, common punctuation; lower case drawn as
+// upper case) with `scale` pixels per font pixel, top-left corner at (x, y), clipped to the
+// image. Returns the x just after the text.
+int DrawText(int x, int y, std::string_view text, const uint8_t rgb[3], int scale,
+             RgbImage* image);
+// Puts a strip with `title` (white on dark grey) above the image.
+void AddTitle(std::string_view title, RgbImage* image);
+// A white bar `metres` long at the bottom-left corner of a render of `grid`, labelled.
+void DrawScaleBar(const core::BevGrid& grid, double metres, RgbImage* image);
+// Appends a strip below the image with a colour swatch and label per entry.
+struct LegendEntry {
+  std::array<uint8_t, 3> rgb;
+  std::string label;
+};
+void AddLegend(std::span<const LegendEntry> entries, RgbImage* image);
 // Stacks panels vertically with `gap` pixels of white between them.
 void StackVertically(std::span<const RgbImage> panels, int gap, RgbImage* out);
 
