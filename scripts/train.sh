@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
-# Reproduces the shipped models (models/README.md): the simulator's training export, the
-# single-agent pretraining, the six cooperative variants started from it, each one's test-split
-# AP, and models/<variant>/ with its model card. Every run is seeded and resumable: a run stopped
+# Reproduces the shipped models (models/README.md): the simulator's training export, a
+# single-agent pretraining run, then all seven variants (the single-agent one included) started
+# from it with the same schedule, each one's test-split AP, and models/<variant>/ with its card. Every run is seeded and resumable: a run stopped
 # part-way continues from its last epoch checkpoint when the same command is run again.
 #
 # Usage: scripts/train.sh [--work DIR] [--variants "single fadelead ..."] [--threads N]
 #                         [--fadelink PATH] [--no-install] [--smoke]
 #   --work DIR      export, runs and logs (default: build/train); needs ~7 GB for the export
-#   --variants      which to train (default: all seven; `single` first, the others start from it)
+#   --variants      which to train (default: all seven; the pretraining runs first when missing)
 #   --threads N     torch and OpenBLAS threads (default: the machine's cores)
 #   --fadelink P    the fadelink binary for the export (default: build/release/bench/fadelink,
 #                   built if missing)
@@ -63,24 +63,25 @@ if [[ ! -f "$data/manifest.json" ]]; then
   "$fadelink" dataset export --out "$data" --connected 2 "${export_args[@]}"
 fi
 
+# run NAME VARIANT STEPS [--init FILE]: one training run into $work/runs/NAME (resumed when a
+# checkpoint is there; skipped when it has its weights).
+run() {
+  local out=$work/runs/$1 variant=$2 steps=$3
+  shift 3
+  if [[ -f "$out/model.safetensors" ]]; then echo "== $(basename "$out"): trained already"; return; fi
+  echo "== $(basename "$out"): $epochs epochs of $steps steps, $threads threads"
+  local resume=(); [[ -f "$out/checkpoint.pt" ]] && resume=(--resume)
+  /usr/bin/python3 training/train.py --export "$data" --variant "$variant" --epochs "$epochs" \
+    --max-steps "$steps" --threads "$threads" --config "$config" --out "$out" --seed 1 \
+    "$@" "${resume[@]}"
+}
+
+# The single-agent pretraining every variant starts from (backbone, shrink_conv and head).
+run pretrain single "$single_steps"
 for v in $variants; do
   out=$work/runs/$v
-  steps=$coop_steps init=()
-  if [[ "$v" == single ]]; then
-    steps=$single_steps
-  else
-    [[ -f "$work/runs/single/model.safetensors" ]] ||
-      { echo "train.sh: $v starts from the single-agent run: train 'single' first" >&2; exit 1; }
-    init=(--init "$work/runs/single/model.safetensors")
-  fi
-  if [[ -f "$out/model.safetensors" && -f "$out/test_ap.json" ]]; then
-    echo "== $v: done already ($out)"; continue
-  fi
-  echo "== $v: $epochs epochs of $steps steps, $threads threads"
-  resume=(); [[ -f "$out/checkpoint.pt" ]] && resume=(--resume)
-  /usr/bin/python3 training/train.py --export "$data" --variant "$v" --epochs "$epochs" \
-    --max-steps "$steps" --threads "$threads" --config "$config" --out "$out" --seed 1 \
-    "${init[@]}" "${resume[@]}"
+  run "$v" "$v" "$coop_steps" --init "$work/runs/pretrain/model.safetensors"
+  [[ -f "$out/test_ap.json" ]] && continue
   /usr/bin/python3 training/evaluate.py --export "$data" --model "$out/model.safetensors" \
     --split test --threads "$threads" --max-samples "$test_samples" \
     --out "$out/test_ap.json.partial" >/dev/null

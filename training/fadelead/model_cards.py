@@ -108,7 +108,7 @@ anchors). Selection {v['selection']}, FCA {'on' if v['fca'] else 'off'} (heads
 the forward pass.
 
 ## Training
-{'- Started from `' + os.path.basename(os.path.dirname(init)) + "`'s weights (backbone, shrink_conv, head)." if init else '- From scratch.'}
+{"- Started from the single-agent pretraining run's backbone, shrink_conv and head (models/README.md)." if init else '- From scratch.'}
 - {info['epochs']} epochs of {info['steps'] // max(info['epochs'], 1)} steps ({info['steps']} steps, batch {tc['batch']}, y / x flips {'on' if tc['flip'] else 'off'}); Adam lr {tc['lr']}, eps {tc['eps']}, weight decay {tc['weight_decay']}, MultiStep x{tc['lr_gamma']} after epochs {tc['milestones']}; focal loss (alpha 0.25, gamma 2, positive weight 2), smooth-L1 (sigma 3, weight 2), direction (0.2){', L_ctr (BCE on the ' + tc['ctr_target'] + ' mask)' if v['selection'] in ('density', 'confidence') else ''}; seed {info['seed']}.
 {curriculum}- Wall time {run['wall'] / 60:.1f} min on this machine (2-core x86-64 VM, {info.get('threads', 1)} torch threads, OpenBLAS; other work ran beside it at times: see the note of the session that trained it).
 
@@ -156,7 +156,25 @@ def ablation_row(name, runs):
     return "| " + " | ".join(cells + out) + " |"
 
 
-def index(runs):
+def pretraining(runs_dir):
+    """The paragraph on the pretraining run every variant starts from (runs_dir/pretrain)."""
+    path = os.path.join(runs_dir, "pretrain")
+    if not os.path.exists(os.path.join(path, "config.json")):
+        return ""
+    with open(os.path.join(path, "config.json")) as f:
+        info = json.load(f)
+    with open(os.path.join(path, "log.jsonl")) as f:
+        epochs = [r for r in map(json.loads, f) if r["type"] == "epoch"]
+    wall = info.get("wall_seconds", epochs[-1]["seconds"] if epochs else 0.0)
+    last = epochs[-1]["val_ap"] if epochs else {}
+    return (f"Every variant starts from one single-agent pretraining run (variant `single`, "
+            f"{info['epochs']} epochs, {info['steps']} steps, {wall / 60:.1f} min here, last "
+            f"validation AP@0.5 {last.get('0.5', float('nan')):.3f}), then trains "
+            f"its own modules and the shared ones with the same schedule (the card's), the "
+            f"single-agent variant included, so every row has the same data and budget.\n")
+
+
+def index(runs, runs_dir):
     rows = ["| variant | what | AP@0.5 1 % | AP@0.5 5 % | AP@0.5 10 % | AP@0.7 1 % | AP@0.7 5 % | "
             "AP@0.7 10 % | fp16 values at 1 % | training |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name in ORDER:
@@ -183,6 +201,7 @@ kernels are deterministic at a fixed thread count). Each folder holds `model.saf
 `config.json`, the curves and the test evaluation; `fadelink agent/demo --model models/<variant>`
 runs one in the C++ agents.
 
+{pretraining(runs_dir)}
 Test AP (PyTorch, test split, every agent as the ego; the neighbours send the given share of
 their cells; "fp16 values" is cells x 16 channels x 2 bytes per message, before the index and
 header that the wire format adds):
@@ -194,8 +213,8 @@ header that the wire format adds):
 {chr(10).join(ablation)}
 
 The paper reports that without CBP training collapses on OPV2V; here every cooperative variant
-starts from the pretrained single-agent backbone and head (`single`), which gives the shared
-features meaning from the first step. Whether that removes the collapse is read off the `no_cbp`
+starts from the pretrained single-agent backbone and head, which gives the shared features
+meaning from the first step. Whether that removes the collapse is read off the `no_cbp`
 curves ([no_cbp/loss.png](no_cbp/loss.png), [no_cbp/val_ap.png](no_cbp/val_ap.png)).
 """
 
@@ -218,7 +237,7 @@ def install(runs_dir, models_dir, export):
     if not runs:
         raise ValueError(f"{runs_dir}: no finished run (each needs {', '.join(FILES)})")
     with open(os.path.join(models_dir, "README.md"), "w") as f:
-        f.write(index(runs))
+        f.write(index(runs, runs_dir))
     return sorted(runs)
 
 
