@@ -32,9 +32,11 @@ add_executable(fadelink_model_tests
   model/evaluation_test.cc
   model/compressor_test.cc
   model/backbone_test.cc
+  model/learned_model_test.cc
 )
 target_include_directories(fadelink_model_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core)
-target_link_libraries(fadelink_model_tests PRIVATE fadelink::model fadelink::options Catch2::Catch2WithMain)
+target_link_libraries(fadelink_model_tests PRIVATE fadelink::model fadelink::options
+  nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_model_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
 catch_discover_tests(fadelink_model_tests TEST_PREFIX "model:" PROPERTIES LABELS model)

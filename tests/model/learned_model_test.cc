@@ -1,0 +1,298 @@
+// End-to-end parity of LearnedModel with PyTorch's FadeLeadModel.forward on one recorded frame
+// of the model's full grid (tests/testdata/model/learned: the test model and the fixture written
+// by tests/python/make_learned_fixture.py, whose top explains both), and the loader's errors.
+#include "fadelink/model/learned_model.h"
+
+#include <unistd.h>
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <filesystem>
+#include <functional>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "fadelink/core/half.h"
+#include "fadelink/core/ops.h"
+#include "fadelink/model/evaluation.h"
+#include "model_golden.h"
+
+namespace fadelink::model {
+namespace {
+
+using core::testing::ReadInt32;
+using core::testing::ReadValues;
+
+constexpr double kFeatureTolerance = 1e-4;  // relative to the largest reference value
+constexpr double kBoxTolerance = 1e-3;      // metres (and radians for the yaw)
+
+std::string LearnedDir() { return std::string(FADELINK_TESTDATA_DIR) + "/model/learned"; }
+
+double MaxRelative(std::span<const float> a, std::span<const float> b) {
+  REQUIRE(a.size() == b.size());
+  return core::testing::MaxRelativeError(a.data(), b.data(), static_cast<int64_t>(a.size()));
+}
+
+// [cells, C] rows of a C x H x W map.
+std::vector<float> AtCells(core::ConstTensorView map, std::span<const int32_t> cells) {
+  std::vector<float> out;
+  out.reserve(cells.size() * map.channels());
+  for (int32_t cell : cells) {
+    for (int c = 0; c < map.channels(); ++c) out.push_back(map.channel_data(c)[cell]);
+  }
+  return out;
+}
+
+struct Fixture {
+  std::unique_ptr<core::SafetensorsFile> file;
+  int agents = 0, k = 0;
+  std::vector<core::Tensor> bev, density;
+  std::vector<float> pairwise;  // [A, A, 4, 4]
+  std::vector<core::Box3d> gt;
+
+  std::string Meta(const std::string& key) const {
+    const auto it = file->metadata().find(key);
+    REQUIRE(it != file->metadata().end());
+    return it->second;
+  }
+};
+
+std::vector<core::Box3d> ReadBoxes(const core::SafetensorsFile& file, const std::string& name,
+                                   const std::string& scores) {
+  const std::vector<float> v = ReadValues(file, name);
+  std::vector<float> s = scores.empty() ? std::vector<float>() : ReadValues(file, scores);
+  std::vector<core::Box3d> boxes(v.size() / 7);
+  for (size_t i = 0; i < boxes.size(); ++i) {
+    const float* b = v.data() + 7 * i;
+    boxes[i] = {b[0], b[1], b[2], b[3], b[4], b[5], b[6], s.empty() ? 1.0f : s[i]};
+  }
+  return boxes;
+}
+
+// The dense BEV and density maps from their stored cells and palette (the generator's layout).
+Fixture ReadFixture(const LearnedModel& model) {
+  Fixture fx;
+  auto file = core::SafetensorsFile::Open(LearnedDir() + "/fixture.safetensors");
+  INFO(file.status().ToString());
+  REQUIRE(file.ok());
+  fx.file = std::move(file).value();
+  fx.agents = std::stoi(fx.Meta("agents"));
+  fx.k = std::stoi(fx.Meta("k"));
+  const int h = model.grid().height(), w = model.grid().width(), c = model.config().in_channels;
+  for (int j = 0; j < fx.agents; ++j) {
+    const std::string p = "input.bev" + std::to_string(j) + ".";
+    const std::vector<int32_t> cells = ReadInt32(*fx.file, p + "cells");
+    const std::vector<int32_t> rows = ReadInt32(*fx.file, p + "rows");
+    const std::vector<float> palette = ReadValues(*fx.file, p + "palette");
+    const std::vector<float> dens = ReadValues(*fx.file, "input.density" + std::to_string(j));
+    REQUIRE(rows.size() == cells.size());
+    REQUIRE(dens.size() == cells.size());
+    core::Tensor bev(c, h, w), density(1, h, w);
+    for (size_t i = 0; i < cells.size(); ++i) {
+      for (int ch = 0; ch < c; ++ch) bev.channel_data(ch)[cells[i]] = palette[rows[i] * c + ch];
+      density.data()[cells[i]] = dens[i];
+    }
+    fx.bev.push_back(std::move(bev));
+    fx.density.push_back(std::move(density));
+  }
+  fx.pairwise = ReadValues(*fx.file, "input.pairwise");
+  REQUIRE(fx.pairwise.size() == size_t(16) * fx.agents * fx.agents);
+  fx.gt = ReadBoxes(*fx.file, "input.gt", "");
+  return fx;
+}
+
+TEST_CASE("LearnedModel reproduces PyTorch's forward on a full-grid frame", "[model][learned]") {
+  auto loaded = LearnedModel::Load(LearnedDir());
+  INFO(loaded.status().ToString());
+  REQUIRE(loaded.ok());
+  LearnedModel& model = **loaded;
+  const LearnedConfig& cfg = model.config();
+  CHECK(cfg.variant == "fadelead");
+  CHECK(cfg.selection == SelectionKind::kDensity);
+  CHECK(cfg.fca);
+  CHECK(cfg.fusion == FusionKind::kFaf);
+  CHECK(cfg.channels == 64);
+  CHECK(cfg.compressed_channels == 16);
+  REQUIRE(model.compressor() != nullptr);
+  const Fixture fx = ReadFixture(model);
+  const int h = model.grid().height(), w = model.grid().width();
+  REQUIRE(h * w == 48 * 176);
+
+  std::vector<core::Tensor> features(fx.agents);
+  for (int j = 0; j < fx.agents; ++j) REQUIRE(model.Encode(fx.bev[j], &features[j]).ok());
+  const std::vector<int32_t> probes = ReadInt32(*fx.file, "output.probe_cells");
+  CHECK(MaxRelative(AtCells(features[0], probes), ReadValues(*fx.file, "output.ego_features")) <=
+        kFeatureTolerance);
+
+  // Each neighbour: score, selection, FCA, the sent code, decoded and warped into the ego frame.
+  std::vector<core::Tensor> warped(fx.agents - 1), warped_masks(fx.agents - 1);
+  core::Tensor score, code, decoded, mask(1, h, w);
+  std::vector<int32_t> cells;
+  std::vector<uint16_t> half;
+  for (int j = 1; j < fx.agents; ++j) {
+    INFO("neighbour " << j);
+    const std::string n = std::to_string(j);
+    REQUIRE(model.SelectionScore(features[j], fx.density[j], &score).ok());
+    model.SelectCells(score, fx.k, &cells);
+    CHECK(cells == ReadInt32(*fx.file, "output.cells" + n));
+    CHECK(MaxRelative(AtCells(score, cells), ReadValues(*fx.file, "output.score" + n)) <=
+          kFeatureTolerance);
+    REQUIRE(model.Enrich(cells, features[j].view()).ok());
+    CHECK(MaxRelative(AtCells(features[j], cells), ReadValues(*fx.file, "output.features" + n)) <=
+          kFeatureTolerance);
+    model.compressor()->CompressMap(features[j], &code);
+    half.resize(code.size());
+    core::FloatToHalfRow(code.data(), half.data(), half.size());
+    core::HalfToFloatRow(half.data(), code.data(), half.size());
+    // An fp32 difference can move a value across an fp16 rounding boundary: one fp16 step.
+    CHECK(MaxRelative(AtCells(code, cells), ReadValues(*fx.file, "output.code" + n)) <= 1e-3);
+    mask.SetZero();
+    for (int32_t cell : cells) mask.data()[cell] = 1.0f;
+    for (int c = 0; c < code.channels(); ++c) {
+      code.plane(c).array() *= mask.plane(0).array();
+    }
+    model.compressor()->DecompressMap(code, &decoded);
+    for (int c = 0; c < decoded.channels(); ++c) decoded.plane(c).array() *= mask.plane(0).array();
+    const std::span<const float, 16> t(fx.pairwise.data() + 16 * j, 16);  // T[0, j]
+    core::WarpAffine(decoded, t, cfg.cell_size, &warped[j - 1]);
+    core::WarpAffine(mask, t, cfg.cell_size, &warped_masks[j - 1]);
+  }
+  const std::vector<core::ConstTensorView> shared(warped.begin(), warped.end()),
+      masks(warped_masks.begin(), warped_masks.end());
+  core::Tensor fused;
+  REQUIRE(model.Fuse(features[0], shared, masks, &fused).ok());
+  CHECK(MaxRelative(AtCells(fused, probes), ReadValues(*fx.file, "output.fused")) <=
+        kFeatureTolerance);
+
+  std::vector<core::Box3d> boxes;
+  REQUIRE(model.Detect(fused, &boxes).ok());
+  const std::vector<core::Box3d> expected =
+      ReadBoxes(*fx.file, "output.boxes", "output.scores");
+  REQUIRE(boxes.size() == expected.size());
+  for (size_t i = 0; i < boxes.size(); ++i) {
+    INFO("box " << i);
+    const core::Box3d &a = boxes[i], &b = expected[i];
+    for (const auto& [x, y] : {std::pair{a.x, b.x}, {a.y, b.y}, {a.z, b.z}, {a.l, b.l},
+                               {a.w, b.w}, {a.h, b.h}, {a.yaw, b.yaw}}) {
+      CHECK(std::fabs(x - y) <= kBoxTolerance);
+    }
+    CHECK(std::fabs(a.score - b.score) <= 1e-4);
+  }
+  ApEvaluator ap;
+  ap.AddFrame(boxes, fx.gt);
+  CHECK(std::fabs(ap.AveragePrecision(0) - std::stod(fx.Meta("ap30"))) <= 1e-3);
+  CHECK(std::fabs(ap.AveragePrecision(1) - std::stod(fx.Meta("ap50"))) <= 1e-3);
+  CHECK(std::fabs(ap.AveragePrecision(2) - std::stod(fx.Meta("ap70"))) <= 1e-3);
+  // The sparse-input fusion gives the same map.
+  std::vector<core::SparseMap> sparse(fx.agents - 1);
+  for (int j = 0; j + 1 < fx.agents; ++j) {
+    sparse[j].Reset(warped[j].channels(), h, w);
+    for (int64_t cell = 0; cell < int64_t{h} * w; ++cell) {
+      const float m = warped_masks[j].data()[cell];
+      if (m == 0.0f) continue;
+      float* row = sparse[j].Append(static_cast<int32_t>(cell), m);
+      for (int c = 0; c < warped[j].channels(); ++c) row[c] = warped[j].channel_data(c)[cell];
+    }
+  }
+  const std::vector<core::SparseMapView> views(sparse.begin(), sparse.end());
+  core::Tensor fused_sparse;
+  REQUIRE(model.Fuse(features[0], views, &fused_sparse).ok());
+  CHECK(core::testing::MaxRelativeError(fused_sparse, fused) <= 1e-5);
+  // A clone computes the same.
+  auto clone = model.Clone();
+  core::Tensor again;
+  REQUIRE(clone->Encode(fx.bev[0], &again).ok());
+  CHECK(core::testing::MaxRelativeError(again, [&] {
+          core::Tensor ego;
+          REQUIRE(model.Encode(fx.bev[0], &ego).ok());
+          return ego;
+        }()) == 0.0);
+}
+
+// A copy of the test model's folder with config.json edited.
+class EditedModelDir {
+ public:
+  // `drop`: a tensor left out of the copied model.safetensors (dtypes kept).
+  explicit EditedModelDir(const std::function<void(nlohmann::json&)>& edit,
+                          const std::string& drop = "") {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("fadelink_learned_" + std::to_string(getpid()) + "_" + std::to_string(counter_++));
+    std::filesystem::create_directories(dir_);
+    auto model = core::SafetensorsFile::Open(LearnedDir() + "/model.safetensors");
+    REQUIRE(model.ok());
+    core::SafetensorsWriter writer;
+    for (const core::TensorInfo& info : (*model)->tensors()) {
+      if (info.name == drop) continue;
+      REQUIRE(writer.Add(info.name, info.dtype, info.shape, info.bytes).ok());
+    }
+    REQUIRE(writer.Write((dir_ / "model.safetensors").string()).ok());
+    std::ifstream in(LearnedDir() + "/config.json");
+    nlohmann::json j = nlohmann::json::parse(in);
+    edit(j);
+    std::ofstream(dir_ / "config.json") << j.dump();
+  }
+  ~EditedModelDir() { std::filesystem::remove_all(dir_); }
+  const std::filesystem::path& path() const { return dir_; }
+
+ private:
+  static inline int counter_ = 0;
+  std::filesystem::path dir_;
+};
+
+TEST_CASE("LearnedModel::Load errors name the file and the key", "[model][learned]") {
+  SECTION("a missing key") {
+    EditedModelDir d([](nlohmann::json& j) { j["config"]["select"].erase("ratio"); });
+    const auto m = LearnedModel::Load(d.path());
+    CHECK(m.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(m.status().message(), Catch::Contains("config.json: key config.select.ratio: missing"));
+  }
+  SECTION("an unknown variant") {
+    EditedModelDir d([](nlohmann::json& j) { j["config"]["variant"] = "v2vnet"; });
+    const auto m = LearnedModel::Load(d.path());
+    CHECK(m.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(m.status().message(), Catch::Contains("config.variant"));
+  }
+  SECTION("a value of the wrong type") {
+    EditedModelDir d([](nlohmann::json& j) { j["config"]["fp16"] = "yes"; });
+    const auto m = LearnedModel::Load(d.path());
+    CHECK(m.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(m.status().message(), Catch::Contains("config.fp16: expected true or false"));
+  }
+  SECTION("strides the tensors do not have") {
+    EditedModelDir d(
+        [](nlohmann::json& j) { j["config"]["backbone"]["layer_strides"] = {1, 1}; });
+    const auto m = LearnedModel::Load(d.path());
+    CHECK(m.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(m.status().message(), Catch::Contains("config.backbone.layer_strides"));
+  }
+  SECTION("another cell size than the grid's") {
+    EditedModelDir d([](nlohmann::json& j) { j["cell_size"] = 0.8; });
+    const auto m = LearnedModel::Load(d.path());
+    CHECK(m.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(m.status().message(), Catch::Contains("cell_size"));
+  }
+  SECTION("a missing tensor") {
+    EditedModelDir d([](nlohmann::json&) {}, "faf.proj_out.bias");
+    const auto m = LearnedModel::Load(d.path());
+    CHECK(m.status().code() == StatusCode::kNotFound);
+    CHECK_THAT(m.status().message(), Catch::Contains("faf.proj_out.bias"));
+  }
+  SECTION("the single-agent variant selects nothing") {
+    EditedModelDir d([](nlohmann::json& j) { j["config"]["variant"] = "single"; });
+    auto m = LearnedModel::Load(d.path());
+    REQUIRE(m.ok());
+    CHECK((*m)->compressor() == nullptr);
+    core::Tensor features(64, 48, 176), score;
+    CHECK((*m)->SelectionScore(features, {}, &score).code() == StatusCode::kFailedPrecondition);
+  }
+  SECTION("no folder") {
+    const auto m = LearnedModel::Load("/nonexistent/model");
+    CHECK(m.status().code() == StatusCode::kNotFound);
+    CHECK_THAT(m.status().message(), Catch::Contains("/nonexistent/model/config.json"));
+  }
+}
+
+}  // namespace
+}  // namespace fadelink::model
