@@ -26,11 +26,13 @@
 
 #include "bench_suites.h"
 #include "fadelink/codec/codec.h"
+#include "fadelink/core/half.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/safetensors.h"
 #include "fadelink/core/sparse_map.h"
 #include "fadelink/model/fca.h"
 #include "fadelink/model/fusion.h"
+#include "fadelink/model/learned_model.h"
 #include "timing.h"
 
 namespace fadelink::bench {
@@ -53,6 +55,8 @@ struct ModelBenchOptions {
   std::string selection = "both";  // objects, uniform or both
   std::string python = "/usr/bin/python3";
   std::string peer;  // empty: PeerScript()
+  std::string learned;  // trained model folder; empty: LearnedDir()'s default
+  bool learned_only = false;
 };
 
 // model_peer.py: $FADELINK_BENCH_PYTHON_DIR, else the installed copy, else the source tree.
@@ -216,14 +220,16 @@ void Emit(const ModelBenchOptions& o, const Json& j) {
   std::cout << "\n";
 }
 
-// Runs the peer; returns its JSON, or an object with "error".
-Json RunPeer(const ModelBenchOptions& o, const std::string& in, const std::string& out) {
+// Runs the peer (`extra`: more arguments); returns its JSON, or an object with "error".
+Json RunPeer(const ModelBenchOptions& o, const std::string& in, const std::string& out,
+             int threads = 1, const std::string& extra = "") {
   if (access(o.python.c_str(), X_OK) != 0) return Json{{"error", o.python + " not found"}};
   const std::string peer = o.peer.empty() ? PeerScript() : o.peer;
   if (access(peer.c_str(), R_OK) != 0) return Json{{"error", peer + " not found"}};
   const std::string cmd = o.python + " '" + peer + "' --input '" + in + "' --output '" + out +
                           "' --frames " + std::to_string(std::max(1, o.frames / 4)) +
-                          " --warmup 1 --threads 1 2>&1";
+                          " --warmup 1 --threads " + std::to_string(threads) + " " + extra +
+                          " 2>&1";
   std::string text;
   if (FILE* f = popen(cmd.c_str(), "r")) {
     std::array<char, 4096> buf;
@@ -572,6 +578,133 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
   return SelectionRun(o, mode).Run();
 }
 
+// The trained model's folder: --learned, else the shipped models/fadelead, else the test model.
+std::string LearnedDir(const ModelBenchOptions& o) {
+  if (!o.learned.empty()) return o.learned;
+  std::error_code ec;
+  const std::string shipped = FADELINK_SOURCE_DIR "/models/fadelead";
+  if (std::filesystem::exists(shipped + "/model.safetensors", ec)) return shipped;
+  return FADELINK_SOURCE_DIR "/tests/testdata/model/learned";
+}
+
+// The learned model at the OPV2V grid: the backbone alone, and one agent's frame (encode,
+// selection score, top 1 %, FCA, compress to the fp16 code of the selected cells, decompress one
+// neighbour's message - the same code -, FAF, head + NMS), C++ on one thread against PyTorch at
+// 1 and 2 threads (Eigen here runs single-threaded). The BEV is random sparse occupancy (30 % of
+// the cells); timing barely depends on the values.
+Status RunLearned(const ModelBenchOptions& o) {
+  const std::string dir = LearnedDir(o);
+  FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<model::LearnedModel> net,
+                            model::LearnedModel::Load(dir));
+  const model::LearnedConfig& cfg = net->config();
+  const int h = net->grid().height(), w = net->grid().width();
+  Tensor bev(cfg.in_channels, h, w), density(1, h, w);
+  std::mt19937 rng(7);
+  std::bernoulli_distribution occupied(0.3);
+  std::uniform_real_distribution<float> value(0.0f, 3.0f);
+  for (int64_t cell = 0; cell < int64_t{h} * w; ++cell) {
+    if (!occupied(rng)) continue;
+    density.data()[cell] = std::floor(value(rng) * 10.0f);
+    for (int c = 0; c < cfg.in_channels; ++c) {
+      if (occupied(rng)) bev.channel_data(c)[cell] = value(rng);
+    }
+  }
+  const int64_t k = codec::CellsForRatio(static_cast<float>(o.ratio), int64_t{h} * w);
+  Tensor features, score, code, decoded, fused, mask(1, h, w);
+  std::vector<int32_t> cells;
+  std::vector<uint16_t> half;
+  std::vector<core::Box3d> boxes;
+  Status status;
+  const Timing encode = TimeIt(o.frames, [&] { status = net->Encode(bev, &features); });
+  FADELINK_RETURN_IF_ERROR(status);
+  const Tensor encoded = features;
+  const Timing frame = TimeIt(o.frames, [&] {
+    status = net->Encode(bev, &features);
+    if (status.ok()) status = net->SelectionScore(features, density, &score);
+    if (!status.ok()) return;
+    net->SelectCells(score, k, &cells);
+    status = net->Enrich(cells, features.view());
+    if (!status.ok()) return;
+    mask.SetZero();
+    for (int32_t cell : cells) mask.data()[cell] = 1.0f;
+    const core::ChannelCompressor* compressor = net->compressor();
+    compressor->CompressMap(features, &code);
+    half.resize(code.size());
+    core::FloatToHalfRow(code.data(), half.data(), half.size());
+    core::HalfToFloatRow(half.data(), code.data(), half.size());
+    for (int c = 0; c < code.channels(); ++c) code.plane(c).array() *= mask.plane(0).array();
+    compressor->DecompressMap(code, &decoded);
+    for (int c = 0; c < decoded.channels(); ++c) decoded.plane(c).array() *= mask.plane(0).array();
+    const ConstTensorView shared[] = {decoded}, masks[] = {mask};
+    status = net->Fuse(features, shared, masks, &fused);
+    if (status.ok()) status = net->Detect(fused, &boxes);
+  });
+  FADELINK_RETURN_IF_ERROR(status);
+  Json common = {{"suite", "model"}, {"model", dir},   {"variant", cfg.variant},
+                 {"c", cfg.channels}, {"h", h},        {"w", w},
+                 {"cells", k},        {"threads", 1}};
+  auto emit = [&](const std::string& name, const Timing& t, Json extra) {
+    Json j = common;
+    j["case"] = name;
+    j["median_ms"] = t.median_ms;
+    j["ms_per_frame"] = t.mean_ms;
+    j["min_ms"] = t.min_ms;
+    j["cpu_median_ms"] = t.cpu_median_ms;
+    j.update(extra);
+    Emit(o, j);
+  };
+  emit("learned_backbone", encode, {{"note", "BevBackbone + shrink_conv + ReLU"}});
+  emit("learned_frame", frame,
+       {{"note", "encode, score, top-k, FCA, compress (fp16), decompress 1 neighbour, FAF, head"}});
+  if (!o.torch || o.quick) return OkStatus();
+  const std::string base = (std::filesystem::temp_directory_path() /
+                            ("fadelink_model_bench_" + std::to_string(getpid()) + "_learned"))
+                               .string();
+  const std::string in = base + "_in.safetensors", out = base + "_out.safetensors";
+  core::SafetensorsWriter writer;
+  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.bev", {cfg.in_channels, h, w},
+                                           std::span<const float>(bev.data(), bev.size())));
+  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.density", {1, h, w},
+                                           std::span<const float>(density.data(), density.size())));
+  const float ratio = static_cast<float>(o.ratio);
+  FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.ratio", {1}, std::span<const float>(&ratio, 1)));
+  FADELINK_RETURN_IF_ERROR(writer.Write(in));
+  for (int threads : {1, 2}) {
+    const Json peer = RunPeer(o, in, out, threads, "--learned '" + dir + "'");
+    if (peer.contains("error")) {
+      Json j = common;
+      j["case"] = "torch_learned";
+      j["skipped"] = peer["error"];
+      Emit(o, j);
+      break;
+    }
+    const Timing t_encode = Summarise(peer["encode_ms"].get<std::vector<double>>(),
+                                      peer["encode_cpu_ms"].get<std::vector<double>>());
+    const Timing t_frame = Summarise(peer["frame_ms"].get<std::vector<double>>(),
+                                     peer["frame_cpu_ms"].get<std::vector<double>>());
+    Json extra = {{"torch", peer["torch"]}, {"torch_threads", peer["threads"]}};
+    auto torch_out = core::SafetensorsFile::Open(out);
+    if (torch_out.ok()) {
+      auto f = (*torch_out)->ReadTensor("output.features");
+      if (f.ok() && f->size() == encoded.size()) {
+        extra["features_max_rel_err_vs_torch"] =
+            MaxRelativeError(encoded.data(), f->data(), f->size());
+      }
+    }
+    emit("torch_learned_backbone", t_encode, extra);
+    emit("torch_learned_frame", t_frame, extra);
+    Json ratio_j = common;
+    ratio_j["case"] = "learned_speedup_vs_torch";
+    ratio_j["torch_threads"] = threads;
+    ratio_j["backbone"] = t_encode.median_ms / std::max(1e-9, encode.median_ms);
+    ratio_j["frame"] = t_frame.median_ms / std::max(1e-9, frame.median_ms);
+    Emit(o, ratio_j);
+  }
+  std::filesystem::remove(in);
+  std::filesystem::remove(out);
+  return OkStatus();
+}
+
 }  // namespace
 
 void AddModelSuite(CLI::App& bench) {
@@ -589,6 +722,11 @@ void AddModelSuite(CLI::App& bench) {
   cmd->add_option("--python", options->python, "Interpreter with torch for the peer");
   cmd->add_option("--peer", options->peer,
                   "Path of model_peer.py (default: found as bench all does)");
+  cmd->add_option("--learned", options->learned,
+                  "Trained model folder (model.safetensors + config.json); default "
+                  "models/fadelead, else the test model tests/testdata/model/learned");
+  cmd->add_flag("--learned-only", options->learned_only,
+                "Only the learned backbone and one-agent frame");
   cmd->add_flag("--quick", options->quick,
                 "Smoke run: 3 frames per case, one dense frame, no PyTorch peer");
   cmd->add_flag(
@@ -596,12 +734,18 @@ void AddModelSuite(CLI::App& bench) {
   cmd->callback([options] {
     if (options->quick) options->frames = std::min(options->frames, 3);
     for (const char* mode : {"objects", "uniform"}) {
+      if (options->learned_only) break;
       if (options->selection != "both" && options->selection != mode) continue;
       const Status s = RunSelection(*options, mode);
       if (!s.ok()) {
         std::cerr << "bench model: " << s.ToString() << "\n";
         throw CLI::RuntimeError(1);
       }
+    }
+    const Status s = RunLearned(*options);
+    if (!s.ok()) {
+      std::cerr << "bench model: learned model: " << s.ToString() << "\n";
+      throw CLI::RuntimeError(1);
     }
   });
 }
