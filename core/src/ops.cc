@@ -89,76 +89,59 @@ void Conv1x1AtCells(ConstTensorView in, std::span<const int32_t> cells, const Co
   if (w.bias.size() != 0) out->colwise() += w.bias;
 }
 
-// The input is zero-padded by 1 and split into stride x stride phase planes (for stride 1 just
-// the padded map). Tap (ky, kx) of the output then reads phase (ky % s, kx % s) at a constant
-// offset with unit stride, so each tap is one GEMM over a strided map of the phase buffer,
-// computed on the phase width Wq and cropped to W_out afterwards (no im2col buffer).
+// Blocked im2col: the output rows are taken in blocks of about kConvBlockCells cells; a block's
+// 3x3 patches go into a per-thread buffer [9 C_in, cells] in the weight's column order (c, ky,
+// kx), and one GEMM W [C_out, 9 C_in] x patches writes the block of every output channel. One
+// GEMM of depth 9 C_in instead of nine of depth C_in writes each output once instead of
+// accumulating it nine times, and the block's patches stay in L2.
 void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out) {
   CheckConv(w, 3, in.channels());
   FADELINK_CHECK(stride == 1 || stride == 2, "Conv3x3 supports stride 1 and 2");
   FADELINK_CHECK(out->data() != in.data() || out->size() == 0, "Conv3x3 cannot run in place");
+  constexpr int kConvBlockCells = 512;
   const int c_in = in.channels(), h = in.height(), wd = in.width();
   const int c_out = w.out_channels();
   const int h_out = (h - 1) / stride + 1;
   const int w_out = (wd - 1) / stride + 1;
   out->Resize({c_out, h_out, w_out});
   if (h == 0 || wd == 0) return;
-  const int reach = 2 / stride;  // largest tap offset in phase coordinates
-  const int wq = w_out + reach;
-  const int hq = h_out + reach + 1;  // one spare row: cropped columns read past the last row
-  const int64_t plane = int64_t{hq} * wq;
-  const int phases = stride * stride;
-
-  std::vector<float>& padded = Scratch(0, size_t(phases) * c_in * plane);
-  std::fill(padded.begin(), padded.begin() + int64_t{phases} * c_in * plane, 0.0f);
-  for (int py = 0; py < stride; ++py) {
-    for (int px = 0; px < stride; ++px) {
-      float* phase = padded.data() + int64_t{py * stride + px} * c_in * plane;
-      for (int c = 0; c < c_in; ++c) {
-        const float* src = in.channel_data(c);
-        float* dst = phase + c * plane;
-        // Padded row yp = yq * s + py holds input row yp - 1.
-        for (int yq = 0; yq < hq; ++yq) {
-          const int y = yq * stride + py - 1;
-          if (y < 0 || y >= h) continue;
-          const float* src_row = src + int64_t{y} * wd;
-          float* dst_row = dst + int64_t{yq} * wq;
-          for (int xq = 0; xq < wq; ++xq) {
-            const int x = xq * stride + px - 1;
-            if (x >= 0 && x < wd) dst_row[xq] = src_row[x];
+  const int block_rows = std::max(1, kConvBlockCells / w_out);
+  const int64_t out_plane = int64_t{h_out} * w_out;
+  std::vector<float>& patches = Scratch(0, size_t(9) * c_in * block_rows * w_out);
+  for (int y0 = 0; y0 < h_out; y0 += block_rows) {
+    const int rows = std::min(block_rows, h_out - y0);
+    const int64_t cols = int64_t{rows} * w_out;
+    for (int c = 0; c < c_in; ++c) {
+      const float* src = in.channel_data(c);
+      for (int ky = 0; ky < 3; ++ky) {
+        for (int kx = 0; kx < 3; ++kx) {
+          float* dst = patches.data() + (int64_t{c} * 9 + ky * 3 + kx) * cols;
+          // Output columns whose input column x s + kx - 1 lies inside the map.
+          const int x_lo = std::min(w_out, kx == 0 ? 1 : 0);
+          const int x_hi = std::max(x_lo, wd >= kx ? std::min(w_out, (wd - kx) / stride + 1) : 0);
+          for (int r = 0; r < rows; ++r) {
+            float* d = dst + int64_t{r} * w_out;
+            const int y = (y0 + r) * stride + ky - 1;
+            if (y < 0 || y >= h) {
+              std::fill(d, d + w_out, 0.0f);
+              continue;
+            }
+            const float* row = src + int64_t{y} * wd;
+            std::fill(d, d + x_lo, 0.0f);
+            if (stride == 1) {
+              std::copy(row + x_lo + kx - 1, row + x_hi + kx - 1, d + x_lo);
+            } else {
+              for (int x = x_lo; x < x_hi; ++x) d[x] = row[2 * x + kx - 1];
+            }
+            std::fill(d + x_hi, d + w_out, 0.0f);
           }
         }
       }
     }
-  }
-
-  const int64_t cols = int64_t{h_out} * wq;
-  std::vector<float>& acc_buffer = Scratch(1, size_t(c_out) * cols);
-  MatrixMap acc(acc_buffer.data(), c_out, cols);
-  for (int ky = 0; ky < 3; ++ky) {
-    for (int kx = 0; kx < 3; ++kx) {
-      const int tap = ky * 3 + kx;
-      const float* phase =
-          padded.data() + int64_t{(ky % stride) * stride + kx % stride} * c_in * plane;
-      const int64_t offset = int64_t{ky / stride} * wq + kx / stride;
-      Eigen::Map<const RowMatrixXf, Eigen::Unaligned, Eigen::OuterStride<>> x(
-          phase + offset, c_in, cols, Eigen::OuterStride<>(plane));
-      StridedConstMap w_tap(w.weight.data() + tap, c_out, c_in,
-                            Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(9 * c_in, 9));
-      if (tap == 0) {
-        acc.noalias() = w_tap * x;
-      } else {
-        acc.noalias() += w_tap * x;
-      }
-    }
-  }
-  for (int o = 0; o < c_out; ++o) {
-    const float b = w.bias.size() == 0 ? 0.0f : w.bias[o];
-    for (int y = 0; y < h_out; ++y) {
-      const float* src = acc_buffer.data() + o * cols + int64_t{y} * wq;
-      float* dst = out->channel_data(o) + int64_t{y} * w_out;
-      for (int x = 0; x < w_out; ++x) dst[x] = src[x] + b;
-    }
+    Eigen::Map<RowMatrixXf, Eigen::Unaligned, Eigen::OuterStride<>> y(
+        out->data() + int64_t{y0} * w_out, c_out, cols, Eigen::OuterStride<>(out_plane));
+    y.noalias() = w.weight * ConstMatrixMap(patches.data(), int64_t{9} * c_in, cols);
+    if (w.bias.size() != 0) y.colwise() += w.bias;
   }
 }
 

@@ -41,7 +41,7 @@ void Conv1x1(ConstTensorView in, const ConvWeights& w, Tensor* out);
 void Conv1x1AtCells(ConstTensorView in, std::span<const int32_t> cells, const ConvWeights& w,
                     RowMatrixXf* out);
 // 3x3 convolution, zero padding 1, stride 1 or 2 (output H = floor((H + 2 - 3) / s) + 1).
-// Nine GEMMs over strided views of a padded copy of the input (no im2col buffer).
+// Blocked im2col into a per-thread buffer (about 512 output cells x 9 C_in), one GEMM per block.
 void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out);
 
 // Transposed convolution with kernel = stride = s and no padding (ConvTranspose2d(k=s, stride=s)):
