@@ -222,12 +222,12 @@ void Emit(const ModelBenchOptions& o, const Json& j) {
 
 // Runs the peer (`extra`: more arguments); returns its JSON, or an object with "error".
 Json RunPeer(const ModelBenchOptions& o, const std::string& in, const std::string& out,
-             int threads = 1, const std::string& extra = "") {
+             int threads = 1, const std::string& extra = "", int frames = 0) {
   if (access(o.python.c_str(), X_OK) != 0) return Json{{"error", o.python + " not found"}};
   const std::string peer = o.peer.empty() ? PeerScript() : o.peer;
   if (access(peer.c_str(), R_OK) != 0) return Json{{"error", peer + " not found"}};
   const std::string cmd = o.python + " '" + peer + "' --input '" + in + "' --output '" + out +
-                          "' --frames " + std::to_string(std::max(1, o.frames / 4)) +
+                          "' --frames " + std::to_string(frames > 0 ? frames : std::max(1, o.frames / 4)) +
                           " --warmup 1 --threads " + std::to_string(threads) + " " + extra +
                           " 2>&1";
   std::string text;
@@ -670,7 +670,7 @@ Status RunLearned(const ModelBenchOptions& o) {
   FADELINK_RETURN_IF_ERROR(writer.AddFloat("input.ratio", {1}, std::span<const float>(&ratio, 1)));
   FADELINK_RETURN_IF_ERROR(writer.Write(in));
   for (int threads : {1, 2}) {
-    const Json peer = RunPeer(o, in, out, threads, "--learned '" + dir + "'");
+    const Json peer = RunPeer(o, in, out, threads, "--learned '" + dir + "'", o.frames);
     if (peer.contains("error")) {
       Json j = common;
       j["case"] = "torch_learned";
