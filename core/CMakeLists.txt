@@ -17,6 +17,11 @@ target_link_libraries(fadelink_core
 # Tensor storage uses Eigen's aligned allocator, whose layout depends on the alignment bound.
 # Pinning it keeps embedders built without -march=native ABI-compatible with this library.
 target_compile_definitions(fadelink_core PUBLIC EIGEN_MAX_ALIGN_BYTES=64)
+# OpenMP only for the ops' explicit `threads` arguments (Conv3x3); Eigen's own products stay
+# single-threaded, so nothing runs on more than one core unless the caller asks for it.
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+target_link_libraries(fadelink_core PRIVATE OpenMP::OpenMP_CXX)
+target_compile_definitions(fadelink_core PRIVATE EIGEN_DONT_PARALLELIZE)
 
 # The model runtime (fadelink::model): its own target so the codec, which needs only core,
 # does not bring the learned modules to an embedder.

@@ -54,7 +54,7 @@ struct ModelBenchOptions {
   bool quick = false;              // --quick: 3 frames, one dense frame, no PyTorch peer
   std::string selection = "both";  // objects, uniform or both
   std::string python = "/usr/bin/python3";
-  std::string peer;  // empty: PeerScript()
+  std::string peer;     // empty: PeerScript()
   std::string learned;  // trained model folder; empty: LearnedDir()'s default
   bool learned_only = false;
 };
@@ -226,10 +226,10 @@ Json RunPeer(const ModelBenchOptions& o, const std::string& in, const std::strin
   if (access(o.python.c_str(), X_OK) != 0) return Json{{"error", o.python + " not found"}};
   const std::string peer = o.peer.empty() ? PeerScript() : o.peer;
   if (access(peer.c_str(), R_OK) != 0) return Json{{"error", peer + " not found"}};
-  const std::string cmd = o.python + " '" + peer + "' --input '" + in + "' --output '" + out +
-                          "' --frames " + std::to_string(frames > 0 ? frames : std::max(1, o.frames / 4)) +
-                          " --warmup 1 --threads " + std::to_string(threads) + " " + extra +
-                          " 2>&1";
+  const std::string cmd =
+      o.python + " '" + peer + "' --input '" + in + "' --output '" + out + "' --frames " +
+      std::to_string(frames > 0 ? frames : std::max(1, o.frames / 4)) + " --warmup 1 --threads " +
+      std::to_string(threads) + " " + extra + " 2>&1";
   std::string text;
   if (FILE* f = popen(cmd.c_str(), "r")) {
     std::array<char, 4096> buf;
@@ -589,9 +589,9 @@ std::string LearnedDir(const ModelBenchOptions& o) {
 
 // The learned model at the OPV2V grid: the backbone alone, and one agent's frame (encode,
 // selection score, top 1 %, FCA, compress to the fp16 code of the selected cells, decompress one
-// neighbour's message - the same code -, FAF, head + NMS), C++ on one thread against PyTorch at
-// 1 and 2 threads (Eigen here runs single-threaded). The BEV is random sparse occupancy (30 % of
-// the cells); timing barely depends on the values.
+// neighbour's message - the same code -, FAF, head + NMS), C++ against PyTorch at
+// 1 and 2 threads (C++: the backbone's 3x3 convs on 2 OpenMP threads, the rest on one). The BEV is
+// random sparse occupancy (30 % of the cells); timing barely depends on the values.
 Status RunLearned(const ModelBenchOptions& o) {
   const std::string dir = LearnedDir(o);
   FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<model::LearnedModel> net,
@@ -615,34 +615,41 @@ Status RunLearned(const ModelBenchOptions& o) {
   std::vector<uint16_t> half;
   std::vector<core::Box3d> boxes;
   Status status;
-  const Timing encode = TimeIt(o.frames, [&] { status = net->Encode(bev, &features); });
-  FADELINK_RETURN_IF_ERROR(status);
+  Timing encode_t[2], frame_t[2];
+  for (int threads : {1, 2}) {
+    net->set_threads(threads);
+    encode_t[threads - 1] = TimeIt(o.frames, [&] { status = net->Encode(bev, &features); });
+    FADELINK_RETURN_IF_ERROR(status);
+    frame_t[threads - 1] = TimeIt(o.frames, [&] {
+      status = net->Encode(bev, &features);
+      if (status.ok()) status = net->SelectionScore(features, density, &score);
+      if (!status.ok()) return;
+      net->SelectCells(score, k, &cells);
+      status = net->Enrich(cells, features.view());
+      if (!status.ok()) return;
+      mask.SetZero();
+      for (int32_t cell : cells) mask.data()[cell] = 1.0f;
+      const core::ChannelCompressor* compressor = net->compressor();
+      compressor->CompressMap(features, &code);
+      half.resize(code.size());
+      core::FloatToHalfRow(code.data(), half.data(), half.size());
+      core::HalfToFloatRow(half.data(), code.data(), half.size());
+      for (int c = 0; c < code.channels(); ++c) code.plane(c).array() *= mask.plane(0).array();
+      compressor->DecompressMap(code, &decoded);
+      for (int c = 0; c < decoded.channels(); ++c)
+        decoded.plane(c).array() *= mask.plane(0).array();
+      const ConstTensorView shared[] = {decoded}, masks[] = {mask};
+      status = net->Fuse(features, shared, masks, &fused);
+      if (status.ok()) status = net->Detect(fused, &boxes);
+    });
+    FADELINK_RETURN_IF_ERROR(status);
+  }
+  net->set_threads(1);
+  FADELINK_RETURN_IF_ERROR(net->Encode(bev, &features));
   const Tensor encoded = features;
-  const Timing frame = TimeIt(o.frames, [&] {
-    status = net->Encode(bev, &features);
-    if (status.ok()) status = net->SelectionScore(features, density, &score);
-    if (!status.ok()) return;
-    net->SelectCells(score, k, &cells);
-    status = net->Enrich(cells, features.view());
-    if (!status.ok()) return;
-    mask.SetZero();
-    for (int32_t cell : cells) mask.data()[cell] = 1.0f;
-    const core::ChannelCompressor* compressor = net->compressor();
-    compressor->CompressMap(features, &code);
-    half.resize(code.size());
-    core::FloatToHalfRow(code.data(), half.data(), half.size());
-    core::HalfToFloatRow(half.data(), code.data(), half.size());
-    for (int c = 0; c < code.channels(); ++c) code.plane(c).array() *= mask.plane(0).array();
-    compressor->DecompressMap(code, &decoded);
-    for (int c = 0; c < decoded.channels(); ++c) decoded.plane(c).array() *= mask.plane(0).array();
-    const ConstTensorView shared[] = {decoded}, masks[] = {mask};
-    status = net->Fuse(features, shared, masks, &fused);
-    if (status.ok()) status = net->Detect(fused, &boxes);
-  });
-  FADELINK_RETURN_IF_ERROR(status);
-  Json common = {{"suite", "model"}, {"model", dir},   {"variant", cfg.variant},
-                 {"c", cfg.channels}, {"h", h},        {"w", w},
-                 {"cells", k},        {"threads", 1}};
+  Json common = {{"suite", "model"},  {"model", dir}, {"variant", cfg.variant},
+                 {"c", cfg.channels}, {"h", h},       {"w", w},
+                 {"cells", k}};
   auto emit = [&](const std::string& name, const Timing& t, Json extra) {
     Json j = common;
     j["case"] = name;
@@ -653,9 +660,15 @@ Status RunLearned(const ModelBenchOptions& o) {
     j.update(extra);
     Emit(o, j);
   };
-  emit("learned_backbone", encode, {{"note", "BevBackbone + shrink_conv + ReLU"}});
-  emit("learned_frame", frame,
-       {{"note", "encode, score, top-k, FCA, compress (fp16), decompress 1 neighbour, FAF, head"}});
+  for (int threads : {1, 2}) {
+    emit("learned_backbone", encode_t[threads - 1],
+         {{"threads", threads}, {"note", "BevBackbone + shrink_conv + ReLU"}});
+    emit("learned_frame", frame_t[threads - 1],
+         {{"threads", threads},
+          {"note",
+           "encode, score, top-k, FCA, compress (fp16), decompress 1 neighbour, FAF, "
+           "head; threads: the backbone's 3x3 convs"}});
+  }
   if (!o.torch || o.quick) return OkStatus();
   const std::string base = (std::filesystem::temp_directory_path() /
                             ("fadelink_model_bench_" + std::to_string(getpid()) + "_learned"))
@@ -682,7 +695,7 @@ Status RunLearned(const ModelBenchOptions& o) {
                                       peer["encode_cpu_ms"].get<std::vector<double>>());
     const Timing t_frame = Summarise(peer["frame_ms"].get<std::vector<double>>(),
                                      peer["frame_cpu_ms"].get<std::vector<double>>());
-    Json extra = {{"torch", peer["torch"]}, {"torch_threads", peer["threads"]}};
+    Json extra = {{"torch", peer["torch"]}, {"threads", peer["threads"]}};
     auto torch_out = core::SafetensorsFile::Open(out);
     if (torch_out.ok()) {
       auto f = (*torch_out)->ReadTensor("output.features");
@@ -695,9 +708,11 @@ Status RunLearned(const ModelBenchOptions& o) {
     emit("torch_learned_frame", t_frame, extra);
     Json ratio_j = common;
     ratio_j["case"] = "learned_speedup_vs_torch";
-    ratio_j["torch_threads"] = threads;
-    ratio_j["backbone"] = t_encode.median_ms / std::max(1e-9, encode.median_ms);
-    ratio_j["frame"] = t_frame.median_ms / std::max(1e-9, frame.median_ms);
+    ratio_j["threads"] = threads;
+    ratio_j["backbone"] = t_encode.median_ms / std::max(1e-9, encode_t[threads - 1].median_ms);
+    ratio_j["frame"] = t_frame.median_ms / std::max(1e-9, frame_t[threads - 1].median_ms);
+    ratio_j["backbone_cpu"] =
+        t_encode.cpu_median_ms / std::max(1e-9, encode_t[threads - 1].cpu_median_ms);
     Emit(o, ratio_j);
   }
   std::filesystem::remove(in);

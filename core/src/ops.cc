@@ -94,7 +94,7 @@ void Conv1x1AtCells(ConstTensorView in, std::span<const int32_t> cells, const Co
 // kx), and one GEMM W [C_out, 9 C_in] x patches writes the block of every output channel. One
 // GEMM of depth 9 C_in instead of nine of depth C_in writes each output once instead of
 // accumulating it nine times, and the block's patches stay in L2.
-void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out) {
+void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out, int threads) {
   CheckConv(w, 3, in.channels());
   FADELINK_CHECK(stride == 1 || stride == 2, "Conv3x3 supports stride 1 and 2");
   FADELINK_CHECK(out->data() != in.data() || out->size() == 0, "Conv3x3 cannot run in place");
@@ -107,8 +107,11 @@ void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out) 
   if (h == 0 || wd == 0) return;
   const int block_rows = std::max(1, kConvBlockCells / w_out);
   const int64_t out_plane = int64_t{h_out} * w_out;
-  std::vector<float>& patches = Scratch(0, size_t(9) * c_in * block_rows * w_out);
-  for (int y0 = 0; y0 < h_out; y0 += block_rows) {
+  const int blocks = (h_out + block_rows - 1) / block_rows;
+#pragma omp parallel for num_threads(threads) schedule(static) if (threads > 1 && blocks > 1)
+  for (int block = 0; block < blocks; ++block) {
+    const int y0 = block * block_rows;
+    std::vector<float>& patches = Scratch(0, size_t(9) * c_in * block_rows * w_out);
     const int rows = std::min(block_rows, h_out - y0);
     const int64_t cols = int64_t{rows} * w_out;
     for (int c = 0; c < c_in; ++c) {
@@ -168,9 +171,9 @@ void ConvTranspose(ConstTensorView in, const ConvWeights& w, Tensor* out) {
   for (int ky = 0; ky < s; ++ky) {
     for (int kx = 0; kx < s; ++kx) {
       const int tap = ky * s + kx;
-      StridedConstMap w_tap(w.weight.data() + tap, c_out, c_in,
-                            Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(int64_t{taps} * c_in,
-                                                                          taps));
+      StridedConstMap w_tap(
+          w.weight.data() + tap, c_out, c_in,
+          Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(int64_t{taps} * c_in, taps));
       tap_out.noalias() = w_tap * in.matrix();
       for (int o = 0; o < c_out; ++o) {
         const float b = w.bias.size() == 0 ? 0.0f : w.bias[o];

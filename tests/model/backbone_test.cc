@@ -19,15 +19,15 @@ using core::testing::ReadGolden;
 
 // A copy of the golden's tensors of case `prefix` (without the prefix), each passed through
 // `edit` (return false to drop it; it may change the shape and values).
-using Edit = std::function<bool(std::string& name, std::vector<int64_t>& shape,
-                                std::vector<float>& values)>;
+using Edit =
+    std::function<bool(std::string& name, std::vector<int64_t>& shape, std::vector<float>& values)>;
 struct EditedFile {
   std::vector<uint8_t> bytes;  // outlives `file`, which views it
   std::unique_ptr<core::SafetensorsFile> file;
   const core::SafetensorsFile& operator*() const { return *file; }
 };
-EditedFile EditedCase(const core::SafetensorsFile& golden,
-                                                  const std::string& prefix, const Edit& edit) {
+EditedFile EditedCase(const core::SafetensorsFile& golden, const std::string& prefix,
+                      const Edit& edit) {
   core::SafetensorsWriter writer;
   for (const core::TensorInfo& info : golden.tensors()) {
     if (info.name.rfind(prefix, 0) != 0) continue;

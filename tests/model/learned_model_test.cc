@@ -8,8 +8,8 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <filesystem>
-#include <functional>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -168,14 +168,18 @@ TEST_CASE("LearnedModel reproduces PyTorch's forward on a full-grid frame", "[mo
 
   std::vector<core::Box3d> boxes;
   REQUIRE(model.Detect(fused, &boxes).ok());
-  const std::vector<core::Box3d> expected =
-      ReadBoxes(*fx.file, "output.boxes", "output.scores");
+  const std::vector<core::Box3d> expected = ReadBoxes(*fx.file, "output.boxes", "output.scores");
   REQUIRE(boxes.size() == expected.size());
   for (size_t i = 0; i < boxes.size(); ++i) {
     INFO("box " << i);
     const core::Box3d &a = boxes[i], &b = expected[i];
-    for (const auto& [x, y] : {std::pair{a.x, b.x}, {a.y, b.y}, {a.z, b.z}, {a.l, b.l},
-                               {a.w, b.w}, {a.h, b.h}, {a.yaw, b.yaw}}) {
+    for (const auto& [x, y] : {std::pair{a.x, b.x},
+                               {a.y, b.y},
+                               {a.z, b.z},
+                               {a.l, b.l},
+                               {a.w, b.w},
+                               {a.h, b.h},
+                               {a.yaw, b.yaw}}) {
       CHECK(std::fabs(x - y) <= kBoxTolerance);
     }
     CHECK(std::fabs(a.score - b.score) <= 1e-4);
@@ -246,7 +250,8 @@ TEST_CASE("LearnedModel::Load errors name the file and the key", "[model][learne
     EditedModelDir d([](nlohmann::json& j) { j["config"]["select"].erase("ratio"); });
     const auto m = LearnedModel::Load(d.path());
     CHECK(m.status().code() == StatusCode::kInvalidArgument);
-    CHECK_THAT(m.status().message(), Catch::Contains("config.json: key config.select.ratio: missing"));
+    CHECK_THAT(m.status().message(),
+               Catch::Contains("config.json: key config.select.ratio: missing"));
   }
   SECTION("an unknown variant") {
     EditedModelDir d([](nlohmann::json& j) { j["config"]["variant"] = "v2vnet"; });
@@ -261,8 +266,7 @@ TEST_CASE("LearnedModel::Load errors name the file and the key", "[model][learne
     CHECK_THAT(m.status().message(), Catch::Contains("config.fp16: expected true or false"));
   }
   SECTION("strides the tensors do not have") {
-    EditedModelDir d(
-        [](nlohmann::json& j) { j["config"]["backbone"]["layer_strides"] = {1, 1}; });
+    EditedModelDir d([](nlohmann::json& j) { j["config"]["backbone"]["layer_strides"] = {1, 1}; });
     const auto m = LearnedModel::Load(d.path());
     CHECK(m.status().code() == StatusCode::kInvalidArgument);
     CHECK_THAT(m.status().message(), Catch::Contains("config.backbone.layer_strides"));

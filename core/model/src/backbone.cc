@@ -33,8 +33,9 @@ StatusOr<core::ConvWeights> LoadConvBn(const core::SafetensorsFile& file, const 
   return core::FoldBatchNorm(weights, params);
 }
 
-void ConvRelu(core::ConstTensorView in, const core::ConvWeights& w, int stride, core::Tensor* out) {
-  core::Conv3x3(in, w, stride, out);
+void ConvRelu(core::ConstTensorView in, const core::ConvWeights& w, int stride, int threads,
+              core::Tensor* out) {
+  core::Conv3x3(in, w, stride, out, threads);
   core::ReluInPlace(out->data(), out->size());
 }
 
@@ -57,8 +58,8 @@ StatusOr<BevBackbone> BevBackbone::Load(const core::SafetensorsFile& file,
     for (int k = 0; k == 0 || HasModule(file, block + std::to_string(1 + 3 * k)); ++k) {
       FADELINK_ASSIGN_OR_RETURN(
           core::ConvWeights conv,
-          LoadConvBn(file, block + std::to_string(1 + 3 * k), block + std::to_string(2 + 3 * k),
-                     3, kAnyDim, channels, false));
+          LoadConvBn(file, block + std::to_string(1 + 3 * k), block + std::to_string(2 + 3 * k), 3,
+                     kAnyDim, channels, false));
       channels = conv.out_channels();
       b.convs.push_back(std::move(conv));
     }
@@ -68,11 +69,11 @@ StatusOr<BevBackbone> BevBackbone::Load(const core::SafetensorsFile& file,
     // Deblock i upsamples by the product of the strides so far, so its kernel is a multiple of
     // the previous deblock's and the quotient is this block's stride.
     if (b.up_stride % previous_stride != 0) {
-      return Status(StatusCode::kShapeMismatch,
-                    "tensor '" + deblock + "0.weight' has kernel " + std::to_string(b.up_stride) +
-                        ", not a multiple of the previous deblock's " +
-                        std::to_string(previous_stride) +
-                        ": the blocks' strides would not concatenate");
+      return Status(StatusCode::kShapeMismatch, "tensor '" + deblock + "0.weight' has kernel " +
+                                                    std::to_string(b.up_stride) +
+                                                    ", not a multiple of the previous deblock's " +
+                                                    std::to_string(previous_stride) +
+                                                    ": the blocks' strides would not concatenate");
     }
     b.stride = b.up_stride / previous_stride;
     if (b.stride != 1 && b.stride != 2) {
@@ -107,10 +108,10 @@ Status BevBackbone::Run(core::ConstTensorView bev, core::Tensor* features) {
   }
   const int multiple = required_multiple();
   if (bev.height() % multiple != 0 || bev.width() % multiple != 0) {
-    return Status(StatusCode::kShapeMismatch,
-                  "backbone input " + std::to_string(bev.height()) + " x " +
-                      std::to_string(bev.width()) + " is not a multiple of its total stride " +
-                      std::to_string(multiple));
+    return Status(StatusCode::kShapeMismatch, "backbone input " + std::to_string(bev.height()) +
+                                                  " x " + std::to_string(bev.width()) +
+                                                  " is not a multiple of its total stride " +
+                                                  std::to_string(multiple));
   }
   const int h = bev.height(), w = bev.width();
   int up_channels = 0;
@@ -122,7 +123,7 @@ Status BevBackbone::Run(core::ConstTensorView bev, core::Tensor* features) {
     // Ping-pong between a_ and b_; the block's output stays in `cur` for the next block.
     core::Tensor* cur = x.data() == a_.data() ? &b_ : &a_;
     for (size_t k = 0; k < b.convs.size(); ++k) {
-      ConvRelu(x, b.convs[k], k == 0 ? b.stride : 1, cur);
+      ConvRelu(x, b.convs[k], k == 0 ? b.stride : 1, threads_, cur);
       x = *cur;
       cur = cur == &a_ ? &b_ : &a_;
     }

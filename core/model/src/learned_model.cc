@@ -176,9 +176,9 @@ StatusOr<LearnedConfig> ParseConfig(const ConfigReader& r, std::vector<double>* 
 Status CheckBackbone(const ConfigReader& r, const BevBackbone& net, const LearnedConfig& c,
                      const std::vector<double>& strides, const std::vector<double>& ups) {
   if (static_cast<int>(strides.size()) != net.blocks()) {
-    return r.Error("config.backbone.layer_strides",
-                   std::to_string(strides.size()) + " blocks, the tensors hold " +
-                       std::to_string(net.blocks()));
+    return r.Error("config.backbone.layer_strides", std::to_string(strides.size()) +
+                                                        " blocks, the tensors hold " +
+                                                        std::to_string(net.blocks()));
   }
   for (int i = 0; i < net.blocks(); ++i) {
     if (strides[i] != net.block_stride(i)) {
@@ -187,9 +187,9 @@ Status CheckBackbone(const ConfigReader& r, const BevBackbone& net, const Learne
                          ", the deblock kernels imply " + std::to_string(net.block_stride(i)));
     }
     if (i >= static_cast<int>(ups.size()) || ups[i] != net.total_stride(i)) {
-      return r.Error("config.backbone.upsample_strides",
-                     "deblock " + std::to_string(i) + " does not upsample by the tensors' " +
-                         std::to_string(net.total_stride(i)));
+      return r.Error("config.backbone.upsample_strides", "deblock " + std::to_string(i) +
+                                                             " does not upsample by the tensors' " +
+                                                             std::to_string(net.total_stride(i)));
     }
   }
   if (net.in_channels() != c.in_channels) {
@@ -220,21 +220,30 @@ Status CheckPlane(const char* what, core::ConstTensorView plane, core::ConstTens
 
 const char* SelectionKindName(SelectionKind kind) {
   switch (kind) {
-    case SelectionKind::kNone: return "none";
-    case SelectionKind::kDensity: return "density";
-    case SelectionKind::kConfidence: return "confidence";
-    case SelectionKind::kWhere2comm: return "where2comm";
-    case SelectionKind::kCosdh: return "cosdh";
+    case SelectionKind::kNone:
+      return "none";
+    case SelectionKind::kDensity:
+      return "density";
+    case SelectionKind::kConfidence:
+      return "confidence";
+    case SelectionKind::kWhere2comm:
+      return "where2comm";
+    case SelectionKind::kCosdh:
+      return "cosdh";
   }
   return "?";
 }
 
 const char* FusionKindName(FusionKind kind) {
   switch (kind) {
-    case FusionKind::kNone: return "none";
-    case FusionKind::kMax: return "max";
-    case FusionKind::kFaf: return "faf";
-    case FusionKind::kAttention: return "attention";
+    case FusionKind::kNone:
+      return "none";
+    case FusionKind::kMax:
+      return "max";
+    case FusionKind::kFaf:
+      return "faf";
+    case FusionKind::kAttention:
+      return "attention";
   }
   return "?";
 }
@@ -301,26 +310,25 @@ StatusOr<std::unique_ptr<LearnedModel>> LearnedModel::Load(const std::filesystem
   FADELINK_ASSIGN_OR_RETURN(modules->head, DetectionHead::Load(*file, "head.", grid, detection));
   if (modules->head.channels() != c || modules->head.anchors() != config.anchors) {
     return Status(StatusCode::kShapeMismatch,
-                  "tensor 'head.cls_head.weight' is for " + std::to_string(modules->head.channels()) +
-                      " channels and " + std::to_string(modules->head.anchors()) +
-                      " anchors, config.json says " + std::to_string(c) + " and " +
-                      std::to_string(config.anchors));
+                  "tensor 'head.cls_head.weight' is for " +
+                      std::to_string(modules->head.channels()) + " channels and " +
+                      std::to_string(modules->head.anchors()) + " anchors, config.json says " +
+                      std::to_string(c) + " and " + std::to_string(config.anchors));
   }
   if (config.selection != SelectionKind::kNone) {
     // Where2comm / CoSDH: the head's cls conv, which the export also writes as confidence.conv.
-    const bool smooth = config.selection == SelectionKind::kWhere2comm ||
-                        config.selection == SelectionKind::kCosdh;
+    const bool smooth =
+        config.selection == SelectionKind::kWhere2comm || config.selection == SelectionKind::kCosdh;
     FADELINK_ASSIGN_OR_RETURN(
         ConfidenceGenerator generator,
-        ConfidenceGenerator::Load(*file, "confidence.",
-                                  {.smooth = smooth,
-                                   .kernel_size = config.smooth_kernel,
-                                   .sigma = config.smooth_sigma}));
+        ConfidenceGenerator::Load(
+            *file, "confidence.",
+            {.smooth = smooth, .kernel_size = config.smooth_kernel, .sigma = config.smooth_sigma}));
     if (generator.channels() != c) {
-      return Status(StatusCode::kShapeMismatch,
-                    "tensor 'confidence.conv.weight' takes " +
-                        std::to_string(generator.channels()) + " channels, the features have " +
-                        std::to_string(c));
+      return Status(StatusCode::kShapeMismatch, "tensor 'confidence.conv.weight' takes " +
+                                                    std::to_string(generator.channels()) +
+                                                    " channels, the features have " +
+                                                    std::to_string(c));
     }
     modules->confidence.emplace(std::move(generator));
   }
@@ -338,10 +346,9 @@ StatusOr<std::unique_ptr<LearnedModel>> LearnedModel::Load(const std::filesystem
   if (config.fusion == FusionKind::kFaf) {
     FADELINK_ASSIGN_OR_RETURN(Faf faf, Faf::Load(*file, "faf."));
     if (faf.channels() != c) {
-      return Status(StatusCode::kShapeMismatch, "tensor 'faf.proj_r.weight' is for " +
-                                                    std::to_string(faf.channels()) +
-                                                    " channels, config.json says " +
-                                                    std::to_string(c));
+      return Status(StatusCode::kShapeMismatch,
+                    "tensor 'faf.proj_r.weight' is for " + std::to_string(faf.channels()) +
+                        " channels, config.json says " + std::to_string(c));
     }
     modules->faf.emplace(std::move(faf));
   }
@@ -360,6 +367,8 @@ StatusOr<std::unique_ptr<LearnedModel>> LearnedModel::Load(const std::filesystem
   return std::unique_ptr<LearnedModel>(
       new LearnedModel(std::move(config), grid, std::move(modules), std::move(compressor)));
 }
+
+void LearnedModel::set_threads(int threads) { modules_->backbone.set_threads(threads); }
 
 Status LearnedModel::Encode(core::ConstTensorView bev, core::Tensor* features) {
   return modules_->backbone.Run(bev, features);

@@ -42,7 +42,9 @@ void Conv1x1AtCells(ConstTensorView in, std::span<const int32_t> cells, const Co
                     RowMatrixXf* out);
 // 3x3 convolution, zero padding 1, stride 1 or 2 (output H = floor((H + 2 - 3) / s) + 1).
 // Blocked im2col into a per-thread buffer (about 512 output cells x 9 C_in), one GEMM per block.
-void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out);
+// threads > 1 shares the blocks among that many OpenMP threads (the caller and threads - 1 workers
+// the OpenMP runtime keeps); the result does not depend on the count.
+void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out, int threads = 1);
 
 // Transposed convolution with kernel = stride = s and no padding (ConvTranspose2d(k=s, stride=s)):
 // output H s x W s, out[o, y s + ky, x s + kx] = sum_i W[o, i, ky, kx] in[i, y, x] + b[o]. `w` is

@@ -48,19 +48,23 @@ class BevBackbone {
   // H and W must be multiples of the largest total stride so the deblocks concatenate.
   int required_multiple() const { return blocks_.back().up_stride; }
 
+  // Threads for the 3x3 convs (core::Conv3x3's `threads`); 1 by default.
+  void set_threads(int threads) { threads_ = threads < 1 ? 1 : threads; }
+
   // bev C_in x H x W -> features C x H x W (resized). kShapeMismatch when C_in differs from the
   // weights' or H, W are not multiples of required_multiple(). `features` must not alias `bev`.
   Status Run(core::ConstTensorView bev, core::Tensor* features);
 
  private:
   struct Block {
-    int stride = 1;     // s_i: the first conv's
-    int up_stride = 1;  // S_i: the deblock's kernel and stride
+    int stride = 1;                        // s_i: the first conv's
+    int up_stride = 1;                     // S_i: the deblock's kernel and stride
     std::vector<core::ConvWeights> convs;  // BN folded
     core::ConvWeights deblock;             // BN folded, ConvTranspose layout (ops.h)
   };
   std::vector<Block> blocks_;
   core::ConvWeights shrink_;
+  int threads_ = 1;
   // Scratch.
   core::Tensor a_, b_, up_, concat_;
 };

@@ -54,24 +54,24 @@ const char* SelectModeName(SelectMode mode);
 
 // What config.json says about the variant (config.<key> unless noted).
 struct LearnedConfig {
-  std::string variant;                  // variant: fadelead, no_cbp, no_fca, no_faf, ...
-  int in_channels = 64;                 // in_channels: the BEV encoder's geometric channels
-  int channels = 0;                     // channels: C of the features
-  bool compressor = false;              // a NaiveCompressor is in the file (compressor, fusion)
-  int compressed_channels = 0;          // compressed: C' (C when there is no compressor)
-  bool fp16 = true;                     // fp16: what is sent is rounded to fp16
+  std::string variant;          // variant: fadelead, no_cbp, no_fca, no_faf, ...
+  int in_channels = 64;         // in_channels: the BEV encoder's geometric channels
+  int channels = 0;             // channels: C of the features
+  bool compressor = false;      // a NaiveCompressor is in the file (compressor, fusion)
+  int compressed_channels = 0;  // compressed: C' (C when there is no compressor)
+  bool fp16 = true;             // fp16: what is sent is rounded to fp16
   SelectionKind selection = SelectionKind::kNone;
   bool fca = false;
   FusionKind fusion = FusionKind::kNone;
-  int fca_heads = 8, fca_points = 4;    // fca.heads, fca.points
-  int anchors = 2;                      // anchors.yaws (0, 90, 0, ... degrees)
+  int fca_heads = 8, fca_points = 4;           // fca.heads, fca.points
+  int anchors = 2;                             // anchors.yaws (0, 90, 0, ... degrees)
   SelectMode select_mode = SelectMode::kTopK;  // select.mode
-  float select_ratio = 0.05f;           // select.ratio
-  float select_threshold = 0.01f;       // select.threshold
-  int smooth_kernel = 5;                // smooth.k
-  float smooth_sigma = 1.0f;            // smooth.sigma
-  float cosdh_demand_points = 4.0f;     // cosdh_demand_points
-  float cell_size = 1.6f;               // cell_size (top level): metres per BEV cell
+  float select_ratio = 0.05f;                  // select.ratio
+  float select_threshold = 0.01f;              // select.threshold
+  int smooth_kernel = 5;                       // smooth.k
+  float smooth_sigma = 1.0f;                   // smooth.sigma
+  float cosdh_demand_points = 4.0f;            // cosdh_demand_points
+  float cell_size = 1.6f;                      // cell_size (top level): metres per BEV cell
 };
 
 class LearnedModel {
@@ -93,6 +93,9 @@ class LearnedModel {
 
   // An independent copy for another thread (its own scratch).
   std::unique_ptr<LearnedModel> Clone() const;
+
+  // Threads for the backbone's 3x3 convs (BevBackbone::set_threads); 1 by default. Kept by Clone.
+  void set_threads(int threads);
 
   const LearnedConfig& config() const { return config_; }
   const core::BevGrid& grid() const { return grid_; }
