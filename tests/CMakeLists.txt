@@ -40,6 +40,13 @@ target_link_libraries(fadelink_model_tests PRIVATE fadelink::model fadelink::opt
 target_compile_definitions(fadelink_model_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
 catch_discover_tests(fadelink_model_tests TEST_PREFIX "model:" PROPERTIES LABELS model)
+# Replaces the global allocator to count allocations, so it runs in its own executable.
+add_executable(fadelink_model_alloc_tests model/learned_alloc_test.cc)
+target_include_directories(fadelink_model_alloc_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core)
+target_link_libraries(fadelink_model_alloc_tests PRIVATE fadelink::model fadelink::options Catch2::Catch2WithMain)
+target_compile_definitions(fadelink_model_alloc_tests PRIVATE
+  FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
+catch_discover_tests(fadelink_model_alloc_tests TEST_PREFIX "model:" PROPERTIES LABELS model)
 
 # Codec tests include the codec's internal headers (index coding, quantisation) directly.
 add_executable(fadelink_codec_tests
@@ -68,6 +75,7 @@ target_link_libraries(fadelink_codec_make_golden PRIVATE fadelink::codec fadelin
   nlohmann_json::nlohmann_json)
 # Replaces the global allocator to count allocations, so it runs in its own executable.
 add_executable(fadelink_codec_alloc_tests codec/alloc_test.cc)
+target_include_directories(fadelink_codec_alloc_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core)
 target_link_libraries(fadelink_codec_alloc_tests PRIVATE fadelink::codec fadelink::model fadelink::options Catch2::Catch2WithMain)
 catch_discover_tests(fadelink_codec_alloc_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
 

@@ -31,6 +31,38 @@ std::vector<float>& Scratch(int slot, size_t size) {
   return buffer;
 }
 
+// C [m, n] += A [m, k] B [k, n], all row-major with row strides lda, ldb, ldc, through Eigen's
+// GEMM kernel with per-thread packing buffers: Eigen's operator* allocates them on every product
+// above EIGEN_STACK_ALLOCATION_LIMIT (128 KB), some hundred times a backbone pass. The blocking is
+// sized for large products once (run() clips it to each product's sizes). Eigen 3.4 internals:
+// general_matrix_matrix_product and gemm_blocking_space.
+// With kRhsOrder = ColMajor, B is given column-major (B^T row-major, stride ldb), as Linear's
+// weight.
+template <int kRhsOrder = Eigen::RowMajor>
+void GemmAccumulate(const float* a, int64_t lda, const float* b, int64_t ldb, float* c, int64_t ldc,
+                    int64_t m, int64_t n, int64_t k) {
+  using Blocking =
+      Eigen::internal::gemm_blocking_space<Eigen::RowMajor, float, float, Eigen::Dynamic,
+                                           Eigen::Dynamic, Eigen::Dynamic>;
+  using Gemm =
+      Eigen::internal::general_matrix_matrix_product<Eigen::Index, float, Eigen::RowMajor, false,
+                                                     float, kRhsOrder, false, Eigen::RowMajor, 1>;
+  constexpr Eigen::Index kLarge = 4096;
+  thread_local Blocking blocking(kLarge, kLarge, kLarge, 1, true);
+  thread_local const bool allocated = (blocking.allocateAll(), true);
+  (void)allocated;
+  if (m == 0 || n == 0) return;
+  if (k == 0) return;
+  Gemm::run(m, n, k, a, lda, b, ldb, c, 1, ldc, 1.0f, blocking, nullptr);
+}
+
+// Sets each row of the [rows, cols] block at `out` (row stride ld) to its bias value (0 without).
+void FillBias(const Eigen::VectorXf& bias, int64_t rows, int64_t cols, int64_t ld, float* out) {
+  for (int64_t r = 0; r < rows; ++r) {
+    std::fill(out + r * ld, out + r * ld + cols, bias.size() == 0 ? 0.0f : bias[r]);
+  }
+}
+
 void CheckConv(const ConvWeights& w, int kernel, int in_channels) {
   FADELINK_CHECK(w.kernel == kernel, "conv kernel size does not match the op");
   FADELINK_CHECK(w.weight.cols() == int64_t{in_channels} * kernel * kernel,
@@ -63,9 +95,10 @@ void Conv1x1(ConstTensorView in, const ConvWeights& w, Tensor* out) {
   CheckConv(w, 1, in.channels());
   FADELINK_CHECK(out->data() != in.data() || out->size() == 0, "Conv1x1 cannot run in place");
   out->Resize({w.out_channels(), in.height(), in.width()});
-  MatrixMap y = out->matrix();
-  y.noalias() = w.weight * in.matrix();
-  if (w.bias.size() != 0) y.colwise() += w.bias;
+  const int64_t hw = in.shape().cells();
+  FillBias(w.bias, w.out_channels(), hw, hw, out->data());
+  GemmAccumulate(w.weight.data(), w.weight.cols(), in.data(), hw, out->data(), hw, w.out_channels(),
+                 hw, in.channels());
 }
 
 void Conv1x1AtCells(ConstTensorView in, std::span<const int32_t> cells, const ConvWeights& w,
@@ -85,8 +118,9 @@ void Conv1x1AtCells(ConstTensorView in, std::span<const int32_t> cells, const Co
     }
   }
   out->resize(w.out_channels(), n);
-  out->noalias() = w.weight * ConstMatrixMap(gathered.data(), c_in, n);
-  if (w.bias.size() != 0) out->colwise() += w.bias;
+  FillBias(w.bias, w.out_channels(), n, n, out->data());
+  GemmAccumulate(w.weight.data(), c_in, gathered.data(), n, out->data(), n, w.out_channels(), n,
+                 c_in);
 }
 
 // Blocked im2col: the output rows are taken in blocks of about kConvBlockCells cells; a block's
@@ -141,10 +175,10 @@ void Conv3x3(ConstTensorView in, const ConvWeights& w, int stride, Tensor* out, 
         }
       }
     }
-    Eigen::Map<RowMatrixXf, Eigen::Unaligned, Eigen::OuterStride<>> y(
-        out->data() + int64_t{y0} * w_out, c_out, cols, Eigen::OuterStride<>(out_plane));
-    y.noalias() = w.weight * ConstMatrixMap(patches.data(), int64_t{9} * c_in, cols);
-    if (w.bias.size() != 0) y.colwise() += w.bias;
+    float* y = out->data() + int64_t{y0} * w_out;
+    FillBias(w.bias, c_out, cols, out_plane, y);
+    GemmAccumulate(w.weight.data(), int64_t{9} * c_in, patches.data(), cols, y, out_plane, c_out,
+                   cols, int64_t{9} * c_in);
   }
 }
 
@@ -166,15 +200,18 @@ void ConvTranspose(ConstTensorView in, const ConvWeights& w, Tensor* out) {
   const int64_t hw = int64_t{h} * wd;
   if (hw == 0) return;
   std::vector<float>& tap_buffer = Scratch(0, size_t(c_out) * hw);
-  MatrixMap tap_out(tap_buffer.data(), c_out, hw);
+  std::vector<float>& tap_weight = Scratch(1, size_t(c_out) * c_in);
   const int out_w = wd * s;
   for (int ky = 0; ky < s; ++ky) {
     for (int kx = 0; kx < s; ++kx) {
       const int tap = ky * s + kx;
-      StridedConstMap w_tap(
+      // The tap's [C_out, C_in] weights, contiguous for the GEMM.
+      MatrixMap(tap_weight.data(), c_out, c_in) = StridedConstMap(
           w.weight.data() + tap, c_out, c_in,
           Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(int64_t{taps} * c_in, taps));
-      tap_out.noalias() = w_tap * in.matrix();
+      std::fill(tap_buffer.begin(), tap_buffer.begin() + int64_t{c_out} * hw, 0.0f);
+      GemmAccumulate(tap_weight.data(), c_in, in.data(), hw, tap_buffer.data(), hw, c_out, hw,
+                     c_in);
       for (int o = 0; o < c_out; ++o) {
         const float b = w.bias.size() == 0 ? 0.0f : w.bias[o];
         const float* src = tap_buffer.data() + o * hw;
@@ -220,8 +257,13 @@ void Linear(const Eigen::Ref<const RowMatrixXf>& in, const RowMatrixXf& weight,
   FADELINK_CHECK(in.cols() == weight.cols(), "Linear: input width != weight columns");
   FADELINK_CHECK(bias.size() == 0 || bias.size() == weight.rows(), "Linear: bias size != out");
   out->resize(in.rows(), weight.rows());
-  out->noalias() = in * weight.transpose();
-  if (bias.size() != 0) out->rowwise() += bias.transpose();
+  if (bias.size() != 0) {
+    out->rowwise() = bias.transpose();
+  } else {
+    out->setZero();
+  }
+  GemmAccumulate<Eigen::ColMajor>(in.data(), in.outerStride(), weight.data(), weight.cols(),
+                                  out->data(), out->cols(), in.rows(), weight.rows(), in.cols());
 }
 
 void ReluInPlace(float* x, int64_t n) {
