@@ -232,6 +232,12 @@ def install(runs_dir, models_dir, export):
         os.makedirs(dst, exist_ok=True)
         for f in FILES:
             shutil.copyfile(os.path.join(run, f), os.path.join(dst, f))
+        # The pretraining run's path as seen from the runs folder, not this machine's.
+        info = runs[name]["info"]
+        if info.get("init"):
+            info["init"] = os.path.relpath(info["init"], runs_dir)
+            with open(os.path.join(dst, "config.json"), "w") as f:
+                json.dump(info, f, indent=1)
         with open(os.path.join(dst, "README.md"), "w") as f:
             f.write(card(name, runs[name]))
     if not runs:
