@@ -702,6 +702,7 @@ Status RunLearned(const ModelBenchOptions& o) {
       if (f.ok() && f->size() == encoded.size()) {
         extra["features_max_rel_err_vs_torch"] =
             MaxRelativeError(encoded.data(), f->data(), f->size());
+        extra["features_max_abs"] = f->matrix().cwiseAbs().maxCoeff();
       }
     }
     emit("torch_learned_backbone", t_encode, extra);

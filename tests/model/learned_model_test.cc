@@ -11,12 +11,14 @@
 #include <fstream>
 #include <functional>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <string>
 #include <vector>
 
 #include "fadelink/core/half.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/model/evaluation.h"
+#include "fadelink/model/fusion.h"
 #include "model_golden.h"
 
 namespace fadelink::model {
@@ -244,6 +246,57 @@ class EditedModelDir {
   static inline int counter_ = 0;
   std::filesystem::path dir_;
 };
+
+TEST_CASE("LearnedModel fuses sparse and dense neighbours alike for every fusion kind",
+          "[model][learned]") {
+  // The test model's tensors serve every variant's stages (where2comm selects on
+  // confidence.conv, smoothed; no_faf and where2comm leave faf.* unused).
+  const std::pair<const char*, FusionKind> variants[] = {{"fadelead", FusionKind::kFaf},
+                                                         {"no_faf", FusionKind::kMax},
+                                                         {"where2comm", FusionKind::kAttention},
+                                                         {"single", FusionKind::kNone}};
+  for (const auto& [variant, fusion] : variants) {
+    INFO(variant);
+    const std::string name = variant;
+    EditedModelDir d([&](nlohmann::json& j) { j["config"]["variant"] = name; });
+    auto loaded = LearnedModel::Load(d.path());
+    INFO(loaded.status().ToString());
+    REQUIRE(loaded.ok());
+    LearnedModel& model = **loaded;
+    CHECK(model.config().fusion == fusion);
+    const int c = model.config().channels, h = model.grid().height(), w = model.grid().width();
+    std::mt19937 rng(11);
+    std::normal_distribution<float> normal(0.0f, 1.0f);
+    std::bernoulli_distribution sent(0.05);
+    core::Tensor ego(c, h, w);
+    for (int64_t i = 0; i < ego.size(); ++i) ego.data()[i] = normal(rng);
+    std::vector<core::Tensor> maps(2, core::Tensor(c, h, w)), masks(2, core::Tensor(1, h, w));
+    std::vector<core::SparseMap> cells(2);
+    for (int j = 0; j < 2; ++j) {
+      cells[j].Reset(c, h, w);
+      for (int64_t cell = 0; cell < int64_t{h} * w; ++cell) {
+        if (!sent(rng)) continue;
+        const float m = j == 0 ? 1.0f : 0.5f;
+        masks[j].data()[cell] = m;
+        float* row = cells[j].Append(static_cast<int32_t>(cell), m);
+        for (int ch = 0; ch < c; ++ch) row[ch] = maps[j].channel_data(ch)[cell] = normal(rng);
+      }
+    }
+    const std::vector<core::ConstTensorView> map_views(maps.begin(), maps.end()),
+        mask_views(masks.begin(), masks.end());
+    const std::vector<core::SparseMapView> cell_views(cells.begin(), cells.end());
+    core::Tensor dense, sparse;
+    REQUIRE(model.Fuse(ego, map_views, mask_views, &dense).ok());
+    REQUIRE(model.Fuse(ego, cell_views, &sparse).ok());
+    CHECK(core::testing::MaxRelativeError(sparse, dense) <= 1e-5);
+    if (fusion == FusionKind::kNone) CHECK(core::testing::MaxRelativeError(dense, ego) == 0.0);
+    if (fusion == FusionKind::kAttention) {
+      core::Tensor expected;
+      REQUIRE(AttentionFusion(ego, map_views, &expected).ok());
+      CHECK(core::testing::MaxRelativeError(dense, expected) == 0.0);
+    }
+  }
+}
 
 TEST_CASE("LearnedModel::Load errors name the file and the key", "[model][learned]") {
   SECTION("a missing key") {

@@ -1,6 +1,7 @@
-// GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics when Eigen's
-// packet math is inlined (as in ops.cc).
+// GCC 12 reports a false -Wmaybe-uninitialized / -Wuninitialized inside its own AVX-512
+// intrinsics when Eigen's packet math is inlined (as in ops.cc).
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 
 #include "fadelink/model/fusion.h"
 
