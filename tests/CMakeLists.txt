@@ -38,14 +38,15 @@ target_include_directories(fadelink_model_tests PRIVATE ${CMAKE_CURRENT_SOURCE_D
 target_link_libraries(fadelink_model_tests PRIVATE fadelink::model fadelink::options
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_model_tests PRIVATE
-  FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
+  FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata"
+  FADELINK_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
 catch_discover_tests(fadelink_model_tests TEST_PREFIX "model:" PROPERTIES LABELS model)
 # Replaces the global allocator to count allocations, so it runs in its own executable.
 add_executable(fadelink_model_alloc_tests model/learned_alloc_test.cc)
 target_include_directories(fadelink_model_alloc_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core)
 target_link_libraries(fadelink_model_alloc_tests PRIVATE fadelink::model fadelink::options Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_model_alloc_tests PRIVATE
-  FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
+  FADELINK_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
 catch_discover_tests(fadelink_model_alloc_tests TEST_PREFIX "model:" PROPERTIES LABELS model)
 
 # Codec tests include the codec's internal headers (index coding, quantisation) directly.

@@ -578,13 +578,9 @@ Status RunSelection(const ModelBenchOptions& o, const std::string& mode) {
   return SelectionRun(o, mode).Run();
 }
 
-// The trained model's folder: --learned, else the shipped models/fadelead, else the test model.
+// The trained model's folder: --learned, else the shipped models/fadelead.
 std::string LearnedDir(const ModelBenchOptions& o) {
-  if (!o.learned.empty()) return o.learned;
-  std::error_code ec;
-  const std::string shipped = FADELINK_SOURCE_DIR "/models/fadelead";
-  if (std::filesystem::exists(shipped + "/model.safetensors", ec)) return shipped;
-  return FADELINK_SOURCE_DIR "/tests/testdata/model/learned";
+  return o.learned.empty() ? FADELINK_SOURCE_DIR "/models/fadelead" : o.learned;
 }
 
 // The learned model at the OPV2V grid: the backbone alone, and one agent's frame (encode,

@@ -1,6 +1,7 @@
 // End-to-end parity of LearnedModel with PyTorch's FadeLeadModel.forward on one recorded frame
-// of the model's full grid (tests/testdata/model/learned: the test model and the fixture written
-// by tests/python/make_learned_fixture.py, whose top explains both), and the loader's errors.
+// of the test split on the model's full grid: the shipped models/fadelead and the fixture
+// tests/testdata/model/learned/fixture.safetensors written from it by
+// tests/python/make_learned_fixture.py (whose top explains it); and the loader's errors.
 #include "fadelink/model/learned_model.h"
 
 #include <unistd.h>
@@ -30,7 +31,10 @@ using core::testing::ReadValues;
 constexpr double kFeatureTolerance = 1e-4;  // relative to the largest reference value
 constexpr double kBoxTolerance = 1e-3;      // metres (and radians for the yaw)
 
-std::string LearnedDir() { return std::string(FADELINK_TESTDATA_DIR) + "/model/learned"; }
+std::string LearnedDir() { return std::string(FADELINK_MODELS_DIR) + "/fadelead"; }
+std::string FixturePath() {
+  return std::string(FADELINK_TESTDATA_DIR) + "/model/learned/fixture.safetensors";
+}
 
 double MaxRelative(std::span<const float> a, std::span<const float> b) {
   REQUIRE(a.size() == b.size());
@@ -76,7 +80,7 @@ std::vector<core::Box3d> ReadBoxes(const core::SafetensorsFile& file, const std:
 // The dense BEV and density maps from their stored cells and palette (the generator's layout).
 Fixture ReadFixture(const LearnedModel& model) {
   Fixture fx;
-  auto file = core::SafetensorsFile::Open(LearnedDir() + "/fixture.safetensors");
+  auto file = core::SafetensorsFile::Open(FixturePath());
   INFO(file.status().ToString());
   REQUIRE(file.ok());
   fx.file = std::move(file).value();
@@ -217,7 +221,7 @@ TEST_CASE("LearnedModel reproduces PyTorch's forward on a full-grid frame", "[mo
         }()) == 0.0);
 }
 
-// A copy of the test model's folder with config.json edited.
+// A copy of the shipped model's folder with config.json edited.
 class EditedModelDir {
  public:
   // `drop`: a tensor left out of the copied model.safetensors (dtypes kept).

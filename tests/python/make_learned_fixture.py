@@ -5,20 +5,14 @@ One command, from the repository root, with Debian's interpreter (its python3-to
 
     /usr/bin/python3 tests/python/make_learned_fixture.py --model models/fadelead
 
-reads MODEL/model.safetensors + MODEL/config.json and writes MODEL/fixture.safetensors (or --out):
-one frame of A agents on the model's full grid run through FadeLeadModel.forward, the recorded
-inputs and PyTorch's outputs. Without --export the frame is a synthetic one
-(fadelead.dataset.make_synthetic_export, OPV2V grid 176 x 48, scene seed 3, frame 0); with
---export DIR [--split test --index I] it is sample I of a training export. The default model is
-the test model in tests/testdata/model/learned, which this script also makes:
+reads MODEL/model.safetensors + MODEL/config.json (default: the shipped models/fadelead) and
+writes --out (default tests/testdata/model/learned/fixture.safetensors): one frame of A agents on
+the model's full grid run through FadeLeadModel.forward, the recorded inputs and PyTorch's
+outputs. With --export DIR [--split test --index I] the frame is sample I of a training export
+(the shipped fixture: `fadelink dataset export` as scripts/train.sh runs it, test split, index
+150); without, a synthetic one (fadelead.dataset.make_synthetic_export, OPV2V grid 176 x 48).
 
-    /usr/bin/python3 tests/python/make_learned_fixture.py --make-test-model
-
-(a synthetic export of 30 frames, training/train.py with training/configs/fadelink.json for 3
-epochs, --fp16-weights so both runtimes run the same rounded weights; about 6 minutes on a
-loaded core), then writes the fixture.
-
-The fixture stays small (about 200 KB): each agent's 64-channel BEV is stored as its non-zero
+The fixture stays small (about 440 KB for the shipped one): each agent's 64-channel BEV is stored as its non-zero
 cells ("input.bev<j>.cells" I32), a palette of the distinct fp16 cell vectors ("...palette"
 [u, 64] F16, the export's own precision, so exact) and each cell's palette row ("...rows" I32);
 its density the same way ("input.density<j>" F16 at those cells; zero elsewhere). Outputs:
@@ -38,8 +32,6 @@ import argparse
 import json
 import math
 import os
-import shutil
-import subprocess
 import sys
 import tempfile
 
@@ -57,23 +49,10 @@ from fadelead.model import select_cells  # noqa: E402
 from fadelead.reference import make_anchors, postprocess, refine_confidence  # noqa: E402
 from fadelead.safetensors_io import np32, write_safetensors  # noqa: E402
 
-TEST_MODEL = os.path.join(_HERE, "..", "testdata", "model", "learned")
+SHIPPED = os.path.join(_REPO, "models", "fadelead")
+FIXTURE = os.path.join(_HERE, "..", "testdata", "model", "learned", "fixture.safetensors")
 RATIO = 0.01  # the agents' default share; k = floor(0.01 * 8448) = 84 cells per neighbour
 PROBES = 96
-
-
-def make_test_model(out):
-    """The synthetic-data test model (see the top of this file) into `out`."""
-    with tempfile.TemporaryDirectory() as tmp:
-        export, run = os.path.join(tmp, "export"), os.path.join(tmp, "run")
-        make_synthetic_export(export, frames=30)
-        subprocess.run([sys.executable, os.path.join(_REPO, "training", "train.py"), "--export",
-                        export, "--variant", "fadelead", "--epochs", "3", "--log-every", "30",
-                        "--config", os.path.join(_REPO, "training", "configs", "fadelink.json"),
-                        "--out", run, "--fp16-weights"], check=True)
-        os.makedirs(out, exist_ok=True)
-        for name in ("model.safetensors", "config.json"):
-            shutil.copy(os.path.join(run, name), os.path.join(out, name))
 
 
 def sample_of(args):
@@ -106,19 +85,15 @@ def rebuild(bev_shape, cells, palette, rows, dens, h, w):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--model", default=TEST_MODEL, help="folder of model.safetensors + config.json")
-    parser.add_argument("--out", help="fixture path (default MODEL/fixture.safetensors)")
+    parser.add_argument("--model", default=SHIPPED, help="folder of model.safetensors + config.json")
+    parser.add_argument("--out", default=FIXTURE, help="fixture path")
     parser.add_argument("--export", help="a training export to take the frame from")
     parser.add_argument("--split", default="test")
     parser.add_argument("--index", type=int, default=0)
     parser.add_argument("--agents", type=int, default=3, help="agents kept (ego first)")
-    parser.add_argument("--make-test-model", action="store_true",
-                        help="first train the synthetic test model into --model")
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True, warn_only=True)
-    if args.make_test_model:
-        make_test_model(args.model)
     model = load_model(os.path.join(args.model, "model.safetensors"))
     model.eval()
     with open(os.path.join(args.model, "config.json")) as f:
