@@ -6,7 +6,7 @@
 #   launcher    the demo's process supervision, garbage injection, the agent's flags
 #   render      BEV images and PNG writing
 #   tools       the codec's file tools (encode, decode, inspect, fit)
-#   dataset     data in and out: the training export
+#   dataset     data in and out: the training export, the OPV2V format (PCD, YAML) both ways
 # The command line that drives them lives in bench/cli/; this library does not link CLI11.
 fadelink_add_layer(agents STATIC
   src/sim/scene.cc
@@ -31,7 +31,13 @@ fadelink_add_layer(agents STATIC
   src/launcher/inject.cc
   src/render/image.cc
   src/tools/codec_files.cc
+  src/dataset/export_util.cc
   src/dataset/training_export.cc
+  src/dataset/pcd.cc
+  src/dataset/yaml_lite.cc
+  src/dataset/opv2v_export.cc
+  src/dataset/opv2v_reader.cc
+  src/dataset/opv2v_source.cc
 )
 target_include_directories(fadelink_agents PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(fadelink_agents

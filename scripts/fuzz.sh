@@ -3,7 +3,8 @@
 # gcc build) and runs it, seeded with the golden v1 messages and tests/fuzz/corpus/codec/.
 # Usage: scripts/fuzz.sh [SECONDS=300] [OUT_DIR=build/fuzz]
 # FUZZ_TARGET=objects or FUZZ_TARGET=points fuzzes the object-list / point-cloud decoder instead
-# (late / early fusion payloads), seeded with small hand-made messages (re-sealed by the harness).
+# (late / early fusion payloads), seeded with small hand-made messages (re-sealed by the harness);
+# FUZZ_TARGET=pcd or FUZZ_TARGET=yaml the OPV2V dataset readers.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-300}
@@ -14,6 +15,19 @@ clang=${CLANGXX:-clang++-14}
 flags=(-std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize=vptr -fno-sanitize-recover=undefined
        -I codec/include -I codec/src -I core/include -I /usr/include/eigen3)
 target=${FUZZ_TARGET:-codec}
+# FUZZ_TARGET=pcd or FUZZ_TARGET=yaml: the OPV2V dataset readers (agents/src/dataset), seeded with
+# tests/fuzz/corpus/{pcd,yaml} (ctest replays that corpus: keep what a run finds there).
+if [[ $target == pcd || $target == yaml ]]; then
+  corpus=$out/corpus_$target
+  mkdir -p "$corpus"
+  cp tests/fuzz/corpus/$target/* "$corpus/"
+  extra=()
+  [[ $target == yaml ]] && extra=(agents/src/dataset/yaml_lite.cc agents/src/dataset/opv2v_reader.cc)
+  "$clang" "${flags[@]}" -I agents/include -o "$out/${target}_fuzz" tests/fuzz/${target}_fuzz.cc \
+    agents/src/dataset/pcd.cc "${extra[@]}" core/src/status.cc
+  exec "$out/${target}_fuzz" "$corpus" -max_total_time="$seconds" -max_len=16384 \
+    -rss_limit_mb=2048 -artifact_prefix="$out/artifacts/" -print_final_stats=1
+fi
 if [[ $target == objects || $target == points ]]; then
   src=object_list; [[ $target == points ]] && src=point_cloud
   corpus=$out/corpus_$target

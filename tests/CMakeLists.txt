@@ -86,6 +86,9 @@ add_executable(fadelink_agents_tests
   agents/launcher/fault_test.cc
   agents/tools/codec_files_test.cc
   agents/dataset/training_export_test.cc
+  agents/dataset/pcd_test.cc
+  agents/dataset/yaml_lite_test.cc
+  agents/dataset/opv2v_test.cc
   # The agents' commands of bench/cli/, parsed as the fadelink executable parses them.
   bench/cli/agent_commands_test.cc
   ${PROJECT_SOURCE_DIR}/bench/cli/agent_commands.cc
@@ -107,6 +110,16 @@ target_compile_definitions(fadelink_agents_tests PRIVATE
 add_dependencies(fadelink_agents_tests fadelink_agent_runner)
 # Serial: the demo tests run several agent processes against real time.
 catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABELS agents RUN_SERIAL TRUE)
+
+# The dataset readers' fuzz corpora (tests/fuzz/corpus/{pcd,yaml}), replayed through the libFuzzer
+# harnesses with a plain main: what scripts/fuzz.sh found stays fixed.
+foreach(reader pcd yaml)
+  add_executable(fadelink_${reader}_fuzz_replay fuzz/${reader}_fuzz.cc fuzz/replay_main.cc)
+  target_link_libraries(fadelink_${reader}_fuzz_replay PRIVATE fadelink::agents fadelink::options)
+  add_test(NAME agents:fuzz_corpus_${reader}
+    COMMAND fadelink_${reader}_fuzz_replay ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/${reader})
+  set_tests_properties(agents:fuzz_corpus_${reader} PROPERTIES LABELS agents)
+endforeach()
 
 # Transport: unit tests plus multi-process tests that spawn fadelink_transport_peer.
 add_executable(fadelink_transport_peer transport/peer_main.cc)

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "fadelink/agents/dataset/opv2v.h"
 #include "fadelink/agents/dataset/training_export.h"
 #include "fadelink/core/bev_grid.h"
 
@@ -49,6 +50,7 @@ StatusOr<std::vector<uint64_t>> ParseSeeds(const std::string& text, const char* 
 struct ExportArgs {
   agents::TrainingExportOptions options;
   std::string train = "1-16", val = "17-18", test = "19-20", grid = "opv2v";
+  std::string format = "training";
 };
 
 std::string Duration(double s) {
@@ -96,7 +98,13 @@ int RunExport(ExportArgs& args) {
                  Duration(p.elapsed_s).c_str(), Duration(eta).c_str(), tty ? "   " : "\n");
     std::fflush(stderr);
   };
-  StatusOr<agents::TrainingExportSummary> summary = agents::ExportTrainingData(o);
+  if (args.format != "training" && args.format != "opv2v") {
+    std::fprintf(stderr, "dataset export: --format: '%s' is not training or opv2v\n",
+                 args.format.c_str());
+    return 2;
+  }
+  StatusOr<agents::TrainingExportSummary> summary =
+      args.format == "opv2v" ? agents::ExportOpv2v(o) : agents::ExportTrainingData(o);
   if (tty) std::fprintf(stderr, "\n");
   if (!summary.ok()) {
     std::fprintf(stderr, "dataset export: %s\n", summary.status().ToString().c_str());
@@ -105,10 +113,9 @@ int RunExport(ExportArgs& args) {
   const double per_frame =
       summary->agent_frames > 0 ? static_cast<double>(summary->bytes) / summary->agent_frames : 0;
   std::printf(
-      "exported %d scenes, %lld agent-frames, %lld boxes to %s: %.1f MB (%.0f kB per agent-frame), "
-      "%.1f s "
-      "(%.1f agent-frames/s)\n",
-      summary->scenes, static_cast<long long>(summary->agent_frames),
+      "exported %s: %d scenes, %lld agent-frames, %lld boxes to %s: %.1f MB (%.0f kB per "
+      "agent-frame), %.1f s (%.1f agent-frames/s)\n",
+      args.format.c_str(), summary->scenes, static_cast<long long>(summary->agent_frames),
       static_cast<long long>(summary->boxes), o.out_dir.c_str(), summary->bytes / 1e6,
       per_frame / 1e3, summary->seconds,
       summary->seconds > 0 ? summary->agent_frames / summary->seconds : 0.0);
@@ -124,8 +131,14 @@ void AddDatasetCommands(CLI::App& app) {
   agents::TrainingExportOptions& o = args->options;
   CLI::App* cmd = dataset->add_subcommand(
       "export",
-      "Write the training format (agents/include/fadelink/agents/dataset/training_export.h) for training/");
+      "Write the training format (agents/include/fadelink/agents/dataset/training_export.h) for "
+      "training/, or the OPV2V format (--format opv2v)");
   cmd->add_option("--out", o.out_dir, "Output folder")->required();
+  cmd->add_option("--format", args->format,
+                  "training (the learned model's format) or opv2v (OpenCDA's layout: "
+                  "{train,validate,test}/<scenario>/<cav>/<frame>.pcd + .yaml, agents/include/"
+                  "fadelink/agents/dataset/opv2v.h)")
+      ->capture_default_str();
   cmd->add_option("--train-seeds", args->train, "Scene seeds of the training split (e.g. 1-16,30)")
       ->capture_default_str();
   cmd->add_option("--val-seeds", args->val, "Scene seeds of the validation split")

@@ -17,6 +17,7 @@
 #include "fadelink/agents/sim/ground_truth.h"
 #include "fadelink/core/half.h"
 #include "fadelink/core/npy.h"
+#include "dataset/export_util.h"
 #include "sim/random.h"
 
 namespace fadelink::agents {
@@ -27,10 +28,6 @@ using Json = nlohmann::ordered_json;
 
 constexpr int kBoxColumns = 12;
 constexpr uint8_t kCentreBit = 1, kInsideBit = 2;
-
-Status IoError(const std::string& what, const fs::path& path, const std::error_code& ec) {
-  return Status(StatusCode::kIoError, what + " '" + path.string() + "': " + ec.message());
-}
 
 // SHA-256 of a whole file, hex, for the manifest (Python checks it with hashlib).
 StatusOr<std::string> Sha256File(const fs::path& path) {
@@ -58,16 +55,7 @@ StatusOr<std::string> Sha256File(const fs::path& path) {
 }
 
 Status WriteJson(const fs::path& path, const Json& json) {
-  const fs::path partial = path.string() + ".partial";
-  {
-    std::ofstream out(partial);
-    out << json.dump(2) << "\n";
-    if (!out.good()) return Status(StatusCode::kIoError, "cannot write '" + partial.string() + "'");
-  }
-  std::error_code ec;
-  fs::rename(partial, path, ec);
-  if (ec) return IoError("cannot rename to", path, ec);
-  return OkStatus();
+  return internal::WriteFileAtomically(path, json.dump(2) + "\n");
 }
 
 // Marks the centre cell (bit 0) and the cells whose centre lies inside the footprint (bit 1).
@@ -92,30 +80,8 @@ void DrawCentreMask(const core::Box3d& box, const core::BevGrid& grid, uint8_t* 
   }
 }
 
-struct SceneSplit {
-  uint64_t seed;
-  std::string split;
-};
-
-StatusOr<std::vector<SceneSplit>> ScenesOf(const TrainingExportOptions& o) {
-  std::vector<SceneSplit> scenes;
-  std::map<uint64_t, std::string> split_of;
-  for (const auto& [name, seeds] :
-       {std::pair{"train", &o.train_seeds}, std::pair{"val", &o.val_seeds},
-        std::pair{"test", &o.test_seeds}}) {
-    for (uint64_t seed : *seeds) {
-      const auto [it, fresh] = split_of.emplace(seed, name);
-      if (!fresh)
-        return Status(StatusCode::kInvalidArgument,
-                      "scene seed " + std::to_string(seed) + " is in " +
-                          (it->second == name ? "split " + it->second + " twice"
-                                              : "two splits, " + it->second + " and " + name));
-      scenes.push_back({seed, name});
-    }
-  }
-  if (scenes.empty()) return Status(StatusCode::kInvalidArgument, "no scene seeds to export");
-  return scenes;
-}
+using internal::IoError;
+using internal::SceneSplit;
 
 // The open .npy files of one scene; every frame appends one slice to each.
 struct SceneFiles {
@@ -298,20 +264,6 @@ StatusOr<Json> SceneExporter::Export(const SceneSplit& s, const fs::path& root, 
   return entry;
 }
 
-Status Validate(const TrainingExportOptions& o) {
-  if (o.out_dir.empty()) return Status(StatusCode::kInvalidArgument, "no output folder");
-  if (o.frames < 1)
-    return Status(StatusCode::kInvalidArgument, "frames " + std::to_string(o.frames) + " < 1");
-  if (o.frame_stride < 1)
-    return Status(StatusCode::kInvalidArgument,
-                  "frame stride " + std::to_string(o.frame_stride) + " < 1");
-  if (o.gt_min_points < 1)
-    return Status(StatusCode::kInvalidArgument,
-                  "gt_min_points " + std::to_string(o.gt_min_points) + " < 1");
-  FADELINK_RETURN_IF_ERROR(o.lidar.Validate());
-  return o.grid.Validate();
-}
-
 Json SeedList(const std::vector<uint64_t>& seeds) {
   Json list = Json::array();
   for (uint64_t s : seeds) list.push_back(s);
@@ -368,8 +320,8 @@ Json ManifestJson(const TrainingExportOptions& options, Json entries) {
 }  // namespace
 
 StatusOr<TrainingExportSummary> ExportTrainingData(const TrainingExportOptions& options) {
-  FADELINK_RETURN_IF_ERROR(Validate(options));
-  FADELINK_ASSIGN_OR_RETURN(const std::vector<SceneSplit> scenes, ScenesOf(options));
+  FADELINK_RETURN_IF_ERROR(internal::ValidateExport(options));
+  FADELINK_ASSIGN_OR_RETURN(const std::vector<SceneSplit> scenes, internal::ScenesOf(options, {"train", "val", "test"}));
   const fs::path root(options.out_dir);
   std::error_code ec;
   if (fs::exists(root / "manifest.json", ec) && !options.overwrite)

@@ -21,6 +21,7 @@
 #include <thread>
 #include <vector>
 
+#include "fadelink/agents/dataset/opv2v_source.h"
 #include "fadelink/agents/launcher/agent_flags.h"
 #include "fadelink/agents/launcher/child_process.h"
 
@@ -201,6 +202,7 @@ class DemoRun {
   const DemoConfig& config_;
   AgentConfig base_;
   int n_ = 0;
+  std::vector<bool> rsu_;  // per agent: a roadside unit
   std::string binary_;
   fs::file_time_type shm_since_;
   int64_t period_ns_ = 0;
@@ -219,6 +221,19 @@ class DemoRun {
 
 Status DemoRun::Prepare() {
   n_ = base_.scene.num_connected + (base_.scene.roadside_unit ? 1 : 0);
+  rsu_.assign(n_, false);
+  if (base_.scene.roadside_unit) rsu_.back() = true;
+  if (!base_.dataset.empty()) {
+    // One agent per CAV and roadside unit of the recorded scenario, for as long as it lasts.
+    FADELINK_ASSIGN_OR_RETURN(DatasetSource d,
+                              DatasetSource::Open(base_.dataset, base_.dataset_targets, 0));
+    n_ = d.scenario().num_agents();
+    rsu_.clear();
+    for (const Opv2vAgent& a : d.scenario().agents()) rsu_.push_back(a.rsu);
+    base_.frames = std::min(base_.frames, d.frames());
+    std::printf("demo: replaying %s (%d agents, %d frames)\n", d.scenario().dir().c_str(), n_,
+                base_.frames);
+  }
   // A domain of our own, so concurrent DDS users on this host never join the demo.
   if (base_.domain_id == 0) base_.domain_id = 1 + static_cast<int>(getpid() % 200);
   base_.expected_agents = n_;
@@ -259,7 +274,7 @@ void DemoRun::LaunchAll() {
         Launch(binary_, AgentArguments(ConfigFor(i, 0)), LogPath(i), false, &c.pid, &c.fd);
     if (!launch_error_.ok()) break;
     c.id = i;
-    c.kind = i < base_.scene.num_connected ? "vehicle" : "rsu";
+    c.kind = rsu_[i] ? "rsu" : "vehicle";
     c.running = true;
     c.frames_log.open(base_.output_dir + "/agent_" + std::to_string(i) + ".frames.jsonl",
                       std::ios::trunc);
@@ -510,6 +525,7 @@ Status DemoRun::WriteReport() {
   Json agents =
       AgentsJson(&ap_fused, &ap_alone, &unseen, &unseen_fused, &unseen_alone, &with_summary);
   Json report = {{"seed", base_.scene.seed},
+                 {"dataset", base_.dataset},
                  {"agents_started", n_},
                  {"frames", base_.frames},
                  {"rate_hz", base_.scene.rate_hz},

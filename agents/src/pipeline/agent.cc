@@ -22,6 +22,7 @@
 #include <string>
 #include <thread>
 
+#include "fadelink/agents/dataset/opv2v_source.h"
 #include "fadelink/agents/perception/bev_compressor.h"
 #include "fadelink/agents/perception/detector.h"
 #include "fadelink/agents/perception/learned_perception.h"
@@ -208,6 +209,10 @@ class AgentPipeline {
   Models models_;
   std::unique_ptr<LearnedPerception> learned_;  // --model
   std::optional<FeatureSource> source_;
+  std::optional<DatasetSource> dataset_;  // --dataset: recorded frames replace the scene
+  AgentState dataset_state_;              // the replayed agent's current state
+  bool frame_unread_ = false;             // this frame's files did not read: skipped
+  uint64_t frames_unread_ = 0;
   std::unique_ptr<Sharer> sharer_;  // features, boxes or points (sharer.h)
   // The frame schedule and the stamps sent use this agent's (possibly offset) clock; the
   // participant keeps the system clock: the link model simulates the radio in true time.
@@ -263,7 +268,17 @@ namespace {
 StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig& config) {
   const std::string where = "agent " + std::to_string(config.agent_id) + ": ";
   FADELINK_ASSIGN_OR_RETURN(Scene scene, Scene::Create(config.scene));
-  if (config.agent_id < 0 || config.agent_id >= scene.num_agents())
+  std::optional<DatasetSource> dataset;
+  if (!config.dataset.empty()) {
+    if (!config.features_dir.empty())
+      return Status(StatusCode::kInvalidArgument, where + "--dataset and --features exclude each other");
+    auto opened = DatasetSource::Open(config.dataset, config.dataset_targets, config.agent_id);
+    if (!opened.ok()) return opened.status().WithContext(where + "--dataset");
+    dataset.emplace(std::move(opened).value());
+  }
+  if (dataset) {
+    // The scenario's agents replace the scene's.
+  } else if (config.agent_id < 0 || config.agent_id >= scene.num_agents())
     return Status(StatusCode::kInvalidArgument,
                   where + "id outside 0.." + std::to_string(scene.num_agents() - 1));
   if (config.frames < 1) return Status(StatusCode::kInvalidArgument, where + "frames must be >= 1");
@@ -274,6 +289,7 @@ StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig
   FADELINK_RETURN_IF_ERROR(config.lidar.Validate());
   // A trained model reads the BevEncoder's geometric channels and chooses the codec policy.
   AgentConfig effective = config;
+  if (dataset) effective.frames = std::min(config.frames, dataset->frames());
   std::unique_ptr<LearnedPerception> learned;
   if (!config.model_dir.empty()) {
     if (!config.weights_path.empty() || !config.features_dir.empty() ||
@@ -295,6 +311,10 @@ StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig
   std::unique_ptr<AgentPipeline> p(
       new AgentPipeline(effective, std::move(scene), std::move(encoder), std::move(detector)));
   p->learned_ = std::move(learned);
+  if (dataset) {
+    p->dataset_state_ = dataset->initial_state();
+    p->dataset_.emplace(std::move(*dataset));
+  }
   FADELINK_RETURN_IF_ERROR(p->LoadModels());
   FADELINK_RETURN_IF_ERROR(p->CreateSharer());
   FADELINK_RETURN_IF_ERROR(p->StartTransport());
@@ -379,7 +399,7 @@ Status AgentPipeline::StartTransport() {
     inbox_.Put(m.header.sender, m.header.sequence, std::move(in), clock_.NowNs());
   };
   pc.network.shared_memory = false;
-  const AgentState& me = scene_.frame().agents[config_.agent_id];
+  const AgentState& me = dataset_ ? dataset_state_ : scene_.frame().agents[config_.agent_id];
   if (!config_.security_dir.empty()) {
     const bool is_rsu = me.kind == AgentKind::kRoadsideUnit;
     pc.security = transport::SecurityConfig::FromAgentDir(
@@ -416,6 +436,11 @@ Status AgentPipeline::Run(std::FILE* status_out, const std::atomic<bool>* stop) 
     const auto busy0 = SteadyClock::now();
     double cpu0 = ThreadCpuMs();
     FADELINK_RETURN_IF_ERROR(Sense());
+    if (frame_unread_) {  // counted; its messages are taken so they are not held
+      ++frames_unread_;
+      inbox_.Take(f_.index);
+      continue;
+    }
     FADELINK_RETURN_IF_ERROR(Share());
     Targets();
     t_.frame += MsSince(busy0);
@@ -446,8 +471,12 @@ void AgentPipeline::WaitForFrameStart() {
   } else if (now > f_.start_ns + period_ns_) {
     ++frames_behind_;
   }
-  scene_.AdvanceTo(f_.index);
-  ego_ = &scene_.frame().agents[config_.agent_id];
+  if (dataset_) {
+    ego_ = &dataset_state_;  // Sense reads the frame's state
+  } else {
+    scene_.AdvanceTo(f_.index);
+    ego_ = &scene_.frame().agents[config_.agent_id];
+  }
   f_.ego_pose = ego_->reported_pose;
   f_.sensor_height = ego_->sensor_height;
   participant_->SetPose(TransportPose(f_.ego_pose));
@@ -469,9 +498,23 @@ Status AgentPipeline::Sense() {
     t_.bev += MsSince(t0);
     return OkStatus();
   }
-  CollectObstacles(scene_, ego_->vehicle_id, &obstacles_);
-  lidar_.Scan(ego_->world_from_sensor, obstacles_,
-              internal::MixSeed(config_.scene.seed, f_.index, config_.agent_id), &f_.cloud);
+  frame_unread_ = false;
+  if (dataset_) {
+    const Status read = dataset_->Load(f_.index, &dataset_state_, &f_.cloud, &gt_, &unseen_);
+    if (!read.ok()) {
+      std::fprintf(stderr, "%sframe %d skipped: %s\n", where_.c_str(), f_.index,
+                   read.ToString().c_str());
+      frame_unread_ = true;
+      return OkStatus();
+    }
+    f_.ego_pose = dataset_state_.reported_pose;
+    f_.sensor_height = dataset_state_.sensor_height;
+    participant_->SetPose(TransportPose(f_.ego_pose));
+  } else {
+    CollectObstacles(scene_, ego_->vehicle_id, &obstacles_);
+    lidar_.Scan(ego_->world_from_sensor, obstacles_,
+                internal::MixSeed(config_.scene.seed, f_.index, config_.agent_id), &f_.cloud);
+  }
   t_.lidar += MsSince(t0);
   t0 = SteadyClock::now();
   FADELINK_RETURN_IF_ERROR(encoder_.Encode(f_.cloud, ego_->sensor_height, &f_.bev));
@@ -516,6 +559,7 @@ Status AgentPipeline::Share() {
 
 void AgentPipeline::Targets() {
   const auto t0 = SteadyClock::now();
+  if (dataset_) return;  // Sense read the recorded targets
   gt_.clear();
   if (!source_) {
     hits_.assign(scene_.frame().vehicles.size() + 64, 0);
@@ -663,6 +707,8 @@ Status AgentPipeline::WriteSummary(std::FILE* status_out) {
                   {"detector", learned_ || models_.head ? "learned"
                                                         : (source_ ? "none" : "heuristic")},
                   {"features", source_ ? config_.features_dir : "built-in LiDAR + BevEncoder"},
+                  {"dataset", config_.dataset},
+                  {"frames_unread", frames_unread_},
                   {"ap_fused", ApJson(ap_fused_)},
                   {"ap_alone", ApJson(ap_alone_)},
                   {"bytes_per_frame", frames_done_ ? bytes_sent_ / frames_done_ : 0.0},

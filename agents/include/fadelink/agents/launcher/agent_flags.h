@@ -97,6 +97,15 @@ void VisitAgentFlags(AgentFlagValues& v, Visitor& visitor) {
   visitor.Option(
       {"--features", "Stream feature maps + poses from DIR/agent_<id>/ instead of LiDAR", false},
       c.features_dir);
+  visitor.Option({"--dataset",
+                  "Replay a recorded scenario instead of the simulated scene: opv2v:DIR[/SCENARIO] "
+                  "(OPV2V, V2XSet, a fadelink dataset export --format opv2v; docs/datasets.md)",
+                  false},
+                 c.dataset);
+  visitor.Option({"--dataset-targets",
+                  "Targets of a replayed scenario: opencood (its loader's rule) or recorded (the "
+                  "live agents' targets a FadeLink export wrote)"},
+                 c.dataset_targets);
   visitor.Option(
       {"--security",
        "DDS-Security on, with identities from scripts/make-security.sh DIR (off by default)",

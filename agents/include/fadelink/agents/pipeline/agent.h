@@ -84,6 +84,11 @@ struct AgentConfig {
   // (feature_source.h). There is no ground truth for them: detection runs only with a learned
   // head ("head." weights) and nothing is evaluated.
   std::string features_dir;
+  // Replay a recorded scenario instead of the simulated scene (dataset/opv2v_source.h):
+  // "opv2v:DIR[/SCENARIO]"; agent_id picks the scenario's agent, frames is capped at its length.
+  // dataset_targets: "opencood" (its loader's ground truth) or "recorded" (a FadeLink export's).
+  std::string dataset;
+  std::string dataset_targets = "opencood";
   int domain_id = 0;
   // DDS-Security identities made by scripts/make-security.sh DIR; empty: security off. Each agent
   // uses DIR/vehicle_<id + 1>, the roadside unit DIR/rsu_1 (docs/security.md); under its

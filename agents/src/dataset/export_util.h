@@ -1,0 +1,37 @@
+// What the two exports (training_export.cc, opv2v_export.cc) share: the scene list of the
+// splits, the option checks, and files that appear only complete.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "fadelink/agents/dataset/training_export.h"
+#include "fadelink/core/status.h"
+
+namespace fadelink::agents::internal {
+
+struct SceneSplit {
+  uint64_t seed;
+  std::string split;
+};
+
+// The scenes of the train, val and test seeds, named `names` (e.g. train / val / test);
+// kInvalidArgument for no seed or a seed in two splits.
+StatusOr<std::vector<SceneSplit>> ScenesOf(const TrainingExportOptions& options,
+                                           const std::array<const char*, 3>& names);
+
+// kInvalidArgument for an option out of range (no folder, frames, stride, gt_min_points, LiDAR,
+// grid).
+Status ValidateExport(const TrainingExportOptions& options);
+
+Status IoError(const std::string& what, const std::filesystem::path& path,
+               const std::error_code& ec);
+
+// Writes `bytes` to <path>.partial and renames it to `path`.
+Status WriteFileAtomically(const std::filesystem::path& path, std::string_view bytes);
+
+}  // namespace fadelink::agents::internal
