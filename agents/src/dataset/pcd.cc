@@ -100,7 +100,7 @@ float UnpackIntensity(float rgb) { return RedOf(std::bit_cast<uint32_t>(rgb)); }
 void AppendPcdAscii(std::span<const float> xyz, std::span<const float> intensity,
                     std::string* out) {
   const size_t n = xyz.size() / 3;
-  char line[128];
+  char line[192];
   std::snprintf(line, sizeof line,
                 "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z rgb\n"
                 "SIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\nWIDTH %zu\nHEIGHT 1\n",

@@ -200,6 +200,7 @@ Status YamlParser::Map(int indent, int depth, YamlNode* out) {
       if (i_ < lines_.size() &&
           (lines_[i_].indent > indent || (lines_[i_].indent == indent && IsItem(lines_[i_].text))))
         FADELINK_RETURN_IF_ERROR(Node(lines_[i_].indent, depth + 1, &value));
+      value.line_ = no;  // errors about the value point at its key
       continue;
     }
     lines_[i_].text = rest;

@@ -173,8 +173,9 @@ TEST_CASE("bad OPV2V input: errors name the folder, file, line and field", "[age
     Write(dir / cav / (name + ".pcd"), pcd);
   };
   CHECK(Opv2vScenario::Open((dir / "none").string()).status().code() == StatusCode::kNotFound);
-  fs::create_directories(dir / "empty_scenario");
-  Status st = Opv2vScenario::Open((dir / "empty_scenario").string()).status();
+  const fs::path empty = dir.string() + "_empty";
+  fs::create_directories(empty / "scenario");
+  Status st = Opv2vScenario::Open(empty.string()).status();
   CHECK(st.code() == StatusCode::kNotFound);
   CHECK_THAT(st.message(), Contains("holds no scenario"));
 

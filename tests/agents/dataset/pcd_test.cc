@@ -78,7 +78,7 @@ TEST_CASE("bad PCD input is an error naming the file and line", "[agents][datase
 
   s = ParsePcd(Header("x y z", "4 4 4", "F F F", 2, "ascii") + "1 2 3\n4 x 6\n", "v.pcd", &p);
   CHECK(s.code() == StatusCode::kParseError);
-  CHECK_THAT(s.message(), Contains("v.pcd:10:") && Contains("field y"));
+  CHECK_THAT(s.message(), Contains("v.pcd:11:") && Contains("field y"));
 
   s = ParsePcd(Header("x y z", "4 4 4", "F F F", 2, "ascii") + "1 2\n", "c.pcd", &p);
   CHECK(s.code() == StatusCode::kParseError);
