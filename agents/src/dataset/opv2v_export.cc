@@ -28,7 +28,8 @@ std::string Num(double v) {
 }
 
 // A block sequence under a key, at the key's indentation (PyYAML's layout).
-void Seq(std::string* y, const std::string& indent, const char* key, std::initializer_list<double> v) {
+void Seq(std::string* y, const std::string& indent, const char* key,
+         std::initializer_list<double> v) {
   *y += indent + key + ":\n";
   for (double x : v) *y += indent + "- " + Num(x) + "\n";
 }
@@ -83,7 +84,8 @@ std::string Opv2vExporter::Yaml(const Scene& scene, int agent, const std::vector
   const Eigen::Matrix4d& r = a.reported_pose;
   // Keys sorted, as yaml.dump writes them.
   std::string y = "ego_speed: " + Num(speed) + "\nfadelink_targets: [";
-  for (size_t i = 0; i < target_ids.size(); ++i) y += (i ? ", " : "") + std::to_string(target_ids[i]);
+  for (size_t i = 0; i < target_ids.size(); ++i)
+    y += (i ? ", " : "") + std::to_string(target_ids[i]);
   y += "]\n";
   Seq(&y, "", "lidar_pose", {t(0, 3), t(1, 3), t(2, 3), 0.0, core::PoseYaw(t) * kDeg, 0.0});
   Seq(&y, "", "predicted_ego_pos", {r(0, 3), r(1, 3), 0.0, 0.0, core::PoseYaw(r) * kDeg, 0.0});
@@ -181,8 +183,9 @@ Status Opv2vExporter::Export(const internal::SceneSplit& s, const fs::path& root
        ", num_connected: " + std::to_string(so.num_connected) +
        ", roadside_unit: " + (so.roadside_unit ? "true" : "false") +
        ", pose_noise: " + (so.pose_noise ? "true" : "false") + "}\n" +
-       "  lidar: {beams: " + std::to_string(l.beams) + ", min_elevation_deg: " +
-       Num(l.min_elevation_deg) + ", max_elevation_deg: " + Num(l.max_elevation_deg) +
+       "  lidar: {beams: " + std::to_string(l.beams) +
+       ", min_elevation_deg: " + Num(l.min_elevation_deg) +
+       ", max_elevation_deg: " + Num(l.max_elevation_deg) +
        ", azimuth_step_deg: " + Num(l.azimuth_step_deg) + ", max_range: " + Num(l.max_range) +
        ", range_noise: " + Num(l.range_noise) + "}\n";
   FADELINK_RETURN_IF_ERROR(internal::WriteFileAtomically(dir / "data_protocol.yaml", p));
@@ -203,8 +206,9 @@ StatusOr<TrainingExportSummary> ExportOpv2v(const TrainingExportOptions& options
     std::snprintf(name, sizeof name, "seed%04llu", static_cast<unsigned long long>(s.seed));
     const fs::path protocol = root / s.split / name / "data_protocol.yaml";
     if (fs::exists(protocol, ec) && !options.overwrite)
-      return Status(StatusCode::kFailedPrecondition,
-                    "'" + protocol.string() + "' exists: an export is there already (overwrite it?)");
+      return Status(
+          StatusCode::kFailedPrecondition,
+          "'" + protocol.string() + "' exists: an export is there already (overwrite it?)");
   }
   const auto start = std::chrono::steady_clock::now();
   Opv2vExporter exporter(options);

@@ -54,8 +54,8 @@ Status Numbers(const YamlNode* n, int parent_line, const std::string& name,
   if (!n->is_sequence() || n->items().size() != N)
     return FieldError(name, n->line(), field, "not a list of " + std::to_string(N) + " numbers");
   for (size_t i = 0; i < N; ++i)
-    FADELINK_RETURN_IF_ERROR(Number(n->items()[i], name, field + "[" + std::to_string(i) + "]",
-                                    &(*out)[i]));
+    FADELINK_RETURN_IF_ERROR(
+        Number(n->items()[i], name, field + "[" + std::to_string(i) + "]", &(*out)[i]));
   return OkStatus();
 }
 
@@ -120,8 +120,10 @@ Eigen::Matrix4d Opv2vPoseMatrix(const std::array<double, 6>& p) {
 
 Status ParseOpv2vFrame(const YamlNode& root, const std::string& name, Opv2vFrameYaml* out) {
   *out = Opv2vFrameYaml();
-  if (!root.is_map()) return FieldError(name, std::max(1, root.line()), "document", "not a mapping");
-  FADELINK_RETURN_IF_ERROR(Numbers(root.Find("lidar_pose"), 1, name, "lidar_pose", &out->lidar_pose));
+  if (!root.is_map())
+    return FieldError(name, std::max(1, root.line()), "document", "not a mapping");
+  FADELINK_RETURN_IF_ERROR(
+      Numbers(root.Find("lidar_pose"), 1, name, "lidar_pose", &out->lidar_pose));
   FADELINK_RETURN_IF_ERROR(
       Numbers(root.Find("true_ego_pos"), 1, name, "true_ego_pos", &out->true_ego_pos));
   // predicted_ego_pos and ego_speed: OpenCOOD reads them only for some models; V2V4Real's files
@@ -141,10 +143,14 @@ Status ParseOpv2vFrame(const YamlNode& root, const std::string& name, Opv2vFrame
     const std::string field = "vehicles." + key;
     if (!ToInt(key, &veh.id)) return FieldError(name, v.line(), field, "the id is not an integer");
     if (!v.is_map()) return FieldError(name, v.line(), field, "not a mapping");
-    FADELINK_RETURN_IF_ERROR(Numbers(v.Find("location"), v.line(), name, field + ".location", &veh.location));
-    FADELINK_RETURN_IF_ERROR(Numbers(v.Find("center"), v.line(), name, field + ".center", &veh.center));
-    FADELINK_RETURN_IF_ERROR(Numbers(v.Find("angle"), v.line(), name, field + ".angle", &veh.angle));
-    FADELINK_RETURN_IF_ERROR(Numbers(v.Find("extent"), v.line(), name, field + ".extent", &veh.extent));
+    FADELINK_RETURN_IF_ERROR(
+        Numbers(v.Find("location"), v.line(), name, field + ".location", &veh.location));
+    FADELINK_RETURN_IF_ERROR(
+        Numbers(v.Find("center"), v.line(), name, field + ".center", &veh.center));
+    FADELINK_RETURN_IF_ERROR(
+        Numbers(v.Find("angle"), v.line(), name, field + ".angle", &veh.angle));
+    FADELINK_RETURN_IF_ERROR(
+        Numbers(v.Find("extent"), v.line(), name, field + ".extent", &veh.extent));
     for (double e : veh.extent)
       if (e <= 0) return FieldError(name, v.line(), field + ".extent", "a half size <= 0");
     if (const YamlNode* s = v.Find("speed"))
@@ -208,15 +214,15 @@ StatusOr<Opv2vScenario> Opv2vScenario::Open(const std::string& dir) {
   s.agents_.insert(s.agents_.end(), rsus.begin(), rsus.end());
   s.frames_ = Stems(s.agents_[0].dir, ".yaml");
   if (s.frames_.empty())
-    return Status(StatusCode::kNotFound, "scenario '" + s.dir_ + "': '" + s.agents_[0].dir +
-                                             "' has no frame (.yaml)");
+    return Status(StatusCode::kNotFound,
+                  "scenario '" + s.dir_ + "': '" + s.agents_[0].dir + "' has no frame (.yaml)");
   const std::set<std::string> ego(s.frames_.begin(), s.frames_.end());
   for (const Opv2vAgent& a : s.agents_) {
     const std::vector<std::string> frames = Stems(a.dir, ".yaml");
     for (const std::string& f : frames)
       if (!ego.count(f))
-        return Status(StatusCode::kCorrupt, "'" + a.dir + "' has frame " + f +
-                                                " that the ego '" + s.agents_[0].dir + "' lacks");
+        return Status(StatusCode::kCorrupt, "'" + a.dir + "' has frame " + f + " that the ego '" +
+                                                s.agents_[0].dir + "' lacks");
     if (frames.size() != s.frames_.size()) {
       const std::set<std::string> have(frames.begin(), frames.end());
       for (const std::string& f : s.frames_)
@@ -275,14 +281,18 @@ Status Opv2vScenario::Load(int agent, int frame, const Opv2vTargetOptions& optio
     for (const Opv2vVehicle& v : y.vehicles) {
       if (taken.count(v.id)) continue;
       if (options.rule == Opv2vTargets::kRecorded && !wanted.count(v.id)) continue;
-      const std::array<double, 6> pose = {v.location[0] + v.center[0], v.location[1] + v.center[1],
-                                          v.location[2] + v.center[2], v.angle[0], v.angle[1],
+      const std::array<double, 6> pose = {v.location[0] + v.center[0],
+                                          v.location[1] + v.center[1],
+                                          v.location[2] + v.center[2],
+                                          v.angle[0],
+                                          v.angle[1],
                                           v.angle[2]};
       const Eigen::Matrix4d t = sensor_from_world * Opv2vPoseMatrix(pose);
       if (options.rule == Opv2vTargets::kOpenCood) {
         bool inside = true;
         for (int c = 0; c < 8 && inside; ++c) {
-          const Eigen::Vector4d corner((c & 1 ? 1 : -1) * v.extent[0], (c & 2 ? 1 : -1) * v.extent[1],
+          const Eigen::Vector4d corner((c & 1 ? 1 : -1) * v.extent[0],
+                                       (c & 2 ? 1 : -1) * v.extent[1],
                                        (c & 4 ? 1 : -1) * v.extent[2], 1.0);
           const Eigen::Vector4d p = t * corner;
           const double z = p.z() + z_shift;

@@ -142,8 +142,8 @@ Status ParsePcd(std::string_view bytes, const std::string& name, PcdPoints* out)
     const auto per_field = [&](auto set) -> Status {
       if (key != "FIELDS" && t.size() - 1 != fields.size())
         return Error(StatusCode::kParseError, name, line_no,
-                     std::string(key) + " has " + std::to_string(t.size() - 1) +
-                         " values for " + std::to_string(fields.size()) + " fields");
+                     std::string(key) + " has " + std::to_string(t.size() - 1) + " values for " +
+                         std::to_string(fields.size()) + " fields");
       for (size_t i = 1; i < t.size(); ++i) FADELINK_RETURN_IF_ERROR(set(i - 1, t[i]));
       return OkStatus();
     };
@@ -175,7 +175,8 @@ Status ParsePcd(std::string_view bytes, const std::string& name, PcdPoints* out)
         return OkStatus();
       }));
     } else if (key == "TYPE") {
-      if (fields.empty()) return Error(StatusCode::kParseError, name, line_no, "TYPE before FIELDS");
+      if (fields.empty())
+        return Error(StatusCode::kParseError, name, line_no, "TYPE before FIELDS");
       FADELINK_RETURN_IF_ERROR(per_field([&](size_t i, std::string_view v) -> Status {
         if (v.size() != 1 || (v[0] != 'F' && v[0] != 'U' && v[0] != 'I'))
           return Error(StatusCode::kParseError, name, line_no,
@@ -187,14 +188,17 @@ Status ParsePcd(std::string_view bytes, const std::string& name, PcdPoints* out)
       if (t.size() != 2)
         return Error(StatusCode::kParseError, name, line_no, std::string(key) + " needs one value");
       FADELINK_RETURN_IF_ERROR(integer(t[1], 0, static_cast<long long>(kMaxPoints),
-                                       key == "WIDTH" ? &width : key == "HEIGHT" ? &height : &points));
+                                       key == "WIDTH"    ? &width
+                                       : key == "HEIGHT" ? &height
+                                                         : &points));
     } else if (key == "DATA") {
-      if (t.size() != 2) return Error(StatusCode::kParseError, name, line_no, "DATA needs one value");
+      if (t.size() != 2)
+        return Error(StatusCode::kParseError, name, line_no, "DATA needs one value");
       data = std::string(t[1]);
     } else {
-      return Error(any_header ? StatusCode::kParseError : StatusCode::kBadMagic, name, line_no,
-                   any_header ? "unknown header line '" + std::string(key) + "'"
-                              : "not a PCD file");
+      return Error(
+          any_header ? StatusCode::kParseError : StatusCode::kBadMagic, name, line_no,
+          any_header ? "unknown header line '" + std::string(key) + "'" : "not a PCD file");
     }
   }
   if (fields.empty()) return Error(StatusCode::kParseError, name, line_no, "no FIELDS line");
@@ -251,8 +255,9 @@ Status ParsePcd(std::string_view bytes, const std::string& name, PcdPoints* out)
     const std::string_view body = bytes.substr(std::min(pos, bytes.size()));
     if (point_bytes == 0 || body.size() / point_bytes < n)
       return Error(StatusCode::kTruncated, name, line_no,
-                   "binary data holds " + std::to_string(point_bytes ? body.size() / point_bytes : 0) +
-                       " of " + std::to_string(n) + " points");
+                   "binary data holds " +
+                       std::to_string(point_bytes ? body.size() / point_bytes : 0) + " of " +
+                       std::to_string(n) + " points");
     out->xyz.reserve(3 * n);
     out->intensity.reserve(n);
     for (size_t p = 0; p < n; ++p) {
@@ -267,17 +272,19 @@ Status ParsePcd(std::string_view bytes, const std::string& name, PcdPoints* out)
     return OkStatus();
   }
   if (data == "binary_compressed")
-    return Error(StatusCode::kUnsupported, name, line_no,
-                 "DATA binary_compressed is not supported (convert it with pcl_convert_pcd_ascii_binary)");
+    return Error(
+        StatusCode::kUnsupported, name, line_no,
+        "DATA binary_compressed is not supported (convert it with pcl_convert_pcd_ascii_binary)");
   if (data != "ascii")
-    return Error(StatusCode::kParseError, name, line_no, "DATA '" + data + "' is not ascii or binary");
+    return Error(StatusCode::kParseError, name, line_no,
+                 "DATA '" + data + "' is not ascii or binary");
   out->xyz.reserve(3 * std::min(n, bytes.size() / 8));
   size_t read = 0;
   while (read < n) {
     if (pos >= bytes.size())
-      return Error(StatusCode::kTruncated, name, line_no,
-                   "the data ends after " + std::to_string(read) + " of " + std::to_string(n) +
-                       " points");
+      return Error(
+          StatusCode::kTruncated, name, line_no,
+          "the data ends after " + std::to_string(read) + " of " + std::to_string(n) + " points");
     const size_t end = std::min(bytes.find('\n', pos), bytes.size());
     const std::string_view line = bytes.substr(pos, end - pos);
     pos = end + 1;
@@ -285,8 +292,9 @@ Status ParsePcd(std::string_view bytes, const std::string& name, PcdPoints* out)
     const auto t = Tokens(line);
     if (t.empty()) continue;
     if (t.size() != columns)
-      return Error(StatusCode::kParseError, name, line_no,
-                   std::to_string(t.size()) + " values, the fields need " + std::to_string(columns));
+      return Error(
+          StatusCode::kParseError, name, line_no,
+          std::to_string(t.size()) + " values, the fields need " + std::to_string(columns));
     double v[4] = {0, 0, 0, 0};
     uint32_t bits = 0;
     const int which[4] = {ix, iy, iz, ii};

@@ -13,11 +13,11 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "dataset/export_util.h"
 #include "fadelink/agents/perception/bev_encoder.h"
 #include "fadelink/agents/sim/ground_truth.h"
 #include "fadelink/core/half.h"
 #include "fadelink/core/npy.h"
-#include "dataset/export_util.h"
 #include "sim/random.h"
 
 namespace fadelink::agents {
@@ -321,7 +321,8 @@ Json ManifestJson(const TrainingExportOptions& options, Json entries) {
 
 StatusOr<TrainingExportSummary> ExportTrainingData(const TrainingExportOptions& options) {
   FADELINK_RETURN_IF_ERROR(internal::ValidateExport(options));
-  FADELINK_ASSIGN_OR_RETURN(const std::vector<SceneSplit> scenes, internal::ScenesOf(options, {"train", "val", "test"}));
+  FADELINK_ASSIGN_OR_RETURN(const std::vector<SceneSplit> scenes,
+                            internal::ScenesOf(options, {"train", "val", "test"}));
   const fs::path root(options.out_dir);
   std::error_code ec;
   if (fs::exists(root / "manifest.json", ec) && !options.overwrite)

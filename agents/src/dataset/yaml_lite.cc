@@ -49,7 +49,8 @@ namespace {
 
 std::string_view Trim(std::string_view s) {
   while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
+    s.remove_suffix(1);
   return s;
 }
 
@@ -142,7 +143,8 @@ Status YamlParser::Node(int indent, int depth, YamlNode* out) {
   const int no = l.no;
   ++i_;
   if (!text.empty() && (text[0] == '[' || text[0] == '{'))
-    while (i_ < lines_.size() && lines_[i_].indent > indent - 1 && Inline(text, no, depth, out).code() == StatusCode::kTruncated)
+    while (i_ < lines_.size() && lines_[i_].indent > indent - 1 &&
+           Inline(text, no, depth, out).code() == StatusCode::kTruncated)
       text += " " + lines_[i_++].text;
   if (i_ < lines_.size() && lines_[i_].indent > indent)
     return Error(StatusCode::kUnsupported, lines_[i_].no, "a multi-line plain scalar");
@@ -243,7 +245,8 @@ Status YamlParser::Flow(std::string_view t, size_t* pos, int line, int depth, Ya
     size_t end = *pos;
     if (t[end] == '"' || t[end] == '\'') {
       const size_t q = QuoteEnd(t.substr(end));
-      if (q == std::string_view::npos) return Error(StatusCode::kParseError, line, "an unclosed quote");
+      if (q == std::string_view::npos)
+        return Error(StatusCode::kParseError, line, "an unclosed quote");
       end += q;
     } else {
       while (end < t.size() && !std::strchr(stops, t[end])) ++end;
@@ -304,16 +307,16 @@ Status YamlParser::Scalar(std::string_view t, int line, YamlNode* out) {
   out->kind_ = YamlNode::Kind::kScalar;
   if (t[0] == '&' || t[0] == '*' || t[0] == '!')
     return Error(StatusCode::kUnsupported, line,
-                 std::string("YAML ") + (t[0] == '!' ? "tags" : "anchors and aliases") +
-                     " ('" + std::string(t.substr(0, 40)) + "')");
-  if (t[0] == '|' || t[0] == '>')
-    return Error(StatusCode::kUnsupported, line, "a block scalar");
+                 std::string("YAML ") + (t[0] == '!' ? "tags" : "anchors and aliases") + " ('" +
+                     std::string(t.substr(0, 40)) + "')");
+  if (t[0] == '|' || t[0] == '>') return Error(StatusCode::kUnsupported, line, "a block scalar");
   if (t[0] != '"' && t[0] != '\'') {
     out->scalar_ = std::string(t);
     return OkStatus();
   }
   const size_t end = QuoteEnd(t);
-  if (end == std::string_view::npos) return Error(StatusCode::kParseError, line, "an unclosed quote");
+  if (end == std::string_view::npos)
+    return Error(StatusCode::kParseError, line, "an unclosed quote");
   if (end != t.size()) return Error(StatusCode::kParseError, line, "text after a quoted scalar");
   std::string s;
   for (size_t i = 1; i + 1 < end; ++i) {

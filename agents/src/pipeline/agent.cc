@@ -271,7 +271,8 @@ StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig
   std::optional<DatasetSource> dataset;
   if (!config.dataset.empty()) {
     if (!config.features_dir.empty())
-      return Status(StatusCode::kInvalidArgument, where + "--dataset and --features exclude each other");
+      return Status(StatusCode::kInvalidArgument,
+                    where + "--dataset and --features exclude each other");
     auto opened = DatasetSource::Open(config.dataset, config.dataset_targets, config.agent_id);
     if (!opened.ok()) return opened.status().WithContext(where + "--dataset");
     dataset.emplace(std::move(opened).value());

@@ -213,8 +213,9 @@ TEST_CASE("bad OPV2V input: errors name the folder, file, line and field", "[age
   CHECK(st.code() == StatusCode::kOutOfRange);
   CHECK_THAT(st.message(), Contains("lidar_pose[2]: not finite"));
   Write(dir / "1" / "000010.yaml",
-        FrameYaml(0, "  5:\n    location: [1, 2]\n    center: [0, 0, 0]\n    angle: [0, 0, 0]\n"
-                     "    extent: [1, 1, 1]\n"));
+        FrameYaml(0,
+                  "  5:\n    location: [1, 2]\n    center: [0, 0, 0]\n    angle: [0, 0, 0]\n"
+                  "    extent: [1, 1, 1]\n"));
   st = s->Load(0, 0, {}, &f);
   CHECK(st.code() == StatusCode::kParseError);
   CHECK_THAT(st.message(), Contains("000010.yaml:6: vehicles.5.location: not a list of 3"));

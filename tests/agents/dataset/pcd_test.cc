@@ -61,9 +61,9 @@ TEST_CASE("binary PCD with x y z intensity and other fields reads", "[agents][da
 
 TEST_CASE("non-finite points are dropped and counted", "[agents][dataset]") {
   PcdPoints p;
-  REQUIRE(ParsePcd(Header("x y z", "4 4 4", "F F F", 2, "ascii") + "1 2 3\nnan nan nan\n", "n.pcd",
-                   &p)
-              .ok());
+  REQUIRE(
+      ParsePcd(Header("x y z", "4 4 4", "F F F", 2, "ascii") + "1 2 3\nnan nan nan\n", "n.pcd", &p)
+          .ok());
   CHECK(p.size() == 1);
   CHECK(p.dropped == 1);
   CHECK_FALSE(p.has_intensity);
@@ -71,8 +71,8 @@ TEST_CASE("non-finite points are dropped and counted", "[agents][dataset]") {
 
 TEST_CASE("bad PCD input is an error naming the file and line", "[agents][dataset]") {
   PcdPoints p;
-  Status s = ParsePcd(Header("x y z rgb", "4 4 4 4", "F F F F", 3, "ascii") + "1 2 3 0\n",
-                      "t.pcd", &p);
+  Status s =
+      ParsePcd(Header("x y z rgb", "4 4 4 4", "F F F F", 3, "ascii") + "1 2 3 0\n", "t.pcd", &p);
   CHECK(s.code() == StatusCode::kTruncated);
   CHECK_THAT(s.message(), Contains("t.pcd:") && Contains("after 1 of 3 points"));
 

@@ -107,7 +107,7 @@ struct Opv2vAgentFrame {
   PointCloud cloud;  // sensor frame, labels empty
   size_t dropped_points = 0;
   Eigen::Matrix4d world_from_sensor = Eigen::Matrix4d::Identity();
-  double sensor_height = 0;  // lidar_pose z - true_ego_pos z (1.9 m when that is < 0.3 m)
+  double sensor_height = 0;          // lidar_pose z - true_ego_pos z (1.9 m when that is < 0.3 m)
   std::vector<core::Box3d> targets;  // in the sensor frame
   std::vector<int64_t> target_ids;
   std::vector<uint8_t> unseen;  // per target: not in this agent's own vehicles list

@@ -41,8 +41,7 @@ Status ReadPcdFile(const std::string& path, PcdPoints* out);
 
 // Appends the ASCII PCD of `xyz` (3 per point) with `intensity` (one per point, clamped to
 // [0, 1]; empty: 0) to `out`.
-void AppendPcdAscii(std::span<const float> xyz, std::span<const float> intensity,
-                    std::string* out);
+void AppendPcdAscii(std::span<const float> xyz, std::span<const float> intensity, std::string* out);
 
 // The packed rgb float of an intensity in [0, 1] (red channel), and back.
 float PackIntensity(float intensity);
