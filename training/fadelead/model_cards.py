@@ -134,7 +134,11 @@ VOC all-point AP over the pooled, globally sorted detections.
 
 ## Known limits
 - Trained and tested on the simulator only; the AP is not comparable with published OPV2V figures.
-- Short training: the validation curve may still be rising at the last epoch.
+- Short training (a few thousand steps of batch 1): the validation curve may still be rising at
+  the last epoch, and the hand-made pipeline's detector scores well above it on the same scenes
+  (`fadelink bench detection --models models`).
+- The roadside unit's view (a pole-mounted sensor, few samples of it) is its weak spot: its own
+  AP is far below the vehicles' (the agents report AP per agent).
 """
 
 

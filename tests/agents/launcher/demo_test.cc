@@ -84,8 +84,9 @@ TEST_CASE("demo: the agents run the trained FadeLead model", "[agents][demo][mul
     CHECK(a["timings"]["backbone_ms"].get<double>() > 0);
     CHECK(a["timings"]["fca_ms"].get<double>() > 0);
     // The agent's own detections do not depend on timing: the trained head finds vehicles
-    // (random or mis-loaded weights score ~0 here).
-    CHECK(a["ap_alone"]["ap30"].get<double>() > 0.3);
+    // (random or mis-loaded weights score ~0 here). The roadside unit's pole view is the
+    // model's weak spot (AP30 0.17 on this scene; the vehicles' 0.5 and more).
+    CHECK(a["ap_alone"]["ap30"].get<double>() > (a["kind"] == "rsu" ? 0.1 : 0.3));
     CHECK(fs::exists(dir + "/agent_" + std::to_string(a["agent"].get<int>()) + "_frame_20.png"));
   }
   fs::remove_all(dir);
