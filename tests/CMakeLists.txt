@@ -204,4 +204,10 @@ if(fadelink_python_torch EQUAL 0)
         --work ${CMAKE_CURRENT_BINARY_DIR}/training_smoke --fadelink $<TARGET_FILE:fadelink>)
   set_tests_properties(training:smoke PROPERTIES LABELS training TIMEOUT 600
     FIXTURES_SETUP training_smoke_run)
+  # The smoke run's seven exported models load in the C++ runtime and run a frame.
+  add_test(NAME training:smoke_models_load
+    COMMAND fadelink_model_tests "every trained model folder loads and runs one frame")
+  set_tests_properties(training:smoke_models_load PROPERTIES LABELS training
+    FIXTURES_REQUIRED training_smoke_run
+    ENVIRONMENT "FADELINK_LEARNED_DIRS=${CMAKE_CURRENT_BINARY_DIR}/training_smoke/runs")
 endif()

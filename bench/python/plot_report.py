@@ -85,6 +85,12 @@ def plot_bandwidth(plt, records, out):
                              "the 28 Mbit/s channel's 350,000 bytes per 100 ms frame.")
 
 
+def label(r):
+    """A detection record's line: its method, and the trained model when it ran one."""
+    model = r.get("model", "hand-made")
+    return str(r.get("method")) if model == "hand-made" else f"{r.get('method')} (learned {model})"
+
+
 def plot_ap(plt, records, out):
     rows = [r for r in of(records, "detection") if number(r, "bytes_per_frame") is not None
             and number(r, "ap50", "ap_50") is not None]
@@ -94,10 +100,10 @@ def plot_ap(plt, records, out):
     for ax, key in zip(axes, [("ap30", "ap_30"), ("ap50", "ap_50"), ("ap70", "ap_70")]):
         methods = []
         for r in rows:
-            if r.get("method") not in methods:
-                methods.append(r.get("method"))
+            if label(r) not in methods:
+                methods.append(label(r))
         for m in methods:
-            mr = sorted([r for r in rows if r.get("method") == m and number(r, *key) is not None],
+            mr = sorted([r for r in rows if label(r) == m and number(r, *key) is not None],
                         key=lambda r: number(r, "bytes_per_frame"))
             if not mr:
                 continue

@@ -176,6 +176,14 @@ SuiteRun RunSuite(const std::string& self, const std::string& name, int index, i
     argv.push_back("--quick");
     sr.quick_args = "--quick";
   }
+  // The full run adds the shipped models' learned rows to the detection suite (about 8 minutes
+  // more); the quick one keeps to the hand-made rows.
+  const std::string models = FADELINK_SOURCE_DIR "/models";
+  std::error_code ec;
+  if (name == "detection" && !run->opt.quick && fs::exists(models + "/fadelead", ec)) {
+    argv.push_back("--models");
+    argv.push_back(models);
+  }
   progress.Start(index, count, name,
                  (sr.quick_flag ? sr.quick_args : (run->opt.quick ? "(no --quick option)" : "")) +
                      " timeout " + Num(timeout, "%.0f") + " s");

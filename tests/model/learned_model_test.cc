@@ -8,6 +8,7 @@
 
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -300,6 +301,55 @@ TEST_CASE("LearnedModel fuses sparse and dense neighbours alike for every fusion
       CHECK(core::testing::MaxRelativeError(dense, expected) == 0.0);
     }
   }
+}
+
+// Every model folder under FADELINK_LEARNED_DIRS (default: the shipped models/) loads and runs
+// one agent's frame; ctest also runs it on scripts/train.sh --smoke's runs (tests/CMakeLists.txt).
+TEST_CASE("every trained model folder loads and runs one frame", "[model][learned]") {
+  const char* env = std::getenv("FADELINK_LEARNED_DIRS");
+  const std::filesystem::path root = env ? env : FADELINK_MODELS_DIR;
+  int loaded = 0;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(root, ec)) {
+    if (!std::filesystem::exists(entry.path() / "config.json") ||
+        !std::filesystem::exists(entry.path() / "model.safetensors"))
+      continue;
+    INFO(entry.path().string());
+    auto model = LearnedModel::Load(entry.path());
+    INFO(model.status().ToString());
+    REQUIRE(model.ok());
+    LearnedModel& m = **model;
+    const int h = m.grid().height(), w = m.grid().width();
+    core::Tensor bev(m.config().in_channels, h, w), density(1, h, w), features, score, code;
+    core::Tensor decoded, mask(1, h, w), fused;
+    for (int64_t i = 0; i < bev.size(); i += 5) bev.data()[i] = 0.5f;
+    for (int64_t i = 0; i < density.size(); i += 3) density.data()[i] = 4.0f;
+    REQUIRE(m.Encode(bev, &features).ok());
+    std::vector<core::ConstTensorView> shared, masks;
+    if (m.config().selection != SelectionKind::kNone) {
+      REQUIRE(m.SelectionScore(features, density, &score).ok());
+      std::vector<int32_t> cells;
+      m.SelectCells(score, 84, &cells);
+      CHECK(cells.size() == 84);
+      REQUIRE(m.Enrich(cells, features.view()).ok());
+      for (int32_t c : cells) mask.data()[c] = 1.0f;
+      if (m.compressor()) {
+        m.compressor()->CompressMap(features, &code);
+        CHECK(code.channels() == m.config().compressed_channels);
+        m.compressor()->DecompressMap(code, &decoded);
+        shared.push_back(decoded);
+      } else {
+        shared.push_back(features);
+      }
+      masks.push_back(mask);
+    }
+    REQUIRE(m.Fuse(features, shared, masks, &fused).ok());
+    CHECK(fused.channels() == m.config().channels);
+    std::vector<core::Box3d> boxes;
+    REQUIRE(m.Detect(fused, &boxes).ok());
+    ++loaded;
+  }
+  CHECK(loaded >= 7);  // fadelead, no_cbp, no_fca, no_faf, where2comm, cosdh, single (+ pretrain)
 }
 
 TEST_CASE("LearnedModel::Load errors name the file and the key", "[model][learned]") {

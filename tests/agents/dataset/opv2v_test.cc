@@ -238,6 +238,10 @@ TEST_CASE("OPV2V round trip: a replayed export scores as the live run", "[agents
   const std::string dir = testing::FreshTempDir("opv2v_round_trip");
   constexpr int kFrames = 20;
   DemoConfig live = testing::SmallDemo(dir + "/live", kFrames);
+  // What is fused must not depend on timing (sanitizer builds run far behind real time): no
+  // link model, and every frame waits up to 2 s for its neighbours.
+  live.agent.link_model = false;
+  live.agent.deadline_ms = 2000;
   REQUIRE(RunDemo(live).ok());
 
   TrainingExportOptions o = SmallOpv2v(dir + "/export", live.agent.scene.seed, kFrames);
@@ -246,6 +250,8 @@ TEST_CASE("OPV2V round trip: a replayed export scores as the live run", "[agents
   DemoConfig replay = testing::SmallDemo(dir + "/replay", kFrames + 5);  // capped at 20
   replay.agent.dataset = "opv2v:" + dir + "/export/test/seed0003";
   replay.agent.dataset_targets = "recorded";
+  replay.agent.link_model = false;
+  replay.agent.deadline_ms = 2000;
   REQUIRE(RunDemo(replay).ok());
 
   const auto a = testing::ReadJson(dir + "/live/report.json");

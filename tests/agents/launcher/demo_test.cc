@@ -66,7 +66,10 @@ TEST_CASE("demo: three agent processes share, fuse and report", "[agents][demo][
 // The shipped FadeLead model (models/fadelead, scripts/train.sh) in every agent process.
 TEST_CASE("demo: the agents run the trained FadeLead model", "[agents][demo][multiprocess]") {
   const std::string dir = testing::FreshTempDir("demo_learned");
-  DemoConfig d = SmallDemo(dir);
+  // 12 frames: a sanitizer build runs the learned agents at about 1.3 s of CPU a frame, and the
+  // demo stops what has not finished by startup + 3 x the run + 30 s.
+  DemoConfig d = testing::SmallDemo(dir, 12);
+  d.agent.image_frames = {8};
   d.agent.model_dir = std::string(FADELINK_MODELS_DIR) + "/fadelead";
   REQUIRE(RunDemo(d).ok());
   const auto report = ReadReport(dir);
@@ -87,7 +90,8 @@ TEST_CASE("demo: the agents run the trained FadeLead model", "[agents][demo][mul
     // (random or mis-loaded weights score ~0 here). The roadside unit's pole view is the
     // model's weak spot (AP30 0.17 on this scene; the vehicles' 0.5 and more).
     CHECK(a["ap_alone"]["ap30"].get<double>() > (a["kind"] == "rsu" ? 0.1 : 0.3));
-    CHECK(fs::exists(dir + "/agent_" + std::to_string(a["agent"].get<int>()) + "_frame_20.png"));
+    CHECK(a["frames"] == 12);
+    CHECK(fs::exists(dir + "/agent_" + std::to_string(a["agent"].get<int>()) + "_frame_8.png"));
   }
   fs::remove_all(dir);
 }
