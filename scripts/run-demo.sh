@@ -7,5 +7,6 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 launcher=(); command -v ccache >/dev/null && launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 cmake --preset release "${launcher[@]}" >/dev/null
-cmake --build --preset release -j"$(nproc)"
+# Only what the demo runs (the agents are this same binary): not the tests and benchmarks' extras.
+cmake --build --preset release -j"$(nproc)" --target fadelink
 exec build/release/bench/fadelink demo "$@"
