@@ -42,6 +42,12 @@ Status ValidateExport(const TrainingExportOptions& o) {
   return o.grid.Validate();
 }
 
+std::string SceneFolder(uint64_t seed) {
+  char name[32];
+  std::snprintf(name, sizeof name, "seed%04llu", static_cast<unsigned long long>(seed));
+  return name;
+}
+
 Status IoError(const std::string& what, const fs::path& path, const std::error_code& ec) {
   return Status(StatusCode::kIoError, what + " '" + path.string() + "': " + ec.message());
 }

@@ -19,6 +19,9 @@ struct SceneSplit {
   std::string split;
 };
 
+// A scene's folder inside its split: "seed" and the seed in at least four digits.
+std::string SceneFolder(uint64_t seed);
+
 // The scenes of the train, val and test seeds, named `names` (e.g. train / val / test);
 // kInvalidArgument for no seed or a seed in two splits.
 StatusOr<std::vector<SceneSplit>> ScenesOf(const TrainingExportOptions& options,

@@ -149,9 +149,7 @@ Status Opv2vExporter::Export(const internal::SceneSplit& s, const fs::path& root
   SceneOptions so = o_.scene;
   so.seed = s.seed;
   FADELINK_ASSIGN_OR_RETURN(Scene scene, Scene::Create(so));
-  char name[32];
-  std::snprintf(name, sizeof name, "seed%04llu", static_cast<unsigned long long>(s.seed));
-  const fs::path dir = root / s.split / name;
+  const fs::path dir = root / s.split / internal::SceneFolder(s.seed);
   std::error_code ec;
   fs::remove(dir / "data_protocol.yaml", ec);
   std::vector<fs::path> dirs;
@@ -202,9 +200,7 @@ StatusOr<TrainingExportSummary> ExportOpv2v(const TrainingExportOptions& options
   const fs::path root(options.out_dir);
   std::error_code ec;
   for (const auto& s : scenes) {
-    char name[32];
-    std::snprintf(name, sizeof name, "seed%04llu", static_cast<unsigned long long>(s.seed));
-    const fs::path protocol = root / s.split / name / "data_protocol.yaml";
+    const fs::path protocol = root / s.split / internal::SceneFolder(s.seed) / "data_protocol.yaml";
     if (fs::exists(protocol, ec) && !options.overwrite)
       return Status(
           StatusCode::kFailedPrecondition,

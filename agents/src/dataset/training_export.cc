@@ -81,6 +81,7 @@ void DrawCentreMask(const core::Box3d& box, const core::BevGrid& grid, uint8_t* 
 }
 
 using internal::IoError;
+using internal::SceneFolder;
 using internal::SceneSplit;
 
 // The open .npy files of one scene; every frame appends one slice to each.
@@ -210,9 +211,7 @@ StatusOr<Json> SceneExporter::Export(const SceneSplit& s, const fs::path& root, 
   SceneOptions scene_options = options_.scene;
   scene_options.seed = s.seed;
   FADELINK_ASSIGN_OR_RETURN(Scene scene, Scene::Create(scene_options));
-  char name[32];
-  std::snprintf(name, sizeof name, "seed%04llu", static_cast<unsigned long long>(s.seed));
-  const fs::path rel = fs::path(s.split) / name;
+  const fs::path rel = fs::path(s.split) / SceneFolder(s.seed);
   const fs::path dir = root / rel;
   std::error_code ec;
   fs::create_directories(dir, ec);

@@ -258,9 +258,9 @@ class AgentPipeline {
 }  // namespace
 
 bool NeedsBevContext(const AgentConfig& config) {
+  if (!config.model_dir.empty()) return false;
   const bool bev16 = config.compressor_path.empty() || config.compressor_path == kBuiltinCompressor;
   const bool cbp = config.share == ShareMode::kIntermediate && config.policy == codec::Policy::kCbp;
-  if (!config.model_dir.empty()) return false;
   return !config.weights_path.empty() || !config.features_dir.empty() || !bev16 || cbp;
 }
 
@@ -278,9 +278,8 @@ StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig
     if (!opened.ok()) return opened.status().WithContext(where + "--dataset");
     dataset.emplace(std::move(opened).value());
   }
-  if (dataset) {
-    // The scenario's agents replace the scene's.
-  } else if (config.agent_id < 0 || config.agent_id >= scene.num_agents())
+  // With --dataset the scenario's agents replace the scene's (DatasetSource::Open checks the id).
+  if (!dataset && (config.agent_id < 0 || config.agent_id >= scene.num_agents()))
     return Status(StatusCode::kInvalidArgument,
                   where + "id outside 0.." + std::to_string(scene.num_agents() - 1));
   if (config.frames < 1) return Status(StatusCode::kInvalidArgument, where + "frames must be >= 1");
