@@ -1,3 +1,4 @@
+add_compile_options(${FADELINK_DRIVER_COMPILE_OPTIONS})  # -O1 under the sanitizers
 # The fadelink CLI sits at the top of the layer stack: it registers the agents' commands, the
 # codec tools and every benchmark suite. It is the one target that links CLI11; cli/ holds its
 # main and the commands' parsing and printing.

@@ -15,3 +15,8 @@ if(FADELINK_SANITIZE)
     $<BUILD_INTERFACE:-fsanitize=address,undefined>)
 endif()
 install(TARGETS fadelink_options EXPORT fadelinkTargets)
+# In the optimised sanitizer build (preset ci) the tests and the fadelink command's own sources
+# (CLI, bench suites), thin drivers of the layers, build at -O1: half the compile time of -O2 for
+# the same checks; the layers keep -O2. tests/ and bench/ add it as a directory option.
+set(FADELINK_DRIVER_COMPILE_OPTIONS
+  "$<$<AND:$<BOOL:${FADELINK_SANITIZE}>,$<CONFIG:RelWithDebInfo>>:-O1>")

@@ -7,6 +7,7 @@
 # FUZZ_TARGET=pcd or FUZZ_TARGET=yaml the OPV2V dataset readers.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+bash scripts/setup.sh --fuzz
 seconds=${1:-300}
 out=${2:-build/fuzz}
 mkdir -p "$out/corpus" "$out/artifacts"

@@ -4,7 +4,7 @@
 # package. Usage: scripts/run-tests.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh --with-torch  # the training tests and smoke run need torch
+bash scripts/setup.sh --tests --with-torch  # the training tests and smoke run need torch
 launcher=(); command -v ccache >/dev/null && launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 cmake --preset ci "${launcher[@]}"
 cmake --build --preset ci -j"$(nproc)"

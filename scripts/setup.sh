@@ -1,21 +1,33 @@
 #!/usr/bin/env bash
-# Installs every Debian bookworm package FadeLink needs to build, test and benchmark.
-# Idempotent and non-interactive: runs `apt-get update` once, then installs only what is missing.
-# Usage: scripts/setup.sh [--with-torch]   (--with-torch adds python3-torch for training, golden
-# files and the PyTorch peer, and OpenBLAS: Debian's torch calls libblas.so.3, and the reference
-# BLAS it otherwise gets makes a training step several times slower)
+# Installs the Debian bookworm packages FadeLink needs: by default what building it and running
+# the demo need; --tests adds what the test suite needs, --fuzz the libFuzzer toolchain of
+# scripts/fuzz.sh, --with-torch python3-torch for training, golden files and the PyTorch peer, and
+# OpenBLAS (Debian's torch calls libblas.so.3; the reference BLAS it otherwise gets makes a
+# training step several times slower). Idempotent and non-interactive: runs `apt-get update`
+# once, then installs only what is missing.
+# Usage: scripts/setup.sh [--tests] [--fuzz] [--with-torch]
 set -euo pipefail
 
+# What building FadeLink and running the demo need (scripts/run-demo.sh).
 packages=(
-  build-essential cmake ninja-build pkg-config git
-  libfastrtps-dev libfastcdr-dev fastddsgen default-jre-headless
+  build-essential cmake ninja-build git
+  libfastrtps-dev libfastcdr-dev fastddsgen default-jre-headless  # fastddsgen runs on Java
   libeigen3-dev libzstd-dev libcli11-dev catch2 nlohmann-json3-dev libxxhash-dev
-  libpng-dev clang-14 libfuzzer-14-dev libclang-rt-14-dev
-  iproute2 openssl libssl-dev ccache
-  tshark  # tests/transport/capture_check.sh: the on-air byte count against a packet capture
-  python3-matplotlib  # bench all: plots of the report (bench/python/plot_report.py)
+  libpng-dev openssl libssl-dev ccache
 )
-if [[ "${1:-}" == "--with-torch" ]]; then packages+=(python3-torch python3-numpy libopenblas0-pthread); fi
+for arg in "$@"; do
+  case "$arg" in
+    --tests)  # what the test suite adds (scripts/run-tests.sh)
+      packages+=(
+        iproute2  # network namespaces: the multi-host transport tests
+        tshark  # tests/transport/capture_check.sh: the on-air byte count against a packet capture
+        python3-matplotlib  # bench all: plots of the report (bench/python/plot_report.py)
+      ) ;;
+    --fuzz) packages+=(clang-14 libfuzzer-14-dev libclang-rt-14-dev) ;;  # scripts/fuzz.sh
+    --with-torch) packages+=(python3-torch python3-numpy libopenblas0-pthread) ;;
+    *) echo "setup: unknown option $arg (use --tests, --fuzz, --with-torch)" >&2; exit 2 ;;
+  esac
+done
 
 missing=()
 for p in "${packages[@]}"; do
@@ -27,5 +39,9 @@ SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
 export DEBIAN_FRONTEND=noninteractive
 echo "setup: installing ${missing[*]}"
 $SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+# --force-unsafe-io: no fsync per unpacked file, as Debian's container images do; it halves the
+# install time here (108 s -> 54 s for the default set); after a crash mid-install,
+# `apt-get install --reinstall` of the packages repairs them.
+$SUDO apt-get install -y -qq --no-install-recommends -o Dpkg::Options::=--force-unsafe-io \
+  "${missing[@]}"
 echo "setup: done"

@@ -1,4 +1,5 @@
 find_package(Catch2 2 REQUIRED)
+add_compile_options(${FADELINK_DRIVER_COMPILE_OPTIONS})  # -O1 under the sanitizers
 include(Catch)
 
 # One test executable per layer; each test case is registered with CTest by catch_discover_tests.

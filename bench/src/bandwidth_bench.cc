@@ -2,7 +2,7 @@
 // V2X-R and DAIR-V2X shapes, measured from messages actually built (codec messages, packed point
 // clouds, packed boxes) on the agents' simulated scene, and their on-air cost; then the paper's
 // ordering V2VNet = V2XViT = AttFuse > When2Com > Early > 28 Mbit/s > Where2Comm = CORE > CoSDH
-// = FadeLead > Late (REFERENCE §1) checked per shape and ratio. What each method sends is stated
+// = FadeLead > Late checked per shape and ratio. What each method sends is stated
 // in kMethods below and in docs/benchmarks.md.
 #include <CLI/CLI.hpp>
 #include <algorithm>
@@ -39,7 +39,7 @@ constexpr float kRatios[] = {0.01f, 0.05f, 0.10f};
 constexpr int kWhen2ComQuery = 32;
 constexpr int kWhen2ComKey = 1024;
 // CORE (zllxot/CORE): autoencoder 256 -> 32 channels, then only the top 80% activations of each
-// sent cell travel, with a bitmask saying which (REFERENCE §2).
+// sent cell travel, with a bitmask saying which.
 constexpr int kCoreChannels = 32;
 constexpr double kCoreKeep = 0.8;
 constexpr int kSparseChannels = 16;  // CoSDH and FadeLead: C' = 16, fp16 (paper's Appendix)

@@ -126,7 +126,7 @@ struct Method {
   agents::ShareMode share;
   codec::Policy policy;
   float ratio;  // 0 for the methods that send no BEV cells
-  std::string model;  // a trained model folder (models/<variant>); empty: hand-made
+  std::string model = {};  // a trained model folder (models/<variant>); empty: hand-made
   bool uncut = false;  // no link model and a 10 Gbit/s channel: the byte budget never binds
 };
 

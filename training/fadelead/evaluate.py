@@ -1,4 +1,4 @@
-"""AP of a trained model on a split, OpenCOOD's way (REFERENCE §6): per frame, the ego's
+"""AP of a trained model on a split, OpenCOOD's way (opencood/utils/eval_utils.py): per frame, the ego's
 detections (sigmoid > 0.2, rotated BEV NMS 0.15: reference.postprocess) matched greedily in
 score order to the ego's target boxes by BEV polygon IoU, VOC all-point interpolation over the
 pooled lists sorted globally by score (boxes.evaluate_ap), at IoU 0.3 / 0.5 / 0.7, with the

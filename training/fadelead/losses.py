@@ -1,4 +1,4 @@
-"""Losses of the paper's training configuration (REFERENCE §6), in OpenCOOD's PointPillarLoss
+"""Losses of the paper's training configuration, in OpenCOOD's PointPillarLoss
 form: sigmoid focal loss (alpha 0.25, gamma 2) with positive weight 2, weighted smooth-L1
 (sigma 3) with the sin-difference encoding of yaw, weight 2, the direction classifier's cross
 entropy, weight 0.2, each normalised by the number of positive anchors; and L_ctr, the BCE of

@@ -147,7 +147,7 @@ def select_cells(score, ratio=None, threshold=None):
 
 @torch.no_grad()
 def mine_background(feats, conf, density, fg, r, tau):
-    """CBP's MineBG (REFERENCE §1, Algorithm 1) on one map: feats C x H x W, conf / density /
+    """CBP's MineBG (the FadeLead paper's Algorithm 1) on one map: feats C x H x W, conf / density /
     fg H x W. Anchors = the top floor(r H W) background cells by C_BG = (1 - C) * D; the pool is
     the other background cells; the top floor(tau H W) pool cells by cosine similarity to the
     anchors (the mean over anchors of the cosine, i.e. to their mean unit vector) are selected.

@@ -204,7 +204,8 @@ StatusOr<TrainingExportSummary> ExportOpv2v(const TrainingExportOptions& options
     if (fs::exists(protocol, ec) && !options.overwrite)
       return Status(
           StatusCode::kFailedPrecondition,
-          "'" + protocol.string() + "' exists: an export is there already (overwrite it?)");
+          std::string("'") + protocol.string() +
+              "' exists: an export is there already (overwrite it?)");
   }
   const auto start = std::chrono::steady_clock::now();
   Opv2vExporter exporter(options);

@@ -324,10 +324,10 @@ StatusOr<TrainingExportSummary> ExportTrainingData(const TrainingExportOptions& 
                             internal::ScenesOf(options, {"train", "val", "test"}));
   const fs::path root(options.out_dir);
   std::error_code ec;
-  if (fs::exists(root / "manifest.json", ec) && !options.overwrite)
+  const std::string manifest = (root / "manifest.json").string();
+  if (fs::exists(manifest, ec) && !options.overwrite)
     return Status(StatusCode::kFailedPrecondition,
-                  "'" + (root / "manifest.json").string() +
-                      "' exists: an export is there already (overwrite it?)");
+                  "'" + manifest + "' exists: an export is there already (overwrite it?)");
   fs::remove(root / "manifest.json", ec);
   fs::create_directories(root, ec);
   if (ec) return IoError("cannot create", root, ec);

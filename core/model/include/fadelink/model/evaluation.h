@@ -55,7 +55,7 @@ StatusOr<ApSort> ParseApSort(std::string_view name);
 // BEV evaluation range, in the frame the boxes are given in (the ego's).
 struct EvalRange {
   double x_min = 0, x_max = 0, y_min = 0, y_max = 0;
-  // OPV2V's evaluation range (REFERENCE: x +-140.8 m, y +-40 m).
+  // OPV2V's evaluation range (OpenCOOD's OPV2V configs: x +-140.8 m, y +-40 m).
   static EvalRange Opv2v() { return {-140.8, 140.8, -40.0, 40.0}; }
   // True when all four BEV corners of `box` are inside (bounds included).
   bool Contains(const core::Box3d& box) const;
