@@ -24,7 +24,8 @@ for arg in "$@"; do
         python3-matplotlib  # bench all: plots of the report (bench/python/plot_report.py)
       ) ;;
     --fuzz) packages+=(clang-14 libfuzzer-14-dev libclang-rt-14-dev) ;;  # scripts/fuzz.sh
-    --with-torch) packages+=(python3-torch python3-numpy libopenblas0-pthread) ;;
+    # libblas3: the reference BLAS the golden files were written with (training/tests/test_golden.py)
+    --with-torch) packages+=(python3-torch python3-numpy libopenblas0-pthread libblas3) ;;
     *) echo "setup: unknown option $arg (use --tests, --fuzz, --with-torch)" >&2; exit 2 ;;
   esac
 done

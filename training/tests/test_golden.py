@@ -18,8 +18,10 @@ REFERENCE_BLAS = "/usr/lib/x86_64-linux-gnu/blas"
 class GoldenTest(unittest.TestCase):
     def test_goldens_regenerate_byte_identical(self):
         env = dict(os.environ)
-        if os.path.exists(os.path.join(REFERENCE_BLAS, "libblas.so.3")):
-            env["LD_LIBRARY_PATH"] = REFERENCE_BLAS + os.pathsep + env.get("LD_LIBRARY_PATH", "")
+        self.assertTrue(os.path.exists(os.path.join(REFERENCE_BLAS, "libblas.so.3")),
+                        "the goldens need Debian's reference BLAS (libblas3, installed by "
+                        "scripts/setup.sh --with-torch)")
+        env["LD_LIBRARY_PATH"] = REFERENCE_BLAS + os.pathsep + env.get("LD_LIBRARY_PATH", "")
         for scripts, folder in ((("make_golden_model.py", "make_ap_opencood.py"), "model"),
                                 (("make_golden_ops.py",), "ops")):
             with TempDir() as d:
