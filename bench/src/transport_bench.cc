@@ -560,19 +560,26 @@ json RunBudget(const Args& a, int agents) {
 }
 
 // ---- capacity -----------------------------------------------------------------------------------
-json RunCapacity(const std::string& kind_name) {
+// channel_access: the link model's EDCA wait per radio frame (AC_BE) or the PHY-only cost.
+json RunCapacity(const std::string& kind_name, bool channel_access) {
   const Kind k = KindByName(kind_name);
   Scene scene(k.channels, 3);
   auto enc = MakeEncoder(k);
   std::vector<uint8_t> bytes;
   fc::MessageMeta meta;
   meta.grid = scene.grid;
-  json out = {{"suite", "transport"}, {"test", "capacity"}, {"kind", k.name}};
+  ft::ParticipantConfig c;  // defaults: 28 Mbit/s, 10 Hz, flow controller on
+  c.link.channel_access = channel_access;
+  json out = {{"suite", "transport"},
+              {"test", "capacity"},
+              {"kind", channel_access ? k.name : k.name + " phy-only"},
+              {"channel_access", channel_access
+                                     ? std::string(ft::AccessCategoryName(c.link.access_category))
+                                     : std::string("off")}};
   if (Status st = enc->Encode(scene.Input(), meta, &bytes); !st.ok()) {
     out["error"] = st.ToString();
     return out;
   }
-  ft::ParticipantConfig c;  // defaults: 28 Mbit/s, 10 Hz, flow controller on
   const ft::AirCost cost = ft::MessageAirCost(c, bytes.size());
   c.budget.status_reserve_bytes = ft::StatusReserveBytes(c);
   int most = 0;
@@ -606,10 +613,10 @@ void Run(const Args& a) {
   }
   auto part = [&a](const char* name) { return a.only.empty() || a.only == name; };
   if (part("capacity")) {
-    for (const char* kind : {"dense", "where2comm1", "where2comm5", "where2comm10", "fadelead1",
-                             "fadelead5", "fadelead10"}) {
-      Print(a, RunCapacity(kind));
-    }
+    for (bool channel_access : {true, false})
+      for (const char* kind : {"dense", "where2comm1", "where2comm5", "where2comm10", "fadelead1",
+                               "fadelead5", "fadelead10"})
+        Print(a, RunCapacity(kind, channel_access));
   }
   if (part("latency-fadelead")) {
     Print(a, RunLatency(a, "fadelead1", false));

@@ -54,8 +54,9 @@ TEST_CASE("codec budget is the largest payload whose sample fits the share", "[t
     REQUIRE(n > 0);
     CHECK(SampleAirCost(link, w, fixed + n).on_air_bytes <= share);
     CHECK(SampleAirCost(link, w, fixed + n + 1).on_air_bytes > share);
-    // Within a radio frame's overhead of the share.
-    CHECK(SampleAirCost(link, w, fixed + n).on_air_bytes * 1.0 > share * 0.97);
+    // What is left of the share is less than one more (shortest) radio frame would cost.
+    const double shortest_frame = FrameAirtimeNs(link, 1) * link.rate_bps / 8e9;
+    CHECK(share - SampleAirCost(link, w, fixed + n).on_air_bytes < shortest_frame);
   }
   CHECK(CodecBudgetForShare(link, w, fixed, 10, 9437184) == 0);
 }
@@ -121,5 +122,9 @@ TEST_CASE("secured participants pay DDS-Security's bytes on every datagram", "[t
   const AirCost dense_plain = MessageAirCost(plain, dense);
   const AirCost dense_secured = MessageAirCost(secured, dense);
   CHECK(dense_secured.wire_bytes > dense_plain.wire_bytes + SecurityOverhead::kBytesPerDatagram);
-  CHECK(dense_secured.on_air_bytes > dense_plain.on_air_bytes);
+  CHECK(small_secured.on_air_bytes > small_plain.on_air_bytes);
+  // On the PHY alone the extra bytes cost more airtime; with channel access counted, the secured
+  // map's fewer, longer datagrams can need fewer radio frames, each paying AIFS and backoff.
+  plain.link.channel_access = secured.link.channel_access = false;
+  CHECK(MessageAirCost(secured, dense).on_air_bytes > MessageAirCost(plain, dense).on_air_bytes);
 }

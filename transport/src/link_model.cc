@@ -7,6 +7,52 @@
 
 namespace fadelink::transport {
 
+namespace {
+constexpr AccessCategory kAccessCategories[] = {AccessCategory::kBackground,
+                                                AccessCategory::kBestEffort, AccessCategory::kVideo,
+                                                AccessCategory::kVoice};
+}  // namespace
+
+EdcaParams OcbEdca(AccessCategory ac) {
+  switch (ac) {
+    case AccessCategory::kBackground: return {9, 15};
+    case AccessCategory::kBestEffort: return {6, 15};
+    case AccessCategory::kVideo: return {3, 7};
+    case AccessCategory::kVoice: return {2, 3};
+  }
+  return {};
+}
+
+std::string_view AccessCategoryName(AccessCategory ac) {
+  switch (ac) {
+    case AccessCategory::kBackground: return "bk";
+    case AccessCategory::kBestEffort: return "be";
+    case AccessCategory::kVideo: return "vi";
+    case AccessCategory::kVoice: return "vo";
+  }
+  return "unknown";
+}
+
+StatusOr<AccessCategory> AccessCategoryFromName(std::string_view name) {
+  for (AccessCategory ac : kAccessCategories)
+    if (name == AccessCategoryName(ac)) return ac;
+  return Status(StatusCode::kInvalidArgument,
+                "unknown access category '" + std::string(name) + "' (expected bk, be, vi or vo)");
+}
+
+int64_t LinkParams::ChannelAccessNs() const {
+  if (!channel_access) return 0;
+  const EdcaParams edca = OcbEdca(access_category);
+  // AIFS + the mean of a backoff uniform on 0..CWmin slots, rounded to the nanosecond.
+  return sifs_ns + edca.aifsn * slot_ns + (edca.cw_min * slot_ns + 1) / 2;
+}
+
+double LinkParams::CollisionProbability(size_t contenders) const {
+  if (!channel_access || contenders == 0) return 0.0;
+  const double slots = OcbEdca(access_category).cw_min + 1.0;
+  return 1.0 - std::pow(1.0 - 1.0 / slots, static_cast<double>(contenders));
+}
+
 int64_t LinkParams::BitsPerSymbol() const {
   const double bits = rate_bps * static_cast<double>(symbol_ns) * 1e-9;
   return std::max<int64_t>(1, static_cast<int64_t>(std::floor(bits + 1e-9)));
@@ -17,7 +63,8 @@ int64_t FrameAirtimeNs(const LinkParams& params, uint32_t payload_bytes) {
   const int64_t bits = 8 * (int64_t{payload_bytes} + params.frame_overhead_bytes);
   const int64_t n_dbps = params.BitsPerSymbol();
   const int64_t symbols = (bits + n_dbps - 1) / n_dbps;
-  return params.preamble_ns + params.signal_ns + symbols * params.symbol_ns;
+  return params.ChannelAccessNs() + params.preamble_ns + params.signal_ns +
+         symbols * params.symbol_ns;
 }
 
 AirCost CostOfDatagrams(const LinkParams& params, std::span<const uint32_t> datagram_bytes) {
@@ -95,9 +142,20 @@ LinkModel::LinkModel(const LinkParams& params, const Clock* clock) : params_(par
   FADELINK_CHECK(params.rate_bps > 0 && params.max_frame_payload > 0, "link rate and frame size > 0");
 }
 
-int64_t LinkModel::Transmit(int64_t sent_ns, const AirCost& cost) {
+size_t LinkModel::Occupy(int64_t sent_ns, int64_t airtime_ns) {
+  // The channel serves transmissions in order, so starts grow along the queue: the ones still
+  // waiting at sent_ns are its tail.
+  while (!queued_starts_ns_.empty() && queued_starts_ns_.front() <= sent_ns)
+    queued_starts_ns_.pop_front();
+  const size_t contenders = queued_starts_ns_.size();
   const int64_t start = std::max(sent_ns, busy_until_ns_);
-  busy_until_ns_ = start + cost.airtime_ns;
+  busy_until_ns_ = start + airtime_ns;
+  if (start > sent_ns) queued_starts_ns_.push_back(start);
+  return contenders;
+}
+
+int64_t LinkModel::Transmit(int64_t sent_ns, const AirCost& cost) {
+  Occupy(sent_ns, cost.airtime_ns);
   return busy_until_ns_;
 }
 
@@ -107,16 +165,20 @@ LinkVerdict LinkModel::Receive(uint32_t sender, uint32_t receiver, uint32_t sequ
   verdict.cost = cost;
   verdict.in_range = distance_m <= params_.range_m;
   if (!verdict.in_range) return verdict;
-  const int64_t start = std::max(sent_ns, busy_until_ns_);
-  verdict.queueing_ns = start - sent_ns;
-  busy_until_ns_ = start + cost.airtime_ns;
+  verdict.queueing_ns = std::max<int64_t>(0, busy_until_ns_ - sent_ns);
+  verdict.contenders = Occupy(sent_ns, cost.airtime_ns);
   verdict.arrival_ns = busy_until_ns_ + params_.processing_ns;
-  // All frames must arrive: p_message = p_frame ^ frames, drawn once per (sender, receiver, seq).
-  const double p_frame = FrameSuccessProbability(params_, distance_m);
-  verdict.success_probability = std::pow(p_frame, static_cast<double>(cost.frames));
+  // All frames must arrive: p_message = p_frame ^ frames for fading and for collisions, each
+  // drawn once per (sender, receiver, seq) from its own key.
+  const double frames = static_cast<double>(cost.frames);
+  const double p_faded = std::pow(FrameSuccessProbability(params_, distance_m), frames);
+  const double p_clear = std::pow(1.0 - params_.CollisionProbability(verdict.contenders), frames);
+  verdict.success_probability = p_faded * p_clear;
   const uint64_t key =
       Mix64(Mix64(Mix64(params_.seed) ^ sender) ^ (uint64_t{receiver} << 32 | sequence));
-  verdict.delivered = UniformFromKey(key) < verdict.success_probability;
+  const bool survived_fading = UniformFromKey(key) < p_faded;
+  verdict.collided = survived_fading && !(UniformFromKey(Mix64(key)) < p_clear);
+  verdict.delivered = survived_fading && !verdict.collided;
   return verdict;
 }
 

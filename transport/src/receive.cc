@@ -103,6 +103,7 @@ bool Participant::Impl::AdmitLocked(const BevHeader& header, int64_t now, const 
   }
   if (!verdict.delivered) {
     ++ls.link_dropped;
+    if (verdict.collided) ++ls.link_collided;
     return false;
   }
   p->due_ns = std::max(now, verdict.arrival_ns);

@@ -110,6 +110,7 @@ LinkStats AgentStats::Total() const {
     t.received += l.received;
     t.delivered += l.delivered;
     t.link_dropped += l.link_dropped;
+    t.link_collided += l.link_collided;
     t.lost += l.lost;
     t.reordered += l.reordered;
     t.late += l.late;
@@ -141,6 +142,7 @@ std::string AgentStatsJson(const AgentStats& s) {
                      {"received", l.received},
                      {"delivered", l.delivered},
                      {"link_dropped", l.link_dropped},
+                     {"link_collided", l.link_collided},
                      {"lost", l.lost},
                      {"reordered", l.reordered},
                      {"late", l.late},

@@ -47,6 +47,7 @@ AgentFlagValues AgentFlagValuesFor(const AgentConfig& config) {
   v.link_mbps = config.rate_bps / 1e6;
   v.clock_offset_ms = config.clock_offset_ns / 1e6;
   v.ap_sort = model::ApSortName(config.ap_sort);
+  v.access_category = std::string(transport::AccessCategoryName(config.access_category));
   return v;
 }
 
@@ -67,6 +68,9 @@ Status FinishAgentFlags(AgentFlagValues* v) {
   auto ap_sort = model::ParseApSort(v->ap_sort);
   if (!ap_sort.ok()) return ap_sort.status().WithContext("--ap-sort");
   c.ap_sort = *ap_sort;
+  auto access_category = transport::AccessCategoryFromName(v->access_category);
+  if (!access_category.ok()) return access_category.status().WithContext("--access-category");
+  c.access_category = *access_category;
   c.rate_bps = v->link_mbps * 1e6;
   c.clock_offset_ns = static_cast<int64_t>(std::llround(v->clock_offset_ms * 1e6));
   c.image_frames.clear();

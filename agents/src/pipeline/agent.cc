@@ -385,6 +385,8 @@ Status AgentPipeline::StartTransport() {
   pc.domain_id = config_.domain_id;
   pc.link.rate_bps = config_.rate_bps;
   pc.link.range_m = config_.range_m;
+  pc.link.channel_access = config_.channel_access;
+  pc.link.access_category = config_.access_category;
   pc.link.seed = config_.scene.seed;
   pc.apply_link_model = config_.link_model;
   pc.budget.frame_rate_hz = config_.scene.rate_hz;

@@ -10,6 +10,15 @@
 // the chance that the faded SNR exceeds the decoding threshold, whose mean equals the threshold
 // at d_ref); m = 1.5 below 80 m and 0.75 beyond (ns-3). A message is received only when all its
 // frames are (broadcast has no retransmission). Beyond the range nothing is received.
+// Channel access (EDCA, on by default): before each radio frame the sender waits AIFS[AC] =
+// SIFS + AIFSN x slot and a random backoff of 0..CWmin slots (10 MHz OCB: slot 13 us, SIFS
+// 32 us; the access category's AIFSN and CWmin from OcbEdca). Airtime, and so the budget and
+// the share, count its mean: AIFS + CWmin / 2 slots, 207.5 us a frame for AC_BE. Two senders
+// waiting for the channel at once collide when their backoffs end in the same slot: a frame
+// that finds k other transmissions waiting for the channel is lost with probability
+// 1 - (1 - 1 / (CWmin + 1))^k (a broadcast is not retried; an approximation: the waiting one
+// it collides with is not also marked lost). channel_access = false is the
+// PHY-only model (preamble, SIGNAL, symbols) kept for comparison.
 // Latency = queueing behind earlier transmissions on the shared channel + airtime + processing.
 //
 // Deterministic: loss draws hash (seed, sender, receiver, sequence), so every process computes
@@ -18,11 +27,29 @@
 #pragma once
 
 #include <cstdint>
+#include <deque>
+#include <string_view>
 #include <span>
 
+#include "fadelink/core/status.h"
 #include "fadelink/transport/clock.h"
 
 namespace fadelink::transport {
+
+// The 802.11 access categories a sender's queue can use.
+enum class AccessCategory { kBackground, kBestEffort, kVideo, kVoice };
+
+struct EdcaParams {
+  int aifsn = 6;
+  int cw_min = 15;  // slots: the backoff is drawn from 0..cw_min
+};
+
+// IEEE 802.11's default EDCA parameter set for an OCB channel (dot11OCBActivated, aCWmin 15):
+// AC_BK AIFSN 9, CWmin 15; AC_BE 6, 15; AC_VI 3, 7; AC_VO 2, 3.
+EdcaParams OcbEdca(AccessCategory ac);
+// "bk", "be", "vi", "vo".
+std::string_view AccessCategoryName(AccessCategory ac);
+StatusOr<AccessCategory> AccessCategoryFromName(std::string_view name);
 
 struct LinkParams {
   double rate_bps = 28e6;            // R: channel data rate (the mission's DSRC budget)
@@ -33,6 +60,11 @@ struct LinkParams {
   int64_t signal_ns = 8'000;
   int64_t symbol_ns = 8'000;         // OFDM symbol of a 10 MHz channel
   int64_t processing_ns = 100'000;   // receiver stack processing per message
+  // Channel access (EDCA) per radio frame; false: the PHY-only cost.
+  bool channel_access = true;
+  AccessCategory access_category = AccessCategory::kBestEffort;
+  int64_t slot_ns = 13'000;
+  int64_t sifs_ns = 32'000;
   // Fading: per-frame success Q(m, m * (d / reference_distance_m)^path_loss_exponent).
   bool fading = true;
   double reference_distance_m = 200.0;
@@ -44,9 +76,14 @@ struct LinkParams {
 
   // Data bits one OFDM symbol carries at rate_bps (at least 1).
   int64_t BitsPerSymbol() const;
+  // Mean channel-access time before one radio frame: AIFS + CWmin / 2 slots (0 when off).
+  int64_t ChannelAccessNs() const;
+  // Probability that a frame finding `contenders` other transmissions queued collides.
+  double CollisionProbability(size_t contenders) const;
 };
 
-// Airtime of one radio frame carrying `payload_bytes` (<= max_frame_payload).
+// Airtime of one radio frame carrying `payload_bytes` (<= max_frame_payload), its channel
+// access included.
 int64_t FrameAirtimeNs(const LinkParams& params, uint32_t payload_bytes);
 
 // What one message costs on the air.
@@ -76,7 +113,9 @@ struct LinkVerdict {
   int64_t arrival_ns = 0;     // when the radio would hand the message up (sent + queue + air + proc)
   int64_t queueing_ns = 0;
   AirCost cost;
-  double success_probability = 0.0;
+  double success_probability = 0.0;  // fading and collisions together
+  size_t contenders = 0;             // other transmissions waiting when this one was sent
+  bool collided = false;             // lost to a collision (it would have survived fading)
 };
 
 class LinkModel {
@@ -103,6 +142,11 @@ class LinkModel {
   LinkParams params_;
   const Clock* clock_;
   int64_t busy_until_ns_ = 0;
+  // Start times of the transmissions waiting for the channel, oldest first: the contenders of
+  // the next one.
+  std::deque<int64_t> queued_starts_ns_;
+  // Queues a transmission of `airtime_ns` sent at sent_ns; returns the contenders it met.
+  size_t Occupy(int64_t sent_ns, int64_t airtime_ns);
 };
 
 }  // namespace fadelink::transport

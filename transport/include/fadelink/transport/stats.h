@@ -68,7 +68,8 @@ struct LinkStats {
   uint32_t sender = 0;
   uint64_t received = 0;          // delivered by DDS and valid
   uint64_t delivered = 0;         // passed the link model to the application
-  uint64_t link_dropped = 0;      // dropped by the link model (range or fading)
+  uint64_t link_dropped = 0;      // dropped by the link model (range, fading or a collision)
+  uint64_t link_collided = 0;     // of those, lost to a collision (channel access)
   uint64_t lost = 0;              // sequence gaps at DDS level (never arrived)
   uint64_t reordered = 0;         // arrived with a sequence below the highest seen
   uint64_t late = 0, too_late = 0;  // exclusive (ClassifyLatency), of the e2e latency

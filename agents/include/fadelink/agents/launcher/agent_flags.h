@@ -37,6 +37,7 @@ struct AgentFlagValues {
   double link_mbps = 28.0;
   double clock_offset_ms = 0.0;
   std::string ap_sort = "global";
+  std::string access_category = "be";
 };
 
 // --ap-sort (model::ParseApSort reads its value); `bench detection` registers it too.
@@ -119,6 +120,14 @@ void VisitAgentFlags(AgentFlagValues& v, Visitor& visitor) {
   visitor.Option({"--range", "Radio range (m)"}, c.range_m);
   visitor.NegatedFlag({"--no-link-model", "Deliver what DDS delivers (no DSRC model)"},
                       c.link_model);
+  visitor.Option({"--access-category",
+                  "EDCA access category of the BEV messages: bk, be, vi or vo (the channel "
+                  "access each radio frame waits for)"},
+                 v.access_category);
+  visitor.NegatedFlag({"--no-channel-access",
+                       "Link model without channel access (no EDCA wait, no collisions): the "
+                       "PHY-only airtime, for comparison"},
+                      c.channel_access);
   visitor.Option({"--gt-min-points", "LiDAR hits that make a vehicle a target"}, c.gt_min_points);
   visitor.Option({"--images", "Comma-separated frames to render as PNG"}, v.images);
   visitor.Option({"--output", "Output directory"}, c.output_dir);

@@ -36,6 +36,7 @@
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
 #include "fadelink/model/evaluation.h"
+#include "fadelink/transport/link_model.h"
 
 namespace fadelink::agents {
 
@@ -97,6 +98,10 @@ struct AgentConfig {
   double rate_bps = 28e6;
   double range_m = 70.0;
   bool link_model = true;
+  // EDCA channel access in the link model's airtime and losses (transport/link_model.h); false:
+  // the PHY-only cost. The BEV messages' access category.
+  bool channel_access = true;
+  transport::AccessCategory access_category = transport::AccessCategory::kBestEffort;
   // LiDAR hits (the ego's own scan plus the other agents' sensors re-cast without noise at half
   // the azimuth resolution, summed) that make a vehicle in the grid range a target.
   int gt_min_points = 1;
