@@ -11,7 +11,90 @@
 namespace fadelink::codec {
 namespace {
 constexpr int64_t kChunkRows = 64;
+
+// Every buffer one decode fills, in bytes, from the header alone: the decoder charges the sum to
+// its budget before it allocates anything (DecoderOptions::max_decode_bytes).
+struct DecodeCost {
+  uint64_t body = 0;          // zstd output: index + payload sections
+  uint64_t cells = 0;         // k int32 (dense decode: the decoder's; sparse: the output's)
+  uint64_t coded = 0;         // [k rounded up to kChunkRows, C'] floats
+  uint64_t expanded = 0;      // pointwise expansion: [k, C] floats
+  uint64_t chunk = 0;         // pointwise expansion: [kChunkRows, C] floats
+  uint64_t coded_map = 0;     // 3x3 expansion: C' x H x W
+  uint64_t expanded_map = 0;  // 3x3 expansion of a sparse decode: C x H x W
+  uint64_t output = 0;        // sparse: [k, channels] values; dense: the map and its mask
+  uint64_t total() const {
+    return body + cells + coded + expanded + chunk + coded_map + expanded_map + output;
+  }
+};
+
+enum class Api : uint8_t { kSparse, kDense };
+// How coded channels become output channels: as sent, a pointwise (1x1) or a map (3x3)
+// decompressor.
+enum class Expansion : uint8_t { kNone, kPointwise, kMap };
+
+Expansion ExpansionOf(const core::ChannelCompressor* comp) {
+  if (comp == nullptr) return Expansion::kNone;
+  return comp->is_pointwise() ? Expansion::kPointwise : Expansion::kMap;
+}
+
+DecodeCost CostOf(const MessageHeader& h, Api api, Expansion e) {
+  constexpr uint64_t kFloat = sizeof(float);
+  const uint64_t k = static_cast<uint64_t>(h.k), hw = static_cast<uint64_t>(h.cells());
+  const uint64_t cp = static_cast<uint64_t>(h.compressed_channels);
+  const uint64_t out_channels = e != Expansion::kNone ? static_cast<uint64_t>(h.channels) : cp;
+  const uint64_t rows = (k + kChunkRows - 1) / kChunkRows * kChunkRows;
+  DecodeCost c;
+  if (h.zstd) c.body = uint64_t{h.index_bytes} + h.payload_bytes;
+  c.cells = k * sizeof(int32_t);
+  c.coded = rows * cp * kFloat;
+  if (e == Expansion::kPointwise && k > 0) {
+    c.expanded = k * out_channels * kFloat;
+    c.chunk = kChunkRows * out_channels * kFloat;
+  }
+  if (e == Expansion::kMap) {
+    c.coded_map = cp * hw * kFloat;
+    if (api == Api::kSparse) c.expanded_map = out_channels * hw * kFloat;
+  }
+  c.output = api == Api::kSparse ? k * out_channels * kFloat : (out_channels + 1) * hw * kFloat;
+  return c;
+}
+
+// Resizes v to n elements; when it must grow, the old buffer goes first and the new one is
+// exactly n (std::vector's growth could double it), so the decode allocates what it charged.
+template <typename V>
+void FitVector(V* v, size_t n) {
+  if (v->capacity() < n) {
+    V().swap(*v);
+    v->reserve(n);
+  }
+  v->resize(n);
+}
+void FitTensor(core::Tensor* t, core::Shape3 shape) {
+  if (t->capacity() < static_cast<size_t>(shape.size())) *t = core::Tensor();
+  t->Resize(shape);
+}
+
 }  // namespace
+
+size_t DecodeBudget(int height, int width, int channels) {
+  // The costliest valid message of this shape: every cell, fp32 in a zstd body, C' = C, expanded
+  // or not, whichever decode and expansion costs most.
+  MessageHeader h;
+  h.zstd = true;
+  h.height = std::max(height, 0);
+  h.width = std::max(width, 0);
+  h.channels = h.compressed_channels = std::max(channels, 0);
+  h.k = h.cells();
+  h.index_bytes = 0;
+  const uint64_t payload = static_cast<uint64_t>(h.k) * h.channels * sizeof(float);
+  h.payload_bytes = static_cast<uint32_t>(std::min<uint64_t>(payload, UINT32_MAX));
+  uint64_t cost = 0;
+  for (Api api : {Api::kSparse, Api::kDense})
+    for (Expansion e : {Expansion::kNone, Expansion::kPointwise, Expansion::kMap})
+      cost = std::max(cost, CostOf(h, api, e).total());
+  return static_cast<size_t>(std::min<uint64_t>(cost, SIZE_MAX));
+}
 
 struct Decoder::Impl {
   DecoderOptions options;
@@ -25,6 +108,10 @@ struct Decoder::Impl {
 
   ~Impl() { ZSTD_freeDCtx(zstd); }
 
+  // Charges this message's cost to the budget: kResourceExhausted when it is over, before
+  // anything is allocated. The decoder's buffers kept from earlier messages count with what they
+  // hold beyond this message's need; when that would break the budget they are released first.
+  Status Charge(const MessageHeader& h, const DecodeCost& cost);
   // Header, size, checksum, body, index and dequantisation; fills *header, *cells and
   // coded[0 .. k * C').
   Status DecodeCells(std::span<const uint8_t> bytes, MessageHeader* header,
@@ -35,6 +122,36 @@ struct Decoder::Impl {
   // Expands coded rows to C channels (pointwise decompressors); returns the [rows, C] block.
   const float* ExpandRows(const core::ChannelCompressor* comp, int64_t k, int compressed_channels);
 };
+
+Status Decoder::Impl::Charge(const MessageHeader& h, const DecodeCost& cost) {
+  const uint64_t total = cost.total();
+  if (total > options.max_decode_bytes)
+    return Status(StatusCode::kResourceExhausted,
+                  "decoding this message (" + std::to_string(h.k) + " of " +
+                      std::to_string(h.height) + " x " + std::to_string(h.width) + " cells, C' " +
+                      std::to_string(h.compressed_channels) + " of C " +
+                      std::to_string(h.channels) + ") needs " + std::to_string(total) +
+                      " bytes; the decoder's budget is " +
+                      std::to_string(options.max_decode_bytes));
+  auto surplus = [](uint64_t held, uint64_t need) { return held > need ? held - need : 0; };
+  const uint64_t kept = surplus(body.capacity(), cost.body) +
+                        surplus(cells.capacity() * sizeof(int32_t), cost.cells) +
+                        surplus(coded.capacity() * sizeof(float), cost.coded) +
+                        surplus(expanded.capacity() * sizeof(float), cost.expanded) +
+                        surplus(chunk.size() * sizeof(float), cost.chunk) +
+                        surplus(coded_map.capacity() * sizeof(float), cost.coded_map) +
+                        surplus(expanded_map.capacity() * sizeof(float), cost.expanded_map);
+  if (total + kept > options.max_decode_bytes) {
+    std::vector<uint8_t>().swap(body);
+    std::vector<int32_t>().swap(cells);
+    std::vector<float>().swap(coded);
+    std::vector<float>().swap(expanded);
+    chunk = core::RowMatrixXf();
+    coded_map = core::Tensor();
+    expanded_map = core::Tensor();
+  }
+  return OkStatus();
+}
 
 Decoder::Decoder(const DecoderOptions& options) : impl_(std::make_unique<Impl>()) {
   impl_->options = options;
@@ -84,15 +201,12 @@ Status Decoder::Impl::DecodeCells(std::span<const uint8_t> bytes, MessageHeader*
   if (internal::Checksum(bytes.data(), signed_bytes) != expected)
     return Status(StatusCode::kChecksumMismatch, "XXH3-64 of the message does not match");
   const size_t raw = size_t{h.index_bytes} + h.payload_bytes;
-  if (raw > options.max_output_bytes)
-    return Status(StatusCode::kResourceExhausted,
-                  "message body of " + std::to_string(raw) + " bytes exceeds the decoder limit");
   const uint8_t* section = bytes.data() + kHeaderSize;
   if (h.zstd) {
     if (zstd == nullptr) zstd = ZSTD_createDCtx();
     if (zstd == nullptr) return Status(StatusCode::kInternal, "ZSTD_createDCtx failed");
     FADELINK_RETURN_IF_ERROR(CheckOneZstdFrame({section, h.body_bytes}));
-    body.resize(raw);
+    FitVector(&body, raw);
     const size_t n = ZSTD_decompressDCtx(zstd, body.data(), raw, section, h.body_bytes);
     if (ZSTD_isError(n))
       return Status(StatusCode::kCorrupt,
@@ -102,10 +216,11 @@ Status Decoder::Impl::DecodeCells(std::span<const uint8_t> bytes, MessageHeader*
                                               " bytes, the header says " + std::to_string(raw));
     section = body.data();
   }
+  FitVector(cells, static_cast<size_t>(h.k));
   FADELINK_RETURN_IF_ERROR(
       internal::ReadIndex(h.index_coding, {section, h.index_bytes}, h.k, h.cells(), cells));
   const int64_t rows = (h.k + kChunkRows - 1) / kChunkRows * kChunkRows;
-  coded.resize(static_cast<size_t>(rows) * h.compressed_channels);
+  FitVector(&coded, static_cast<size_t>(rows) * h.compressed_channels);
   FADELINK_RETURN_IF_ERROR(internal::Dequantize(h.quant, {section + h.index_bytes, h.payload_bytes},
                                                 h.k, h.compressed_channels, coded.data()));
   std::fill(coded.begin() + h.k * h.compressed_channels, coded.end(), 0.0f);
@@ -131,7 +246,7 @@ StatusOr<const core::ChannelCompressor*> Decoder::Impl::Expander(const MessageHe
 const float* Decoder::Impl::ExpandRows(const core::ChannelCompressor* comp, int64_t k,
                                        int compressed_channels) {
   const int channels = comp->in_channels();
-  expanded.resize(static_cast<size_t>(k) * channels);
+  FitVector(&expanded, static_cast<size_t>(k) * channels);
   for (int64_t r = 0; r < k; r += kChunkRows) {
     comp->DecompressCells(core::ConstMatrixMap(coded.data() + r * compressed_channels, kChunkRows,
                                                compressed_channels),
@@ -143,13 +258,6 @@ const float* Decoder::Impl::ExpandRows(const core::ChannelCompressor* comp, int6
 }
 
 namespace {
-
-Status CheckOutput(size_t floats, size_t limit) {
-  if (floats > limit / sizeof(float))
-    return Status(StatusCode::kResourceExhausted, "decoded output of " + std::to_string(floats) +
-                                                      " floats exceeds the decoder limit");
-  return OkStatus();
-}
 
 // [k, channels] rows into a channels x H x W map (cells outer in blocks keeps both sides cached).
 void Scatter(const float* rows, const std::vector<int32_t>& cells, int channels, int64_t num_cells,
@@ -191,18 +299,16 @@ Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, C
   FADELINK_ASSIGN_OR_RETURN(MessageHeader h, internal::ParseHeader(bytes));
   FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, channels));
   const int out_channels = comp != nullptr ? h.channels : h.compressed_channels;
-  FADELINK_RETURN_IF_ERROR(
-      CheckOutput(static_cast<size_t>(out_channels) * static_cast<size_t>(h.cells()),
-                  s.options.max_output_bytes));
+  FADELINK_RETURN_IF_ERROR(s.Charge(h, CostOf(h, Api::kDense, ExpansionOf(comp))));
   FADELINK_RETURN_IF_ERROR(s.DecodeCells(bytes, &out->header, &s.cells));
   const int64_t num_cells = h.cells();
-  out->mask.Resize({1, h.height, h.width});
+  FitTensor(&out->mask, {1, h.height, h.width});
   out->mask.SetZero();
   for (int32_t c : s.cells) out->mask.data()[c] = 1.0f;
-  out->features.Resize({out_channels, h.height, h.width});
+  FitTensor(&out->features, {out_channels, h.height, h.width});
   if (comp != nullptr && !comp->is_pointwise()) {
     // 3x3 decoders need the coded map, zero where nothing was sent, as OpenCOOD feeds them.
-    s.coded_map.Resize({h.compressed_channels, h.height, h.width});
+    FitTensor(&s.coded_map, {h.compressed_channels, h.height, h.width});
     s.coded_map.SetZero();
     Scatter(s.coded.data(), s.cells, h.compressed_channels, num_cells, s.coded_map.data());
     comp->DecompressMap(s.coded_map, &out->features);
@@ -220,12 +326,11 @@ Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out,
   FADELINK_ASSIGN_OR_RETURN(MessageHeader h, internal::ParseHeader(bytes));
   FADELINK_ASSIGN_OR_RETURN(const core::ChannelCompressor* comp, s.Expander(h, channels));
   const int out_channels = comp != nullptr ? h.channels : h.compressed_channels;
-  FADELINK_RETURN_IF_ERROR(CheckOutput(static_cast<size_t>(out_channels) * static_cast<size_t>(h.k),
-                                       s.options.max_output_bytes));
+  FADELINK_RETURN_IF_ERROR(s.Charge(h, CostOf(h, Api::kSparse, ExpansionOf(comp))));
   FADELINK_RETURN_IF_ERROR(s.DecodeCells(bytes, &out->header, &out->cells));
   out->channels = out_channels;
   const size_t n = static_cast<size_t>(h.k) * out_channels;
-  out->values.resize(n);
+  FitVector(&out->values, n);
   if (comp == nullptr) {
     std::copy(s.coded.begin(), s.coded.begin() + n, out->values.begin());
   } else if (comp->is_pointwise()) {
@@ -234,12 +339,10 @@ Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out,
       std::copy(rows, rows + n, out->values.begin());
     }
   } else {
-    FADELINK_RETURN_IF_ERROR(
-        CheckOutput(static_cast<size_t>(h.channels + h.compressed_channels) * h.cells(),
-                    s.options.max_output_bytes));
-    s.coded_map.Resize({h.compressed_channels, h.height, h.width});
+    FitTensor(&s.coded_map, {h.compressed_channels, h.height, h.width});
     s.coded_map.SetZero();
     Scatter(s.coded.data(), out->cells, h.compressed_channels, h.cells(), s.coded_map.data());
+    FitTensor(&s.expanded_map, {h.channels, h.height, h.width});
     comp->DecompressMap(s.coded_map, &s.expanded_map);
     for (int c = 0; c < h.channels; ++c) {
       const float* plane = s.expanded_map.channel_data(c);

@@ -1,6 +1,8 @@
-// Steady-state encode and decode allocate nothing (counting_allocator.h counts every allocation;
-// own executable, since it replaces the global allocator).
+// Steady-state encode and decode allocate nothing, and a decode allocates no more than its
+// budget (counting_allocator.h counts every allocation and its bytes; own executable, since it
+// replaces the global allocator).
 #include <catch2/catch.hpp>
+#include <tuple>
 
 #include "counting_allocator.h"
 #include "fadelink/codec/codec.h"
@@ -100,6 +102,49 @@ TEST_CASE("smoothing policies allocate nothing per message in steady state", "[c
     cases.push_back({"smoothed", o});
   }
   CheckSteadyState(cases, nullptr, 64, 48, 88);
+}
+
+// Issue 19: a 31 KB message claiming 1000 x 1000 cells of 256 fp32 channels made the decoder
+// allocate 3 GB although each buffer was under its 1 GiB cap. Counted here, not timed: the bytes
+// the decoder asks for while decoding, through every allocator (ASan's malloc hook included).
+TEST_CASE("a decode allocates no more than its budget, a refused one nothing", "[codec]") {
+  // Slack for what the budget leaves out: error messages and Eigen's alignment padding.
+  constexpr int64_t kSlack = 64 * 1024;
+  SparseMessage sparse;
+  DenseMessage dense;
+  Decoder dec;
+  const auto tiny = testing::AmplifiedMessage(4, 4, 2);
+  REQUIRE(dec.DecodeSparse(tiny, &sparse, Channels::kCoded).ok());  // the zstd context, once
+  const auto big = testing::AmplifiedMessage(1000, 1000, 256);
+  int64_t before = AllocatedBytes();
+  CHECK(dec.DecodeSparse(big, &sparse, Channels::kCoded).code() == StatusCode::kResourceExhausted);
+  CHECK(dec.DecodeDense(big, &dense, Channels::kCoded).code() == StatusCode::kResourceExhausted);
+  CHECK(AllocatedBytes() - before < kSlack);
+
+  // Messages of growing shapes through one decoder whose budget fits the largest: each decode
+  // allocates at most the budget, however much its predecessors left behind.
+  const size_t budget = DecodeBudget(96, 128, 64);
+  DecoderOptions o;
+  o.max_decode_bytes = budget;
+  Decoder bounded(o);
+  SparseMessage s2;
+  DenseMessage d2;
+  REQUIRE(bounded.DecodeSparse(tiny, &s2, Channels::kCoded).ok());
+  for (auto [h, w, c] : {std::tuple{32, 32, 8}, {64, 96, 64}, {96, 128, 32}, {96, 128, 64}}) {
+    CAPTURE(h, w, c);
+    const auto m = testing::AmplifiedMessage(h, w, c);
+    before = AllocatedBytes();
+    REQUIRE(bounded.DecodeSparse(m, &s2, Channels::kCoded).ok());
+    CHECK(AllocatedBytes() - before <= static_cast<int64_t>(budget) + kSlack);
+    before = AllocatedBytes();
+    REQUIRE(bounded.DecodeDense(m, &d2, Channels::kCoded).ok());
+    CHECK(AllocatedBytes() - before <= static_cast<int64_t>(budget) + kSlack);
+  }
+  // Twice the channels the budget is for is refused and allocates nothing.
+  const auto wide = testing::AmplifiedMessage(96, 128, 128);
+  before = AllocatedBytes();
+  CHECK(bounded.DecodeDense(wide, &d2, Channels::kCoded).code() == StatusCode::kResourceExhausted);
+  CHECK(AllocatedBytes() - before < kSlack);
 }
 
 }  // namespace

@@ -11,25 +11,14 @@ namespace {
 
 using testing::MakeMaps;
 using testing::MakeMeta;
-
-void Reseal(std::vector<uint8_t>* m) {
-  const size_t n = m->size() - kChecksumSize;
-  internal::Put<uint64_t>(m->data() + n, internal::Checksum(m->data(), n));
-}
+using testing::Reseal;
 
 // Assembles a message from a header and raw sections, sealed.
 std::vector<uint8_t> Craft(MessageHeader h, const std::vector<uint8_t>& index,
                            const std::vector<uint8_t>& payload) {
   h.index_bytes = static_cast<uint32_t>(index.size());
   h.payload_bytes = static_cast<uint32_t>(payload.size());
-  h.body_bytes = h.index_bytes + h.payload_bytes;
-  std::vector<uint8_t> m(kHeaderSize);
-  internal::WriteHeader(h, m.data());
-  m.insert(m.end(), index.begin(), index.end());
-  m.insert(m.end(), payload.begin(), payload.end());
-  m.resize(m.size() + kChecksumSize);
-  Reseal(&m);
-  return m;
+  return testing::Sealed(h, testing::Concat(index, payload));
 }
 
 MessageHeader BaseHeader(int h, int w, int c, int64_t k) {
@@ -61,9 +50,9 @@ StatusCode Sparse(const std::vector<uint8_t>& m) {
   SparseMessage s;
   return d.DecodeSparse(m, &s, Channels::kCoded).code();
 }
-StatusCode Dense(const std::vector<uint8_t>& m, size_t limit = size_t{1} << 30) {
+StatusCode Dense(const std::vector<uint8_t>& m, size_t budget = kDefaultDecodeBudget) {
   DecoderOptions o;
-  o.max_output_bytes = limit;
+  o.max_decode_bytes = budget;
   Decoder d(o);
   DenseMessage s;
   return d.DecodeDense(m, &s, Channels::kExpanded).code();
@@ -188,6 +177,50 @@ TEST_CASE("non-finite payload values, broken zstd, oversized claims", "[codec]")
   CHECK(Dense(Valid(), 100) == StatusCode::kResourceExhausted);
 }
 
+StatusCode SparseWithin(const std::vector<uint8_t>& m, size_t budget) {
+  DecoderOptions o;
+  o.max_decode_bytes = budget;
+  Decoder d(o);
+  SparseMessage s;
+  return d.DecodeSparse(m, &s, Channels::kCoded).code();
+}
+
+// Issue 19: the limit used to cap each buffer, not their sum, so a 31 KB message (every cell of
+// 1000 x 1000, C = 256 fp32 zeros in RLE blocks) decoded at 3.2 GB peak RSS. The budget now
+// covers body, cells, coded values and output together and is checked before allocating.
+TEST_CASE("one budget covers every buffer of a decode, refused before allocating", "[codec]") {
+  const auto big = testing::AmplifiedMessage(1000, 1000, 256);
+  CHECK(big.size() < 33000);
+  Decoder dec;  // the embedder's default budget
+  SparseMessage sparse;
+  DenseMessage dense;
+  const Status s = dec.DecodeSparse(big, &sparse, Channels::kCoded);
+  CHECK(s.code() == StatusCode::kResourceExhausted);
+  CHECK_THAT(s.message(), Catch::Contains("needs 3076000000 bytes") &&
+                              Catch::Contains("budget is " + std::to_string(kDefaultDecodeBudget)));
+  CHECK(dec.DecodeDense(big, &dense, Channels::kCoded).code() == StatusCode::kResourceExhausted);
+
+  // 64 x 64 cells of C' = 16: a message decodes at exactly its cost, one byte less is refused.
+  const auto small = testing::AmplifiedMessage(64, 64, 16);
+  const size_t cells = 64 * 64, values = cells * 16 * sizeof(float);
+  const size_t body = values, index = cells * sizeof(int32_t);
+  const size_t sparse_cost = body + index + values + values;
+  const size_t dense_cost = body + index + values + (16 + 1) * cells * sizeof(float);
+  CHECK(SparseWithin(small, sparse_cost) == StatusCode::kOk);
+  CHECK(SparseWithin(small, sparse_cost - 1) == StatusCode::kResourceExhausted);
+  CHECK(Dense(small, dense_cost) == StatusCode::kOk);
+  CHECK(Dense(small, dense_cost - 1) == StatusCode::kResourceExhausted);
+  // The receiver's budget for its own shape takes every message of that shape.
+  CHECK(DecodeBudget(64, 64, 16) >= dense_cost);
+  CHECK(Dense(small, DecodeBudget(64, 64, 16)) == StatusCode::kOk);
+  // Four times the channels it expects is refused.
+  CHECK(Dense(testing::AmplifiedMessage(64, 64, 64), DecodeBudget(64, 64, 16)) ==
+        StatusCode::kResourceExhausted);
+  // The default takes the costliest message of the largest preset grid at C = 256.
+  CHECK(DecodeBudget(48, 176, 256) < kDefaultDecodeBudget);
+  CHECK(DecodeBudget(48, 176, 256) > kDefaultDecodeBudget / 2);
+}
+
 // A zstd body sealed under a header for all 80 cells of an 8 x 10 x 2 fp16 map (index coding
 // kAll): its 320 payload bytes are zeros, which one RLE frame holds in 13 bytes.
 std::vector<uint8_t> ZstdMessage(const std::vector<uint8_t>& body) {
@@ -196,13 +229,7 @@ std::vector<uint8_t> ZstdMessage(const std::vector<uint8_t>& body) {
   h.zstd = true;
   h.index_bytes = 0;
   h.payload_bytes = 80 * 2 * 2;
-  h.body_bytes = static_cast<uint32_t>(body.size());
-  std::vector<uint8_t> m(kHeaderSize);
-  internal::WriteHeader(h, m.data());
-  m.insert(m.end(), body.begin(), body.end());
-  m.resize(m.size() + kChecksumSize);
-  Reseal(&m);
-  return m;
+  return testing::Sealed(h, body);
 }
 
 TEST_CASE("a zstd body is exactly one zstd frame: a second or a skippable frame is refused",

@@ -69,17 +69,25 @@ void Mutate(testing::Lcg& rng, std::vector<uint8_t>* m) {
         break;
     }
   }
-  if (m->size() >= kHeaderSize + kChecksumSize && rng.Next() % 2) {
-    const size_t signed_bytes = m->size() - kChecksumSize;
-    internal::Put<uint64_t>(m->data() + signed_bytes, internal::Checksum(m->data(), signed_bytes));
-  }
+  if (m->size() >= kHeaderSize + kChecksumSize && rng.Next() % 2) testing::Reseal(m);
+}
+
+// The output of an accepted decode, which the decoder's budget must cover.
+size_t OutputBytes(const SparseMessage& m) {
+  return m.cells.size() * sizeof(int32_t) + m.values.size() * sizeof(float);
+}
+size_t OutputBytes(const DenseMessage& m) {
+  return static_cast<size_t>(m.features.size() + m.mask.size()) * sizeof(float);
 }
 
 TEST_CASE("decoder survives thousands of mutated golden messages", "[codec]") {
-  const auto corpus = Corpus();
+  auto corpus = Corpus();
   REQUIRE(corpus.size() >= 11);
+  // Issue 19: 2 KB of zstd body claiming 64 MiB of values, which the per-buffer limit let
+  // through at three times the limit; it and its mutations must stay within the budget.
+  corpus.push_back(testing::AmplifiedMessage(256, 256, 256));
   DecoderOptions opt;
-  opt.max_output_bytes = 64 << 20;
+  opt.max_decode_bytes = 64 << 20;
   Decoder dec(opt);
   SparseMessage sparse;
   DenseMessage dense;
@@ -92,7 +100,9 @@ TEST_CASE("decoder survives thousands of mutated golden messages", "[codec]") {
     const Status s = dec.DecodeSparse(m, &sparse, Channels::kCoded);
     const Status d = dec.DecodeDense(m, &dense, Channels::kCoded);
     ++codes[s.code()];
+    if (d.ok()) CHECK(OutputBytes(dense) <= opt.max_decode_bytes);
     if (s.ok()) {
+      CHECK(OutputBytes(sparse) <= opt.max_decode_bytes);
       const MessageHeader& h = sparse.header;
       REQUIRE(static_cast<int64_t>(sparse.cells.size()) == h.k);
       for (size_t j = 0; j < sparse.cells.size(); ++j) {
@@ -124,20 +134,13 @@ std::vector<uint8_t> Reframe(testing::Lcg& rng, const std::vector<uint8_t>& gold
   if (variant == 2)
     body = testing::Concat(testing::SkippableZstdFrame({static_cast<uint8_t>(rng.Next())}), body);
   if (variant == 3) body = testing::Concat(body, testing::SkippableZstdFrame({}));
-  h.body_bytes = static_cast<uint32_t>(body.size());
-  std::vector<uint8_t> out(kHeaderSize);
-  internal::WriteHeader(h, out.data());
-  out = testing::Concat(out, body);
-  out.resize(out.size() + kChecksumSize);
-  internal::Put<uint64_t>(out.data() + out.size() - kChecksumSize,
-                          internal::Checksum(out.data(), out.size() - kChecksumSize));
-  return out;
+  return testing::Sealed(h, body);
 }
 
 TEST_CASE("zstd bodies of more than one frame are refused, mutated or not", "[codec]") {
   const auto corpus = Corpus();
   DecoderOptions opt;
-  opt.max_output_bytes = 64 << 20;
+  opt.max_decode_bytes = 64 << 20;
   Decoder dec(opt);
   SparseMessage sparse;
   testing::Lcg rng(19);

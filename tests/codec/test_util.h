@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "codec_internal.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
 #include "fadelink/core/box.h"
@@ -130,15 +131,21 @@ inline void MutateOnce(Lcg& rng, size_t header_bytes, std::vector<uint8_t>* m) {
   }
 }
 
-// A zstd frame of n copies of `byte` in one RLE block (an empty raw block when n = 0), and a
-// skippable frame (RFC 8878: single segment, 4-byte content size, no checksum). The bodies a
-// canonical decoder must refuse are made of these.
-inline std::vector<uint8_t> ZstdFrame(uint8_t byte, uint32_t n) {  // n < 128 KiB: one block
+// A zstd frame of n copies of `byte` in RLE blocks of at most 128 KiB, 4 bytes each (one empty
+// raw block when n = 0), and a skippable frame (RFC 8878: single segment, 4-byte content size,
+// no checksum). The bodies a canonical decoder must refuse are made of these.
+inline std::vector<uint8_t> ZstdFrame(uint8_t byte, uint32_t n) {
   std::vector<uint8_t> f = {0x28, 0xb5, 0x2f, 0xfd, 0xa0};
   for (int i = 0; i < 4; ++i) f.push_back(static_cast<uint8_t>(n >> (8 * i)));
-  const uint32_t block = 1u | (n ? 2u : 0u) | (n << 3);  // last block, RLE (raw when empty)
-  for (int i = 0; i < 3; ++i) f.push_back(static_cast<uint8_t>(block >> (8 * i)));
-  if (n) f.push_back(byte);
+  uint32_t left = n;
+  do {
+    const uint32_t size = std::min<uint32_t>(left, 128 * 1024);
+    left -= size;
+    // Last-block bit, RLE type (raw when empty), size.
+    const uint32_t block = (left == 0 ? 1u : 0u) | (size ? 2u : 0u) | (size << 3);
+    for (int i = 0; i < 3; ++i) f.push_back(static_cast<uint8_t>(block >> (8 * i)));
+    if (size) f.push_back(byte);
+  } while (left > 0);
   return f;
 }
 inline std::vector<uint8_t> SkippableZstdFrame(const std::vector<uint8_t>& content) {
@@ -151,6 +158,41 @@ inline std::vector<uint8_t> SkippableZstdFrame(const std::vector<uint8_t>& conte
 inline std::vector<uint8_t> Concat(std::vector<uint8_t> a, const std::vector<uint8_t>& b) {
   a.insert(a.end(), b.begin(), b.end());
   return a;
+}
+
+// Recomputes a message's checksum over everything before it.
+inline void Reseal(std::vector<uint8_t>* m) {
+  const size_t n = m->size() - kChecksumSize;
+  internal::Put<uint64_t>(m->data() + n, internal::Checksum(m->data(), n));
+}
+// The header (its body_bytes set to the body's size), the body and a valid checksum.
+inline std::vector<uint8_t> Sealed(MessageHeader h, const std::vector<uint8_t>& body) {
+  h.body_bytes = static_cast<uint32_t>(body.size());
+  std::vector<uint8_t> m(kHeaderSize);
+  internal::WriteHeader(h, m.data());
+  m = Concat(m, body);
+  m.resize(m.size() + kChecksumSize);
+  Reseal(&m);
+  return m;
+}
+
+// A valid message that costs far more to decode than it weighs (issue 19): every cell of an
+// h x w grid with c fp32 channels of zeros, in a zstd body of RLE blocks, so about 4 body bytes
+// claim 128 KiB of values (h = w = 1000, c = 256: 31 KB claiming 1 GB).
+inline std::vector<uint8_t> AmplifiedMessage(int h, int w, int c) {
+  MessageHeader hd;
+  hd.zstd = true;
+  hd.quant = Quant::kFp32;
+  hd.policy = Policy::kDense;
+  hd.index_coding = IndexCoding::kAll;
+  hd.height = h;
+  hd.width = w;
+  hd.channels = hd.compressed_channels = c;
+  hd.k = hd.cells();
+  hd.meta = MakeMeta(h, w);
+  hd.index_bytes = 0;
+  hd.payload_bytes = static_cast<uint32_t>(PayloadBytes(Quant::kFp32, hd.k, c));
+  return Sealed(hd, ZstdFrame(0, hd.payload_bytes));
 }
 
 }  // namespace fadelink::codec::testing

@@ -32,9 +32,11 @@ BevHeader HeaderFromCodec(const codec::MessageHeader& h) {
   return b;
 }
 
-Validator CodecValidator(bool full) {
+Validator CodecValidator(bool full, size_t max_decode_bytes) {
   // One decoder per validator; validators run one at a time (participant.h).
-  auto decoder = std::make_shared<codec::Decoder>();
+  codec::DecoderOptions options;
+  options.max_decode_bytes = max_decode_bytes;
+  auto decoder = std::make_shared<codec::Decoder>(options);
   auto sparse = std::make_shared<codec::SparseMessage>();
   return [decoder, sparse, full](const BevHeader& dds, std::span<const uint8_t> payload) -> Status {
     StatusOr<codec::MessageHeader> peek = codec::Decoder::PeekHeader(payload);

@@ -16,11 +16,7 @@ class FeatureSharer : public Sharer {
  public:
   FeatureSharer(const SharerContext& context, const codec::EncoderOptions& options,
                 std::unique_ptr<codec::Encoder> encoder)
-      : Sharer(context), options_(options), encoder_(std::move(encoder)) {
-    codec::DecoderOptions dec_options;
-    dec_options.compressor = context.compressor;
-    decoder_.emplace(dec_options);
-  }
+      : Sharer(context), options_(options), encoder_(std::move(encoder)) {}
 
   Status Encode(Frame& f, const transport::Participant& participant, uint64_t budget,
                 std::vector<uint8_t>* message, transport::BevHeader* header, int64_t* k) override {
@@ -54,6 +50,16 @@ class FeatureSharer : public Sharer {
   void BeginConsume(const Frame&) override { accepted_ = 0; }
 
   bool Consume(const Frame& f, const Inbound& in) override {
+    // A message costs at most what one of this agent's own maps would: the decoder refuses any
+    // that claims more before allocating (the shape is the agent's, fixed once it runs).
+    if (!decoder_ || decoder_shape_ != f.bev.features.shape()) {
+      decoder_shape_ = f.bev.features.shape();
+      codec::DecoderOptions dec_options;
+      dec_options.compressor = ctx_.compressor;
+      dec_options.max_decode_bytes =
+          codec::DecodeBudget(decoder_shape_.h, decoder_shape_.w, decoder_shape_.c);
+      decoder_.emplace(dec_options);
+    }
     // Sparse all the way: the sent cells are decoded, warped and fused without a dense plane.
     if (!decoder_->DecodeSparse(in.payload, &decoded_, codec::Channels::kExpanded).ok()) return false;
     if (decoded_.map().shape() != f.bev.features.shape()) return false;
@@ -111,6 +117,7 @@ class FeatureSharer : public Sharer {
   codec::EncoderOptions options_;
   std::unique_ptr<codec::Encoder> encoder_;
   std::optional<codec::Decoder> decoder_;
+  core::Shape3 decoder_shape_;  // the map shape decoder_'s budget is for
   core::Tensor demand_;  // CoSDH's predicted receiver demand
   codec::SparseMessage decoded_;
   SparseNeighbourWarp warper_;

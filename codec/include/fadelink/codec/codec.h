@@ -163,13 +163,26 @@ struct SparseMessage {
 // decoder's decompressor (DecoderOptions::compressor). C' == C decodes the same either way.
 enum class Channels : uint8_t { kCoded, kExpanded };
 
+// What one decode may allocate when the embedder sets nothing: about twice what the costliest
+// message on the largest preset grid at C = 256 needs (DecodeBudget(48, 176, 256), 35 MB), far
+// below what a crafted header can claim.
+inline constexpr size_t kDefaultDecodeBudget = size_t{64} << 20;
+
+// The budget for a receiver that expects H x W maps of C channels: the bytes the costliest valid
+// message of that shape needs (every cell, fp32 in a zstd body, C' = C, whichever decode and
+// expansion costs most), about 4 * H * W * C * 4 bytes. Every valid message of that shape fits.
+size_t DecodeBudget(int height, int width, int channels);
+
 struct DecoderOptions {
   // C' -> C on the receiver; must be the decompressor matching the sender's compressor. Needed
   // only when expanding a message with C' < C. Not owned.
   const core::ChannelCompressor* compressor = nullptr;
-  // Refuse (kResourceExhausted) any message whose decoded output or decompressed body would
-  // exceed this many bytes: a 128-byte header can claim a 65535^3 map.
-  size_t max_output_bytes = size_t{1} << 30;
+  // The most one decode may allocate, all its buffers together: the decompressed body, the cells,
+  // the coded and expanded values and the output (a 128-byte header can claim a 65535^3 map, a
+  // 33 KB zstd body 1 GiB of values). The cost is computed from the header and a message over
+  // it is refused (kResourceExhausted) before anything is allocated. Not charged: the zstd
+  // context (~100 KB, once) and a 3x3 decompressor's own scratch.
+  size_t max_decode_bytes = kDefaultDecodeBudget;
 };
 
 class Decoder {
@@ -190,7 +203,8 @@ class Decoder {
   // malformed, unsorted or duplicated cells, popcount != k, non-canonical varint, non-finite
   // values or int8 scales), kOutOfRange (a cell >= H*W), kFailedPrecondition (C' < C, kExpanded
   // asked and no compressor given), kShapeMismatch (decompressor does not map C' -> C),
-  // kResourceExhausted (output larger than max_output_bytes), kUnsupported (a zstd body that is
+  // kResourceExhausted (the decode would allocate more than max_decode_bytes, checked before the
+  // checksum and before any allocation), kUnsupported (a zstd body that is
   // not exactly one zstd frame: two frames, a skippable frame). On error *out is unspecified.
   // C' == C is always decoded as identity (no decompressor needed).
   Status DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, Channels channels);
