@@ -4,7 +4,8 @@
 # Usage: scripts/fuzz.sh [SECONDS=300] [OUT_DIR=build/fuzz]
 # FUZZ_TARGET=objects or FUZZ_TARGET=points fuzzes the object-list / point-cloud decoder instead
 # (late / early fusion payloads), seeded with small hand-made messages (re-sealed by the harness);
-# FUZZ_TARGET=pcd or FUZZ_TARGET=yaml the OPV2V dataset readers.
+# FUZZ_TARGET=pcd or FUZZ_TARGET=yaml the OPV2V dataset readers; FUZZ_TARGET=cli the command
+# line's number check (bench/cli/cli_options.h).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-300}
@@ -26,6 +27,14 @@ if [[ $target == pcd || $target == yaml ]]; then
   "$clang" "${flags[@]}" -I agents/include -o "$out/${target}_fuzz" tests/fuzz/${target}_fuzz.cc \
     agents/src/dataset/pcd.cc "${extra[@]}" core/src/status.cc
   exec "$out/${target}_fuzz" "$corpus" -max_total_time="$seconds" -max_len=16384 \
+    -rss_limit_mb=2048 -artifact_prefix="$out/artifacts/" -print_final_stats=1
+fi
+if [[ $target == cli ]]; then
+  corpus=$out/corpus_cli
+  mkdir -p "$corpus"
+  cp tests/fuzz/corpus/cli_number/* "$corpus/"
+  "$clang" "${flags[@]}" -I bench/cli -o "$out/cli_number_fuzz" tests/fuzz/cli_number_fuzz.cc
+  exec "$out/cli_number_fuzz" "$corpus" -max_total_time="$seconds" -max_len=64 \
     -rss_limit_mb=2048 -artifact_prefix="$out/artifacts/" -print_final_stats=1
 fi
 if [[ $target == objects || $target == points ]]; then
@@ -67,7 +76,9 @@ for f in tests/testdata/codec/*.flnk; do
   { printf '\x01'; cat "$f"; } > "$out/corpus/${name}_seal"
 done
 # Regression seeds kept in the repository (first byte is the harness's mode): zstd bodies of
-# two frames or with a skippable frame, refused since the decoder checks for exactly one frame.
+# two frames or with a skippable frame, refused since the decoder checks for exactly one frame;
+# amplified_*: every cell of fp32 zeros in RLE blocks, 2 KB claiming 64 MiB (issue 19), which
+# the harness's allocation count must keep within the decoder's budget.
 cp tests/fuzz/corpus/codec/* "$out/corpus/"
 "$out/codec_decoder_fuzz" "$out/corpus" -max_total_time="$seconds" -max_len=8192 \
   -rss_limit_mb=2048 -artifact_prefix="$out/artifacts/" -print_final_stats=1

@@ -8,6 +8,7 @@ add_executable(fadelink_core_tests
   core/pose_test.cc
   core/safetensors_test.cc
   core/npy_test.cc
+  core/file_io_test.cc
   core/half_test.cc
   core/tensor_test.cc
   core/ops_test.cc
@@ -76,7 +77,8 @@ target_link_libraries(fadelink_codec_make_golden PRIVATE fadelink::codec fadelin
   nlohmann_json::nlohmann_json)
 # Replaces the global allocator to count allocations, so it runs in its own executable.
 add_executable(fadelink_codec_alloc_tests codec/alloc_test.cc)
-target_include_directories(fadelink_codec_alloc_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core)
+target_include_directories(fadelink_codec_alloc_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core
+  ${PROJECT_SOURCE_DIR}/codec/src)
 target_link_libraries(fadelink_codec_alloc_tests PRIVATE fadelink::codec fadelink::model fadelink::options Catch2::Catch2WithMain)
 catch_discover_tests(fadelink_codec_alloc_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
 
@@ -183,6 +185,15 @@ if(TARGET fadelink)
             -DOUT=${CMAKE_CURRENT_BINARY_DIR}/bench_all_quick -DBUDGET=75
             -P ${CMAKE_CURRENT_SOURCE_DIR}/bench/all_bench_smoke.cmake)
   set_tests_properties(bench:all_quick PROPERTIES LABELS bench TIMEOUT 150 RUN_SERIAL TRUE)
+  # The fadelink binary on bad input: numeric options, unreadable files, failed writes.
+  add_executable(fadelink_cli_tests bench/cli/cli_errors_test.cc)
+  target_include_directories(fadelink_cli_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/codec
+    ${PROJECT_SOURCE_DIR}/codec/src)
+  target_link_libraries(fadelink_cli_tests PRIVATE fadelink::codec fadelink::options
+    Catch2::Catch2WithMain)
+  target_compile_definitions(fadelink_cli_tests PRIVATE FADELINK_CLI="$<TARGET_FILE:fadelink>")
+  add_dependencies(fadelink_cli_tests fadelink)
+  catch_discover_tests(fadelink_cli_tests TEST_PREFIX "cli:" PROPERTIES LABELS cli TIMEOUT 300)
 endif()
 
 # training/tests: Python unittest of the training code (safetensors, the export reader, the model

@@ -9,6 +9,7 @@
 
 #include "fadelink/agents/launcher/agent_flags.h"
 #include "fadelink/agents/launcher/inject.h"
+#include "cli_options.h"
 
 namespace fadelink::cli {
 
@@ -23,7 +24,7 @@ struct CliFlagRegistrar {
   CLI::App* cmd;
   template <typename T>
   void Option(const FlagSpec& spec, T& value) {
-    CLI::Option* o = cmd->add_option(spec.name, value, spec.help);
+    CLI::Option* o = AddOption(cmd, spec.name, value, spec.help);
     if (spec.show_default) o->capture_default_str();
     if (spec.required) o->required();
   }
@@ -78,28 +79,28 @@ void AddDemoCommand(CLI::App& app, std::function<Status(const DemoConfig&)> run)
   CliFlagRegistrar demo_flags{demo};
   VisitAgentFlags(*demo_opts, demo_flags);
   demo->get_option("--domain")->description("DDS domain id (0: the demo picks 1 + its pid % 200)");
-  demo->add_option("--kill-agent", demo_cfg->kill_agent, "Fault injection: SIGKILL this agent ...");
-  demo->add_option("--kill-at-frame", demo_cfg->kill_at_frame,
+  AddOption(demo, "--kill-agent", demo_cfg->kill_agent, "Fault injection: SIGKILL this agent ...");
+  AddOption(demo, "--kill-at-frame", demo_cfg->kill_at_frame,
                    "... when the run reaches this frame");
-  demo->add_option("--restart-agent", demo_cfg->restart_agent,
+  AddOption(demo, "--restart-agent", demo_cfg->restart_agent,
                    "Fault injection: SIGKILL this agent and start it again ...");
-  demo->add_option("--restart-at-frame", demo_cfg->restart_at_frame,
+  AddOption(demo, "--restart-at-frame", demo_cfg->restart_at_frame,
                    "... when the run reaches this frame");
-  demo->add_option("--restart-margin", demo_cfg->restart_margin_s,
+  AddOption(demo, "--restart-margin", demo_cfg->restart_margin_s,
                    "Seconds from the relaunch to the frame it rejoins at")
       ->capture_default_str();
-  demo->add_option("--clock-offset-agent", demo_cfg->clock_offset_agent,
+  AddOption(demo, "--clock-offset-agent", demo_cfg->clock_offset_agent,
                    "Fault injection: this agent's clock is off ...");
-  demo->add_option("--clock-offset-ms", demo_cfg->clock_offset_ms,
+  AddOption(demo, "--clock-offset-ms", demo_cfg->clock_offset_ms,
                    "... by this much (ms, + ahead, - behind)");
-  demo->add_option(
+  AddOption(demo, 
       "--inject-mbps", demo_cfg->inject_mbps,
       "Fault injection: a `fadelink inject` process sends garbage BEV samples at this on-air rate");
-  demo->add_option("--inject-bytes", demo_cfg->inject_bytes, "Bytes per garbage sample")
+  AddOption(demo, "--inject-bytes", demo_cfg->inject_bytes, "Bytes per garbage sample")
       ->capture_default_str();
-  demo->add_option("--inject-mode", demo_cfg->inject_mode, "Garbage kind: mixed, cdr or payload")
+  AddOption(demo, "--inject-mode", demo_cfg->inject_mode, "Garbage kind: mixed, cdr or payload")
       ->capture_default_str();
-  demo->add_option("--startup", demo_cfg->startup_s, "Seconds between launch and frame 0")
+  AddOption(demo, "--startup", demo_cfg->startup_s, "Seconds between launch and frame 0")
       ->capture_default_str();
   demo->add_flag_callback(
       "--no-table", [demo_cfg] { demo_cfg->live_table = false; },
@@ -127,20 +128,19 @@ void AddInjectCommand(CLI::App& app) {
   CLI::App* inject = app.add_subcommand(
       "inject",
       "Fault injection: publish garbage BEV samples on the agents' DDS domain at a given rate");
-  inject->add_option("--domain", inject_cfg->domain_id, "DDS domain id of the agents")->required();
-  inject->add_option("--mbps", *inject_mbps, "On-air rate of the garbage (Mbit/s)")
+  AddOption(inject, "--domain", inject_cfg->domain_id, "DDS domain id of the agents")->required();
+  AddOption(inject, "--mbps", *inject_mbps, "On-air rate of the garbage (Mbit/s)")
       ->capture_default_str();
-  inject->add_option("--bytes", inject_cfg->message_bytes, "Bytes per sample")
+  AddOption(inject, "--bytes", inject_cfg->message_bytes, "Bytes per sample")
       ->capture_default_str();
-  inject
-      ->add_option("--mode", *inject_mode,
+  AddOption(inject, "--mode", *inject_mode,
                    "mixed, cdr (not a SparseBev) or payload (garbage codec bytes)")
       ->capture_default_str();
-  inject->add_option("--seconds", inject_cfg->seconds, "Duration")->capture_default_str();
-  inject->add_option("--start-ns", inject_cfg->start_ns, "CLOCK_REALTIME to start at (0: now)");
-  inject->add_option("--sender", inject_cfg->sender_id, "Sender id it claims")
+  AddOption(inject, "--seconds", inject_cfg->seconds, "Duration")->capture_default_str();
+  AddOption(inject, "--start-ns", inject_cfg->start_ns, "CLOCK_REALTIME to start at (0: now)");
+  AddOption(inject, "--sender", inject_cfg->sender_id, "Sender id it claims")
       ->capture_default_str();
-  inject->add_option("--seed", inject_cfg->seed, "Seed of the garbage bytes")
+  AddOption(inject, "--seed", inject_cfg->seed, "Seed of the garbage bytes")
       ->capture_default_str();
   inject->callback([inject_cfg, inject_mode, inject_mbps] {
     auto mode = InjectModeFromName(*inject_mode);

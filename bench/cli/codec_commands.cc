@@ -8,6 +8,7 @@
 
 #include "fadelink/agents/tools/codec_files.h"
 #include "fadelink/codec/codec.h"
+#include "cli_options.h"
 
 namespace fadelink::cli {
 namespace {
@@ -98,51 +99,62 @@ void AddCodecCommands(CLI::App& app) {
   auto encode_args = std::make_shared<EncodeFileOptions>();
   CLI::App* enc = app.add_subcommand("encode", "Encode a feature map into one FadeLink message");
   EncodeFileOptions& e = *encode_args;
-  enc->add_option("features", e.features, "C x H x W features (.npy or .safetensors[:tensor])")
+  AddOption(enc, "features", e.features, "C x H x W features (.npy or .safetensors[:tensor])")
       ->required();
-  enc->add_option("-o,--output", e.output, "Write the message here");
-  enc->add_option("--confidence", e.confidence, "1 x H x W confidence map");
-  enc->add_option("--density", e.density, "1 x H x W points per cell");
-  enc->add_option("--receiver-confidence", e.receiver_confidence,
+  AddOption(enc, "-o,--output", e.output, "Write the message here");
+  AddOption(enc, "--confidence", e.confidence, "1 x H x W confidence map");
+  AddOption(enc, "--density", e.density, "1 x H x W points per cell");
+  AddOption(enc, "--receiver-confidence", e.receiver_confidence,
                   "Receiver's confidence (where2comm request)");
-  enc->add_option("--receiver-density", e.receiver_density, "Receiver's density (cosdh demand)");
-  enc->add_option("--confidence-head", e.confidence_head,
+  AddOption(enc, "--receiver-density", e.receiver_density, "Receiver's density (cosdh demand)");
+  AddOption(enc, "--confidence-head", e.confidence_head,
                   "Confidence generator weights when no map is given");
-  enc->add_option("--policy", e.policy,
+  AddOption(enc, "--policy", e.policy,
                   "none, dense, topk, threshold, where2comm, cosdh, fadelead, cbp")
       ->capture_default_str();
-  enc->add_option("--ratio", e.ratio, "Cap on the fraction of cells sent")->capture_default_str();
-  enc->add_option("--threshold", e.threshold, "Threshold mode: score > t");
-  enc->add_option("--quant", e.quant, "fp32, fp16, bf16, int8")->capture_default_str();
-  enc->add_option("--zstd", e.zstd, "zstd level, 0 = off")->capture_default_str();
-  enc->add_option("--budget", e.budget, "Byte budget per message (rate control)");
-  enc->add_option("--compressor", e.compressor, "Channel compressor weights (.safetensors)");
-  enc->add_option("--compressor-prefix", e.compressor_prefix, "Tensor name prefix in that file");
-  enc->add_option("--grid", e.grid, "opv2v, dair, v2xr or auto")->capture_default_str();
-  enc->add_option("--sender", e.sender, "Sender id");
-  enc->add_option("--frame", e.frame, "Frame sequence number");
-  enc->add_option("--cbp-r", e.cbp_r, "CBP anchor ratio r")->capture_default_str();
-  enc->add_option("--cbp-tau", e.cbp_tau, "CBP mined ratio tau")->capture_default_str();
+  AddOption(enc, "--ratio", e.ratio, "Cap on the fraction of cells sent", 0.0f, 1.0f)->capture_default_str();
+  AddOption(enc, "--threshold", e.threshold, "Threshold mode: score > t");
+  AddOption(enc, "--quant", e.quant, "fp32, fp16, bf16, int8")->capture_default_str();
+  AddOption(enc, "--zstd", e.zstd, "zstd level, 0 = off", 0, 22)->capture_default_str();
+  AddOption(enc, "--budget", e.budget, "Byte budget per message (rate control)");
+  AddOption(enc, "--compressor", e.compressor, "Channel compressor weights (.safetensors)");
+  AddOption(enc, "--compressor-prefix", e.compressor_prefix, "Tensor name prefix in that file");
+  AddOption(enc, "--grid", e.grid, "opv2v, dair, v2xr or auto")->capture_default_str();
+  AddOption(enc, "--sender", e.sender, "Sender id");
+  AddOption(enc, "--frame", e.frame, "Frame sequence number");
+  AddOption(enc, "--cbp-r", e.cbp_r, "CBP anchor ratio r", 0.0f, 1.0f)->capture_default_str();
+  AddOption(enc, "--cbp-tau", e.cbp_tau, "CBP mined ratio tau", 0.0f, 1.0f)->capture_default_str();
   enc->add_flag("--cbp-budget-mode", e.cbp_budget_mode,
                 "Spend leftover budget on mined background");
   enc->callback([encode_args] { PrintEncode(Take(EncodeFeatureFile(*encode_args))); });
 
   auto da = std::make_shared<DecodeFileOptions>();
+  auto decode_mb = std::make_shared<size_t>(codec::kDefaultDecodeBudget >> 20);
   CLI::App* dec =
       app.add_subcommand("decode", "Decode a message to a dense .npy (or sparse cells)");
-  dec->add_option("message", da->input, "Encoded message")->required();
-  dec->add_option("-o,--output", da->output, "Dense C x H x W .npy (sparse: [k, C] .npy)");
-  dec->add_option("--mask", da->mask, "1 x H x W mask .npy");
-  dec->add_option("--compressor", da->compressor, "Decompressor weights for C' -> C");
-  dec->add_option("--compressor-prefix", da->prefix, "Tensor name prefix in that file");
+  AddOption(dec, "message", da->input, "Encoded message")->required();
+  AddOption(dec, "-o,--output", da->output, "Dense C x H x W .npy (sparse: [k, C] .npy)");
+  AddOption(dec, "--mask", da->mask, "1 x H x W mask .npy");
+  AddOption(dec, "--compressor", da->compressor, "Decompressor weights for C' -> C");
+  AddOption(dec, "--compressor-prefix", da->prefix, "Tensor name prefix in that file");
+  AddOption(dec, "--max-decode-mb", *decode_mb, "Refuse a message whose decode needs more memory",
+            size_t{1}, size_t{1} << 20)
+      ->capture_default_str();
   dec->add_flag("--sparse", da->sparse, "Decode cells only, no dense map");
-  dec->callback([da] { PrintDecode(*da, Take(DecodeMessageFile(*da))); });
+  dec->callback([da, decode_mb] {
+    da->max_decode_bytes = *decode_mb << 20;
+    PrintDecode(*da, Take(DecodeMessageFile(*da)));
+  });
 
   auto inspect_input = std::make_shared<std::string>();
   CLI::App* ins = app.add_subcommand("inspect", "Print a message's header and check it");
-  ins->add_option("message", *inspect_input, "Encoded message")->required();
-  ins->callback([inspect_input] {
-    const InspectFileResult r = Take(InspectMessageFile(*inspect_input));
+  AddOption(ins, "message", *inspect_input, "Encoded message")->required();
+  auto inspect_mb = std::make_shared<size_t>(codec::kDefaultDecodeBudget >> 20);
+  AddOption(ins, "--max-decode-mb", *inspect_mb, "Refuse a message whose decode needs more memory",
+            size_t{1}, size_t{1} << 20)
+      ->capture_default_str();
+  ins->callback([inspect_input, inspect_mb] {
+    const InspectFileResult r = Take(InspectMessageFile(*inspect_input, *inspect_mb << 20));
     PrintHeader(r.header, r.bytes);
     std::printf("valid       %s\n", r.full_decode.ok()
                                         ? "yes (checksum, index and payload verified)"
@@ -153,10 +165,10 @@ void AddCodecCommands(CLI::App& app) {
   auto fa = std::make_shared<FitArgs>();
   CLI::App* fit =
       app.add_subcommand("fit", "Fit a PCA channel compressor C -> C' from sample feature files");
-  fit->add_option("features", fa->inputs, "Sample C x H x W feature files")->required();
-  fit->add_option("--channels", fa->channels, "C'")->capture_default_str();
-  fit->add_option("-o,--output", fa->output, "Output .safetensors")->required();
-  fit->add_option("--prefix", fa->prefix, "Tensor name prefix");
+  AddOption(fit, "features", fa->inputs, "Sample C x H x W feature files")->required();
+  AddOption(fit, "--channels", fa->channels, "C'", 1, 65535)->capture_default_str();
+  AddOption(fit, "-o,--output", fa->output, "Output .safetensors")->required();
+  AddOption(fit, "--prefix", fa->prefix, "Tensor name prefix");
   fit->callback([fa] {
     PrintFit(*fa, Take(FitPcaCompressor(fa->inputs, fa->channels, fa->output, fa->prefix)));
   });

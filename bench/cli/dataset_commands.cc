@@ -10,6 +10,7 @@
 #include "fadelink/agents/dataset/opv2v.h"
 #include "fadelink/agents/dataset/training_export.h"
 #include "fadelink/core/bev_grid.h"
+#include "cli_options.h"
 
 namespace fadelink::cli {
 namespace {
@@ -133,34 +134,34 @@ void AddDatasetCommands(CLI::App& app) {
       "export",
       "Write the training format (agents/include/fadelink/agents/dataset/training_export.h) for "
       "training/, or the OPV2V format (--format opv2v)");
-  cmd->add_option("--out", o.out_dir, "Output folder")->required();
-  cmd->add_option("--format", args->format,
+  AddOption(cmd, "--out", o.out_dir, "Output folder")->required();
+  AddOption(cmd, "--format", args->format,
                   "training (the learned model's format) or opv2v (OpenCDA's layout: "
                   "{train,validate,test}/<scenario>/<cav>/<frame>.pcd + .yaml, agents/include/"
                   "fadelink/agents/dataset/opv2v.h)")
       ->capture_default_str();
-  cmd->add_option("--train-seeds", args->train, "Scene seeds of the training split (e.g. 1-16,30)")
+  AddOption(cmd, "--train-seeds", args->train, "Scene seeds of the training split (e.g. 1-16,30)")
       ->capture_default_str();
-  cmd->add_option("--val-seeds", args->val, "Scene seeds of the validation split")
+  AddOption(cmd, "--val-seeds", args->val, "Scene seeds of the validation split")
       ->capture_default_str();
-  cmd->add_option("--test-seeds", args->test, "Scene seeds of the test split")
+  AddOption(cmd, "--test-seeds", args->test, "Scene seeds of the test split")
       ->capture_default_str();
-  cmd->add_option("--frames", o.frames, "Frames per scene")
+  AddOption(cmd, "--frames", o.frames, "Frames per scene")
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));
-  cmd->add_option("--stride", o.frame_stride, "Export every n-th frame of the 10 Hz scene")
+  AddOption(cmd, "--stride", o.frame_stride, "Export every n-th frame of the 10 Hz scene")
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
-  cmd->add_option("--vehicles", o.scene.num_vehicles, "Vehicles in the scene (20..60)")
+  AddOption(cmd, "--vehicles", o.scene.num_vehicles, "Vehicles in the scene (20..60)")
       ->capture_default_str();
-  cmd->add_option("--connected", o.scene.num_connected, "Connected vehicles (1..5)")
+  AddOption(cmd, "--connected", o.scene.num_connected, "Connected vehicles (1..5)")
       ->capture_default_str();
   o.scene.roadside_unit = true;
   cmd->add_flag("--rsu,!--no-rsu", o.scene.roadside_unit, "A roadside unit (default: on)");
   cmd->add_flag("--pose-noise", o.scene.pose_noise,
                 "Reported poses with noise (the pairwise transforms)");
-  cmd->add_option("--grid", args->grid, "BEV grid: opv2v, v2xr or dair")->capture_default_str();
-  cmd->add_option("--gt-min-points", o.gt_min_points,
+  AddOption(cmd, "--grid", args->grid, "BEV grid: opv2v, v2xr or dair")->capture_default_str();
+  AddOption(cmd, "--gt-min-points", o.gt_min_points,
                   "LiDAR hits of any agent that make a vehicle a target")
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));

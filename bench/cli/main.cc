@@ -1,6 +1,9 @@
 // The `fadelink` command: codec tools, agents, the demo and the benchmark suites. The one
 // program that links CLI11: every subcommand is registered here, in bench/cli/.
 #include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+#include <string>
 
 #include "agent_commands.h"
 #include "bench_suites.h"
@@ -28,6 +31,18 @@ int main(int argc, char** argv) {
   fadelink::bench::AddBandwidthSuite(*bench);
   fadelink::bench::AddAllSuite(*bench);
 
-  CLI11_PARSE(app, argc, argv);
+  // Errors are one line on stderr ("fadelink: --budget: '-5' is not an integer in [...]"), and
+  // nothing a command throws ends the program with an uncaught exception (an abort, exit 134).
+  app.failure_message([](const CLI::App*, const CLI::Error& e) {
+    return std::string("fadelink: ") + e.what() + "\n";
+  });
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "fadelink: %s\n", e.what());
+    return 1;
+  }
   return 0;
 }

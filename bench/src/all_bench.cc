@@ -23,6 +23,7 @@
 
 #include "bench_suites.h"
 #include "timing.h"
+#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -304,10 +305,14 @@ int RunAll(CLI::App& bench, AllOptions opt) {
   RunSuites(bench, &run);
   if (!opt.no_peer && !g_interrupted) RunPeer(&run);
   AddSummaryRecords(&run, floor);
-  WriteResults(run);
-  if (!opt.no_plots) RunPlots(&run);
+  Status written = WriteResults(run);
+  if (!opt.no_plots && written.ok()) RunPlots(&run);
   const double total = SecondsSince(run.start);
-  WriteReport(run, floor, total);
+  if (written.ok()) written = WriteReport(run, floor, total);
+  if (!written.ok()) {
+    std::fprintf(stderr, "bench all: %s\n", written.ToString().c_str());
+    return 1;
+  }
   std::fprintf(stderr, "bench all: %.1f s; report %s\n", total, (run.dir / "report.md").c_str());
   for (const SuiteRun& s : run.suites) {
     if (s.status != "ok")
@@ -336,15 +341,15 @@ void AddAllSuite(CLI::App& bench) {
                                        "write JSON lines, CSV, plots and report.md");
   cmd->add_flag("--quick", opt->quick,
                 "Quick mode: each suite's --quick, the whole run within --budget seconds");
-  cmd->add_option("--out", opt->out,
+  cli::AddOption(cmd, "--out", opt->out,
                   "Results folder (default results/bench/<UTC time>, plus results/bench/latest)");
-  cmd->add_option("--only", opt->only, "Run only these suites")->delimiter(',');
-  cmd->add_option("--skip", opt->skip, "Leave out these suites")->delimiter(',');
-  cmd->add_option("--budget", opt->budget_s, "Quick mode: seconds for the whole run")
+  cli::AddOption(cmd, "--only", opt->only, "Run only these suites")->delimiter(',');
+  cli::AddOption(cmd, "--skip", opt->skip, "Leave out these suites")->delimiter(',');
+  cli::AddOption(cmd, "--budget", opt->budget_s, "Quick mode: seconds for the whole run")
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--suite-timeout", opt->suite_timeout_s, "Full mode: seconds per suite")
+  cli::AddOption(cmd, "--suite-timeout", opt->suite_timeout_s, "Full mode: seconds per suite")
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--python", opt->python, "Python with torch and matplotlib (Debian's)");
+  cli::AddOption(cmd, "--python", opt->python, "Python with torch and matplotlib (Debian's)");
   cmd->add_flag("--no-peer", opt->no_peer, "Skip the PyTorch peer");
   cmd->add_flag("--no-plots", opt->no_plots, "Skip the plots");
   CLI::App* bench_ptr = &bench;

@@ -90,8 +90,9 @@ void Plot(std::ostringstream& md, const std::map<std::string, AllJson>& plots,
 std::string UtcStamp(const char* format);
 std::string Num(double v, const char* format = "%.1f");
 std::string ReadText(const std::filesystem::path& path);
-// results.jsonl and one CSV per suite.
-void WriteResults(const AllRun& run);
-void WriteReport(const AllRun& run, const AllJson& floor, double total_s);
+// results.jsonl and one CSV per suite; then report.md. Each file is written atomically
+// (fadelink/core/file_io.h); kIoError naming the file.
+Status WriteResults(const AllRun& run);
+Status WriteReport(const AllRun& run, const AllJson& floor, double total_s);
 
 }  // namespace fadelink::bench

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "all_bench.h"
+#include "fadelink/core/file_io.h"
 
 namespace fadelink::bench {
 
@@ -78,8 +79,8 @@ std::vector<std::string> Columns(const std::vector<json>& records, bool scalars_
   return cols;
 }
 
-void WriteCsv(const fs::path& path, const std::vector<json>& records) {
-  std::ofstream f(path);
+Status WriteCsv(const fs::path& path, const std::vector<json>& records) {
+  std::ostringstream f;
   const std::vector<std::string> cols = Columns(records, false);
   for (size_t i = 0; i < cols.size(); ++i) f << (i ? "," : "") << CsvCell(cols[i]);
   f << "\n";
@@ -90,6 +91,7 @@ void WriteCsv(const fs::path& path, const std::vector<json>& records) {
     }
     f << "\n";
   }
+  return core::WriteFileAtomic(path.string(), f.str());
 }
 
 std::string Fmt(const json& v) {
@@ -454,11 +456,10 @@ void OtherSuitesSection(std::ostringstream& md, const AllRun& run) {
 
 }  // namespace
 
-void WriteResults(const AllRun& run) {
-  {
-    std::ofstream f(run.dir / "results.jsonl");
-    for (const json& r : run.records) f << r.dump() << "\n";
-  }
+Status WriteResults(const AllRun& run) {
+  std::string jsonl;
+  for (const json& r : run.records) jsonl += r.dump() + "\n";
+  FADELINK_RETURN_IF_ERROR(core::WriteFileAtomic((run.dir / "results.jsonl").string(), jsonl));
   std::map<std::string, std::vector<json>> per_suite;
   for (const json& r : run.records) per_suite[r.value("suite", "unknown")].push_back(r);
   for (const auto& [suite, recs] : per_suite) {
@@ -466,11 +467,12 @@ void WriteResults(const AllRun& run) {
     for (char& c : safe) {
       if (!std::isalnum(static_cast<unsigned char>(c)) && c != '-' && c != '_') c = '_';
     }
-    WriteCsv(run.dir / (safe + ".csv"), recs);
+    FADELINK_RETURN_IF_ERROR(WriteCsv(run.dir / (safe + ".csv"), recs));
   }
+  return OkStatus();
 }
 
-void WriteReport(const AllRun& run, const AllJson& floor, double total_s) {
+Status WriteReport(const AllRun& run, const AllJson& floor, double total_s) {
   const PlotMap plots = PlotIndex(run.dir);
   std::ostringstream md;
   ReportHeader(md, run, total_s);
@@ -481,7 +483,7 @@ void WriteReport(const AllRun& run, const AllJson& floor, double total_s) {
   CodecFloorSection(md, run, plots, floor);
   PeerSection(md, run);
   OtherSuitesSection(md, run);
-  std::ofstream(run.dir / "report.md") << md.str();
+  return core::WriteFileAtomic((run.dir / "report.md").string(), md.str());
 }
 
 }  // namespace fadelink::bench

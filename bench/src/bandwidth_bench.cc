@@ -25,6 +25,7 @@
 #include "fadelink/core/pose.h"
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/participant.h"
+#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -557,8 +558,8 @@ void AddBandwidthSuite(CLI::App& bench) {
       "Bytes per frame per method (OPV2V, V2X-R, DAIR-V2X shapes) and the paper's relation");
   cmd->add_flag("--json", opt->json, "One JSON object per line");
   cmd->add_flag("--quick", opt->quick, "Fewer frames (2)");
-  cmd->add_option("--seed", opt->seed, "Scene seed");
-  cmd->add_option("--frames", opt->frames, "Frames averaged per dataset")
+  cli::AddOption(cmd, "--seed", opt->seed, "Scene seed");
+  cli::AddOption(cmd, "--frames", opt->frames, "Frames averaged per dataset")
       ->check(CLI::Range(1, 100));
   cmd->callback([opt] {
     Options o = *opt;

@@ -19,6 +19,7 @@
 #include "fadelink/core/bev_grid.h"
 #include "fadelink/model/compressor.h"
 #include "timing.h"
+#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -251,11 +252,11 @@ void AddCodecSuite(CLI::App& bench) {
   auto opt = std::make_shared<CodecBenchOptions>();
   CLI::App* cmd = bench.add_subcommand("codec", "Codec sizes and timings: every policy, ratio, quantisation");
   cmd->add_flag("--json", opt->json, "One JSON object per line");
-  cmd->add_option("--iters", opt->iters, "Repetitions per figure (median)")->capture_default_str();
-  cmd->add_option("--cbp-iters", opt->cbp_iters, "Repetitions for cbp encodes")->capture_default_str();
-  cmd->add_option("--shape", opt->shape, "opv2v, dair or all")->capture_default_str();
-  cmd->add_option("--policy", opt->policy, "One policy or all")->capture_default_str();
-  cmd->add_option("--quant", opt->quant, "One quantisation or all")->capture_default_str();
+  cli::AddOption(cmd, "--iters", opt->iters, "Repetitions per figure (median)")->capture_default_str();
+  cli::AddOption(cmd, "--cbp-iters", opt->cbp_iters, "Repetitions for cbp encodes")->capture_default_str();
+  cli::AddOption(cmd, "--shape", opt->shape, "opv2v, dair or all")->capture_default_str();
+  cli::AddOption(cmd, "--policy", opt->policy, "One policy or all")->capture_default_str();
+  cli::AddOption(cmd, "--quant", opt->quant, "One quantisation or all")->capture_default_str();
   cmd->add_flag("--quick", opt->quick, "3 repetitions (cbp 1), fp16 only unless --quant is given");
   cmd->callback([opt] {
     CodecBenchOptions o = *opt;

@@ -35,6 +35,7 @@
 #include "fadelink/core/ops.h"
 #include "fadelink/core/tensor.h"
 #include "timing.h"
+#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -318,7 +319,7 @@ void AddCoreSuite(CLI::App& bench) {
       "core", "fp16/bf16 conversion, conv1x1 vs Eigen GEMM and BEV warp throughput");
   cmd->add_flag("--json", opt->json, "One JSON object per line");
   cmd->add_flag("--quick", opt->quick, "Short repeats and a smaller square GEMM");
-  cmd->add_option("--repeats", opt->repeats, "Timed repeats per figure (median reported)")
+  cli::AddOption(cmd, "--repeats", opt->repeats, "Timed repeats per figure (median reported)")
       ->check(CLI::Range(1, 1000));
   cmd->callback([opt] { RunCoreBench(*opt); });
 }

@@ -36,6 +36,7 @@
 #include "fadelink/agents/pipeline/sharing.h"
 #include "fadelink/agents/sim/lidar.h"
 #include "fadelink/agents/sim/scene.h"
+#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -446,28 +447,28 @@ void AddDetectionSuite(CLI::App& bench) {
       "detection", "AP and bytes per frame per method on the simulated scene, through DDS");
   cmd->add_flag("--json", o->json, "One JSON object per line");
   cmd->add_flag("--quick", o->quick, "One seed, ratio 1 % only, at most 30 frames");
-  cmd->add_option("--seeds", o->seeds, "Scene seeds")->capture_default_str();
-  cmd->add_option("--ratios", o->ratios, "Ratios for the sparse methods")->capture_default_str();
-  cmd->add_option("--frames", o->frames, "Frames per run")->capture_default_str();
-  cmd->add_option("--connected", o->connected, "Connected vehicles (plus one RSU)")
+  cli::AddOption(cmd, "--seeds", o->seeds, "Scene seeds")->capture_default_str();
+  cli::AddOption(cmd, "--ratios", o->ratios, "Ratios for the sparse methods")->capture_default_str();
+  cli::AddOption(cmd, "--frames", o->frames, "Frames per run")->capture_default_str();
+  cli::AddOption(cmd, "--connected", o->connected, "Connected vehicles (plus one RSU)")
       ->capture_default_str();
-  cmd->add_option("--output", o->output, "Where the runs' reports go")->capture_default_str();
-  cmd->add_option("--deadline-ms", o->deadline_ms,
+  cli::AddOption(cmd, "--output", o->output, "Where the runs' reports go")->capture_default_str();
+  cli::AddOption(cmd, "--deadline-ms", o->deadline_ms,
                   "Frame deadline of the agents (the demo's is 80 ms)")
       ->capture_default_str()
       ->check(CLI::Range(1.0, 10000.0));
   const agents::FlagSpec ap_sort = agents::ApSortFlag();
-  cmd->add_option(ap_sort.name, o->ap_sort, ap_sort.help)
+  cli::AddOption(cmd, ap_sort.name, o->ap_sort, ap_sort.help)
       ->capture_default_str()
       ->check([](const std::string& v) {
         auto s = model::ParseApSort(v);
         return s.ok() ? std::string() : s.status().message();
       });
-  cmd->add_option(
+  cli::AddOption(cmd, 
       "--compressor", o->compressor,
       "Channel compressor for the hand-made intermediate rows (bev16, none, FILE; default: the "
       "demo's)");
-  cmd->add_option("--models", o->models,
+  cli::AddOption(cmd, "--models", o->models,
                   "The trained models' folder (models/): adds the learned rows, on the models' "
                   "test seeds unless --seeds is given")
       ->check(CLI::ExistingDirectory);

@@ -34,6 +34,7 @@
 #include "fadelink/model/fusion.h"
 #include "fadelink/model/learned_model.h"
 #include "timing.h"
+#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -724,17 +725,17 @@ void AddModelSuite(CLI::App& bench) {
   CLI::App* cmd = bench.add_subcommand(
       "model", "FAF (sparse and dense) and FCA at the OPV2V shape, against PyTorch on CPU");
   cmd->add_flag("--json", options->json, "One JSON object per line");
-  cmd->add_option("--frames", options->frames, "Timed frames per case")
+  cli::AddOption(cmd, "--frames", options->frames, "Timed frames per case")
       ->check(CLI::Range(1, 10000));
-  cmd->add_option("--neighbours", options->neighbours, "Collaborators")->check(CLI::Range(1, 16));
-  cmd->add_option("--ratio", options->ratio, "Shared fraction of the cells per agent")
+  cli::AddOption(cmd, "--neighbours", options->neighbours, "Collaborators")->check(CLI::Range(1, 16));
+  cli::AddOption(cmd, "--ratio", options->ratio, "Shared fraction of the cells per agent")
       ->check(CLI::Range(0.0001, 1.0));
-  cmd->add_option("--selection", options->selection, "objects, uniform or both")
+  cli::AddOption(cmd, "--selection", options->selection, "objects, uniform or both")
       ->check(CLI::IsMember({"objects", "uniform", "both"}));
-  cmd->add_option("--python", options->python, "Interpreter with torch for the peer");
-  cmd->add_option("--peer", options->peer,
+  cli::AddOption(cmd, "--python", options->python, "Interpreter with torch for the peer");
+  cli::AddOption(cmd, "--peer", options->peer,
                   "Path of model_peer.py (default: found as bench all does)");
-  cmd->add_option("--learned", options->learned,
+  cli::AddOption(cmd, "--learned", options->learned,
                   "Trained model folder (model.safetensors + config.json); default "
                   "models/fadelead, else the test model tests/testdata/model/learned");
   cmd->add_flag("--learned-only", options->learned_only,

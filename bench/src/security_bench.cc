@@ -49,6 +49,7 @@
 #include "fadelink/transport/security.h"
 #include "fadelink/transport/testing/wire_tap.h"
 #include "timing.h"
+#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -408,12 +409,12 @@ void AddSecuritySuite(CLI::App& bench) {
       "security", "DDS-Security overhead: bytes per message and latency, plain vs secured");
   cmd->add_flag("--json", opt->json, "One JSON object per line");
   cmd->add_flag("--quick", opt->quick, "A tenth of the messages");
-  cmd->add_option("--count", opt->count, "Messages per size (big sizes send fewer)")
+  cli::AddOption(cmd, "--count", opt->count, "Messages per size (big sizes send fewer)")
       ->check(CLI::Range(10, 100000));
-  cmd->add_option("--identities", opt->identities,
+  cli::AddOption(cmd, "--identities", opt->identities,
                   "Directory made by scripts/make-security.sh (vehicle_1, vehicle_2); "
                   "default: a temporary one");
-  cmd->add_option("--make-security", opt->script, "Path of scripts/make-security.sh");
+  cli::AddOption(cmd, "--make-security", opt->script, "Path of scripts/make-security.sh");
   cmd->callback([opt] {
     const int rc = RunSuite(*opt);
     if (rc != 0) throw CLI::RuntimeError(rc);

@@ -24,6 +24,7 @@
 #include "fadelink/core/tensor.h"
 #include "fadelink/transport/codec_bridge.h"
 #include "fadelink/transport/participant.h"
+#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -634,18 +635,18 @@ void AddTransportSuite(CLI::App& bench) {
       "Fast DDS transport: latency vs a bare writer, end to end, budget accuracy, capacity");
   cmd->add_flag("--json", args->json, "one JSON object per line");
   cmd->add_flag("--quick", args->quick, "fewer messages (smoke run)");
-  cmd->add_option("--only", args->only,
+  cli::AddOption(cmd, "--only", args->only,
                   "one part: capacity, latency-fadelead, latency-dense, budget")
       ->check(CLI::IsMember({"capacity", "latency-fadelead", "latency-dense", "budget"}));
   cmd->add_flag("--samples", args->samples, "raw latency samples (ms) in the latency records");
   // Internal: the receiver child process.
-  cmd->add_option("--role", args->role)->group("");
-  cmd->add_option("--kind", args->kind)->group("");
-  cmd->add_option("--domain", args->domain)->group("");
-  cmd->add_option("--count", args->count)->group("");
+  cli::AddOption(cmd, "--role", args->role)->group("");
+  cli::AddOption(cmd, "--kind", args->kind)->group("");
+  cli::AddOption(cmd, "--domain", args->domain)->group("");
+  cli::AddOption(cmd, "--count", args->count)->group("");
   cmd->add_flag("--flow", args->flow)->group("");
   cmd->add_flag("--control", args->control)->group("");
-  cmd->add_option("--rate", args->rate,
+  cli::AddOption(cmd, "--rate", args->rate,
                   "latency runs: messages per second (default 2 dense, 20 FadeLead)");
   cmd->callback([args] { Run(*args); });
 }

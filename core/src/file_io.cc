@@ -9,6 +9,8 @@
 #include <cstdio>
 #include <cstring>
 
+#include "fadelink/core/file_io.h"
+
 namespace fadelink::core::internal {
 
 Status ErrnoStatus(const std::string& what, const std::string& path, int err, StatusCode code) {
@@ -16,7 +18,8 @@ Status ErrnoStatus(const std::string& what, const std::string& path, int err, St
 }
 
 StatusOr<std::unique_ptr<MappedFile>> MappedFile::Open(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  // O_NONBLOCK: a FIFO is refused below instead of blocking the open for a writer.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
   if (fd < 0) {
     const int err = errno;
     return ErrnoStatus("cannot open", path, err,
@@ -71,15 +74,66 @@ std::string JoinDims(std::span<const int64_t> shape) {
   return s;
 }
 
-Status WriteFileBytes(const std::string& path, std::span<const uint8_t> bytes) {
-  std::FILE* f = std::fopen(path.c_str(), "wb");
-  if (f == nullptr) return ErrnoStatus("cannot create", path, errno);
-  const bool wrote = bytes.empty() || std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
-  const int write_err = errno;
-  const bool closed = std::fclose(f) == 0;
-  if (!wrote) return ErrnoStatus("cannot write", path, write_err);
-  if (!closed) return ErrnoStatus("cannot close", path, errno);
-  return OkStatus();
+}  // namespace fadelink::core::internal
+
+namespace fadelink::core {
+
+StatusOr<std::vector<uint8_t>> ReadFileBytes(const std::string& path) {
+  FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<internal::MappedFile> file,
+                            internal::MappedFile::Open(path));
+  return std::vector<uint8_t>(file->bytes().begin(), file->bytes().end());
 }
 
-}  // namespace fadelink::core::internal
+StatusOr<std::unique_ptr<AtomicFile>> AtomicFile::Create(const std::string& path) {
+  std::unique_ptr<AtomicFile> f(new AtomicFile());
+  f->path_ = path;
+  f->partial_ = path + ".partial";
+  f->file_ = std::fopen(f->partial_.c_str(), "wb");
+  if (f->file_ == nullptr) return internal::ErrnoStatus("cannot create", f->partial_, errno);
+  return f;
+}
+
+AtomicFile::~AtomicFile() {
+  if (file_ == nullptr) return;
+  std::fclose(file_);
+  std::remove(partial_.c_str());
+}
+
+Status AtomicFile::Write(std::span<const uint8_t> bytes) {
+  if (file_ == nullptr)
+    return Status(StatusCode::kFailedPrecondition, "'" + path_ + "' is already committed");
+  if (bytes.empty() || std::fwrite(bytes.data(), 1, bytes.size(), file_) == bytes.size())
+    return OkStatus();
+  if (write_errno_ == 0) write_errno_ = errno != 0 ? errno : EIO;
+  return internal::ErrnoStatus("cannot write", path_, write_errno_);
+}
+
+Status AtomicFile::Write(std::string_view text) {
+  return Write(std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(text.data()), text.size()));
+}
+
+Status AtomicFile::Commit() {
+  if (file_ == nullptr)
+    return Status(StatusCode::kFailedPrecondition, "'" + path_ + "' is already committed");
+  int err = write_errno_;
+  if (err == 0 && (std::fflush(file_) != 0 || std::ferror(file_))) err = errno != 0 ? errno : EIO;
+  if (std::fclose(file_) != 0 && err == 0) err = errno;
+  file_ = nullptr;
+  if (err == 0 && std::rename(partial_.c_str(), path_.c_str()) != 0) err = errno;
+  if (err == 0) return OkStatus();
+  std::remove(partial_.c_str());
+  return internal::ErrnoStatus("cannot write", path_, err);
+}
+
+Status WriteFileAtomic(const std::string& path, std::span<const uint8_t> bytes) {
+  FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<AtomicFile> file, AtomicFile::Create(path));
+  FADELINK_RETURN_IF_ERROR(file->Write(bytes));
+  return file->Commit();
+}
+
+Status WriteFileAtomic(const std::string& path, std::string_view text) {
+  return WriteFileAtomic(
+      path, std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(text.data()), text.size()));
+}
+
+}  // namespace fadelink::core

@@ -1,5 +1,5 @@
-// Internal to fadelink::core: read-only file mappings, whole-file writes and shape arithmetic
-// shared by the safetensors and npy readers/writers.
+// Internal to fadelink::core: read-only file mappings and shape arithmetic shared by the
+// safetensors and npy readers/writers (their writes go through fadelink/core/file_io.h).
 #pragma once
 
 #include <cstddef>
@@ -42,8 +42,5 @@ inline std::string ShapeString(std::span<const int64_t> shape) {
 // "<what> '<path>': <strerror(err)>" with `code`.
 Status ErrnoStatus(const std::string& what, const std::string& path, int err,
                    StatusCode code = StatusCode::kIoError);
-
-// Writes `bytes` to `path`, replacing it; kIoError naming the path on any failure.
-Status WriteFileBytes(const std::string& path, std::span<const uint8_t> bytes);
 
 }  // namespace fadelink::core::internal

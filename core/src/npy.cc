@@ -352,22 +352,13 @@ StatusOr<std::unique_ptr<NpyStreamWriter>> NpyStreamWriter::Create(const std::st
   FADELINK_ASSIGN_OR_RETURN(const int64_t elements, CheckedElements(shape));
   std::unique_ptr<NpyStreamWriter> writer(new NpyStreamWriter());
   writer->path_ = path;
-  writer->temp_path_ = path + ".partial";
   writer->expected_bytes_ = static_cast<uint64_t>(elements) * NpyItemSize(dtype);
-  writer->file_ = std::fopen(writer->temp_path_.c_str(), "wb");
-  if (writer->file_ == nullptr)
-    return internal::ErrnoStatus("cannot create", writer->temp_path_, errno);
-  const std::vector<uint8_t> header = NpyHeaderBytes(shape, NpyDescr(dtype));
-  if (std::fwrite(header.data(), 1, header.size(), writer->file_) != header.size())
-    return internal::ErrnoStatus("cannot write", writer->temp_path_, errno);
+  FADELINK_ASSIGN_OR_RETURN(writer->file_, AtomicFile::Create(path));
+  FADELINK_RETURN_IF_ERROR(writer->file_->Write(NpyHeaderBytes(shape, NpyDescr(dtype))));
   return writer;
 }
 
-NpyStreamWriter::~NpyStreamWriter() {
-  if (file_ == nullptr) return;
-  std::fclose(file_);
-  std::remove(temp_path_.c_str());  // not finished: leave no partial file behind
-}
+NpyStreamWriter::~NpyStreamWriter() = default;
 
 Status NpyStreamWriter::Append(std::span<const uint8_t> bytes) {
   if (file_ == nullptr)
@@ -376,8 +367,7 @@ Status NpyStreamWriter::Append(std::span<const uint8_t> bytes) {
     return Status(StatusCode::kOutOfRange, path_ + ": " + std::to_string(written_ + bytes.size()) +
                                                " data bytes exceed the shape's " +
                                                std::to_string(expected_bytes_));
-  if (!bytes.empty() && std::fwrite(bytes.data(), 1, bytes.size(), file_) != bytes.size())
-    return internal::ErrnoStatus("cannot write", temp_path_, errno);
+  FADELINK_RETURN_IF_ERROR(file_->Write(bytes));
   written_ += bytes.size();
   return OkStatus();
 }
@@ -389,18 +379,9 @@ Status NpyStreamWriter::Finish() {
     return Status(StatusCode::kFailedPrecondition, path_ + ": " + std::to_string(written_) +
                                                        " of " + std::to_string(expected_bytes_) +
                                                        " data bytes written");
-  const bool closed = std::fclose(file_) == 0;
-  file_ = nullptr;
-  if (!closed) {
-    std::remove(temp_path_.c_str());
-    return internal::ErrnoStatus("cannot close", temp_path_, errno);
-  }
-  if (std::rename(temp_path_.c_str(), path_.c_str()) != 0) {
-    const int err = errno;
-    std::remove(temp_path_.c_str());
-    return internal::ErrnoStatus("cannot rename to", path_, err);
-  }
-  return OkStatus();
+  const Status s = file_->Commit();
+  file_.reset();
+  return s;
 }
 
 Status WriteNpy(const std::string& path, const std::vector<int64_t>& shape, const float* values,
@@ -409,7 +390,7 @@ Status WriteNpy(const std::string& path, const std::vector<int64_t>& shape, cons
   FADELINK_ASSIGN_OR_RETURN(
       std::vector<uint8_t> bytes,
       SerializeNpy(shape, std::span<const float>(values, static_cast<size_t>(elements)), as_half));
-  return internal::WriteFileBytes(path, bytes);
+  return WriteFileAtomic(path, bytes);
 }
 
 Status WriteNpy(const std::string& path, ConstTensorView tensor, bool as_half) {

@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "fadelink/core/file_io.h"
 #include "fadelink/core/half.h"
 #include "file_io.h"
 
@@ -388,7 +389,7 @@ std::vector<uint8_t> SafetensorsWriter::Serialize() const {
 }
 
 Status SafetensorsWriter::Write(const std::string& path) const {
-  return internal::WriteFileBytes(path, Serialize());
+  return WriteFileAtomic(path, Serialize());
 }
 
 }  // namespace fadelink::core

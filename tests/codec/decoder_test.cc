@@ -45,8 +45,10 @@ std::vector<uint8_t> Valid() {
   return bytes;
 }
 
-StatusCode Sparse(const std::vector<uint8_t>& m) {
-  Decoder d;
+StatusCode Sparse(const std::vector<uint8_t>& m, size_t budget = kDefaultDecodeBudget) {
+  DecoderOptions o;
+  o.max_decode_bytes = budget;
+  Decoder d(o);
   SparseMessage s;
   return d.DecodeSparse(m, &s, Channels::kCoded).code();
 }
@@ -177,14 +179,6 @@ TEST_CASE("non-finite payload values, broken zstd, oversized claims", "[codec]")
   CHECK(Dense(Valid(), 100) == StatusCode::kResourceExhausted);
 }
 
-StatusCode SparseWithin(const std::vector<uint8_t>& m, size_t budget) {
-  DecoderOptions o;
-  o.max_decode_bytes = budget;
-  Decoder d(o);
-  SparseMessage s;
-  return d.DecodeSparse(m, &s, Channels::kCoded).code();
-}
-
 // Issue 19: the limit used to cap each buffer, not their sum, so a 31 KB message (every cell of
 // 1000 x 1000, C = 256 fp32 zeros in RLE blocks) decoded at 3.2 GB peak RSS. The budget now
 // covers body, cells, coded values and output together and is checked before allocating.
@@ -206,8 +200,8 @@ TEST_CASE("one budget covers every buffer of a decode, refused before allocating
   const size_t body = values, index = cells * sizeof(int32_t);
   const size_t sparse_cost = body + index + values + values;
   const size_t dense_cost = body + index + values + (16 + 1) * cells * sizeof(float);
-  CHECK(SparseWithin(small, sparse_cost) == StatusCode::kOk);
-  CHECK(SparseWithin(small, sparse_cost - 1) == StatusCode::kResourceExhausted);
+  CHECK(Sparse(small, sparse_cost) == StatusCode::kOk);
+  CHECK(Sparse(small, sparse_cost - 1) == StatusCode::kResourceExhausted);
   CHECK(Dense(small, dense_cost) == StatusCode::kOk);
   CHECK(Dense(small, dense_cost - 1) == StatusCode::kResourceExhausted);
   // The receiver's budget for its own shape takes every message of that shape.

@@ -52,17 +52,4 @@ Status IoError(const std::string& what, const fs::path& path, const std::error_c
   return Status(StatusCode::kIoError, what + " '" + path.string() + "': " + ec.message());
 }
 
-Status WriteFileAtomically(const fs::path& path, std::string_view bytes) {
-  const fs::path partial = path.string() + ".partial";
-  std::FILE* f = std::fopen(partial.c_str(), "wb");
-  if (f == nullptr) return Status(StatusCode::kIoError, "cannot write '" + partial.string() + "'");
-  const bool written = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
-  if (std::fclose(f) != 0 || !written)
-    return Status(StatusCode::kIoError, "cannot write '" + partial.string() + "'");
-  std::error_code ec;
-  fs::rename(partial, path, ec);
-  if (ec) return IoError("cannot rename to", path, ec);
-  return OkStatus();
-}
-
 }  // namespace fadelink::agents::internal

@@ -1,12 +1,11 @@
 // What the two exports (training_export.cc, opv2v_export.cc) share: the scene list of the
-// splits, the option checks, and files that appear only complete.
+// splits and the option checks (their files appear only complete: core::WriteFileAtomic).
 #pragma once
 
 #include <array>
 #include <cstdint>
 #include <filesystem>
 #include <string>
-#include <string_view>
 #include <vector>
 
 #include "fadelink/agents/dataset/training_export.h"
@@ -33,8 +32,5 @@ Status ValidateExport(const TrainingExportOptions& options);
 
 Status IoError(const std::string& what, const std::filesystem::path& path,
                const std::error_code& ec);
-
-// Writes `bytes` to <path>.partial and renames it to `path`.
-Status WriteFileAtomically(const std::filesystem::path& path, std::string_view bytes);
 
 }  // namespace fadelink::agents::internal

@@ -9,6 +9,7 @@
 #include "fadelink/agents/dataset/opv2v.h"
 #include "fadelink/agents/dataset/pcd.h"
 #include "fadelink/agents/sim/ground_truth.h"
+#include "fadelink/core/file_io.h"
 #include "fadelink/core/pose.h"
 #include "sim/random.h"
 
@@ -135,10 +136,10 @@ Status Opv2vExporter::Frame(const Scene& scene, const std::vector<fs::path>& dir
     text_.clear();
     AppendPcdAscii(xyz_, {}, &text_);
     const fs::path pcd = dirs[i] / (std::string(name) + ".pcd");
-    FADELINK_RETURN_IF_ERROR(internal::WriteFileAtomically(pcd, text_));
+    FADELINK_RETURN_IF_ERROR(core::WriteFileAtomic(pcd.string(), text_));
     const std::string yaml = Yaml(scene, i, own_hits_[i], ids_);
     FADELINK_RETURN_IF_ERROR(
-        internal::WriteFileAtomically(dirs[i] / (std::string(name) + ".yaml"), yaml));
+        core::WriteFileAtomic((dirs[i] / (std::string(name) + ".yaml")).string(), yaml));
     *bytes += text_.size() + yaml.size();
   }
   return OkStatus();
@@ -186,7 +187,7 @@ Status Opv2vExporter::Export(const internal::SceneSplit& s, const fs::path& root
        ", max_elevation_deg: " + Num(l.max_elevation_deg) +
        ", azimuth_step_deg: " + Num(l.azimuth_step_deg) + ", max_range: " + Num(l.max_range) +
        ", range_noise: " + Num(l.range_noise) + "}\n";
-  FADELINK_RETURN_IF_ERROR(internal::WriteFileAtomically(dir / "data_protocol.yaml", p));
+  FADELINK_RETURN_IF_ERROR(core::WriteFileAtomic((dir / "data_protocol.yaml").string(), p));
   progress->bytes += p.size();
   return OkStatus();
 }

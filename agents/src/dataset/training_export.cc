@@ -16,6 +16,7 @@
 #include "dataset/export_util.h"
 #include "fadelink/agents/perception/bev_encoder.h"
 #include "fadelink/agents/sim/ground_truth.h"
+#include "fadelink/core/file_io.h"
 #include "fadelink/core/half.h"
 #include "fadelink/core/npy.h"
 #include "sim/random.h"
@@ -55,7 +56,7 @@ StatusOr<std::string> Sha256File(const fs::path& path) {
 }
 
 Status WriteJson(const fs::path& path, const Json& json) {
-  return internal::WriteFileAtomically(path, json.dump(2) + "\n");
+  return core::WriteFileAtomic(path.string(), json.dump(2) + "\n");
 }
 
 // Marks the centre cell (bit 0) and the cells whose centre lies inside the footprint (bit 1).

@@ -24,6 +24,7 @@
 #include "fadelink/agents/dataset/opv2v_source.h"
 #include "fadelink/agents/launcher/agent_flags.h"
 #include "fadelink/agents/launcher/child_process.h"
+#include "fadelink/core/file_io.h"
 
 namespace fadelink::agents {
 namespace {
@@ -565,10 +566,7 @@ Status DemoRun::WriteReport() {
     report["injector"] = inj;
   }
   const std::string path = base_.output_dir + "/report.json";
-  std::ofstream out(path);
-  out << report.dump(2) << "\n";
-  out.close();
-  if (!out) return Status(StatusCode::kIoError, "demo: cannot write " + path);
+  FADELINK_RETURN_IF_ERROR(core::WriteFileAtomic(path, report.dump(2) + "\n").WithContext("demo"));
   std::printf(
       "\nreport: %s  (mean AP50 fused %.3f, alone %.3f over %d agents; targets the ego's own "
       "LiDAR misses: %.0f, recall50 fused %.3f, alone %.3f; %.1f s)\n",

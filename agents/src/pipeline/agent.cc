@@ -31,6 +31,7 @@
 #include "fadelink/agents/render/image.h"
 #include "fadelink/agents/sim/ground_truth.h"
 #include "fadelink/codec/codec.h"
+#include "fadelink/core/file_io.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/pose.h"
 #include "fadelink/core/safetensors.h"
@@ -767,9 +768,9 @@ Status AgentPipeline::WriteSummary(std::FILE* status_out) {
   if (!config_.output_dir.empty()) {
     const std::string path =
         config_.output_dir + "/agent_" + std::to_string(config_.agent_id) + ".json";
-    std::ofstream out(path);
-    out << summary.dump(2) << "\n";
-    if (!out) return Status(StatusCode::kIoError, where_ + "cannot write " + path);
+    FADELINK_RETURN_IF_ERROR(
+        core::WriteFileAtomic(path, summary.dump(2) + "\n")
+            .WithContext("agent " + std::to_string(config_.agent_id)));
   }
   return OkStatus();
 }

@@ -8,6 +8,7 @@
 #include <memory>
 
 #include "fadelink/agents/perception/bev_encoder.h"
+#include "fadelink/core/file_io.h"
 #include "render/font.h"
 
 namespace fadelink::agents {
@@ -27,10 +28,8 @@ void RgbImage::Set(int x, int y, uint8_t r, uint8_t g, uint8_t b) {
 }
 
 Status WritePng(const std::string& path, const RgbImage& image) {
-  // Written beside the target and renamed over it: a reader never sees half a PNG.
-  const std::string partial = path + ".partial";
-  std::unique_ptr<FILE, int (*)(FILE*)> file(std::fopen(partial.c_str(), "wb"), &std::fclose);
-  if (!file) return Status(StatusCode::kIoError, "cannot open " + partial + " for writing");
+  // Through an AtomicFile: a reader never sees half a PNG, a failed write leaves none.
+  FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<core::AtomicFile> file, core::AtomicFile::Create(path));
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
   png_infop info = png ? png_create_info_struct(png) : nullptr;
   if (!png || !info) {
@@ -39,10 +38,9 @@ Status WritePng(const std::string& path, const RgbImage& image) {
   }
   if (setjmp(png_jmpbuf(png))) {
     png_destroy_write_struct(&png, &info);
-    std::remove(partial.c_str());
     return Status(StatusCode::kIoError, "libpng failed writing " + path);
   }
-  png_init_io(png, file.get());
+  png_init_io(png, file->stream());
   png_set_IHDR(png, info, image.width, image.height, 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
                PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
   png_write_info(png, info);
@@ -50,11 +48,7 @@ Status WritePng(const std::string& path, const RgbImage& image) {
     png_write_row(png, image.rgb.data() + static_cast<size_t>(y) * image.width * 3);
   png_write_end(png, nullptr);
   png_destroy_write_struct(&png, &info);
-  if (std::fclose(file.release()) != 0 || std::rename(partial.c_str(), path.c_str()) != 0) {
-    std::remove(partial.c_str());
-    return Status(StatusCode::kIoError, "cannot write " + path);
-  }
-  return OkStatus();
+  return file->Commit();
 }
 
 void RenderBev(core::ConstTensorView f, RgbImage* out) {

@@ -4,13 +4,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <fstream>
-#include <iterator>
+#include <cstdio>
 #include <memory>
 #include <optional>
 
 #include "fadelink/model/compressor.h"
 #include "fadelink/model/confidence.h"
+#include "fadelink/core/file_io.h"
 #include "fadelink/core/npy.h"
 #include "fadelink/core/safetensors.h"
 
@@ -22,19 +22,35 @@ bool EndsWith(const std::string& s, const std::string& suffix) {
          s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-StatusOr<std::vector<uint8_t>> ReadBytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return Status(StatusCode::kIoError, "cannot open " + path);
-  return std::vector<uint8_t>(std::istreambuf_iterator<char>(in), {});
-}
+// The .npy files of one decode, all created before any is written and renamed together at the
+// end, so a command that fails (a folder missing for the mask, a full disk) leaves none of them.
+class NpyOutputs {
+ public:
+  Status Add(const std::string& path, std::vector<int64_t> shape, std::span<const float> values) {
+    if (path.empty()) return OkStatus();
+    auto writer = core::NpyStreamWriter::Create(path, core::NpyDtype::kFloat32, std::move(shape));
+    if (!writer.ok()) return writer.status().WithContext("writing " + path);
+    writers_.push_back(std::move(writer).value());
+    values_.push_back(values);
+    return OkStatus();
+  }
+  Status Write() {
+    for (size_t i = 0; i < writers_.size(); ++i)
+      FADELINK_RETURN_IF_ERROR(
+          writers_[i]->Append(values_[i]).WithContext("writing " + writers_[i]->path()));
+    for (size_t i = 0; i < writers_.size(); ++i) {
+      const Status s = writers_[i]->Finish();
+      if (s.ok()) continue;
+      for (size_t j = 0; j < i; ++j) std::remove(writers_[j]->path().c_str());
+      return s.WithContext("writing " + writers_[i]->path());
+    }
+    return OkStatus();
+  }
 
-Status WriteBytes(const std::string& path, const std::vector<uint8_t>& bytes) {
-  std::ofstream out(path, std::ios::binary);
-  out.write(reinterpret_cast<const char*>(bytes.data()),
-            static_cast<std::streamsize>(bytes.size()));
-  if (!out) return Status(StatusCode::kIoError, "cannot write " + path);
-  return OkStatus();
-}
+ private:
+  std::vector<std::unique_ptr<core::NpyStreamWriter>> writers_;
+  std::vector<std::span<const float>> values_;
+};
 
 // The compressor and the file it maps (the compressor's weights are copies, the file may go).
 StatusOr<std::unique_ptr<core::ChannelCompressor>> LoadCompressorFile(const std::string& path,
@@ -132,7 +148,7 @@ StatusOr<EncodeFileResult> EncodeFeatureFile(const EncodeFileOptions& a) {
   FADELINK_RETURN_IF_ERROR(
       (*encoder)->Encode(in, meta, &r.message, &r.stats).WithContext("encoding " + a.features));
   if (!a.output.empty())
-    FADELINK_RETURN_IF_ERROR(WriteBytes(a.output, r.message).WithContext("writing"));
+    FADELINK_RETURN_IF_ERROR(core::WriteFileAtomic(a.output, r.message).WithContext("writing"));
   codec::DecoderOptions dopt;
   dopt.compressor = comp.get();
   codec::Decoder decoder(dopt);
@@ -144,7 +160,7 @@ StatusOr<EncodeFileResult> EncodeFeatureFile(const EncodeFileOptions& a) {
 }
 
 StatusOr<DecodeFileResult> DecodeMessageFile(const DecodeFileOptions& a) {
-  auto bytes = ReadBytes(a.input);
+  auto bytes = core::ReadFileBytes(a.input);
   if (!bytes.ok()) return bytes.status().WithContext("reading " + a.input);
   std::unique_ptr<core::ChannelCompressor> comp;
   if (!a.compressor.empty()) {
@@ -154,6 +170,7 @@ StatusOr<DecodeFileResult> DecodeMessageFile(const DecodeFileOptions& a) {
   }
   codec::DecoderOptions dopt;
   dopt.compressor = comp.get();
+  dopt.max_decode_bytes = a.max_decode_bytes;
   codec::Decoder decoder(dopt);
   // With the compressor at hand the message's C' channels are expanded back to C.
   const codec::Channels channels = comp != nullptr ? codec::Channels::kExpanded : codec::Channels::kCoded;
@@ -167,11 +184,10 @@ StatusOr<DecodeFileResult> DecodeMessageFile(const DecodeFileOptions& a) {
     r.header = s.header;
     r.cells = s.cells.size();
     r.channels = s.channels;
-    if (!a.output.empty())
-      FADELINK_RETURN_IF_ERROR(core::WriteNpy(a.output,
-                                              {static_cast<int64_t>(s.cells.size()), s.channels},
-                                              s.values.data())
-                                   .WithContext("writing " + a.output));
+    NpyOutputs outputs;
+    FADELINK_RETURN_IF_ERROR(
+        outputs.Add(a.output, {static_cast<int64_t>(s.cells.size()), s.channels}, s.values));
+    FADELINK_RETURN_IF_ERROR(outputs.Write());
     return r;
   }
   codec::DenseMessage d;
@@ -181,23 +197,28 @@ StatusOr<DecodeFileResult> DecodeMessageFile(const DecodeFileOptions& a) {
   r.channels = d.features.channels();
   r.height = d.features.height();
   r.width = d.features.width();
-  if (!a.output.empty())
-    FADELINK_RETURN_IF_ERROR(
-        core::WriteNpy(a.output, d.features).WithContext("writing " + a.output));
-  if (!a.mask.empty())
-    FADELINK_RETURN_IF_ERROR(core::WriteNpy(a.mask, d.mask).WithContext("writing " + a.mask));
+  auto plane = [](const core::Tensor& t) {
+    return std::span<const float>(t.data(), static_cast<size_t>(t.size()));
+  };
+  NpyOutputs outputs;
+  FADELINK_RETURN_IF_ERROR(outputs.Add(a.output, {r.channels, r.height, r.width}, plane(d.features)));
+  FADELINK_RETURN_IF_ERROR(outputs.Add(a.mask, {1, r.height, r.width}, plane(d.mask)));
+  FADELINK_RETURN_IF_ERROR(outputs.Write());
   return r;
 }
 
-StatusOr<InspectFileResult> InspectMessageFile(const std::string& input) {
-  auto bytes = ReadBytes(input);
+StatusOr<InspectFileResult> InspectMessageFile(const std::string& input,
+                                               size_t max_decode_bytes) {
+  auto bytes = core::ReadFileBytes(input);
   if (!bytes.ok()) return bytes.status().WithContext("reading " + input);
   auto header = codec::Decoder::PeekHeader(*bytes);
   if (!header.ok()) return header.status().WithContext("header of " + input);
   InspectFileResult r;
   r.header = *header;
   r.bytes = bytes->size();
-  codec::Decoder decoder;
+  codec::DecoderOptions dopt;
+  dopt.max_decode_bytes = max_decode_bytes;
+  codec::Decoder decoder(dopt);
   codec::SparseMessage s;
   r.full_decode = decoder.DecodeSparse(*bytes, &s, codec::Channels::kCoded);
   return r;

@@ -19,6 +19,7 @@
 #include <string_view>
 #include <vector>
 
+#include "fadelink/core/file_io.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
 
@@ -45,7 +46,8 @@ StatusOr<Tensor> ReadNpyTensor(const std::string& path);
 // kInvalidArgument for a negative dim or when values.size() != product(shape).
 StatusOr<std::vector<uint8_t>> SerializeNpy(std::span<const int64_t> shape,
                                             std::span<const float> values, bool as_half = false);
-// Writes version 1.0; `values` holds product(shape) floats. Errors of SerializeNpy, kIoError.
+// Writes version 1.0 (atomically: fadelink/core/file_io.h); `values` holds product(shape) floats.
+// Errors of SerializeNpy, kIoError.
 Status WriteNpy(const std::string& path, const std::vector<int64_t>& shape, const float* values,
                 bool as_half = false);
 // Writes shape (C, H, W).
@@ -57,9 +59,9 @@ size_t NpyItemSize(NpyDtype dtype);
 
 // Writes one .npy file whose shape is known up front and whose data (little-endian, C order)
 // comes in pieces, e.g. one frame of a [frames, agents, C, H, W] array at a time, so an export
-// never holds the whole array. The data goes to `path` + ".partial", renamed to `path` by
-// Finish() once every byte the shape promises is there; a writer destroyed before that removes
-// the partial file, so a failed or interrupted export leaves no truncated array behind.
+// never holds the whole array. Written through an AtomicFile (fadelink/core/file_io.h), renamed to
+// `path` by Finish() once every byte the shape promises is there; a writer destroyed before that
+// removes the partial file, so a failed or interrupted export leaves no truncated array behind.
 // Not thread-safe.
 class NpyStreamWriter {
  public:
@@ -83,8 +85,8 @@ class NpyStreamWriter {
 
  private:
   NpyStreamWriter() = default;
-  std::string path_, temp_path_;
-  std::FILE* file_ = nullptr;
+  std::string path_;
+  std::unique_ptr<AtomicFile> file_;
   uint64_t expected_bytes_ = 0, written_ = 0;
 };
 

@@ -112,7 +112,7 @@ class SafetensorsWriter {
   Status AddFloat(std::string name, std::vector<int64_t> shape, std::span<const float> values,
                   DType dtype = DType::kF32);
   void SetMetadata(std::string key, std::string value);
-  Status Write(const std::string& path) const;  // kIoError
+  Status Write(const std::string& path) const;  // atomically (fadelink/core/file_io.h); kIoError
   std::vector<uint8_t> Serialize() const;
 
  private:

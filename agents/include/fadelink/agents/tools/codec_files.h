@@ -55,6 +55,9 @@ StatusOr<EncodeFileResult> EncodeFeatureFile(const EncodeFileOptions& options);
 struct DecodeFileOptions {
   std::string input, output, mask, compressor, prefix;
   bool sparse = false;  // the sent cells ([k, C] .npy) instead of the dense map
+  // The decoder's budget (codec::DecoderOptions::max_decode_bytes): a message costing more is
+  // refused before anything is allocated.
+  size_t max_decode_bytes = codec::kDefaultDecodeBudget;
 };
 struct DecodeFileResult {
   codec::MessageHeader header;
@@ -70,8 +73,10 @@ struct InspectFileResult {
   size_t bytes = 0;
   Status full_decode;  // checksum, index and payload
 };
-// Errors only when the file cannot be read or its header is not a message's.
-StatusOr<InspectFileResult> InspectMessageFile(const std::string& input);
+// Errors only when the file cannot be read or its header is not a message's; the full decode
+// allocates at most `max_decode_bytes`.
+StatusOr<InspectFileResult> InspectMessageFile(
+    const std::string& input, size_t max_decode_bytes = codec::kDefaultDecodeBudget);
 
 struct FitFileResult {
   size_t files = 0;
