@@ -121,9 +121,13 @@ TEST_CASE("every numeric option refuses bad numbers with one line naming it and 
     if (o.type == "UINT") bad.insert(bad.end(), {"-5", "-0"});
     if (o.type == "INT") bad.push_back("99999999999999999999999");
     for (const std::string& value : bad) {
-      // --name=value: CLI11 would read "-inf" after a space as a short option.
+      // --name=value: CLI11 would read "-inf" after a space as a short option; an empty value
+      // after "=" counts as missing, so it goes as a separate argument.
       std::vector<std::string> args = o.command;
-      args.push_back(o.name + "=" + value);
+      if (value.empty())
+        args.insert(args.end(), {o.name, value});
+      else
+        args.push_back(o.name + "=" + value);
       CAPTURE(args);
       const Run r = Fadelink(args);
       CheckOneLineFailure(r);
@@ -244,7 +248,7 @@ TEST_CASE("a failing command leaves no output file; a small message cannot cost 
   REQUIRE(fadelink::core::WriteFileAtomic(amplified, AmplifiedMessage(1000, 1000, 256)).ok());
   r = Fadelink({"decode", amplified, "-o", (out / "big.npy").string()});
   CheckOneLineFailure(r);
-  CHECK_THAT(r.err, Contains("resource_exhausted") && Contains("needs 3076000000 bytes"));
+  CHECK_THAT(r.err, Contains("resource_exhausted") && Contains("needs 3080000000 bytes"));
   CHECK(Listing(out) == std::vector<std::string>{"mask.npy", "ok.npy"});
   r = Fadelink({"inspect", amplified});
   CHECK(r.exit_code == 1);

@@ -163,14 +163,14 @@ struct SparseMessage {
 // decoder's decompressor (DecoderOptions::compressor). C' == C decodes the same either way.
 enum class Channels : uint8_t { kCoded, kExpanded };
 
-// What one decode may allocate when the embedder sets nothing: about twice what the costliest
-// message on the largest preset grid at C = 256 needs (DecodeBudget(48, 176, 256), 35 MB), far
-// below what a crafted header can claim.
+// What one decode may allocate when the embedder sets nothing: above what the costliest message
+// on the largest preset grid at C = 256 needs (DecodeBudget(48, 176, 256) = 43.3 MB), far below
+// what a crafted header can claim.
 inline constexpr size_t kDefaultDecodeBudget = size_t{64} << 20;
 
 // The budget for a receiver that expects H x W maps of C channels: the bytes the costliest valid
 // message of that shape needs (every cell, fp32 in a zstd body, C' = C, whichever decode and
-// expansion costs most), about 4 * H * W * C * 4 bytes. Every valid message of that shape fits.
+// expansion costs most), about 5 * H * W * C * 4 bytes. Every valid message of that shape fits.
 size_t DecodeBudget(int height, int width, int channels);
 
 struct DecoderOptions {
