@@ -114,12 +114,13 @@ TEST_CASE("every numeric option refuses bad numbers with one line naming it and 
   REQUIRE(has("codec", "--iters"));
   REQUIRE(options.size() > 60);
   for (const NumericOption& o : options) {
-    // Bad for every type: trailing junk, empty, beyond 64 bits, hex; floats: NaN, infinity
-    // and beyond double; unsigned: a sign.
-    std::vector<std::string> bad = {"12x", "", "18446744073709551616", "0x10", "1e999"};
+    // Bad for every type: trailing junk, empty, hex, beyond double; integers: 2^64 and beyond,
+    // an exponent; floats: NaN and infinities; unsigned: a sign.
+    std::vector<std::string> bad = {"12x", "", "0x10", "1e999"};
     if (o.type == "FLOAT") bad.insert(bad.end(), {"nan", "inf", "-inf"});
+    if (o.type != "FLOAT") bad.insert(bad.end(), {"18446744073709551616", "1e3"});
     if (o.type == "UINT") bad.insert(bad.end(), {"-5", "-0"});
-    if (o.type == "INT") bad.push_back("99999999999999999999999");
+    if (o.type == "INT") bad.push_back("-99999999999999999999999");
     for (const std::string& value : bad) {
       // --name=value: CLI11 would read "-inf" after a space as a short option; an empty value
       // after "=" counts as missing, so it goes as a separate argument.
