@@ -11,6 +11,7 @@ packages=(
   libfastrtps-dev libfastcdr-dev fastddsgen default-jre-headless
   libeigen3-dev libzstd-dev libcli11-dev catch2 nlohmann-json3-dev libxxhash-dev
   libpng-dev clang-14 libfuzzer-14-dev libclang-rt-14-dev
+  clang-format-14  # scripts/check-format.sh (ctest format:clang-format)
   iproute2 openssl libssl-dev ccache
   tshark  # tests/transport/capture_check.sh: the on-air byte count against a packet capture
   python3-matplotlib  # bench all: plots of the report (bench/python/plot_report.py)
