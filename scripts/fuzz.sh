@@ -3,7 +3,8 @@
 # gcc build) and runs it, seeded with the golden v1 messages and tests/fuzz/corpus/codec/.
 # Usage: scripts/fuzz.sh [SECONDS=300] [OUT_DIR=build/fuzz]
 # FUZZ_TARGET=objects or FUZZ_TARGET=points fuzzes the object-list / point-cloud decoder instead
-# (late / early fusion payloads), seeded with small hand-made messages (re-sealed by the harness);
+# (late / early fusion payloads), seeded with tests/fuzz/corpus/{objects,points} (re-sealed by
+# the harness);
 # FUZZ_TARGET=pcd or FUZZ_TARGET=yaml the OPV2V dataset readers.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -36,20 +37,8 @@ if [[ $target == objects || $target == points ]]; then
     codec/src/payload.cc codec/src/$src.cc codec/src/wire_format.cc codec/src/index_coding.cc \
     core/src/status.cc \
     core/src/bev_grid.cc -lzstd -lxxhash
-  sender=$(printf '%064d' 0 | sed 's/0/\\x00/g')  # sender block after byte 8: 64 zero bytes
-  if [[ $target == objects ]]; then
-    printf "\x01FLOB\x01\x00\x00\x00${sender}" > "$corpus/empty"
-    printf "\x01FLOB\x01\x00\x02\x00${sender}\xe8\x03\x10\x00\x60\xff\xae\x01\xb4\x00\xa0\x00\x10\x27\xc8\x01\x00\xfc\x20\x00\x60\xff\x52\x03\xf5\x00\x2c\x01\xf0\xd8\x40\x03" > "$corpus/two"
-    for f in "$corpus/empty" "$corpus/two"; do head -c 8 /dev/zero >> "$f"; done
-  else
-    body='\x64\x00\x9c\xff\x10\x27\x05\x00\x06\x00\x07\x00'  # x[2] y[2] z[2], cm
-    printf "\x01FLPC\x01\x00\x00\x00${sender}\x02\x00\x00\x00\x02\x00\x00\x00\x0c\x00\x00\x00${body}" > "$corpus/raw"
-    head -c 8 /dev/zero >> "$corpus/raw"
-    z=$(printf "$body" | zstd -q -c | od -An -v -tx1 | tr -d ' \n' | sed 's/../\\x&/g')
-    zlen=$(printf "$z" | wc -c)
-    printf "\x01FLPC\x01\x01\x00\x00${sender}\x02\x00\x00\x00\x02\x00\x00\x00$(printf '\\x%02x' "$zlen")\x00\x00\x00${z}" > "$corpus/zstd"
-    head -c 8 /dev/zero >> "$corpus/zstd"
-  fi
+  # Seeds: small hand-made messages, replayed by ctest too (tests/fuzz/CMakeLists.txt).
+  cp tests/fuzz/corpus/$target/* "$corpus/"
   exec "$out/${src}_fuzz" "$corpus" -max_total_time="$seconds" -max_len=8192 \
     -rss_limit_mb=2048 -artifact_prefix="$out/artifacts/" -print_final_stats=1
 fi

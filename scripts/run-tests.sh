@@ -8,9 +8,8 @@ bash scripts/setup.sh --with-torch  # the training tests and smoke run need torc
 launcher=(); command -v ccache >/dev/null && launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 cmake --preset ci "${launcher[@]}"
 cmake --build --preset ci -j"$(nproc)"
-# Fast DDS 2.9 keeps process-lifetime allocations and trips new_delete_type_mismatch when a
-# participant is deleted; those checks are for our own code, run locally without DDS.
-export ASAN_OPTIONS="detect_leaks=0:abort_on_error=1:new_delete_type_mismatch=0"
+# ASAN_OPTIONS is set per test (tests/CMakeLists.txt): LeakSanitizer on, off only where Fast
+# DDS participants run. clang-format is checked by the test format:clang-format.
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 ctest --preset ci -j"$(nproc)"
 bash scripts/check-install.sh build/ci

@@ -2,6 +2,15 @@ find_package(Catch2 2 REQUIRED)
 include(Catch)
 
 # One test executable per layer; each test case is registered with CTest by catch_discover_tests.
+
+# Sanitizer options per test (presets ci and debug): LeakSanitizer on, except where a test's
+# processes create Fast DDS participants (tag [dds] in the Catch2 executables that mix both):
+# Fast DDS 2.9 keeps process-lifetime allocations and trips new_delete_type_mismatch when a
+# participant is deleted. Every test sets one of the two.
+set(fadelink_lsan_on "ASAN_OPTIONS=set:detect_leaks=1:abort_on_error=1")
+set(fadelink_lsan_off "ASAN_OPTIONS=set:detect_leaks=0:abort_on_error=1:new_delete_type_mismatch=0")
+# A Catch2 test that cannot run WARNs "FADELINK_SKIP: <why>" and returns: ctest says Skipped.
+set(fadelink_skip SKIP_REGULAR_EXPRESSION "FADELINK_SKIP:")
 add_executable(fadelink_core_tests
   core/status_test.cc
   core/bev_grid_test.cc
@@ -19,7 +28,8 @@ add_executable(fadelink_core_tests
 target_link_libraries(fadelink_core_tests PRIVATE fadelink::core fadelink::options Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_core_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
-catch_discover_tests(fadelink_core_tests TEST_PREFIX "core:" PROPERTIES LABELS core)
+catch_discover_tests(fadelink_core_tests TEST_PREFIX "core:" PROPERTIES LABELS core
+  ENVIRONMENT_MODIFICATION ${fadelink_lsan_on})
 
 
 # The model runtime (fadelink::model): golden tests against the PyTorch reference modules
@@ -40,14 +50,16 @@ target_link_libraries(fadelink_model_tests PRIVATE fadelink::model fadelink::opt
 target_compile_definitions(fadelink_model_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata"
   FADELINK_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
-catch_discover_tests(fadelink_model_tests TEST_PREFIX "model:" PROPERTIES LABELS model)
+catch_discover_tests(fadelink_model_tests TEST_PREFIX "model:" PROPERTIES LABELS model
+  ENVIRONMENT_MODIFICATION ${fadelink_lsan_on})
 # Replaces the global allocator to count allocations, so it runs in its own executable.
 add_executable(fadelink_model_alloc_tests model/learned_alloc_test.cc)
 target_include_directories(fadelink_model_alloc_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core)
 target_link_libraries(fadelink_model_alloc_tests PRIVATE fadelink::model fadelink::options Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_model_alloc_tests PRIVATE
   FADELINK_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
-catch_discover_tests(fadelink_model_alloc_tests TEST_PREFIX "model:" PROPERTIES LABELS model)
+catch_discover_tests(fadelink_model_alloc_tests TEST_PREFIX "model:" PROPERTIES LABELS model
+  ENVIRONMENT_MODIFICATION ${fadelink_lsan_on})
 
 # Codec tests include the codec's internal headers (index coding, quantisation) directly.
 add_executable(fadelink_codec_tests
@@ -68,7 +80,8 @@ target_link_libraries(fadelink_codec_tests PRIVATE fadelink::codec fadelink::mod
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)
 target_compile_definitions(fadelink_codec_tests PRIVATE
   FADELINK_TESTDATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
-catch_discover_tests(fadelink_codec_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
+catch_discover_tests(fadelink_codec_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec
+  ENVIRONMENT_MODIFICATION ${fadelink_lsan_on})
 # Regenerates tests/testdata/codec (golden messages for a new format version); not a test.
 add_executable(fadelink_codec_make_golden codec/make_golden.cc)
 target_include_directories(fadelink_codec_make_golden PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
@@ -78,7 +91,8 @@ target_link_libraries(fadelink_codec_make_golden PRIVATE fadelink::codec fadelin
 add_executable(fadelink_codec_alloc_tests codec/alloc_test.cc)
 target_include_directories(fadelink_codec_alloc_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core)
 target_link_libraries(fadelink_codec_alloc_tests PRIVATE fadelink::codec fadelink::model fadelink::options Catch2::Catch2WithMain)
-catch_discover_tests(fadelink_codec_alloc_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec)
+catch_discover_tests(fadelink_codec_alloc_tests TEST_PREFIX "codec:" PROPERTIES LABELS codec
+  ENVIRONMENT_MODIFICATION ${fadelink_lsan_on})
 
 add_executable(fadelink_agents_tests
   agents/sim/scene_test.cc
@@ -120,17 +134,12 @@ target_compile_definitions(fadelink_agents_tests PRIVATE
   FADELINK_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
 add_dependencies(fadelink_agents_tests fadelink_agent_runner)
 # Serial: the demo tests run several agent processes against real time.
-catch_discover_tests(fadelink_agents_tests TEST_PREFIX "agents:" PROPERTIES LABELS agents RUN_SERIAL TRUE)
+catch_discover_tests(fadelink_agents_tests TEST_SPEC "~[dds]" TEST_PREFIX "agents:"
+  PROPERTIES LABELS agents RUN_SERIAL TRUE ENVIRONMENT_MODIFICATION ${fadelink_lsan_on})
+catch_discover_tests(fadelink_agents_tests TEST_SPEC "[dds]" TEST_PREFIX "agents:"
+  PROPERTIES LABELS agents RUN_SERIAL TRUE ENVIRONMENT_MODIFICATION ${fadelink_lsan_off})
 
-# The dataset readers' fuzz corpora (tests/fuzz/corpus/{pcd,yaml}), replayed through the libFuzzer
-# harnesses with a plain main: what scripts/fuzz.sh found stays fixed.
-foreach(reader pcd yaml)
-  add_executable(fadelink_${reader}_fuzz_replay fuzz/${reader}_fuzz.cc fuzz/replay_main.cc)
-  target_link_libraries(fadelink_${reader}_fuzz_replay PRIVATE fadelink::agents fadelink::options)
-  add_test(NAME agents:fuzz_corpus_${reader}
-    COMMAND fadelink_${reader}_fuzz_replay ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/${reader})
-  set_tests_properties(agents:fuzz_corpus_${reader} PROPERTIES LABELS agents)
-endforeach()
+add_subdirectory(fuzz)
 
 # Transport: unit tests plus multi-process tests that spawn fadelink_transport_peer.
 add_executable(fadelink_transport_peer transport/peer_main.cc)
@@ -154,7 +163,22 @@ target_include_directories(fadelink_transport_tests PRIVATE ${PROJECT_SOURCE_DIR
 target_compile_definitions(fadelink_transport_tests PRIVATE
   FADELINK_TRANSPORT_PEER="$<TARGET_FILE:fadelink_transport_peer>")
 add_dependencies(fadelink_transport_tests fadelink_transport_peer)
-catch_discover_tests(fadelink_transport_tests TEST_PREFIX "transport:" PROPERTIES LABELS transport)
+catch_discover_tests(fadelink_transport_tests TEST_SPEC "~[dds]" TEST_PREFIX "transport:"
+  PROPERTIES LABELS transport ENVIRONMENT_MODIFICATION ${fadelink_lsan_on})
+catch_discover_tests(fadelink_transport_tests TEST_SPEC "[dds]" TEST_PREFIX "transport:"
+  PROPERTIES LABELS transport ENVIRONMENT_MODIFICATION ${fadelink_lsan_off} ${fadelink_skip})
+# The on-air byte count against a packet capture (capture_check.sh): two peers (each datagram
+# carries INFO_DST), three (each writer's datagram goes without it to two readers), behind the
+# flow controller (35,000 B datagrams) and without it. The 150 kB message is over a third's share.
+function(fadelink_capture_test name)
+  add_test(NAME transport:capture_${name}
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/transport/capture_check.sh ${CMAKE_BINARY_DIR} ${ARGN})
+  set_tests_properties(transport:capture_${name} PROPERTIES LABELS transport TIMEOUT 90
+    RUN_SERIAL TRUE SKIP_RETURN_CODE 77 ENVIRONMENT_MODIFICATION ${fadelink_lsan_off})
+endfunction()
+fadelink_capture_test(2_peers 2 3001 150000)
+fadelink_capture_test(3_peers 3 3001 100000)
+fadelink_capture_test(3_peers_no_flow_controller 3 3001 100000 --no-flow-controller)
 
 # DDS-Security: secured participants on 127.0.0.1; links fadelink::idl for the BEV and status
 # types. The identities (scripts/make-security.sh, openssl) are made once by a fixture.
@@ -167,12 +191,13 @@ add_test(NAME security:make-pki COMMAND ${CMAKE_COMMAND} -E env
   FADELINK_SECURITY_PKI=${fadelink_security_pki} $<TARGET_FILE:fadelink_security_tests> "[.make-pki]")
 add_test(NAME security:remove-pki COMMAND ${CMAKE_COMMAND} -E rm -rf ${fadelink_security_pki})
 set_tests_properties(security:make-pki PROPERTIES FIXTURES_SETUP fadelink_security_pki
-  LABELS security TIMEOUT 120)
+  LABELS security TIMEOUT 120 ENVIRONMENT_MODIFICATION ${fadelink_lsan_off})
 set_tests_properties(security:remove-pki PROPERTIES FIXTURES_CLEANUP fadelink_security_pki
   LABELS security)
 catch_discover_tests(fadelink_security_tests TEST_PREFIX "security:"
   PROPERTIES LABELS security RESOURCE_LOCK fadelink_security TIMEOUT 120
-  FIXTURES_REQUIRED fadelink_security_pki ENVIRONMENT FADELINK_SECURITY_PKI=${fadelink_security_pki})
+  FIXTURES_REQUIRED fadelink_security_pki ENVIRONMENT FADELINK_SECURITY_PKI=${fadelink_security_pki}
+  ENVIRONMENT_MODIFICATION ${fadelink_lsan_off})
 
 # bench all --quick end to end (tests/bench/all_bench_smoke.cmake): results.jsonl and report.md
 # exist and carry the bandwidth relation table. Serial: its suites start DDS participants and
@@ -182,32 +207,52 @@ if(TARGET fadelink)
     COMMAND ${CMAKE_COMMAND} -DFADELINK=$<TARGET_FILE:fadelink>
             -DOUT=${CMAKE_CURRENT_BINARY_DIR}/bench_all_quick -DBUDGET=75
             -P ${CMAKE_CURRENT_SOURCE_DIR}/bench/all_bench_smoke.cmake)
-  set_tests_properties(bench:all_quick PROPERTIES LABELS bench TIMEOUT 150 RUN_SERIAL TRUE)
+  set_tests_properties(bench:all_quick PROPERTIES LABELS bench TIMEOUT 150 RUN_SERIAL TRUE
+    ENVIRONMENT_MODIFICATION ${fadelink_lsan_off})
+  # A suite that crashes (the hidden --testing-crash) or overruns fails the run: exit 1, verdict.
+  add_test(NAME bench:all_crashed_suite
+    COMMAND ${CMAKE_COMMAND} -DFADELINK=$<TARGET_FILE:fadelink>
+            -DOUT=${CMAKE_CURRENT_BINARY_DIR}/bench_all_crashed "-DFAILING=FAILED.*bandwidth failed .killed by signal 6"
+            "-DARGS=--quick --only bandwidth --testing-crash bandwidth --no-peer --no-plots"
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/bench/all_bench_smoke.cmake)
+  add_test(NAME bench:all_suite_timeout
+    COMMAND ${CMAKE_COMMAND} -DFADELINK=$<TARGET_FILE:fadelink>
+            -DOUT=${CMAKE_CURRENT_BINARY_DIR}/bench_all_timeout "-DFAILING=FAILED.*core timeout .stopped after 1 s"
+            "-DARGS=--only core --suite-timeout 1 --no-peer --no-plots"
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/bench/all_bench_smoke.cmake)
+  set_tests_properties(bench:all_crashed_suite bench:all_suite_timeout PROPERTIES LABELS bench
+    TIMEOUT 60 ENVIRONMENT_MODIFICATION ${fadelink_lsan_off})
 endif()
 
 # training/tests: Python unittest of the training code (safetensors, the export reader, the model
-# and its tensor contract, a smoke training run, the golden files byte-identical). Needs Debian's
-# python3-torch, so it is registered only where /usr/bin/python3 imports it.
-execute_process(COMMAND /usr/bin/python3 -c "import torch, numpy, matplotlib"
-  RESULT_VARIABLE fadelink_python_torch OUTPUT_QUIET ERROR_QUIET)
-if(fadelink_python_torch EQUAL 0)
-  add_test(NAME training:python
-    COMMAND /usr/bin/python3 -m unittest discover -s training/tests -t .
-    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-  set_tests_properties(training:python PROPERTIES LABELS training TIMEOUT 180
-    ENVIRONMENT "OMP_NUM_THREADS=1;OPENBLAS_NUM_THREADS=1;PYTHONDONTWRITEBYTECODE=1")
-  # scripts/train.sh --smoke: a tiny export by this build's fadelink, every variant a few steps
-  # (the loss falls, each run's test AP is evaluated), the model cards written.
+# and its tensor contract, a smoke training run, the golden files byte-identical). They need
+# Debian's python3-torch: where /usr/bin/python3 does not import it they report as skipped.
+set(fadelink_need_torch sh ${CMAKE_CURRENT_SOURCE_DIR}/python/if_torch.sh)
+add_test(NAME training:python
+  COMMAND ${fadelink_need_torch} /usr/bin/python3 -m unittest discover -s training/tests -t .
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(training:python PROPERTIES LABELS training TIMEOUT 180 SKIP_RETURN_CODE 77
+  ENVIRONMENT "OMP_NUM_THREADS=1;OPENBLAS_NUM_THREADS=1;PYTHONDONTWRITEBYTECODE=1")
+# scripts/train.sh --smoke: a tiny export by this build's fadelink, every variant a few steps
+# (the loss falls, each run's test AP is evaluated), the model cards written.
+if(TARGET fadelink)
   add_test(NAME training:smoke
-    COMMAND ${CMAKE_COMMAND} -E env PYTHONDONTWRITEBYTECODE=1
+    COMMAND ${fadelink_need_torch} ${CMAKE_COMMAND} -E env PYTHONDONTWRITEBYTECODE=1
       bash ${PROJECT_SOURCE_DIR}/scripts/train.sh --smoke --threads 1
         --work ${CMAKE_CURRENT_BINARY_DIR}/training_smoke --fadelink $<TARGET_FILE:fadelink>)
-  set_tests_properties(training:smoke PROPERTIES LABELS training TIMEOUT 600
-    FIXTURES_SETUP training_smoke_run)
+  set_tests_properties(training:smoke PROPERTIES LABELS training TIMEOUT 600 SKIP_RETURN_CODE 77
+    FIXTURES_SETUP training_smoke_run ENVIRONMENT_MODIFICATION ${fadelink_lsan_on})
   # The smoke run's seven exported models load in the C++ runtime and run a frame.
   add_test(NAME training:smoke_models_load
-    COMMAND fadelink_model_tests "every trained model folder loads and runs one frame")
-  set_tests_properties(training:smoke_models_load PROPERTIES LABELS training
+    COMMAND ${fadelink_need_torch} $<TARGET_FILE:fadelink_model_tests>
+      "every trained model folder loads and runs one frame")
+  set_tests_properties(training:smoke_models_load PROPERTIES LABELS training SKIP_RETURN_CODE 77
     FIXTURES_REQUIRED training_smoke_run
-    ENVIRONMENT "FADELINK_LEARNED_DIRS=${CMAKE_CURRENT_BINARY_DIR}/training_smoke/runs")
+    ENVIRONMENT "FADELINK_LEARNED_DIRS=${CMAKE_CURRENT_BINARY_DIR}/training_smoke/runs"
+    ENVIRONMENT_MODIFICATION ${fadelink_lsan_on})
 endif()
+
+# clang-format-14 over the tracked sources (scripts/check-format.sh). A test rather than a step
+# of scripts/run-tests.sh: it is reported with the others and does not stop the run.
+add_test(NAME format:clang-format COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-format.sh)
+set_tests_properties(format:clang-format PROPERTIES LABELS format SKIP_RETURN_CODE 77 TIMEOUT 120)

@@ -1,6 +1,7 @@
 // Replays fuzz corpora through a libFuzzer harness without libFuzzer (a gcc build, as ctest
-// runs it): every file of every folder on the command line, in name order. A harness aborts on
-// a broken invariant; this main fails when a folder is missing or empty.
+// runs it; tests/fuzz/CMakeLists.txt): every file of every folder on the command line, in name
+// order, each named on stderr first. A harness aborts on a broken invariant; this main fails
+// when a folder is missing or empty.
 #include <algorithm>
 #include <cstdint>
 #include <cstdio>
@@ -25,6 +26,7 @@ int main(int argc, char** argv) {
     }
     std::sort(paths.begin(), paths.end());
     for (const fs::path& p : paths) {
+      std::fprintf(stderr, "%s\n", p.c_str());  // the last one named is the one that aborted
       std::ifstream in(p, std::ios::binary);
       const std::vector<char> bytes((std::istreambuf_iterator<char>(in)), {});
       LLVMFuzzerTestOneInput(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size());

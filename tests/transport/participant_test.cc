@@ -171,7 +171,7 @@ void CheckRun(const std::vector<json>& results, int agents, int frames, bool exp
 }  // namespace
 
 TEST_CASE("two agents on loopback exchange intact messages within budget",
-          "[transport][multiprocess]") {
+          "[transport][multiprocess][dds]") {
   ShmCleanup shm;
   const int domain = TestDomain(1), frames = 20;
   std::vector<Child> kids;
@@ -180,7 +180,7 @@ TEST_CASE("two agents on loopback exchange intact messages within budget",
   CheckRun(Collect(kids, 40), 2, frames, /*expect_no_link_loss=*/false);
 }
 
-TEST_CASE("five agents on loopback share the channel within budget", "[transport][multiprocess]") {
+TEST_CASE("five agents on loopback share the channel within budget", "[transport][multiprocess][dds]") {
   ShmCleanup shm;
   const int domain = TestDomain(2), frames = 20;
   std::vector<Child> kids;
@@ -201,7 +201,7 @@ TEST_CASE("five agents on loopback share the channel within budget", "[transport
 // jitter across window boundaries (two frames of a sender in one 100 ms stamp window) raise no
 // violation; a sender over its share raises one in every frame at every receiver.
 TEST_CASE("receivers account the budget per sender frame: jitter passes, over-share fails",
-          "[transport][multiprocess]") {
+          "[transport][multiprocess][dds]") {
   ShmCleanup shm;
   const int frames = 10;
   {
@@ -231,7 +231,7 @@ TEST_CASE("receivers account the budget per sender frame: jitter passes, over-sh
 }
 
 TEST_CASE("five agents send codec messages sized to their share by rate control",
-          "[transport][multiprocess]") {
+          "[transport][multiprocess][dds]") {
   ShmCleanup shm;
   const int domain = TestDomain(5), frames = 15;
   std::vector<Child> kids;
@@ -267,7 +267,7 @@ std::vector<json> SenderAndReceiver(int domain, int frames,
 }  // namespace
 
 TEST_CASE("garbage on the topic is rejected and counted while the receiver keeps working",
-          "[transport][multiprocess]") {
+          "[transport][multiprocess][dds]") {
   ShmCleanup shm;
   const int frames = 10, garbage = 8;
   const auto results =
@@ -284,7 +284,7 @@ TEST_CASE("garbage on the topic is rejected and counted while the receiver keeps
 
 TEST_CASE(
     "a flood of made-up sender ids is refused beyond the sender table and nothing real is lost",
-    "[transport][multiprocess]") {
+    "[transport][multiprocess][dds]") {
   ShmCleanup shm;
   const int frames = 10, spoofed = 100;
   const auto results =
@@ -404,10 +404,11 @@ std::vector<std::string> NetnsPeerArgs(const std::string& ns, int id, int domain
 }  // namespace
 
 TEST_CASE("agents in two network namespaces over a tbf 28 Mbit/s veth",
-          "[transport][multiprocess][netns]") {
+          "[transport][multiprocess][dds][netns]") {
   NetnsPair net;
   if (!net.ok) {
-    WARN("netns test skipped: " << net.why << " (needs root, ip netns, veth and tbf)");
+    // FADELINK_SKIP: makes ctest report it as skipped (tests/CMakeLists.txt).
+    WARN("FADELINK_SKIP: netns test: " << net.why << " (needs root, ip netns, veth and tbf)");
     return;
   }
   ShmCleanup shm;

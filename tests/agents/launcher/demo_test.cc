@@ -25,7 +25,7 @@ nlohmann::json ReadReport(const std::string& dir) {
   return testing::ReadJson(dir + "/report.json");
 }
 
-TEST_CASE("demo: three agent processes share, fuse and report", "[agents][demo][multiprocess]") {
+TEST_CASE("demo: three agent processes share, fuse and report", "[agents][demo][multiprocess][dds]") {
   const std::string dir =
       (fs::temp_directory_path() / ("fadelink_demo_" + std::to_string(getpid()))).string();
   fs::remove_all(dir);
@@ -64,7 +64,7 @@ TEST_CASE("demo: three agent processes share, fuse and report", "[agents][demo][
 }
 
 // The shipped FadeLead model (models/fadelead, scripts/train.sh) in every agent process.
-TEST_CASE("demo: the agents run the trained FadeLead model", "[agents][demo][multiprocess]") {
+TEST_CASE("demo: the agents run the trained FadeLead model", "[agents][demo][multiprocess][dds]") {
   const std::string dir = testing::FreshTempDir("demo_learned");
   // 12 frames: a sanitizer build runs the learned agents at about 1.3 s of CPU a frame, and the
   // demo stops what has not finished by startup + 3 x the run + 30 s.
@@ -96,7 +96,7 @@ TEST_CASE("demo: the agents run the trained FadeLead model", "[agents][demo][mul
   fs::remove_all(dir);
 }
 
-TEST_CASE("demo: a killed agent is recorded and the others go on", "[agents][demo][multiprocess]") {
+TEST_CASE("demo: a killed agent is recorded and the others go on", "[agents][demo][multiprocess][dds]") {
   const std::string dir =
       (fs::temp_directory_path() / ("fadelink_demo_kill_" + std::to_string(getpid()))).string();
   fs::remove_all(dir);

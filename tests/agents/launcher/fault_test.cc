@@ -39,7 +39,7 @@ uint64_t LinkCount(const Json& agent, int sender, const char* key) {
 }
 
 TEST_CASE("faults: a restarted agent rejoins the schedule and is fused again",
-          "[agents][faults][multiprocess]") {
+          "[agents][faults][multiprocess][dds]") {
   const std::string dir = TempDir("restart");
   // 60 frames: the relaunch (process start, DDS discovery; slow under ASan) rejoins at about
   // frame 26 and still overlaps the others by 3 s.
@@ -102,7 +102,7 @@ TEST_CASE("faults: a restarted agent rejoins the schedule and is fused again",
 }
 
 TEST_CASE("faults: a sender whose clock is off by seconds is counted stale and never fused",
-          "[agents][faults][multiprocess]") {
+          "[agents][faults][multiprocess][dds]") {
   const std::string dir = TempDir("clock");
   DemoConfig d = SmallDemo(dir, 40);
   d.clock_offset_agent = 1;
@@ -140,7 +140,7 @@ TEST_CASE("faults: a sender whose clock is off by seconds is counted stale and n
 }
 
 TEST_CASE("faults: garbage at the full link rate is rejected and every agent's frames complete",
-          "[agents][faults][multiprocess]") {
+          "[agents][faults][multiprocess][dds]") {
   const std::string dir = TempDir("burst");
   DemoConfig d = SmallDemo(dir, 30);
   d.inject_mbps = 28;

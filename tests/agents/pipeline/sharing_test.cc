@@ -194,7 +194,7 @@ TEST_CASE("CoSDH demand is predicted beyond the receiver's range and behind occu
 
 // Multi-process: boxes and points go through real agent processes over Fast DDS.
 TEST_CASE("late and early fusion run through agent processes within the share",
-          "[agents][demo][multiprocess]") {
+          "[agents][demo][multiprocess][dds]") {
   for (ShareMode mode : {ShareMode::kLate, ShareMode::kEarly}) {
     const std::string dir = testing::FreshTempDir("share_" + std::string(ShareModeName(mode)));
     DemoConfig d = testing::SmallDemo(dir, 20);
