@@ -1,6 +1,6 @@
 // `fadelink bench all [--quick] [--out DIR]`: runs every registered suite as a child process of
 // this binary (`/proc/self/exe bench <suite> --json [--quick]`), shows progress, tolerates a
-// suite that is missing, fails or overruns (recorded, not fatal), measures the memory-bandwidth
+// suite that is missing, fails or overruns (recorded, the run goes on but exits 1), measures the memory-bandwidth
 // floor and the PyTorch peer of the codec pipeline in the same run (all_peer.cc), and writes
 // results.jsonl, one CSV per suite, PNG plots (all_plots.cc) and report.md (all_report.cc) into
 // the results folder. Each suite owns what its --quick means; this file only passes it on.
@@ -172,6 +172,8 @@ SuiteRun RunSuite(const std::string& self, const std::string& name, int index, i
   }
   sr.quick_flag = run->opt.quick && help.find("--quick") != std::string::npos;
   std::vector<std::string> argv = {self, "bench", name, "--json"};
+  if (name == run->opt.testing_crash)
+    argv = {"/bin/sh", "-c", "echo 'bench all --testing-crash: aborted on purpose' >&2; kill -ABRT $$"};
   if (sr.quick_flag) {
     argv.push_back("--quick");
     sr.quick_args = "--quick";
@@ -309,15 +311,24 @@ int RunAll(CLI::App& bench, AllOptions opt) {
   const double total = SecondsSince(run.start);
   WriteReport(run, floor, total);
   std::fprintf(stderr, "bench all: %.1f s; report %s\n", total, (run.dir / "report.md").c_str());
+  int failed = 0;
   for (const SuiteRun& s : run.suites) {
     if (s.status != "ok")
       std::fprintf(stderr, "  %s: %s %s\n", s.name.c_str(), s.status.c_str(), s.detail.c_str());
+    failed += SuiteFailed(s);
   }
   std::printf("%s\n", (run.dir / "report.md").c_str());
-  return g_interrupted ? 130 : 0;
+  if (g_interrupted) return 130;
+  if (failed > 0) std::fprintf(stderr, "bench all: %d suite(s) did not pass\n", failed);
+  return failed > 0 ? 1 : 0;
 }
 
 }  // namespace
+
+bool SuiteFailed(const SuiteRun& s) {
+  return s.status == "failed" || s.status == "timeout" || s.status == "not registered" ||
+         s.status == "no --json" || s.status == "interrupted";
+}
 
 agents::ChildRunResult RunAllChild(const AllRun& run, const std::vector<std::string>& argv,
                                    double timeout_s, const std::string& stderr_path,
@@ -347,6 +358,7 @@ void AddAllSuite(CLI::App& bench) {
   cmd->add_option("--python", opt->python, "Python with torch and matplotlib (Debian's)");
   cmd->add_flag("--no-peer", opt->no_peer, "Skip the PyTorch peer");
   cmd->add_flag("--no-plots", opt->no_plots, "Skip the plots");
+  cmd->add_option("--testing-crash", opt->testing_crash, "Testing: this suite aborts")->group("");
   CLI::App* bench_ptr = &bench;
   cmd->callback([opt, bench_ptr] {
     const int rc = RunAll(*bench_ptr, *opt);

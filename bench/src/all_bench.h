@@ -29,6 +29,9 @@ struct AllOptions {
   double suite_timeout_s = 1800;  // full mode: per suite
   std::string python = "/usr/bin/python3";
   bool no_peer = false, no_plots = false;
+  // Testing only (hidden from --help): this suite's process aborts instead of running, so a
+  // test sees that a crashed suite fails the run.
+  std::string testing_crash;
 };
 
 struct SuiteRun {
@@ -40,6 +43,10 @@ struct SuiteRun {
   std::string quick_args;  // what quick mode passed
   size_t records = 0, other_lines = 0;
 };
+
+// A suite that failed, timed out, is missing or has no --json fails the run; one left out by
+// --only / --skip, or the peer without torch, does not.
+bool SuiteFailed(const SuiteRun& s);
 
 struct AllRun {
   AllOptions opt;

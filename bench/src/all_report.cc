@@ -196,6 +196,13 @@ void ReportHeader(std::ostringstream& md, const AllRun& run, double total_s) {
         "suite's stderr)\n";
   md << "- Regenerate: `fadelink bench all" << (run.opt.quick ? " --quick" : "")
      << " --out DIR`\n\n";
+  std::string failed;
+  for (const SuiteRun& s : run.suites) {
+    if (SuiteFailed(s)) failed += (failed.empty() ? "" : "; ") + s.name + " " + s.status +
+                                  (s.detail.empty() ? "" : " (" + s.detail + ")");
+  }
+  md << "- Verdict: " << (failed.empty() ? "every suite passed" : "**FAILED**: " + failed)
+     << "\n\n";
   for (const std::string& n : run.notes) md << "> " << n << "\n\n";
   md << "## Suites\n\n" << SuiteTable(run) << "\n";
 }
