@@ -1,6 +1,8 @@
 #include "fadelink/agents/launcher/agent_flags.h"
 
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <sstream>
 #include <type_traits>
 
@@ -17,6 +19,12 @@ struct ArgvWriter {
     if constexpr (std::is_same_v<T, std::string>) {
       if (value.empty()) return;
       argv->insert(argv->end(), {spec.name, value});
+    } else if constexpr (std::is_floating_point_v<T>) {
+      // max_digits10, so the agent parses back the very value (std::to_string keeps 6 decimals).
+      char text[40];
+      std::snprintf(text, sizeof(text), "%.*g", std::numeric_limits<T>::max_digits10,
+                    static_cast<double>(value));
+      argv->insert(argv->end(), {spec.name, text});
     } else {
       argv->insert(argv->end(), {spec.name, std::to_string(value)});
     }

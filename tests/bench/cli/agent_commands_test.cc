@@ -125,5 +125,100 @@ TEST_CASE("--help shows the defaults the commands really use", "[agents][command
   }
 }
 
+// The demo starts each agent with AgentArguments(config): what that prints, parsed by the real
+// `agent` command, is the same config, field by field. Values off the defaults and off round
+// numbers, so a dropped flag or digits lost in printing show.
+TEST_CASE("AgentArguments parse back into the config they were made from", "[agents][commands]") {
+  AgentConfig c;
+  c.agent_id = 3;
+  c.scene.seed = 987654321987ull;
+  c.scene.num_vehicles = 37;
+  c.scene.num_connected = 5;
+  c.scene.roadside_unit = true;
+  c.scene.pose_noise = true;
+  c.bev.grid = core::BevGrid::FromName("dair").value();
+  c.bev.channels = 256;
+  c.frames = 123;
+  c.start_ns = 1'760'000'000'123'456'789;
+  c.first_frame = 17;
+  c.deadline_ms = 73.123456789;
+  c.clock_offset_ns = -1'234'567;
+  c.stamp_tolerance_ms = 12.3456789;
+  c.share = ShareMode::kLate;
+  c.policy = codec::Policy::kWhere2comm;
+  c.ratio = 0.0123457f;
+  c.quant = codec::Quant::kInt8;
+  c.zstd_level = 7;
+  c.compressor_path = "/tmp/compressor with space.safetensors";
+  c.weights_path = "/tmp/weights.safetensors";
+  c.model_dir = "models/fadelead";
+  c.features_dir = "/tmp/features";
+  c.dataset = "opv2v:/data/opv2v/test";
+  c.dataset_targets = "recorded";
+  c.domain_id = 42;
+  c.security_dir = "/tmp/pki";
+  c.rate_bps = 27.123456789e6;
+  c.range_m = 65.4321987;
+  c.link_model = false;
+  c.gt_min_points = 9;
+  c.ap_sort = model::ApSort::kFrame;
+  c.image_frames = {3, 150, 122};
+  c.output_dir = "/tmp/out dir";
+  c.expected_agents = 6;
+
+  std::vector<std::string> args = AgentArguments(c);
+  std::string printed;
+  for (const std::string& a : args) printed += a + " ";
+  INFO(printed);
+  const Parsed p = Parse(args);
+  REQUIRE(p.agent);
+  const AgentConfig& r = *p.agent;
+  CHECK(r.agent_id == c.agent_id);
+  CHECK(r.scene.seed == c.scene.seed);
+  CHECK(r.scene.num_vehicles == c.scene.num_vehicles);
+  CHECK(r.scene.num_connected == c.scene.num_connected);
+  CHECK(r.scene.roadside_unit == c.scene.roadside_unit);
+  CHECK(r.scene.pose_noise == c.scene.pose_noise);
+  CHECK(r.bev.grid == c.bev.grid);
+  CHECK(r.bev.channels == c.bev.channels);
+  CHECK(r.frames == c.frames);
+  CHECK(r.start_ns == c.start_ns);
+  CHECK(r.first_frame == c.first_frame);
+  CHECK(r.deadline_ms == c.deadline_ms);
+  CHECK(r.clock_offset_ns == c.clock_offset_ns);
+  CHECK(r.stamp_tolerance_ms == c.stamp_tolerance_ms);
+  CHECK(r.share == c.share);
+  CHECK(r.policy == c.policy);
+  CHECK(r.ratio == c.ratio);
+  CHECK(r.quant == c.quant);
+  CHECK(r.zstd_level == c.zstd_level);
+  CHECK(r.compressor_path == c.compressor_path);
+  CHECK(r.weights_path == c.weights_path);
+  CHECK(r.model_dir == c.model_dir);
+  CHECK(r.features_dir == c.features_dir);
+  CHECK(r.dataset == c.dataset);
+  CHECK(r.dataset_targets == c.dataset_targets);
+  CHECK(r.domain_id == c.domain_id);
+  CHECK(r.security_dir == c.security_dir);
+  CHECK(r.rate_bps == c.rate_bps);
+  CHECK(r.range_m == c.range_m);
+  CHECK(r.link_model == c.link_model);
+  CHECK(r.gt_min_points == c.gt_min_points);
+  CHECK(r.ap_sort == c.ap_sort);
+  CHECK(r.image_frames == c.image_frames);
+  CHECK(r.output_dir == c.output_dir);
+  CHECK(r.expected_agents == c.expected_agents);
+  // The flags' defaults print back too: a default config is the parsed default config.
+  AgentConfig d;
+  d.agent_id = 1;
+  const Parsed dp = Parse(AgentArguments(d));
+  REQUIRE(dp.agent);
+  CHECK(dp.agent->deadline_ms == d.deadline_ms);
+  CHECK(dp.agent->ratio == d.ratio);
+  CHECK(dp.agent->rate_bps == d.rate_bps);
+  CHECK(dp.agent->scene.roadside_unit == d.scene.roadside_unit);
+  CHECK(dp.agent->image_frames.empty());
+}
+
 }  // namespace
 }  // namespace fadelink::agents
