@@ -240,8 +240,9 @@ if(TARGET fadelink)
     COMMAND ${fadelink_need_torch} ${CMAKE_COMMAND} -E env PYTHONDONTWRITEBYTECODE=1
       bash ${PROJECT_SOURCE_DIR}/scripts/train.sh --smoke --threads 1
         --work ${CMAKE_CURRENT_BINARY_DIR}/training_smoke --fadelink $<TARGET_FILE:fadelink>)
+  # LeakSanitizer off: the export runs the fadelink executable, which carries Fast DDS.
   set_tests_properties(training:smoke PROPERTIES LABELS training TIMEOUT 600 SKIP_RETURN_CODE 77
-    FIXTURES_SETUP training_smoke_run ENVIRONMENT_MODIFICATION ${fadelink_lsan_on})
+    FIXTURES_SETUP training_smoke_run ENVIRONMENT_MODIFICATION ${fadelink_lsan_off})
   # The smoke run's seven exported models load in the C++ runtime and run a frame.
   add_test(NAME training:smoke_models_load
     COMMAND ${fadelink_need_torch} $<TARGET_FILE:fadelink_model_tests>

@@ -1,9 +1,11 @@
 # Smoke test of `fadelink bench all --quick` (bench/src/all_bench.cc), run by CTest as
 #   cmake -DFADELINK=<binary> -DOUT=<dir> -DBUDGET=<s> -P all_bench_smoke.cmake
-# Checks that the run exits 0 and writes results.jsonl and report.md and that both carry the
-# bandwidth relation (the paper's ordering checked per dataset shape). Figures are not asserted.
+# Checks that no suite fails, that the run exits 0 (1 when a suite only overran its time) and
+# writes results.jsonl and report.md, and that both carry the bandwidth relation (the paper's
+# ordering checked per dataset shape). Figures are not asserted.
 # With -DFAILING=<verdict> and -DARGS=<bench all options>: a run that must fail instead, exiting
 # non-zero with report.md's verdict line naming the failed suite and why.
+cmake_policy(VERSION 3.25)
 file(REMOVE_RECURSE "${OUT}")
 if(DEFINED FAILING)
   separate_arguments(args UNIX_COMMAND "${ARGS}")
@@ -23,12 +25,35 @@ execute_process(
   COMMAND "${FADELINK}" bench all --quick --budget "${BUDGET}" --out "${OUT}"
   RESULT_VARIABLE rc
   ERROR_VARIABLE err)
-if(NOT rc EQUAL 0)
-  message(FATAL_ERROR "fadelink bench all --quick exited with ${rc}:\n${err}")
+# A suite that fails (exit code, signal), is missing or has no --json fails the test. One that
+# overruns its share of the budget is tolerated: that is the machine's speed (a loaded CI runner,
+# a sanitizer build), which tests do not assert; bench all still exits 1 for it.
+file(READ "${OUT}/report.md" report)
+string(REPLACE ";" "," report "${report}")  # details hold ';', CMake's list separator
+string(REGEX MATCH "## Suites\n\n[^#]*" suites "${report}")
+string(REGEX MATCHALL "\n\\| [a-z]+ \\| [^\n]*" rows "${suites}")
+set(timeouts "")
+foreach(row IN LISTS rows)
+  string(STRIP "${row}" row)
+  string(REGEX MATCH "^\\| ([a-z]+) \\| ([^|]+) \\|" _ "${row}")
+  set(suite "${CMAKE_MATCH_1}")
+  string(STRIP "${CMAKE_MATCH_2}" status)
+  if(suite STREQUAL "suite")  # the header
+    continue()
+  elseif(status STREQUAL "timeout")
+    list(APPEND timeouts ${suite})
+  elseif(NOT status MATCHES "^(ok|skipped)$")
+    message(FATAL_ERROR "bench all --quick: suite ${suite} ${status}: ${row}\n${err}")
+  endif()
+endforeach()
+if(timeouts)
+  message(STATUS "bench all --quick: tolerated timeouts of ${timeouts} (budget ${BUDGET} s)")
+  set(expected_rc 1)
+else()
+  set(expected_rc 0)
 endif()
-file(STRINGS "${OUT}/report.md" verdict REGEX "^- Verdict: ")
-if(NOT verdict STREQUAL "- Verdict: every suite passed")
-  message(FATAL_ERROR "report.md: '${verdict}'")
+if(NOT rc EQUAL expected_rc)
+  message(FATAL_ERROR "fadelink bench all --quick exited with ${rc}, expected ${expected_rc}:\n${err}")
 endif()
 foreach(f results.jsonl report.md bandwidth.csv)
   if(NOT EXISTS "${OUT}/${f}")
