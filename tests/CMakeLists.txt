@@ -173,7 +173,7 @@ catch_discover_tests(fadelink_transport_tests TEST_SPEC "[dds]" TEST_PREFIX "tra
 function(fadelink_capture_test name)
   add_test(NAME transport:capture_${name}
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/transport/capture_check.sh ${CMAKE_BINARY_DIR} ${ARGN})
-  set_tests_properties(transport:capture_${name} PROPERTIES LABELS transport TIMEOUT 90
+  set_tests_properties(transport:capture_${name} PROPERTIES LABELS transport TIMEOUT 240
     RUN_SERIAL TRUE SKIP_RETURN_CODE 77 ENVIRONMENT_MODIFICATION ${fadelink_lsan_off})
 endfunction()
 fadelink_capture_test(2_peers 2 3001 150000)

@@ -28,6 +28,16 @@ TEST_CASE("wire model matches the datagrams captured from Fast DDS 2.9.1", "[tra
   CHECK(d[4] == 11020);
 }
 
+TEST_CASE("datagrams without INFO_DST as captured with two readers per writer", "[transport]") {
+  // tests/transport/capture_check.sh with 3 peers: each writer's 3,144 B sample went to its two
+  // readers as one 3,288 B datagram each, its 150,144 B sample as 65,480 + 65,480 + 19,652
+  // (the participant sets info_dst_bytes to 0 unless exactly one remote participant reads).
+  WireModel w;
+  w.info_dst_bytes = 0;
+  CHECK(w.Datagrams(3144) == std::vector<uint32_t>{3288});
+  CHECK(w.Datagrams(150144) == std::vector<uint32_t>({65480, 65480, 19652}));
+}
+
 TEST_CASE("capacity and fair shares", "[transport]") {
   LinkParams link;
   BudgetParams b;

@@ -224,9 +224,10 @@ Status Participant::Publish(BevHeader header, std::span<const uint8_t> payload) 
   s.msg.payload().assign(payload.begin(), payload.end());
   header.sent_ns = d.clock->NowNs();
   internal::ToIdl(header, &s.msg);
-  const AirCost cost = SampleAirCost(d.config.link, d.wire, internal::SampleBytes(s.msg));
+  AirCost cost;
   {
     std::lock_guard<std::mutex> lock(d.mu);
+    cost = SampleAirCost(d.config.link, d.wire, internal::SampleBytes(s.msg));
     const uint64_t share = d.ShareLocked();
     if (d.config.enforce_share && cost.on_air_bytes > share) {
       ++d.stats.over_share_refused;
@@ -280,12 +281,12 @@ uint64_t Participant::ShareOnAirBytes() const {
 
 uint64_t Participant::CodecByteBudget() const {
   const uint64_t share = ShareOnAirBytes();
-  return CodecBudgetForShare(impl_->config.link, impl_->wire, impl_->fixed_sample_bytes, share,
+  return CodecBudgetForShare(impl_->config.link, impl_->Wire(), impl_->fixed_sample_bytes, share,
                              kMaxPayloadBytes);
 }
 
 AirCost Participant::CostOfPayload(uint64_t payload_bytes) const {
-  return SampleAirCost(impl_->config.link, impl_->wire, impl_->fixed_sample_bytes + payload_bytes);
+  return SampleAirCost(impl_->config.link, impl_->Wire(), impl_->fixed_sample_bytes + payload_bytes);
 }
 
 std::vector<NeighbourInfo> Participant::Neighbours() const {

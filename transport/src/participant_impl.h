@@ -34,7 +34,6 @@ struct Participant::Impl : public eprosima::fastdds::dds::DataReaderListener,
 
   ParticipantConfig config;  // frame_id and budget.status_reserve_bytes filled in
   const Clock* clock;
-  WireModel wire;
   uint64_t fixed_sample_bytes = 0;  // CDR bytes around the payload for this frame id
   std::atomic<uint64_t> deserialize_failures{0};
   eprosima::fastdds::dds::TypeSupport bev_type{new internal::BevType(&deserialize_failures)};
@@ -56,6 +55,11 @@ struct Participant::Impl : public eprosima::fastdds::dds::DataReaderListener,
   Pose pose;
   internal::NeighbourTable neighbours;
   std::set<eprosima::fastrtps::rtps::GuidPrefix_t> bev_readers_matched, bev_writers_matched;
+  // How the BEV samples go into datagrams (budget.h). Fast DDS 2.9 adds INFO_DST only when one
+  // remote participant reads: with several the writer's destination prefix is unknown
+  // (RTPSMessageGroup::add_info_dst_in_buffer) and one datagram without it goes to each reader's
+  // locator (tests/transport/capture_check.sh). So info_dst_bytes follows bev_readers_matched.
+  WireModel wire;
   uint32_t status_sequence = 0;
   int64_t last_send_end_ns = 0;  // when the flow controller will have sent the last sample
 
@@ -69,6 +73,11 @@ struct Participant::Impl : public eprosima::fastdds::dds::DataReaderListener,
 
   internal::DeliveryQueue delivery;
   internal::StatusLoop status_loop;
+
+  WireModel Wire() const {
+    std::lock_guard<std::mutex> lock(mu);
+    return wire;
+  }
 
   // ---- participant.cc ----
   // Creates the DDS entities and starts the delivery and status threads.

@@ -179,6 +179,8 @@ void Participant::Impl::CountMatch(const eprosima::fastrtps::rtps::InstanceHandl
     matched->insert(guid.guidPrefix);
   else
     matched->erase(guid.guidPrefix);
+  if (matched == &bev_readers_matched)
+    wire.info_dst_bytes = bev_readers_matched.size() == 1 ? WireModel{}.info_dst_bytes : 0;
 }
 
 }  // namespace fadelink::transport
