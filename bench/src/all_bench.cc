@@ -1,9 +1,10 @@
 // `fadelink bench all [--quick] [--out DIR]`: runs every registered suite as a child process of
 // this binary (`/proc/self/exe bench <suite> --json [--quick]`), shows progress, tolerates a
-// suite that is missing, fails or overruns (recorded, the run goes on but exits 1), measures the memory-bandwidth
-// floor and the PyTorch peer of the codec pipeline in the same run (all_peer.cc), and writes
-// results.jsonl, one CSV per suite, PNG plots (all_plots.cc) and report.md (all_report.cc) into
-// the results folder. Each suite owns what its --quick means; this file only passes it on.
+// suite that is missing, fails or overruns (recorded, the run goes on but exits 1), measures the
+// memory-bandwidth floor and the PyTorch peer of the codec pipeline in the same run (all_peer.cc),
+// and writes results.jsonl, one CSV per suite, PNG plots (all_plots.cc) and report.md
+// (all_report.cc) into the results folder. Each suite owns what its --quick means; this file only
+// passes it on.
 #include "all_bench.h"
 
 #include <signal.h>
@@ -173,7 +174,8 @@ SuiteRun RunSuite(const std::string& self, const std::string& name, int index, i
   sr.quick_flag = run->opt.quick && help.find("--quick") != std::string::npos;
   std::vector<std::string> argv = {self, "bench", name, "--json"};
   if (name == run->opt.testing_crash)
-    argv = {"/bin/sh", "-c", "echo 'bench all --testing-crash: aborted on purpose' >&2; kill -ABRT $$"};
+    argv = {"/bin/sh", "-c",
+            "echo 'bench all --testing-crash: aborted on purpose' >&2; kill -ABRT $$"};
   if (sr.quick_flag) {
     argv.push_back("--quick");
     sr.quick_args = "--quick";

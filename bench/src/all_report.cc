@@ -198,8 +198,9 @@ void ReportHeader(std::ostringstream& md, const AllRun& run, double total_s) {
      << " --out DIR`\n\n";
   std::string failed;
   for (const SuiteRun& s : run.suites) {
-    if (SuiteFailed(s)) failed += (failed.empty() ? "" : "; ") + s.name + " " + s.status +
-                                  (s.detail.empty() ? "" : " (" + s.detail + ")");
+    if (SuiteFailed(s))
+      failed += (failed.empty() ? "" : "; ") + s.name + " " + s.status +
+                (s.detail.empty() ? "" : " (" + s.detail + ")");
   }
   md << "- Verdict: " << (failed.empty() ? "every suite passed" : "**FAILED**: " + failed)
      << "\n\n";

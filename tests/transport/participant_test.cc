@@ -180,7 +180,8 @@ TEST_CASE("two agents on loopback exchange intact messages within budget",
   CheckRun(Collect(kids, 40), 2, frames, /*expect_no_link_loss=*/false);
 }
 
-TEST_CASE("five agents on loopback share the channel within budget", "[transport][multiprocess][dds]") {
+TEST_CASE("five agents on loopback share the channel within budget",
+          "[transport][multiprocess][dds]") {
   ShmCleanup shm;
   const int domain = TestDomain(2), frames = 20;
   std::vector<Child> kids;

@@ -286,7 +286,8 @@ uint64_t Participant::CodecByteBudget() const {
 }
 
 AirCost Participant::CostOfPayload(uint64_t payload_bytes) const {
-  return SampleAirCost(impl_->config.link, impl_->Wire(), impl_->fixed_sample_bytes + payload_bytes);
+  return SampleAirCost(impl_->config.link, impl_->Wire(),
+                       impl_->fixed_sample_bytes + payload_bytes);
 }
 
 std::vector<NeighbourInfo> Participant::Neighbours() const {

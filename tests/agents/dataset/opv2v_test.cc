@@ -234,7 +234,8 @@ TEST_CASE("bad OPV2V input: errors name the folder, file, line and field", "[age
 // The round trip through the agents: the live demo, its scenario exported and replayed by the
 // same agents (recorded targets) give the same targets and the same AP alone; fused AP depends
 // on which messages made the deadline in each run, so it agrees within a tolerance.
-TEST_CASE("OPV2V round trip: a replayed export scores as the live run", "[agents][dataset][demo][dds]") {
+TEST_CASE("OPV2V round trip: a replayed export scores as the live run",
+          "[agents][dataset][demo][dds]") {
   const std::string dir = testing::FreshTempDir("opv2v_round_trip");
   constexpr int kFrames = 20;
   DemoConfig live = testing::SmallDemo(dir + "/live", kFrames);

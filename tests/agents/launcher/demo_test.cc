@@ -25,7 +25,8 @@ nlohmann::json ReadReport(const std::string& dir) {
   return testing::ReadJson(dir + "/report.json");
 }
 
-TEST_CASE("demo: three agent processes share, fuse and report", "[agents][demo][multiprocess][dds]") {
+TEST_CASE("demo: three agent processes share, fuse and report",
+          "[agents][demo][multiprocess][dds]") {
   const std::string dir =
       (fs::temp_directory_path() / ("fadelink_demo_" + std::to_string(getpid()))).string();
   fs::remove_all(dir);
@@ -96,7 +97,8 @@ TEST_CASE("demo: the agents run the trained FadeLead model", "[agents][demo][mul
   fs::remove_all(dir);
 }
 
-TEST_CASE("demo: a killed agent is recorded and the others go on", "[agents][demo][multiprocess][dds]") {
+TEST_CASE("demo: a killed agent is recorded and the others go on",
+          "[agents][demo][multiprocess][dds]") {
   const std::string dir =
       (fs::temp_directory_path() / ("fadelink_demo_kill_" + std::to_string(getpid()))).string();
   fs::remove_all(dir);
