@@ -25,7 +25,8 @@ tpid=$!
 # tshark needs seconds to load its dissectors: start the peers only once it captures.
 for _ in $(seq 150); do grep -q "Capture started" "$tmp/tshark.err" 2>/dev/null && break; sleep 0.1; done
 grep -q "Capture started" "$tmp/tshark.err" ||
-  { echo "capture_check: tshark does not capture on lo: $(tail -1 "$tmp/tshark.err")"; exit 77; }
+  { echo "capture_check: tshark does not capture on lo:" \
+      "$(grep -im1 'permission\|denied\|error' "$tmp/tshark.err" || tail -1 "$tmp/tshark.err")"; exit 77; }
 sleep 0.5
 pids=()
 for i in $(seq "$peers"); do
