@@ -20,6 +20,7 @@ for arg in "$@"; do
     --tests)  # what the test suite adds (scripts/run-tests.sh)
       packages+=(
         iproute2  # network namespaces: the multi-host transport tests
+        clang-format-14  # scripts/check-format.sh (ctest format:clang-format)
         tshark  # tests/transport/capture_check.sh: the on-air byte count against a packet capture
         python3-matplotlib  # bench all: plots of the report (bench/python/plot_report.py)
       ) ;;
