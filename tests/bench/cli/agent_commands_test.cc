@@ -160,6 +160,8 @@ TEST_CASE("AgentArguments parse back into the config they were made from", "[age
   c.rate_bps = 27.123456789e6;
   c.range_m = 65.4321987;
   c.link_model = false;
+  c.channel_access = false;
+  c.access_category = transport::AccessCategory::kVideo;
   c.gt_min_points = 9;
   c.ap_sort = model::ApSort::kFrame;
   c.image_frames = {3, 150, 122};
@@ -203,6 +205,8 @@ TEST_CASE("AgentArguments parse back into the config they were made from", "[age
   CHECK(r.rate_bps == c.rate_bps);
   CHECK(r.range_m == c.range_m);
   CHECK(r.link_model == c.link_model);
+  CHECK(r.channel_access == c.channel_access);
+  CHECK(r.access_category == c.access_category);
   CHECK(r.gt_min_points == c.gt_min_points);
   CHECK(r.ap_sort == c.ap_sort);
   CHECK(r.image_frames == c.image_frames);
