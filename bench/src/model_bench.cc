@@ -631,7 +631,7 @@ Status RunLearned(const ModelBenchOptions& o) {
       core::FloatToHalfRow(code.data(), half.data(), half.size());
       core::HalfToFloatRow(half.data(), code.data(), half.size());
       for (int c = 0; c < code.channels(); ++c) code.plane(c).array() *= mask.plane(0).array();
-      compressor->DecompressMap(code, &decoded);
+      compressor->DecompressSparseMap(code, cells, &decoded);
       for (int c = 0; c < decoded.channels(); ++c)
         decoded.plane(c).array() *= mask.plane(0).array();
       const ConstTensorView shared[] = {decoded}, masks[] = {mask};
@@ -641,6 +641,20 @@ Status RunLearned(const ModelBenchOptions& o) {
     FADELINK_RETURN_IF_ERROR(status);
   }
   net->set_threads(1);
+  // The receiver's decoder on the last frame's code: over the whole map, and only around the
+  // sent cells (what the codec runs).
+  Timing decode_full, decode_sparse, decode_cells;
+  double decode_err = 0;
+  if (const core::ChannelCompressor* compressor = net->compressor()) {
+    decode_full = TimeIt(o.frames, [&] { compressor->DecompressMap(code, &decoded); });
+    const Tensor full = decoded;
+    decode_sparse =
+        TimeIt(o.frames, [&] { compressor->DecompressSparseMap(code, cells, &decoded); });
+    decode_err = MaxRelativeError(decoded.data(), full.data(), full.size());
+    std::vector<float> rows(cells.size() * decoded.channels());
+    decode_cells =
+        TimeIt(o.frames, [&] { compressor->DecompressAtCells(code, cells, rows.data()); });
+  }
   FADELINK_RETURN_IF_ERROR(net->Encode(bev, &features));
   const Tensor encoded = features;
   Json common = {{"suite", "model"},  {"model", dir}, {"variant", cfg.variant},
@@ -664,6 +678,17 @@ Status RunLearned(const ModelBenchOptions& o) {
           {"note",
            "encode, score, top-k, FCA, compress (fp16), decompress 1 neighbour, FAF, "
            "head; threads: the backbone's 3x3 convs"}});
+  }
+  if (net->compressor() != nullptr) {
+    emit("learned_decode_full", decode_full,
+         {{"note", "the compressor's decoder over the whole map (1 thread)"}});
+    emit("learned_decode_sparse", decode_sparse,
+         {{"note", "the same around the sent cells only"},
+          {"max_rel_err_vs_full", decode_err},
+          {"speedup", decode_full.median_ms / std::max(1e-9, decode_sparse.median_ms)}});
+    emit("learned_decode_at_cells", decode_cells,
+         {{"note", "the same at the sent cells only (what an agent keeps)"},
+          {"speedup", decode_full.median_ms / std::max(1e-9, decode_cells.median_ms)}});
   }
   if (!o.torch || o.quick) return OkStatus();
   const std::string base = (std::filesystem::temp_directory_path() /

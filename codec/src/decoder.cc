@@ -20,7 +20,7 @@ struct Decoder::Impl {
   std::vector<float> coded;              // [rows, C'], rows = k rounded up to kChunkRows
   std::vector<float> expanded;           // [k, C]
   core::RowMatrixXf chunk;               // fixed-size decompressor output (see encoder.cc)
-  core::Tensor coded_map, expanded_map;  // non-pointwise decompressors
+  core::Tensor coded_map;  // non-pointwise decompressors
   ZSTD_DCtx* zstd = nullptr;
 
   ~Impl() { ZSTD_freeDCtx(zstd); }
@@ -205,7 +205,7 @@ Status Decoder::DecodeDense(std::span<const uint8_t> bytes, DenseMessage* out, C
     s.coded_map.Resize({h.compressed_channels, h.height, h.width});
     s.coded_map.SetZero();
     Scatter(s.coded.data(), s.cells, h.compressed_channels, num_cells, s.coded_map.data());
-    comp->DecompressMap(s.coded_map, &out->features);
+    comp->DecompressSparseMap(s.coded_map, s.cells, &out->features);
     return OkStatus();
   }
   const float* rows = s.coded.data();
@@ -240,11 +240,7 @@ Status Decoder::DecodeSparse(std::span<const uint8_t> bytes, SparseMessage* out,
     s.coded_map.Resize({h.compressed_channels, h.height, h.width});
     s.coded_map.SetZero();
     Scatter(s.coded.data(), out->cells, h.compressed_channels, h.cells(), s.coded_map.data());
-    comp->DecompressMap(s.coded_map, &s.expanded_map);
-    for (int c = 0; c < h.channels; ++c) {
-      const float* plane = s.expanded_map.channel_data(c);
-      for (int64_t i = 0; i < h.k; ++i) out->values[i * h.channels + c] = plane[out->cells[i]];
-    }
+    comp->DecompressAtCells(s.coded_map, out->cells, out->values.data());
   }
   return OkStatus();
 }

@@ -14,6 +14,22 @@ void ChannelCompressor::DecompressCells(const Eigen::Ref<const RowMatrixXf>&, Ro
   FADELINK_CHECK(false, "DecompressCells on a compressor that is not pointwise");
 }
 
+void ChannelCompressor::DecompressSparseMap(ConstTensorView in, std::span<const int32_t>,
+                                            Tensor* out) const {
+  DecompressMap(in, out);
+}
+
+void ChannelCompressor::DecompressAtCells(ConstTensorView in, std::span<const int32_t> cells,
+                                          float* rows) const {
+  thread_local Tensor map;
+  DecompressSparseMap(in, cells, &map);
+  const int c = map.channels();
+  for (int ch = 0; ch < c; ++ch) {
+    const float* plane = map.channel_data(ch);
+    for (size_t i = 0; i < cells.size(); ++i) rows[i * c + ch] = plane[cells[i]];
+  }
+}
+
 // ---- IdentityCompressor
 
 void IdentityCompressor::CompressCells(const Eigen::Ref<const RowMatrixXf>& in,

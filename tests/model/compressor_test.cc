@@ -1,9 +1,12 @@
 #include "fadelink/model/compressor.h"
 
 #include <Eigen/LU>
+#include <algorithm>
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "reference_ops.h"
@@ -18,6 +21,11 @@ using core::testing::RandomConv;
 using core::testing::RandomTensor;
 using core::testing::ReferenceBatchNorm;
 using core::testing::ReferenceConv;
+
+double MaxAbsDifference(const core::Tensor& a, const core::Tensor& b) {
+  REQUIRE(a.shape() == b.shape());
+  return (a.matrix() - b.matrix()).cwiseAbs().maxCoeff();
+}
 
 // Rows = cells: [HW, C] from a C x H x W map.
 core::RowMatrixXf CellsOf(const core::Tensor& t) { return t.matrix().transpose(); }
@@ -154,6 +162,62 @@ TEST_CASE("NaiveCompressor equals explicit conv + BN + ReLU", "[model][compresso
   CHECK(NaiveCompressor::FromLayers(l.enc, l.dec0_bn, l.dec0, l.dec0_bn, l.dec1, l.dec1_bn)
             .status()
             .code() == StatusCode::kShapeMismatch);
+}
+
+TEST_CASE("NaiveCompressor decodes a sparse map around its cells as the full decode does",
+          "[model][compressor]") {
+  std::mt19937 rng(9);
+  const NaiveLayers l = RandomNaive(16, 8, rng);
+  auto naive = NaiveCompressor::FromLayers(l.enc, l.enc_bn, l.dec0, l.dec0_bn, l.dec1, l.dec1_bn);
+  REQUIRE(naive.ok());
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  // Maps of three bands (the last short), two rows, and one row (decoded in full).
+  for (const auto& [h, w] : {std::pair{21, 48}, std::pair{21, 30}, std::pair{2, 9}, std::pair{1, 7}}) {
+    const int last = h * w - 1;
+    std::vector<std::vector<int32_t>> sets = {
+        {},
+        {0, w - 1, last - (w - 1), last},                               // corners
+        {w / 2, (h / 2) * w, (h / 2) * w + w - 1, last - w / 2},         // edges
+        {},                                                              // random, below
+        {},                                                              // every cell
+    };
+    std::bernoulli_distribution sent(0.05);
+    for (int32_t c = 0; c <= last; ++c) {
+      if (sent(rng)) sets[3].push_back(c);
+      sets[4].push_back(c);
+    }
+    if (h > 8) {
+      for (int x = 10; x < 15; ++x) sets[3].insert(sets[3].end(), {7 * w + x, 8 * w + x});
+    }
+    core::Tensor zero_map(8, h, w), zero_out;
+    (*naive)->DecompressMap(zero_map, &zero_out);
+    for (size_t s = 0; s < sets.size(); ++s) {
+      INFO(h << " x " << w << ", cell set " << s);
+      core::Tensor map(8, h, w);
+      for (const int32_t cell : sets[s]) {
+        for (int c = 0; c < 8; ++c) map.channel_data(c)[cell] = normal(rng);
+      }
+      core::Tensor full, sparse;
+      (*naive)->DecompressMap(map, &full);
+      (*naive)->DecompressSparseMap(map, sets[s], &sparse);
+      // fp32 sums in another order only: within 1e-6 of the map's scale.
+      const double scale = full.matrix().cwiseAbs().maxCoeff();
+      CHECK(MaxAbsDifference(sparse, full) <= 1e-6 * scale);
+      // At the cells only, as a receiver keeps them.
+      std::vector<float> rows(sets[s].size() * 16, -1.0f);
+      (*naive)->DecompressAtCells(map, sets[s], rows.data());
+      double worst = 0;
+      for (size_t i = 0; i < sets[s].size(); ++i) {
+        for (int c = 0; c < 16; ++c) {
+          worst = std::max(worst, double{std::abs(rows[i * 16 + c] -
+                                                  full.channel_data(c)[sets[s][i]])});
+        }
+      }
+      CHECK(worst <= 1e-6 * scale);
+      // The cells change the output, so the comparison above is not the zero map's.
+      if (!sets[s].empty()) CHECK(MaxError(full, zero_out) > 1e-3);
+    }
+  }
 }
 
 // Writes conv + BN tensors under PyTorch's state_dict names.

@@ -1,5 +1,6 @@
 #include "fadelink/model/compressor.h"
 
+#include <algorithm>
 #include <string>
 #include <utility>
 #include <vector>
@@ -119,10 +120,120 @@ void NaiveCompressor::CompressMap(core::ConstTensorView in, core::Tensor* out) c
   ConvRelu(in, encoder_, out);
 }
 
+NaiveCompressor::NaiveCompressor(core::ConvWeights encoder, core::ConvWeights decoder0,
+                                 core::ConvWeights decoder1)
+    : encoder_(std::move(encoder)),
+      decoder0_(std::move(decoder0)),
+      decoder1_(std::move(decoder1)) {
+  DecompressMap(core::Tensor(encoder_.out_channels(), 3, 3), &zero_output_);
+}
+
 void NaiveCompressor::DecompressMap(core::ConstTensorView in, core::Tensor* out) const {
   thread_local core::Tensor hidden;
   ConvRelu(in, decoder0_, &hidden);
   ConvRelu(hidden, decoder1_, out);
+}
+
+void NaiveCompressor::DecodeWindow(core::ConstTensorView in, int y0, int y1, int x0, int x1,
+                                   int r0, int r1, int c0, int c1, core::Tensor* out) const {
+  thread_local core::Tensor window, decoded;
+  const int c_small = in.channels(), rows = y1 - y0, cols = x1 - x0;
+  window.Resize({c_small, rows, cols});
+  for (int c = 0; c < c_small; ++c) {
+    for (int y = 0; y < rows; ++y) {
+      const float* src = in.channel_data(c) + int64_t{y0 + y} * in.width() + x0;
+      std::copy(src, src + cols, window.channel_data(c) + int64_t{y} * cols);
+    }
+  }
+  DecompressMap(window, &decoded);
+  for (int c = 0; c < decoded.channels(); ++c) {
+    for (int y = r0; y < r1; ++y) {
+      const float* src = decoded.channel_data(c) + int64_t{y} * cols;
+      std::copy(src + c0, src + c1,
+                out->channel_data(c) + int64_t{y0 + y} * out->width() + x0 + c0);
+    }
+  }
+}
+
+void NaiveCompressor::DecompressSparseMap(core::ConstTensorView in,
+                                          std::span<const int32_t> cells,
+                                          core::Tensor* out) const {
+  const int h = in.height(), w = in.width();
+  // A single row or column has a border class the 3 x 3 zero output does not hold.
+  if (h < 2 || w < 2) return DecompressMap(in, out);
+  const int channels = in_channels();
+  out->Resize({channels, h, w});
+  for (int c = 0; c < channels; ++c) {
+    for (int y = 0; y < h; ++y) {
+      const float* zero = zero_output_.channel_data(c) + (y == 0 ? 0 : y == h - 1 ? 6 : 3);
+      float* row = out->channel_data(c) + int64_t{y} * w;
+      row[0] = zero[0];
+      std::fill(row + 1, row + w - 1, zero[1]);
+      row[w - 1] = zero[2];
+    }
+  }
+  DecodeAround(in, cells, 2, out);
+}
+
+void NaiveCompressor::DecompressAtCells(core::ConstTensorView in, std::span<const int32_t> cells,
+                                        float* rows) const {
+  thread_local core::Tensor map;
+  const int channels = in_channels();
+  map.Resize({channels, in.height(), in.width()});
+  DecodeAround(in, cells, 0, &map);
+  for (int c = 0; c < channels; ++c) {
+    const float* plane = map.channel_data(c);
+    for (size_t i = 0; i < cells.size(); ++i) rows[i * channels + c] = plane[cells[i]];
+  }
+}
+
+void NaiveCompressor::DecodeAround(core::ConstTensorView in, std::span<const int32_t> cells,
+                                   int dilation, core::Tensor* out) const {
+  FADELINK_CHECK(in.channels() == out_channels(), "NaiveCompressor: input channels != C'");
+  const int h = in.height(), w = in.width();
+  constexpr int kReach = 2;  // two 3x3 convs
+  constexpr int kBand = 8;   // output rows decoded together
+  // Per band and column: the first and last row to decode.
+  const int bands = (h + kBand - 1) / kBand;
+  thread_local std::vector<int> lo, hi;
+  lo.assign(size_t(bands) * w, h);
+  hi.assign(size_t(bands) * w, -1);
+  for (const int32_t cell : cells) {
+    FADELINK_CHECK(cell >= 0 && cell < int64_t{h} * w, "NaiveCompressor: cell outside the map");
+    const int y = cell / w, x = cell % w;
+    const int x_lo = std::max(0, x - dilation), x_hi = std::min(w - 1, x + dilation);
+    for (int yy = std::max(0, y - dilation); yy <= std::min(h - 1, y + dilation); ++yy) {
+      const size_t base = size_t(yy / kBand) * w;
+      for (int xx = x_lo; xx <= x_hi; ++xx) {
+        lo[base + xx] = std::min(lo[base + xx], yy);
+        hi[base + xx] = std::max(hi[base + xx], yy);
+      }
+    }
+  }
+  for (int b = 0; b < bands; ++b) {
+    const int* band_lo = lo.data() + size_t(b) * w;
+    const int* band_hi = hi.data() + size_t(b) * w;
+    int x = 0;
+    while (x < w) {
+      if (band_hi[x] < 0) {
+        ++x;
+        continue;
+      }
+      // A run of columns to decode; gaps narrower than two halos join it (cheaper than another
+      // window), and its rows are the union of its columns'.
+      int end = x + 1, r0 = band_lo[x], r1 = band_hi[x];
+      for (int next = end; next < w && next < end + 2 * kReach; ++next) {
+        if (band_hi[next] < 0) continue;
+        end = next + 1;
+        r0 = std::min(r0, band_lo[next]);
+        r1 = std::max(r1, band_hi[next]);
+      }
+      const int y0 = std::max(0, r0 - kReach), y1 = std::min(h, r1 + 1 + kReach);
+      const int x0 = std::max(0, x - kReach), x1 = std::min(w, end + kReach);
+      DecodeWindow(in, y0, y1, x0, x1, r0 - y0, r1 + 1 - y0, x - x0, end - x0, out);
+      x = end;
+    }
+  }
 }
 
 // ---- loading

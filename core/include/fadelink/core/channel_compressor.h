@@ -6,6 +6,9 @@
 // concurrently. Outputs are caller-owned and resized (no allocation when capacity suffices).
 #pragma once
 
+#include <cstdint>
+#include <span>
+
 #include "fadelink/core/tensor.h"
 
 namespace fadelink::core {
@@ -27,6 +30,15 @@ class ChannelCompressor {
   // Dense maps: C x H x W -> C' x H x W, and back. `out` must not alias `in`.
   virtual void CompressMap(ConstTensorView in, Tensor* out) const = 0;
   virtual void DecompressMap(ConstTensorView in, Tensor* out) const = 0;
+  // DecompressMap of a map that is zero outside `cells` (flat y * W + x, in range, any order):
+  // the same output within fp32 rounding. A decoder with a small receptive field computes only
+  // around the cells (the codec's decoders call this); the default runs DecompressMap.
+  virtual void DecompressSparseMap(ConstTensorView in, std::span<const int32_t> cells,
+                                   Tensor* out) const;
+  // The same output at `cells` only: rows [k, C], row i for cells[i] (what a receiver keeps of
+  // a sparse message). The default gathers DecompressSparseMap's map.
+  virtual void DecompressAtCells(ConstTensorView in, std::span<const int32_t> cells,
+                                 float* rows) const;
 };
 
 // C' = C, output = input: the "no channel compression" setting.

@@ -19,7 +19,9 @@
 // concurrently. Outputs are caller-owned and resized (no allocation when capacity suffices).
 #pragma once
 
+#include <cstdint>
 #include <memory>
+#include <span>
 #include <string_view>
 
 #include "fadelink/core/channel_compressor.h"
@@ -73,13 +75,33 @@ class NaiveCompressor final : public core::ChannelCompressor {
   void CompressMap(core::ConstTensorView in, core::Tensor* out) const override;
   // Uses a per-thread intermediate C x H x W map.
   void DecompressMap(core::ConstTensorView in, core::Tensor* out) const override;
+  // The decoder's two 3x3 convs see 5 x 5 input cells, so away from the cells the output is the
+  // zero map's, kept from construction; the bands of rows and runs of columns within 2 cells of
+  // one are decoded from their window of the input (per-thread scratch). Equal to DecompressMap
+  // up to the order the GEMM kernel sums in, which depends on a cell's place in the GEMM block
+  // (within 1e-6 of the map's largest value; the tests measure it).
+  void DecompressSparseMap(core::ConstTensorView in, std::span<const int32_t> cells,
+                           core::Tensor* out) const override;
+  // Windows around the cells themselves (5 x 5 input cells each, merged where they overlap).
+  void DecompressAtCells(core::ConstTensorView in, std::span<const int32_t> cells,
+                         float* rows) const override;
 
  private:
-  NaiveCompressor(core::ConvWeights encoder, core::ConvWeights decoder0, core::ConvWeights decoder1)
-      : encoder_(std::move(encoder)),
-        decoder0_(std::move(decoder0)),
-        decoder1_(std::move(decoder1)) {}
+  // Decodes, into `out` (C x H x W, other cells untouched), every cell within `dilation` of one
+  // of `cells`, from windows of `in` that reach 2 further.
+  void DecodeAround(core::ConstTensorView in, std::span<const int32_t> cells, int dilation,
+                    core::Tensor* out) const;
+  NaiveCompressor(core::ConvWeights encoder, core::ConvWeights decoder0,
+                  core::ConvWeights decoder1);
+  // Decodes the window rows [y0, y1) x columns [x0, x1) of `in` and writes its output rows
+  // [r0, r1) x columns [c0, c1) (within the window) into `out`.
+  void DecodeWindow(core::ConstTensorView in, int y0, int y1, int x0, int x1, int r0, int r1,
+                    int c0, int c1, core::Tensor* out) const;
+
   core::ConvWeights encoder_, decoder0_, decoder1_;  // BN folded
+  // The decoder's output on a zero C' x 3 x 3 map, C x 3 x 3: row (column) 0 is a map's first
+  // row (column), 1 its interior, 2 its last; zero padding makes the border differ.
+  core::Tensor zero_output_;
 };
 
 // Loads a compressor whose tensors are named `<prefix>encoder...` (see the top of this file);
