@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numeric>
 
 namespace fadelink::core {
@@ -78,23 +79,35 @@ double RotatedBevIou(const Box3d& a, const Box3d& b) {
 }
 
 std::vector<int> NmsRotated(std::span<const Box3d> boxes, double iou_threshold, int top) {
-  std::vector<int> order(boxes.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(),
-                   [&](int i, int j) { return boxes[i].score > boxes[j].score; });
-  if (top >= 0 && order.size() > static_cast<size_t>(top)) order.resize(top);
   std::vector<int> keep;
-  std::vector<uint8_t> removed(order.size(), 0);
+  NmsRotated(boxes, iou_threshold, top, &keep);
+  return keep;
+}
+
+void NmsRotated(std::span<const Box3d> boxes, double iou_threshold, int top,
+                std::vector<int>* keep) {
+  std::vector<int>& order = *keep;
+  order.resize(boxes.size());
+  std::iota(order.begin(), order.end(), 0);
+  // Ties broken by index give stable_sort's order without its temporary buffer.
+  const auto rank = [&](int i) {
+    const float s = boxes[i].score;
+    return std::isnan(s) ? -std::numeric_limits<float>::infinity() : s;
+  };
+  std::sort(order.begin(), order.end(),
+            [&](int i, int j) { return rank(i) > rank(j) || (rank(i) == rank(j) && i < j); });
+  if (top >= 0 && order.size() > static_cast<size_t>(top)) order.resize(top);
+  // Suppressed entries become -1; the kept ones move to the front (they are not read again).
+  size_t kept = 0;
   for (size_t i = 0; i < order.size(); ++i) {
-    if (removed[i]) continue;
-    keep.push_back(order[i]);
+    const int a = order[i];
+    if (a < 0) continue;
+    order[kept++] = a;
     for (size_t j = i + 1; j < order.size(); ++j) {
-      if (!removed[j] && RotatedBevIou(boxes[order[i]], boxes[order[j]]) > iou_threshold) {
-        removed[j] = 1;
-      }
+      if (order[j] >= 0 && RotatedBevIou(boxes[a], boxes[order[j]]) > iou_threshold) order[j] = -1;
     }
   }
-  return keep;
+  order.resize(kept);
 }
 
 }  // namespace fadelink::core

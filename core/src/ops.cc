@@ -252,6 +252,16 @@ void LayerNormChannels(ConstTensorView in, const Eigen::VectorXf& gamma,
   }
 }
 
+void MatMul(const Eigen::Ref<const RowMatrixXf>& a, const Eigen::Ref<const RowMatrixXf>& b,
+            RowMatrixXf* out) {
+  FADELINK_CHECK(a.cols() == b.rows(), "MatMul: inner dimensions differ");
+  FADELINK_CHECK(out->data() != a.data() && out->data() != b.data(), "MatMul cannot run in place");
+  out->resize(a.rows(), b.cols());
+  out->setZero();
+  GemmAccumulate(a.data(), a.outerStride(), b.data(), b.outerStride(), out->data(), out->cols(),
+                 a.rows(), b.cols(), a.cols());
+}
+
 void Linear(const Eigen::Ref<const RowMatrixXf>& in, const RowMatrixXf& weight,
             const Eigen::VectorXf& bias, RowMatrixXf* out) {
   FADELINK_CHECK(in.cols() == weight.cols(), "Linear: input width != weight columns");

@@ -1,6 +1,7 @@
 #include "fadelink/core/box.h"
 
 #include <catch2/catch.hpp>
+#include <limits>
 #include <cmath>
 #include <numbers>
 
@@ -47,6 +48,17 @@ TEST_CASE("NMS drops overlaps above the threshold only, highest score first", "[
   CHECK(NmsRotated(boxes, 0.15, 2) == std::vector<int>{1});  // top 2 by score before NMS
   CHECK(NmsRotated(boxes, 0.95) == std::vector<int>{1, 0, 2, 3});
   CHECK(NmsRotated({}, 0.15).empty());
+
+  // Equal scores keep index order (as a stable sort); a NaN score ranks last. The list form
+  // reuses its vector and gives the same indices.
+  boxes[3].score = boxes[2].score;
+  boxes[0].score = std::numeric_limits<float>::quiet_NaN();
+  std::vector<int> keep = {7, 7, 7, 7, 7, 7};
+  NmsRotated(boxes, 0.95, 1000, &keep);
+  CHECK(keep == std::vector<int>{1, 2, 3, 0});
+  CHECK(NmsRotated(boxes, 0.95) == keep);
+  NmsRotated(boxes, 0.15, 1000, &keep);
+  CHECK(keep == std::vector<int>{1, 2, 3});
 }
 
 }  // namespace

@@ -117,6 +117,26 @@ TEST_CASE("Linear equals x W^T + b", "[core][ops]") {
   CHECK(out(0, 1) == Approx(double((in.row(2) * weight.row(1).transpose()).value())).margin(1e-5));
 }
 
+TEST_CASE("MatMul equals the product, blocks with a row stride included", "[core][ops]") {
+  std::mt19937 rng(6);
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  RowMatrixXf a(40, 70), b(70, 300);
+  for (int64_t i = 0; i < a.size(); ++i) a.data()[i] = normal(rng);
+  for (int64_t i = 0; i < b.size(); ++i) b.data()[i] = normal(rng);
+  RowMatrixXf out;
+  MatMul(a, b, &out);
+  const RowMatrixXf expected = (a.cast<double>() * b.cast<double>()).cast<float>();
+  REQUIRE(out.rows() == 40);
+  REQUIRE(out.cols() == 300);
+  CHECK((out - expected).cwiseAbs().maxCoeff() < 1e-4);
+  // Blocks: a's left columns times b's top-left corner.
+  MatMul(a.leftCols(20), b.topLeftCorner(20, 33), &out);
+  const RowMatrixXf block =
+      (a.leftCols(20).cast<double>() * b.topLeftCorner(20, 33).cast<double>()).cast<float>();
+  REQUIRE(out.cols() == 33);
+  CHECK((out - block).cwiseAbs().maxCoeff() < 1e-4);
+}
+
 TEST_CASE("Activations equal their formulas", "[core][ops]") {
   std::vector<float> x = {-30.0f, -3.5f, -1.0f, -1e-4f, 0.0f, 0.25f, 1.0f, 2.5f, 30.0f, 88.0f};
   const std::vector<float> original = x;

@@ -1,15 +1,15 @@
 // LearnedModel's stages allocate nothing after the first frames (counting_allocator.h counts
-// every allocation; own executable, since it replaces the global allocator). Not yet FCA, FAF
-// and the detector's NMS (fca.cc, fusion.cc: a few buffers per call, 8 and 3 at this size;
-// core::NmsRotated: its order, removed and keep lists, about 13 allocations a frame with the
-// shipped model's candidates), whose allocations are left out of the count until they are fixed.
+// every allocation; own executable, since it replaces the global allocator): backbone,
+// selection, FCA, the compressor (the receiver's sparse decode too), FAF, head and NMS.
 #include <catch2/catch.hpp>
+#include <map>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "counting_allocator.h"
 #include "fadelink/core/ops.h"
+#include "fadelink/core/sparse_map.h"
 #include "fadelink/model/learned_model.h"
 
 namespace fadelink::model {
@@ -20,6 +20,7 @@ TEST_CASE("LearnedModel's frame allocates nothing in steady state", "[model][lea
   INFO(loaded.status().ToString());
   REQUIRE(loaded.ok());
   LearnedModel& model = **loaded;
+  const std::unique_ptr<LearnedModel> dense = model.Clone();
   const int h = model.grid().height(), w = model.grid().width();
   core::Tensor bev(model.config().in_channels, h, w), density(1, h, w);
   std::mt19937 rng(3);
@@ -30,38 +31,72 @@ TEST_CASE("LearnedModel's frame allocates nothing in steady state", "[model][lea
   core::Tensor mask(1, h, w);
   std::vector<int32_t> cells;
   std::vector<core::Box3d> boxes;
+  std::vector<float> rows;
+  core::SparseMap warped_sparse;
+  int64_t detections = 0;
   const std::vector<float> pose = {0.96f, -0.28f, 0, 4.0f, 0.28f, 0.96f, 0, -2.0f,
                                    0,     0,      1, 0,    0,     0,     0, 1};
-  int64_t excluded = 0;  // allocations inside Enrich, Fuse and Detect
-  auto uncounted = [&](auto&& fn) {
+  // Allocations per stage, so a failure names the stage.
+  std::map<std::string, int64_t> allocations;
+  auto stage = [&](const char* name, auto&& fn) {
     const int64_t start = AllocationCount();
     fn();
-    excluded += AllocationCount() - start;
+    allocations[name] += AllocationCount() - start;
   };
   auto frame = [&](int threads) {
     model.set_threads(threads);
-    REQUIRE(model.Encode(bev, &features).ok());
-    REQUIRE(model.SelectionScore(features, density, &score).ok());
-    model.SelectCells(score, 84, &cells);
-    uncounted([&] { REQUIRE(model.Enrich(cells, features.view()).ok()); });
-    mask.SetZero();
-    for (int32_t cell : cells) mask.data()[cell] = 1.0f;
-    model.compressor()->CompressMap(features, &code);
-    model.compressor()->DecompressMap(code, &decoded);
-    core::WarpAffine(decoded, std::span<const float, 16>(pose.data(), 16), 1.6f, &warped);
-    core::WarpAffine(mask, std::span<const float, 16>(pose.data(), 16), 1.6f, &warped_mask);
-    const core::ConstTensorView shared[] = {warped}, masks[] = {warped_mask};
-    uncounted([&] { REQUIRE(model.Fuse(features, shared, masks, &fused).ok()); });
-    uncounted([&] { REQUIRE(model.Detect(fused, &boxes).ok()); });
+    stage("encode", [&] { REQUIRE(model.Encode(bev, &features).ok()); });
+    stage("select", [&] {
+      REQUIRE(model.SelectionScore(features, density, &score).ok());
+      model.SelectCells(score, 84, &cells);
+    });
+    stage("fca", [&] { REQUIRE(model.Enrich(cells, features.view()).ok()); });
+    stage("compress", [&] {
+      mask.SetZero();
+      for (int32_t cell : cells) mask.data()[cell] = 1.0f;
+      model.compressor()->CompressMap(features, &code);
+      for (int c = 0; c < code.channels(); ++c) code.plane(c).array() *= mask.plane(0).array();
+    });
+    stage("decode", [&] {
+      model.compressor()->DecompressMap(code, &decoded);
+      model.compressor()->DecompressSparseMap(code, cells, &decoded);
+      rows.resize(cells.size() * decoded.channels());
+      model.compressor()->DecompressAtCells(code, cells, rows.data());
+    });
+    const std::span<const float, 16> ego_to_neighbour(pose.data(), 16);
+    stage("warp", [&] {
+      core::WarpAffine(decoded, ego_to_neighbour, 1.6f, &warped);
+      core::WarpAffine(mask, ego_to_neighbour, 1.6f, &warped_mask);
+    });
+    // The dense path on a clone: its scratch is sized by the cells it fuses, which differ from
+    // the sparse path's (bilinear vs cell-wise warp of the mask).
+    stage("fuse", [&] {
+      const core::ConstTensorView shared[] = {warped}, masks[] = {warped_mask};
+      REQUIRE(dense->Fuse(features, shared, masks, &fused).ok());
+    });
+    // The agent's path: the sent cells' rows, warped sparse, fused sparse.
+    const int c = decoded.channels();
+    stage("warp sparse", [&] {
+      const core::SparseMapView sent{c, h, w, cells, rows.data(), {}};
+      core::WarpAffineSparse(sent, ego_to_neighbour, 1.6f, &warped_sparse);
+    });
+    stage("fuse sparse", [&] {
+      const core::SparseMapView received[] = {warped_sparse.view()};
+      REQUIRE(model.Fuse(features, received, &fused).ok());
+    });
+    stage("detect", [&] { REQUIRE(model.Detect(fused, &boxes).ok()); });
+    detections += static_cast<int64_t>(boxes.size());
   };
   for (int threads : {1, 2}) {
-    INFO("threads " << threads);
     for (int i = 0; i < 3; ++i) frame(threads);
-    excluded = 0;
-    const int64_t before = AllocationCount();
+    allocations.clear();
     for (int i = 0; i < 3; ++i) frame(threads);
-    CHECK(AllocationCount() - before - excluded == 0);
+    for (const auto& [name, count] : allocations) {
+      INFO("threads " << threads << ", stage " << name);
+      CHECK(count == 0);
+    }
   }
+  CHECK(detections > 0);  // NMS had candidates to run on
 }
 
 }  // namespace

@@ -328,6 +328,14 @@ TEST_CASE("every trained model folder loads and runs one frame", "[model][learne
     std::vector<core::ConstTensorView> shared, masks;
     if (m.config().selection != SelectionKind::kNone) {
       REQUIRE(m.SelectionScore(features, density, &score).ok());
+      // The score is the raw confidence's, refined or smoothed per variant.
+      core::Tensor confidence, rescored;
+      REQUIRE(m.Confidence(features, &confidence).ok());
+      CHECK(confidence.shape() == core::Shape3{1, h, w});
+      CHECK(confidence.matrix().minCoeff() > 0.0f);
+      CHECK(confidence.matrix().maxCoeff() < 1.0f);
+      REQUIRE(m.ScoreFromConfidence(confidence, density, &rescored).ok());
+      CHECK(core::testing::MaxRelativeError(rescored, score) == 0.0);
       std::vector<int32_t> cells;
       m.SelectCells(score, 84, &cells);
       CHECK(cells.size() == 84);
@@ -336,7 +344,24 @@ TEST_CASE("every trained model folder loads and runs one frame", "[model][learne
       if (m.compressor()) {
         m.compressor()->CompressMap(features, &code);
         CHECK(code.channels() == m.config().compressed_channels);
+        for (int c = 0; c < code.channels(); ++c) code.plane(c).array() *= mask.plane(0).array();
         m.compressor()->DecompressMap(code, &decoded);
+        // What the receiver runs: the decoder around the sent cells only.
+        core::Tensor around;
+        m.compressor()->DecompressSparseMap(code, cells, &around);
+        const double scale = decoded.matrix().cwiseAbs().maxCoeff();
+        CHECK((around.matrix() - decoded.matrix()).cwiseAbs().maxCoeff() <= 1e-6 * scale);
+        const int c = decoded.channels();
+        std::vector<float> rows(cells.size() * c);
+        m.compressor()->DecompressAtCells(code, cells, rows.data());
+        double worst = 0;
+        for (size_t i = 0; i < cells.size(); ++i) {
+          for (int ch = 0; ch < c; ++ch) {
+            worst = std::max(worst, double{std::abs(rows[i * c + ch] -
+                                                    decoded.channel_data(ch)[cells[i]])});
+          }
+        }
+        CHECK(worst <= 1e-6 * scale);
         shared.push_back(decoded);
       } else {
         shared.push_back(features);

@@ -14,17 +14,7 @@ StatusOr<std::unique_ptr<LearnedPerception>> LearnedPerception::Load(const std::
     return Status(StatusCode::kInvalidArgument,
                   dir + ": the model reads " + std::to_string(learned->config().in_channels) +
                       " BEV channels; the BevEncoder gives " + std::to_string(bev::kGeometric));
-  std::unique_ptr<core::SafetensorsFile> file;
-  std::optional<model::ConfidenceGenerator> confidence;
-  if (learned->config().selection != model::SelectionKind::kNone) {
-    const std::string path = dir + "/model.safetensors";
-    FADELINK_ASSIGN_OR_RETURN(file, core::SafetensorsFile::Open(path));
-    auto gen = model::ConfidenceGenerator::Load(*file, "confidence.");
-    if (!gen.ok()) return gen.status().WithContext(path);
-    confidence.emplace(std::move(gen).value());
-  }
-  return std::unique_ptr<LearnedPerception>(new LearnedPerception(
-      dir, std::move(learned), std::move(file), std::move(confidence)));
+  return std::unique_ptr<LearnedPerception>(new LearnedPerception(dir, std::move(learned)));
 }
 
 codec::Policy LearnedPerception::CodecPolicy() const {
@@ -46,15 +36,15 @@ codec::Policy LearnedPerception::CodecPolicy() const {
 Status LearnedPerception::Perceive(BevFrame* bev, core::Tensor* geometry) {
   std::swap(bev->features, *geometry);
   FADELINK_RETURN_IF_ERROR(model_->Encode(*geometry, &bev->features));
-  if (!confidence_) return OkStatus();  // single agent: nothing is selected
-  return confidence_->Run(bev->features, &bev->confidence);
+  if (config().selection == model::SelectionKind::kNone) return OkStatus();  // single agent
+  return model_->Confidence(bev->features, &bev->confidence);
 }
 
 Status LearnedPerception::FeaturesToSend(const BevFrame& bev, float ratio, core::Tensor* out) {
   out->Resize(bev.features.shape());
   std::copy_n(bev.features.data(), bev.features.size(), out->data());
   if (!config().fca) return OkStatus();
-  FADELINK_RETURN_IF_ERROR(model_->SelectionScore(bev.features, bev.density, &score_));
+  FADELINK_RETURN_IF_ERROR(model_->ScoreFromConfidence(bev.confidence, bev.density, &score_));
   model_->SelectCells(score_, codec::CellsForRatio(ratio, score_.size()), &cells_);
   return model_->Enrich(cells_, out->view());
 }

@@ -194,6 +194,10 @@ class AgentPipeline {
   // The heuristic detector and the images read channels 0..63 only (bev_encoder.h), so without
   // learned fusion or head the fused map keeps just those: the same detections for a quarter of
   // the fusion's memory traffic.
+  // What the codec compresses with: the model's compressor, compressor_, or none.
+  const core::ChannelCompressor* Coder() const {
+    return learned_ ? learned_->model().compressor() : compressor_.get();
+  }
   bool GeometryOnly() const { return !models_.faf && !models_.head && !source_ && !learned_; }
 
   const AgentConfig config_;
@@ -205,8 +209,7 @@ class AgentPipeline {
   Lidar lidar_;
   VisibilityCounter visibility_;
   std::unique_ptr<core::SafetensorsFile> compressor_file_;
-  std::unique_ptr<core::ChannelCompressor> compressor_;
-  const core::ChannelCompressor* coder_ = nullptr;  // compressor_, the model's, or none
+  std::unique_ptr<core::ChannelCompressor> compressor_;  // --compressor (not with --model)
   Models models_;
   std::unique_ptr<LearnedPerception> learned_;  // --model
   std::optional<FeatureSource> source_;
@@ -351,22 +354,20 @@ Status AgentPipeline::LoadModels() {
 
 Status AgentPipeline::CreateSharer() {
   const std::string& name = config_.compressor_path;
-  if (learned_) {
-    coder_ = learned_->model().compressor();
-  } else if (name == kBuiltinCompressor || (name.empty() && !source_)) {
+  // With --model the codec runs the model's compressor (Coder()); --compressor is refused.
+  if (!learned_ && (name == kBuiltinCompressor || (name.empty() && !source_))) {
     if (source_)
       return Status(StatusCode::kInvalidArgument,
                     where_ + "--compressor bev16 needs the built-in BEV, not --features maps");
     compressor_ = std::make_unique<BevHeightCompressor>(encoder_.channels());
-  } else if (!name.empty() && name != kNoCompressor) {
+  } else if (!learned_ && !name.empty() && name != kNoCompressor) {
     FADELINK_ASSIGN_OR_RETURN(compressor_file_, core::SafetensorsFile::Open(name));
     FADELINK_ASSIGN_OR_RETURN(compressor_, model::LoadCompressor(*compressor_file_, "compressor."));
   }
-  if (!learned_) coder_ = compressor_.get();
   SharerContext ctx;
   ctx.config = &config_;
   ctx.grid = grid_;
-  ctx.compressor = coder_;
+  ctx.compressor = Coder();
   ctx.faf = models_.faf ? &*models_.faf : nullptr;
   ctx.learned = learned_ ? &learned_->model() : nullptr;
   ctx.encoder = &encoder_;
@@ -757,7 +758,8 @@ Status AgentPipeline::WriteSummary(std::FILE* status_out) {
   summary["share"] = std::string(ShareModeName(config_.share));
   summary["channels"] = f_.bev.features.channels();
   summary["bev_context"] = encoder_.options().context;
-  summary["coded_channels"] = coder_ ? coder_->out_channels() : f_.bev.features.channels();
+  const core::ChannelCompressor* coder = Coder();
+  summary["coded_channels"] = coder ? coder->out_channels() : f_.bev.features.channels();
   if (learned_)
     summary["model"] = {{"dir", learned_->dir()}, {"variant", learned_->config().variant}};
   if (status_out) {

@@ -127,9 +127,9 @@ Status DetectionHead::Decode(core::ConstTensorView features, std::vector<core::B
 
 Status DetectionHead::Detect(core::ConstTensorView features, std::vector<core::Box3d>* boxes) {
   FADELINK_RETURN_IF_ERROR(Decode(features, &candidates_));
-  const std::vector<int> keep = core::NmsRotated(candidates_, options_.nms_iou, options_.nms_top);
+  core::NmsRotated(candidates_, options_.nms_iou, options_.nms_top, &keep_);
   boxes->clear();
-  for (int i : keep) boxes->push_back(candidates_[i]);
+  for (int i : keep_) boxes->push_back(candidates_[i]);
   return OkStatus();
 }
 

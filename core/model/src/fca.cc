@@ -56,6 +56,10 @@ StatusOr<Fca> Fca::Load(const core::SafetensorsFile& file, std::string_view pref
   }
   fca.heads_ = options.heads;
   fca.points_ = hp / options.heads;
+  const int ch_per_head = c / fca.heads_;
+  for (int hd = 0; hd < fca.heads_; ++hd) {
+    fca.value_heads_.push_back(fca.value_proj_.weight.middleRows(hd * ch_per_head, ch_per_head));
+  }
   return fca;
 }
 
@@ -116,10 +120,15 @@ Status Fca::Apply(std::span<const int32_t> cells, core::TensorView features) {
       }
       weight_sum_(k, hd) = mass;
     }
-    const auto w_head = value_proj_.weight.middleRows(hd * ch_per_head, ch_per_head);
-    head_out_.middleCols(hd * ch_per_head, ch_per_head).noalias() = mix_ * w_head.transpose();
-    head_out_.middleCols(hd * ch_per_head, ch_per_head) +=
-        weight_sum_.col(hd) * value_proj_.bias.segment(hd * ch_per_head, ch_per_head).transpose();
+    // Through Linear's packing buffers (Eigen's product into a column block allocates).
+    core::Linear(mix_, value_heads_[hd], {}, &head_part_);
+    for (int k = 0; k < n; ++k) {
+      const float mass = weight_sum_(k, hd);
+      for (int j = 0; j < ch_per_head; ++j) {
+        const int col = hd * ch_per_head + j;
+        head_out_(k, col) = head_part_(k, j) + mass * value_proj_.bias[col];
+      }
+    }
   }
   core::Linear(head_out_, output_proj_.weight, output_proj_.bias, &result_);
   for (int ch = 0; ch < c; ++ch) {

@@ -409,8 +409,7 @@ void Faf::BuildCat(core::ConstTensorView ego, core::Tensor* out) {
     }
     core::LayerNormChannels(core::ConstTensorView(normed_.data(), {c, 1, nz}), ln_r_.gamma,
                             ln_r_.beta, ln_r_.eps, &lnbuf_);
-    projected_.resize(c, nz);
-    projected_.noalias() = proj_r_.weight * lnbuf_.matrix();
+    core::MatMul(proj_r_.weight, lnbuf_.matrix(), &projected_);
     for (int ch = 0; ch < c; ++ch) {
       const float* src = projected_.row(ch).data();
       const float bias = proj_r_.bias[ch];
@@ -428,7 +427,7 @@ void Faf::ProjectCat() {
                           ln_cat_.beta, ln_cat_.eps, &lnbuf_, &ln_mean_, &ln_inv_std_);
   x_.resize(c, nd);
   if (nz * 4 >= nd * 3) {  // mostly received: one GEMM over all of D
-    x_.noalias() = proj_cat_.weight * lnbuf_.matrix();
+    core::MatMul(proj_cat_.weight, lnbuf_.matrix(), &x_);
     x_.colwise() += proj_cat_.bias;
   } else {
     ProjectCatMostlyEmpty();
@@ -455,7 +454,7 @@ void Faf::ProjectCatMostlyEmpty() {
     float* dst = split_in_.row(r).data();
     for (int i = 0; i < nz; ++i) dst[i] = src[dep_nonzero_[i]];
   }
-  split_out_.noalias() = proj_cat_.weight * split_in_.leftCols(nz);
+  core::MatMul(proj_cat_.weight, split_in_.leftCols(nz), &split_out_);
   for (int ch = 0; ch < c; ++ch) {
     const float* src = split_out_.row(ch).data();
     float* dst = x_.row(ch).data();
@@ -467,9 +466,10 @@ void Faf::ProjectCatMostlyEmpty() {
     float* dst = split_in_.row(r).data();
     for (int i = 0; i < ne; ++i) dst[i] = src[empty_cols_[i]];
   }
-  split_out_.noalias() = proj_cat_.weight.leftCols(c) * split_in_.topLeftCorner(c, ne);
+  // Its own output: one matrix resized between two sizes would reallocate every frame.
+  core::MatMul(proj_cat_.weight.leftCols(c), split_in_.topLeftCorner(c, ne), &split_empty_out_);
   for (int ch = 0; ch < c; ++ch) {
-    const float* src = split_out_.row(ch).data();
+    const float* src = split_empty_out_.row(ch).data();
     float* dst = x_.row(ch).data();
     const float k_ch = cat_empty_k_[ch], g_ch = cat_empty_g_[ch], b_ch = cat_empty_b_[ch];
     for (int i = 0; i < ne; ++i) {
@@ -502,8 +502,7 @@ void Faf::AddGatedMerge(int h, int w, core::Tensor* out) {
       for (int i = 0; i < na; ++i) dst[i] = col[i] >= 0 ? src[col[i]] : 0.0f;
     }
   }
-  merge_.resize(c, na);
-  merge_.noalias() = conv_.weight * im2col_;
+  core::MatMul(conv_.weight, im2col_, &merge_);
   gate_.resize(c, na);
   for (int ch = 0; ch < c; ++ch) {
     const float* m = merge_.row(ch).data();
@@ -514,8 +513,7 @@ void Faf::AddGatedMerge(int h, int w, core::Tensor* out) {
       g[i] = (m[i] + bias) * fr[slot_[active_[i]]] * mask_.data()[active_[i]];
     }
   }
-  delta_.resize(c, na);
-  delta_.noalias() = proj_out_.weight * gate_;
+  core::MatMul(proj_out_.weight, gate_, &delta_);
   for (int ch = 0; ch < c; ++ch) {
     float* dst = out->channel_data(ch);
     const float* src = delta_.row(ch).data();

@@ -316,14 +316,10 @@ StatusOr<std::unique_ptr<LearnedModel>> LearnedModel::Load(const std::filesystem
                       std::to_string(c) + " and " + std::to_string(config.anchors));
   }
   if (config.selection != SelectionKind::kNone) {
-    // Where2comm / CoSDH: the head's cls conv, which the export also writes as confidence.conv.
-    const bool smooth =
-        config.selection == SelectionKind::kWhere2comm || config.selection == SelectionKind::kCosdh;
-    FADELINK_ASSIGN_OR_RETURN(
-        ConfidenceGenerator generator,
-        ConfidenceGenerator::Load(
-            *file, "confidence.",
-            {.smooth = smooth, .kernel_size = config.smooth_kernel, .sigma = config.smooth_sigma}));
+    // Where2comm / CoSDH: the head's cls conv, which the export also writes as confidence.conv;
+    // their smoothing is ScoreFromConfidence's, so the raw confidence comes from one run.
+    FADELINK_ASSIGN_OR_RETURN(ConfidenceGenerator generator,
+                              ConfidenceGenerator::Load(*file, "confidence."));
     if (generator.channels() != c) {
       return Status(StatusCode::kShapeMismatch, "tensor 'confidence.conv.weight' takes " +
                                                     std::to_string(generator.channels()) +
@@ -376,17 +372,39 @@ Status LearnedModel::Encode(core::ConstTensorView bev, core::Tensor* features) {
 
 Status LearnedModel::SelectionScore(core::ConstTensorView features, core::ConstTensorView density,
                                     core::Tensor* score) {
+  FADELINK_RETURN_IF_ERROR(Confidence(features, &modules_->confidence_map));
+  return ScoreFromConfidence(modules_->confidence_map, density, score);
+}
+
+Status LearnedModel::Confidence(core::ConstTensorView features, core::Tensor* confidence) {
   if (!modules_->confidence) {
     return Status(StatusCode::kFailedPrecondition,
                   "variant " + config_.variant + " selects no cells (single agent)");
   }
-  if (config_.selection != SelectionKind::kDensity) {
-    return modules_->confidence->Run(features, score);
+  return modules_->confidence->Run(features, confidence);
+}
+
+Status LearnedModel::ScoreFromConfidence(core::ConstTensorView confidence,
+                                         core::ConstTensorView density, core::Tensor* score) {
+  FADELINK_RETURN_IF_ERROR(CheckPlane("confidence", confidence, confidence));
+  switch (config_.selection) {
+    case SelectionKind::kDensity:
+      FADELINK_RETURN_IF_ERROR(CheckPlane("density", density, confidence));
+      core::RefineConfidence(confidence, density, score);
+      return OkStatus();
+    case SelectionKind::kConfidence:
+      score->Resize(confidence.shape());
+      std::copy_n(confidence.data(), confidence.size(), score->data());
+      return OkStatus();
+    case SelectionKind::kWhere2comm:
+    case SelectionKind::kCosdh:
+      core::GaussianSmooth(confidence, config_.smooth_kernel, config_.smooth_sigma, score);
+      return OkStatus();
+    case SelectionKind::kNone:
+      break;
   }
-  FADELINK_RETURN_IF_ERROR(CheckPlane("density", density, features));
-  FADELINK_RETURN_IF_ERROR(modules_->confidence->Run(features, &modules_->confidence_map));
-  core::RefineConfidence(modules_->confidence_map, density, score);
-  return OkStatus();
+  return Status(StatusCode::kFailedPrecondition,
+                "variant " + config_.variant + " selects no cells (single agent)");
 }
 
 void LearnedModel::SelectCells(core::ConstTensorView score, int64_t k,

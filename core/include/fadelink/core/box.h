@@ -23,7 +23,12 @@ std::array<std::array<double, 2>, 4> BevCorners(const Box3d& box);
 // 0 when the union is empty.
 double RotatedBevIou(const Box3d& a, const Box3d& b);
 
-// Indices of the boxes kept by rotated NMS, in descending score order (stable).
+// Indices of the boxes kept by rotated NMS, in descending score order (stable; a NaN score
+// ranks last).
 std::vector<int> NmsRotated(std::span<const Box3d> boxes, double iou_threshold, int top = 1000);
+// The same into `keep`, which is also the working list: allocation-free once it has capacity
+// for boxes.size() indices.
+void NmsRotated(std::span<const Box3d> boxes, double iou_threshold, int top,
+                std::vector<int>* keep);
 
 }  // namespace fadelink::core

@@ -59,6 +59,11 @@ void ConvTranspose(ConstTensorView in, const ConvWeights& w, Tensor* out);
 void LayerNormChannels(ConstTensorView in, const Eigen::VectorXf& gamma,
                        const Eigen::VectorXf& beta, float eps, Tensor* out,
                        Eigen::ArrayXf* mean_out = nullptr, Eigen::ArrayXf* inv_std_out = nullptr);
+// out [m, n] = a [m, k] b [k, n], row-major (blocks with a row stride bind without a copy),
+// through the per-thread packing buffers the convs use: no allocation once out has its size,
+// where Eigen's operator* allocates its packing on every product above 128 KB.
+void MatMul(const Eigen::Ref<const RowMatrixXf>& a, const Eigen::Ref<const RowMatrixXf>& b,
+            RowMatrixXf* out);
 // y = x W^T + b for a batch of rows: in [N, in], weight [out, in], out [N, out].
 void Linear(const Eigen::Ref<const RowMatrixXf>& in, const RowMatrixXf& weight,
             const Eigen::VectorXf& bias, RowMatrixXf* out);

@@ -17,17 +17,14 @@
 
 #include <cstdint>
 #include <memory>
-#include <optional>
 #include <string>
 #include <vector>
 
 #include "fadelink/agents/perception/bev_encoder.h"
 #include "fadelink/codec/wire_format.h"
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/core/safetensors.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
-#include "fadelink/model/confidence.h"
 #include "fadelink/model/learned_model.h"
 
 namespace fadelink::agents {
@@ -50,22 +47,16 @@ class LearnedPerception {
   Status Perceive(BevFrame* bev, core::Tensor* geometry);
 
   // The features to encode at `ratio` (the configured cap; rate control may send fewer of the
-  // same ranking). Without FCA *out is a copy of bev.features.
+  // same ranking), scored from bev.confidence as Perceive left it. Without FCA *out is a copy
+  // of bev.features.
   Status FeaturesToSend(const BevFrame& bev, float ratio, core::Tensor* out);
 
  private:
-  LearnedPerception(std::string dir, std::unique_ptr<model::LearnedModel> model,
-                    std::unique_ptr<core::SafetensorsFile> file,
-                    std::optional<model::ConfidenceGenerator> confidence)
-      : dir_(std::move(dir)),
-        model_(std::move(model)),
-        file_(std::move(file)),
-        confidence_(std::move(confidence)) {}
+  LearnedPerception(std::string dir, std::unique_ptr<model::LearnedModel> model)
+      : dir_(std::move(dir)), model_(std::move(model)) {}
 
   std::string dir_;
   std::unique_ptr<model::LearnedModel> model_;
-  std::unique_ptr<core::SafetensorsFile> file_;
-  std::optional<model::ConfidenceGenerator> confidence_;  // none for the single-agent variant
   core::Tensor score_;
   std::vector<int32_t> cells_;
 };

@@ -72,6 +72,7 @@ class DetectionHead {
   std::vector<int> anchor_of_, column_of_;  // per candidate: anchor, column in cells_
   core::RowMatrixXf reg_at_, dir_at_;
   std::vector<core::Box3d> candidates_;
+  std::vector<int> keep_;  // NMS working list
 };
 
 }  // namespace fadelink::model

@@ -59,10 +59,11 @@ class Fca {
 
  private:
   core::ConvWeights value_proj_, sampling_offsets_, attention_weights_, output_proj_;
+  std::vector<core::RowMatrixXf> value_heads_;  // value_proj's rows of each head, set by Load
   int heads_ = 0;
   int points_ = 0;
   // Scratch, reused across calls.
-  core::RowMatrixXf queries_, offsets_, attention_, mix_, head_out_, result_;
+  core::RowMatrixXf queries_, offsets_, attention_, mix_, head_part_, head_out_, result_;
   Eigen::MatrixXf weight_sum_;  // [n, heads]
   std::vector<float> sample_;
   std::vector<uint8_t> seen_;

@@ -135,7 +135,7 @@ class Faf {
   std::vector<int32_t> listed_count_;  // sparse input: maps listing a cell (H * W, kept zero)
   core::RowMatrixXf cell_major_;       // sparse input: max_j F_sh_j on D, one row per cell
   std::vector<int32_t> empty_cols_;    // D columns where nothing was received
-  core::RowMatrixXf split_in_, split_out_;
+  core::RowMatrixXf split_in_, split_out_, split_empty_out_;
   Eigen::ArrayXf ln_mean_, ln_inv_std_;
   std::vector<std::vector<int32_t>> visit_;  // per map: the D columns where M_j != 0
   std::vector<float> start_;

@@ -106,8 +106,16 @@ class LearnedModel {
 
   // features C x H x W (and density 1 x H x W, points per cell, read by the density kind only)
   // -> score 1 x H x W. kFailedPrecondition for selection kind none, kShapeMismatch on shapes.
+  // The same as Confidence, then ScoreFromConfidence.
   Status SelectionScore(core::ConstTensorView features, core::ConstTensorView density,
                         core::Tensor* score);
+  // The raw confidence, 1 x H x W: max over anchors of sigmoid(confidence.conv(F)), neither
+  // smoothed nor refined (what the codec ranks by). Errors as SelectionScore.
+  Status Confidence(core::ConstTensorView features, core::Tensor* confidence);
+  // The score from the raw confidence: density RefineConfidence(C, D), confidence C itself,
+  // where2comm and cosdh GaussianSmooth(C) (smooth.k, smooth.sigma). Errors as SelectionScore.
+  Status ScoreFromConfidence(core::ConstTensorView confidence, core::ConstTensorView density,
+                             core::Tensor* score);
 
   // The cells the model would select from `score` (sorted ascending, flat y * W + x): the k
   // highest (ties: the lower index first), or with select mode threshold those > threshold,
