@@ -35,6 +35,11 @@ void ApplyRows(const Eigen::Ref<const core::RowMatrixXf>& in, const core::ConvWe
   core::Linear(in, w.weight, w.bias, out);
 }
 
+void ConvRelu1x1(core::ConstTensorView in, const core::ConvWeights& w, core::Tensor* out) {
+  core::Conv1x1(in, w, out);
+  core::ReluInPlace(out->data(), out->size());
+}
+
 void ConvRelu(core::ConstTensorView in, const core::ConvWeights& w, core::Tensor* out) {
   core::Conv3x3(in, w, 1, out);
   core::ReluInPlace(out->data(), out->size());
@@ -124,7 +129,9 @@ NaiveCompressor::NaiveCompressor(core::ConvWeights encoder, core::ConvWeights de
                                  core::ConvWeights decoder1)
     : encoder_(std::move(encoder)),
       decoder0_(std::move(decoder0)),
-      decoder1_(std::move(decoder1)) {
+      decoder1_(std::move(decoder1)),
+      patch0_{decoder0_.weight, decoder0_.bias, 1},
+      patch1_{decoder1_.weight, decoder1_.bias, 1} {
   DecompressMap(core::Tensor(encoder_.out_channels(), 3, 3), &zero_output_);
 }
 
@@ -172,23 +179,58 @@ void NaiveCompressor::DecompressSparseMap(core::ConstTensorView in,
       row[w - 1] = zero[2];
     }
   }
-  DecodeAround(in, cells, 2, out);
+  DecodeAround(in, cells, out);
 }
 
 void NaiveCompressor::DecompressAtCells(core::ConstTensorView in, std::span<const int32_t> cells,
                                         float* rows) const {
-  thread_local core::Tensor map;
-  const int channels = in_channels();
-  map.Resize({channels, in.height(), in.width()});
-  DecodeAround(in, cells, 0, &map);
-  for (int c = 0; c < channels; ++c) {
-    const float* plane = map.channel_data(c);
-    for (size_t i = 0; i < cells.size(); ++i) rows[i * channels + c] = plane[cells[i]];
+  FADELINK_CHECK(in.channels() == out_channels(), "NaiveCompressor: input channels != C'");
+  const int h = in.height(), w = in.width(), c_small = in.channels(), c = in_channels();
+  const int k = static_cast<int>(cells.size());
+  // The hidden layer is needed at the cells' 3 x 3 neighbourhoods: slot[q] is q's column.
+  thread_local std::vector<int32_t> slot, needed;
+  thread_local core::Tensor patches, hidden, out;
+  slot.assign(size_t(h) * w, -1);
+  needed.clear();
+  for (const int32_t cell : cells) {
+    FADELINK_CHECK(cell >= 0 && cell < int64_t{h} * w, "NaiveCompressor: cell outside the map");
+    const int y = cell / w, x = cell % w;
+    for (int yy = std::max(0, y - 1); yy <= std::min(h - 1, y + 1); ++yy) {
+      for (int xx = std::max(0, x - 1); xx <= std::min(w - 1, x + 1); ++xx) {
+        int32_t& s = slot[size_t(yy) * w + xx];
+        if (s < 0) {
+          s = static_cast<int32_t>(needed.size());
+          needed.push_back(yy * w + xx);
+        }
+      }
+    }
+  }
+  // 3 x 3 patches as channels (c, ky, kx), the weights' column order; zero outside the map.
+  auto gather = [&](int channels, auto value, std::span<const int32_t> at, core::Tensor* p) {
+    const int n = static_cast<int>(at.size());
+    p->Resize({9 * channels, 1, n});
+    for (int ch = 0; ch < channels; ++ch) {
+      for (int t = 0; t < 9; ++t) {
+        float* dst = p->channel_data(ch * 9 + t);
+        for (int i = 0; i < n; ++i) {
+          const int yy = at[i] / w + t / 3 - 1, xx = at[i] % w + t % 3 - 1;
+          dst[i] = yy >= 0 && yy < h && xx >= 0 && xx < w ? value(ch, yy * w + xx) : 0.0f;
+        }
+      }
+    }
+  };
+  gather(c_small, [&](int ch, int q) { return in.channel_data(ch)[q]; }, needed, &patches);
+  ConvRelu1x1(patches, patch0_, &hidden);
+  gather(c, [&](int ch, int q) { return hidden.channel_data(ch)[slot[q]]; }, cells, &patches);
+  ConvRelu1x1(patches, patch1_, &out);
+  for (int ch = 0; ch < c; ++ch) {
+    const float* src = out.channel_data(ch);
+    for (int i = 0; i < k; ++i) rows[size_t(i) * c + ch] = src[i];
   }
 }
 
 void NaiveCompressor::DecodeAround(core::ConstTensorView in, std::span<const int32_t> cells,
-                                   int dilation, core::Tensor* out) const {
+                                   core::Tensor* out) const {
   FADELINK_CHECK(in.channels() == out_channels(), "NaiveCompressor: input channels != C'");
   const int h = in.height(), w = in.width();
   constexpr int kReach = 2;  // two 3x3 convs
@@ -201,8 +243,8 @@ void NaiveCompressor::DecodeAround(core::ConstTensorView in, std::span<const int
   for (const int32_t cell : cells) {
     FADELINK_CHECK(cell >= 0 && cell < int64_t{h} * w, "NaiveCompressor: cell outside the map");
     const int y = cell / w, x = cell % w;
-    const int x_lo = std::max(0, x - dilation), x_hi = std::min(w - 1, x + dilation);
-    for (int yy = std::max(0, y - dilation); yy <= std::min(h - 1, y + dilation); ++yy) {
+    const int x_lo = std::max(0, x - kReach), x_hi = std::min(w - 1, x + kReach);
+    for (int yy = std::max(0, y - kReach); yy <= std::min(h - 1, y + kReach); ++yy) {
       const size_t base = size_t(yy / kBand) * w;
       for (int xx = x_lo; xx <= x_hi; ++xx) {
         lo[base + xx] = std::min(lo[base + xx], yy);

@@ -82,14 +82,15 @@ class NaiveCompressor final : public core::ChannelCompressor {
   // (within 1e-6 of the map's largest value; the tests measure it).
   void DecompressSparseMap(core::ConstTensorView in, std::span<const int32_t> cells,
                            core::Tensor* out) const override;
-  // Windows around the cells themselves (5 x 5 input cells each, merged where they overlap).
+  // Per cell, not per window: the hidden layer at the cells' 3 x 3 neighbourhoods, then the
+  // output at the cells, each one GEMM over gathered 3 x 3 patches (per-thread scratch).
   void DecompressAtCells(core::ConstTensorView in, std::span<const int32_t> cells,
                          float* rows) const override;
 
  private:
-  // Decodes, into `out` (C x H x W, other cells untouched), every cell within `dilation` of one
-  // of `cells`, from windows of `in` that reach 2 further.
-  void DecodeAround(core::ConstTensorView in, std::span<const int32_t> cells, int dilation,
+  // Decodes, into `out` (C x H x W, other cells untouched), every cell within 2 of one of
+  // `cells`, from windows of `in` that reach 2 further.
+  void DecodeAround(core::ConstTensorView in, std::span<const int32_t> cells,
                     core::Tensor* out) const;
   NaiveCompressor(core::ConvWeights encoder, core::ConvWeights decoder0,
                   core::ConvWeights decoder1);
@@ -99,6 +100,8 @@ class NaiveCompressor final : public core::ChannelCompressor {
                     int c0, int c1, core::Tensor* out) const;
 
   core::ConvWeights encoder_, decoder0_, decoder1_;  // BN folded
+  // decoder0_, decoder1_ as 1x1 convs over 9 C' (9 C) patch channels, for DecompressAtCells.
+  core::ConvWeights patch0_, patch1_;
   // The decoder's output on a zero C' x 3 x 3 map, C x 3 x 3: row (column) 0 is a map's first
   // row (column), 1 its interior, 2 its last; zero padding makes the border differ.
   core::Tensor zero_output_;
