@@ -141,27 +141,6 @@ void NaiveCompressor::DecompressMap(core::ConstTensorView in, core::Tensor* out)
   ConvRelu(hidden, decoder1_, out);
 }
 
-void NaiveCompressor::DecodeWindow(core::ConstTensorView in, int y0, int y1, int x0, int x1,
-                                   int r0, int r1, int c0, int c1, core::Tensor* out) const {
-  thread_local core::Tensor window, decoded;
-  const int c_small = in.channels(), rows = y1 - y0, cols = x1 - x0;
-  window.Resize({c_small, rows, cols});
-  for (int c = 0; c < c_small; ++c) {
-    for (int y = 0; y < rows; ++y) {
-      const float* src = in.channel_data(c) + int64_t{y0 + y} * in.width() + x0;
-      std::copy(src, src + cols, window.channel_data(c) + int64_t{y} * cols);
-    }
-  }
-  DecompressMap(window, &decoded);
-  for (int c = 0; c < decoded.channels(); ++c) {
-    for (int y = r0; y < r1; ++y) {
-      const float* src = decoded.channel_data(c) + int64_t{y} * cols;
-      std::copy(src + c0, src + c1,
-                out->channel_data(c) + int64_t{y0 + y} * out->width() + x0 + c0);
-    }
-  }
-}
-
 void NaiveCompressor::DecompressSparseMap(core::ConstTensorView in,
                                           std::span<const int32_t> cells,
                                           core::Tensor* out) const {
@@ -179,7 +158,29 @@ void NaiveCompressor::DecompressSparseMap(core::ConstTensorView in,
       row[w - 1] = zero[2];
     }
   }
-  DecodeAround(in, cells, out);
+  // The cells within 2 of a listed one (the decoder's reach), decoded as DecompressAtCells does.
+  thread_local std::vector<uint8_t> near;
+  thread_local std::vector<int32_t> targets;
+  thread_local std::vector<float> rows;
+  near.assign(size_t(h) * w, 0);
+  targets.clear();
+  for (const int32_t cell : cells) {
+    FADELINK_CHECK(cell >= 0 && cell < int64_t{h} * w, "NaiveCompressor: cell outside the map");
+    const int y = cell / w, x = cell % w;
+    for (int yy = std::max(0, y - 2); yy <= std::min(h - 1, y + 2); ++yy) {
+      for (int xx = std::max(0, x - 2); xx <= std::min(w - 1, x + 2); ++xx) {
+        uint8_t& seen = near[size_t(yy) * w + xx];
+        if (!seen) targets.push_back(yy * w + xx);
+        seen = 1;
+      }
+    }
+  }
+  rows.resize(targets.size() * channels);
+  DecompressAtCells(in, targets, rows.data());
+  for (int c = 0; c < channels; ++c) {
+    float* plane = out->channel_data(c);
+    for (size_t i = 0; i < targets.size(); ++i) plane[targets[i]] = rows[i * channels + c];
+  }
 }
 
 void NaiveCompressor::DecompressAtCells(core::ConstTensorView in, std::span<const int32_t> cells,
@@ -206,75 +207,38 @@ void NaiveCompressor::DecompressAtCells(core::ConstTensorView in, std::span<cons
     }
   }
   // 3 x 3 patches as channels (c, ky, kx), the weights' column order; zero outside the map.
-  auto gather = [&](int channels, auto value, std::span<const int32_t> at, core::Tensor* p) {
+  // taps[t n + i]: the column of `plane` that tap t of cell at[i] reads, -1 outside the map.
+  thread_local std::vector<int32_t> taps;
+  auto gather = [&](int channels, auto plane, std::span<const int32_t> at, const int32_t* column,
+                    core::Tensor* p) {
     const int n = static_cast<int>(at.size());
+    taps.resize(size_t(9) * n);
+    for (int i = 0; i < n; ++i) {
+      const int y = at[i] / w, x = at[i] % w;
+      for (int t = 0; t < 9; ++t) {
+        const int yy = y + t / 3 - 1, xx = x + t % 3 - 1;
+        const bool inside = yy >= 0 && yy < h && xx >= 0 && xx < w;
+        const int q = yy * w + xx;
+        taps[size_t(t) * n + i] = inside ? (column ? column[q] : q) : -1;
+      }
+    }
     p->Resize({9 * channels, 1, n});
     for (int ch = 0; ch < channels; ++ch) {
+      const float* src = plane(ch);
       for (int t = 0; t < 9; ++t) {
         float* dst = p->channel_data(ch * 9 + t);
-        for (int i = 0; i < n; ++i) {
-          const int yy = at[i] / w + t / 3 - 1, xx = at[i] % w + t % 3 - 1;
-          dst[i] = yy >= 0 && yy < h && xx >= 0 && xx < w ? value(ch, yy * w + xx) : 0.0f;
-        }
+        const int32_t* tap = taps.data() + size_t(t) * n;
+        for (int i = 0; i < n; ++i) dst[i] = tap[i] >= 0 ? src[tap[i]] : 0.0f;
       }
     }
   };
-  gather(c_small, [&](int ch, int q) { return in.channel_data(ch)[q]; }, needed, &patches);
+  gather(c_small, [&](int ch) { return in.channel_data(ch); }, needed, nullptr, &patches);
   ConvRelu1x1(patches, patch0_, &hidden);
-  gather(c, [&](int ch, int q) { return hidden.channel_data(ch)[slot[q]]; }, cells, &patches);
+  gather(c, [&](int ch) { return hidden.channel_data(ch); }, cells, slot.data(), &patches);
   ConvRelu1x1(patches, patch1_, &out);
   for (int ch = 0; ch < c; ++ch) {
     const float* src = out.channel_data(ch);
     for (int i = 0; i < k; ++i) rows[size_t(i) * c + ch] = src[i];
-  }
-}
-
-void NaiveCompressor::DecodeAround(core::ConstTensorView in, std::span<const int32_t> cells,
-                                   core::Tensor* out) const {
-  FADELINK_CHECK(in.channels() == out_channels(), "NaiveCompressor: input channels != C'");
-  const int h = in.height(), w = in.width();
-  constexpr int kReach = 2;  // two 3x3 convs
-  constexpr int kBand = 8;   // output rows decoded together
-  // Per band and column: the first and last row to decode.
-  const int bands = (h + kBand - 1) / kBand;
-  thread_local std::vector<int> lo, hi;
-  lo.assign(size_t(bands) * w, h);
-  hi.assign(size_t(bands) * w, -1);
-  for (const int32_t cell : cells) {
-    FADELINK_CHECK(cell >= 0 && cell < int64_t{h} * w, "NaiveCompressor: cell outside the map");
-    const int y = cell / w, x = cell % w;
-    const int x_lo = std::max(0, x - kReach), x_hi = std::min(w - 1, x + kReach);
-    for (int yy = std::max(0, y - kReach); yy <= std::min(h - 1, y + kReach); ++yy) {
-      const size_t base = size_t(yy / kBand) * w;
-      for (int xx = x_lo; xx <= x_hi; ++xx) {
-        lo[base + xx] = std::min(lo[base + xx], yy);
-        hi[base + xx] = std::max(hi[base + xx], yy);
-      }
-    }
-  }
-  for (int b = 0; b < bands; ++b) {
-    const int* band_lo = lo.data() + size_t(b) * w;
-    const int* band_hi = hi.data() + size_t(b) * w;
-    int x = 0;
-    while (x < w) {
-      if (band_hi[x] < 0) {
-        ++x;
-        continue;
-      }
-      // A run of columns to decode; gaps narrower than two halos join it (cheaper than another
-      // window), and its rows are the union of its columns'.
-      int end = x + 1, r0 = band_lo[x], r1 = band_hi[x];
-      for (int next = end; next < w && next < end + 2 * kReach; ++next) {
-        if (band_hi[next] < 0) continue;
-        end = next + 1;
-        r0 = std::min(r0, band_lo[next]);
-        r1 = std::max(r1, band_hi[next]);
-      }
-      const int y0 = std::max(0, r0 - kReach), y1 = std::min(h, r1 + 1 + kReach);
-      const int x0 = std::max(0, x - kReach), x1 = std::min(w, end + kReach);
-      DecodeWindow(in, y0, y1, x0, x1, r0 - y0, r1 + 1 - y0, x - x0, end - x0, out);
-      x = end;
-    }
   }
 }
 

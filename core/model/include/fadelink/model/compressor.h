@@ -76,8 +76,8 @@ class NaiveCompressor final : public core::ChannelCompressor {
   // Uses a per-thread intermediate C x H x W map.
   void DecompressMap(core::ConstTensorView in, core::Tensor* out) const override;
   // The decoder's two 3x3 convs see 5 x 5 input cells, so away from the cells the output is the
-  // zero map's, kept from construction; the bands of rows and runs of columns within 2 cells of
-  // one are decoded from their window of the input (per-thread scratch). Equal to DecompressMap
+  // zero map's, kept from construction; the cells within 2 of one are decoded as
+  // DecompressAtCells decodes (per-thread scratch). Equal to DecompressMap
   // up to the order the GEMM kernel sums in, which depends on a cell's place in the GEMM block
   // (within 1e-6 of the map's largest value; the tests measure it).
   void DecompressSparseMap(core::ConstTensorView in, std::span<const int32_t> cells,
@@ -88,16 +88,8 @@ class NaiveCompressor final : public core::ChannelCompressor {
                          float* rows) const override;
 
  private:
-  // Decodes, into `out` (C x H x W, other cells untouched), every cell within 2 of one of
-  // `cells`, from windows of `in` that reach 2 further.
-  void DecodeAround(core::ConstTensorView in, std::span<const int32_t> cells,
-                    core::Tensor* out) const;
   NaiveCompressor(core::ConvWeights encoder, core::ConvWeights decoder0,
                   core::ConvWeights decoder1);
-  // Decodes the window rows [y0, y1) x columns [x0, x1) of `in` and writes its output rows
-  // [r0, r1) x columns [c0, c1) (within the window) into `out`.
-  void DecodeWindow(core::ConstTensorView in, int y0, int y1, int x0, int x1, int r0, int r1,
-                    int c0, int c1, core::Tensor* out) const;
 
   core::ConvWeights encoder_, decoder0_, decoder1_;  // BN folded
   // decoder0_, decoder1_ as 1x1 convs over 9 C' (9 C) patch channels, for DecompressAtCells.
