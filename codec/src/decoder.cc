@@ -20,7 +20,7 @@ struct Decoder::Impl {
   std::vector<float> coded;              // [rows, C'], rows = k rounded up to kChunkRows
   std::vector<float> expanded;           // [k, C]
   core::RowMatrixXf chunk;               // fixed-size decompressor output (see encoder.cc)
-  core::Tensor coded_map;  // non-pointwise decompressors
+  core::Tensor coded_map;                // non-pointwise decompressors
   ZSTD_DCtx* zstd = nullptr;
 
   ~Impl() { ZSTD_freeDCtx(zstd); }

@@ -1,8 +1,8 @@
 #include "fadelink/core/box.h"
 
 #include <catch2/catch.hpp>
-#include <limits>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "model_golden.h"

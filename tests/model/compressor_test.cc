@@ -171,15 +171,16 @@ TEST_CASE("NaiveCompressor decodes a sparse map around its cells as the full dec
   auto naive = NaiveCompressor::FromLayers(l.enc, l.enc_bn, l.dec0, l.dec0_bn, l.dec1, l.dec1_bn);
   REQUIRE(naive.ok());
   std::normal_distribution<float> normal(0.0f, 1.0f);
-  // Maps of three bands (the last short), two rows, and one row (decoded in full).
-  for (const auto& [h, w] : {std::pair{21, 48}, std::pair{21, 30}, std::pair{2, 9}, std::pair{1, 7}}) {
+  // A taller map, an odd width, two rows, and one row (decoded in full).
+  for (const auto& [h, w] :
+       {std::pair{21, 48}, std::pair{21, 30}, std::pair{2, 9}, std::pair{1, 7}}) {
     const int last = h * w - 1;
     std::vector<std::vector<int32_t>> sets = {
         {},
-        {0, w - 1, last - (w - 1), last},                               // corners
-        {w / 2, (h / 2) * w, (h / 2) * w + w - 1, last - w / 2},         // edges
-        {},                                                              // random, below
-        {},                                                              // every cell
+        {0, w - 1, last - (w - 1), last},                         // corners
+        {w / 2, (h / 2) * w, (h / 2) * w + w - 1, last - w / 2},  // edges
+        {},                                                       // random, below
+        {},                                                       // every cell
     };
     std::bernoulli_distribution sent(0.05);
     for (int32_t c = 0; c <= last; ++c) {
@@ -209,8 +210,8 @@ TEST_CASE("NaiveCompressor decodes a sparse map around its cells as the full dec
       double worst = 0;
       for (size_t i = 0; i < sets[s].size(); ++i) {
         for (int c = 0; c < 16; ++c) {
-          worst = std::max(worst, double{std::abs(rows[i * 16 + c] -
-                                                  full.channel_data(c)[sets[s][i]])});
+          worst = std::max(worst,
+                           double{std::abs(rows[i * 16 + c] - full.channel_data(c)[sets[s][i]])});
         }
       }
       CHECK(worst <= 1e-6 * scale);

@@ -357,8 +357,8 @@ TEST_CASE("every trained model folder loads and runs one frame", "[model][learne
         double worst = 0;
         for (size_t i = 0; i < cells.size(); ++i) {
           for (int ch = 0; ch < c; ++ch) {
-            worst = std::max(worst, double{std::abs(rows[i * c + ch] -
-                                                    decoded.channel_data(ch)[cells[i]])});
+            worst = std::max(
+                worst, double{std::abs(rows[i * c + ch] - decoded.channel_data(ch)[cells[i]])});
           }
         }
         CHECK(worst <= 1e-6 * scale);

@@ -141,8 +141,7 @@ void NaiveCompressor::DecompressMap(core::ConstTensorView in, core::Tensor* out)
   ConvRelu(hidden, decoder1_, out);
 }
 
-void NaiveCompressor::DecompressSparseMap(core::ConstTensorView in,
-                                          std::span<const int32_t> cells,
+void NaiveCompressor::DecompressSparseMap(core::ConstTensorView in, std::span<const int32_t> cells,
                                           core::Tensor* out) const {
   const int h = in.height(), w = in.width();
   // A single row or column has a border class the 3 x 3 zero output does not hold.
@@ -232,9 +231,11 @@ void NaiveCompressor::DecompressAtCells(core::ConstTensorView in, std::span<cons
       }
     }
   };
-  gather(c_small, [&](int ch) { return in.channel_data(ch); }, needed, nullptr, &patches);
+  gather(
+      c_small, [&](int ch) { return in.channel_data(ch); }, needed, nullptr, &patches);
   ConvRelu1x1(patches, patch0_, &hidden);
-  gather(c, [&](int ch) { return hidden.channel_data(ch); }, cells, slot.data(), &patches);
+  gather(
+      c, [&](int ch) { return hidden.channel_data(ch); }, cells, slot.data(), &patches);
   ConvRelu1x1(patches, patch1_, &out);
   for (int ch = 0; ch < c; ++ch) {
     const float* src = out.channel_data(ch);

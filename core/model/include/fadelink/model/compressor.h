@@ -77,9 +77,8 @@ class NaiveCompressor final : public core::ChannelCompressor {
   void DecompressMap(core::ConstTensorView in, core::Tensor* out) const override;
   // The decoder's two 3x3 convs see 5 x 5 input cells, so away from the cells the output is the
   // zero map's, kept from construction; the cells within 2 of one are decoded as
-  // DecompressAtCells decodes (per-thread scratch). Equal to DecompressMap
-  // up to the order the GEMM kernel sums in, which depends on a cell's place in the GEMM block
-  // (within 1e-6 of the map's largest value; the tests measure it).
+  // DecompressAtCells decodes (per-thread scratch). Equal to DecompressMap up to the order fp32
+  // sums run in, other GEMMs (within 1e-6 of the map's largest value; the tests measure it).
   void DecompressSparseMap(core::ConstTensorView in, std::span<const int32_t> cells,
                            core::Tensor* out) const override;
   // Per cell, not per window: the hidden layer at the cells' 3 x 3 neighbourhoods, then the
