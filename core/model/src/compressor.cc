@@ -1,5 +1,6 @@
 #include "fadelink/model/compressor.h"
 
+#include <algorithm>
 #include <string>
 #include <utility>
 #include <vector>
@@ -32,6 +33,11 @@ Status CheckBatchNorm(std::string_view what, const core::BatchNormParams& bn, in
 void ApplyRows(const Eigen::Ref<const core::RowMatrixXf>& in, const core::ConvWeights& w,
                core::RowMatrixXf* out) {
   core::Linear(in, w.weight, w.bias, out);
+}
+
+void ConvRelu1x1(core::ConstTensorView in, const core::ConvWeights& w, core::Tensor* out) {
+  core::Conv1x1(in, w, out);
+  core::ReluInPlace(out->data(), out->size());
 }
 
 void ConvRelu(core::ConstTensorView in, const core::ConvWeights& w, core::Tensor* out) {
@@ -119,10 +125,122 @@ void NaiveCompressor::CompressMap(core::ConstTensorView in, core::Tensor* out) c
   ConvRelu(in, encoder_, out);
 }
 
+NaiveCompressor::NaiveCompressor(core::ConvWeights encoder, core::ConvWeights decoder0,
+                                 core::ConvWeights decoder1)
+    : encoder_(std::move(encoder)),
+      decoder0_(std::move(decoder0)),
+      decoder1_(std::move(decoder1)),
+      patch0_{decoder0_.weight, decoder0_.bias, 1},
+      patch1_{decoder1_.weight, decoder1_.bias, 1} {
+  DecompressMap(core::Tensor(encoder_.out_channels(), 3, 3), &zero_output_);
+}
+
 void NaiveCompressor::DecompressMap(core::ConstTensorView in, core::Tensor* out) const {
   thread_local core::Tensor hidden;
   ConvRelu(in, decoder0_, &hidden);
   ConvRelu(hidden, decoder1_, out);
+}
+
+void NaiveCompressor::DecompressSparseMap(core::ConstTensorView in, std::span<const int32_t> cells,
+                                          core::Tensor* out) const {
+  const int h = in.height(), w = in.width();
+  // A single row or column has a border class the 3 x 3 zero output does not hold.
+  if (h < 2 || w < 2) return DecompressMap(in, out);
+  const int channels = in_channels();
+  out->Resize({channels, h, w});
+  for (int c = 0; c < channels; ++c) {
+    for (int y = 0; y < h; ++y) {
+      const float* zero = zero_output_.channel_data(c) + (y == 0 ? 0 : y == h - 1 ? 6 : 3);
+      float* row = out->channel_data(c) + int64_t{y} * w;
+      row[0] = zero[0];
+      std::fill(row + 1, row + w - 1, zero[1]);
+      row[w - 1] = zero[2];
+    }
+  }
+  // The cells within 2 of a listed one (the decoder's reach), decoded as DecompressAtCells does.
+  thread_local std::vector<uint8_t> near;
+  thread_local std::vector<int32_t> targets;
+  thread_local std::vector<float> rows;
+  near.assign(size_t(h) * w, 0);
+  targets.clear();
+  for (const int32_t cell : cells) {
+    FADELINK_CHECK(cell >= 0 && cell < int64_t{h} * w, "NaiveCompressor: cell outside the map");
+    const int y = cell / w, x = cell % w;
+    for (int yy = std::max(0, y - 2); yy <= std::min(h - 1, y + 2); ++yy) {
+      for (int xx = std::max(0, x - 2); xx <= std::min(w - 1, x + 2); ++xx) {
+        uint8_t& seen = near[size_t(yy) * w + xx];
+        if (!seen) targets.push_back(yy * w + xx);
+        seen = 1;
+      }
+    }
+  }
+  rows.resize(targets.size() * channels);
+  DecompressAtCells(in, targets, rows.data());
+  for (int c = 0; c < channels; ++c) {
+    float* plane = out->channel_data(c);
+    for (size_t i = 0; i < targets.size(); ++i) plane[targets[i]] = rows[i * channels + c];
+  }
+}
+
+void NaiveCompressor::DecompressAtCells(core::ConstTensorView in, std::span<const int32_t> cells,
+                                        float* rows) const {
+  FADELINK_CHECK(in.channels() == out_channels(), "NaiveCompressor: input channels != C'");
+  const int h = in.height(), w = in.width(), c_small = in.channels(), c = in_channels();
+  const int k = static_cast<int>(cells.size());
+  // The hidden layer is needed at the cells' 3 x 3 neighbourhoods: slot[q] is q's column.
+  thread_local std::vector<int32_t> slot, needed;
+  thread_local core::Tensor patches, hidden, out;
+  slot.assign(size_t(h) * w, -1);
+  needed.clear();
+  for (const int32_t cell : cells) {
+    FADELINK_CHECK(cell >= 0 && cell < int64_t{h} * w, "NaiveCompressor: cell outside the map");
+    const int y = cell / w, x = cell % w;
+    for (int yy = std::max(0, y - 1); yy <= std::min(h - 1, y + 1); ++yy) {
+      for (int xx = std::max(0, x - 1); xx <= std::min(w - 1, x + 1); ++xx) {
+        int32_t& s = slot[size_t(yy) * w + xx];
+        if (s < 0) {
+          s = static_cast<int32_t>(needed.size());
+          needed.push_back(yy * w + xx);
+        }
+      }
+    }
+  }
+  // 3 x 3 patches as channels (c, ky, kx), the weights' column order; zero outside the map.
+  // taps[t n + i]: the column of `plane` that tap t of cell at[i] reads, -1 outside the map.
+  thread_local std::vector<int32_t> taps;
+  auto gather = [&](int channels, auto plane, std::span<const int32_t> at, const int32_t* column,
+                    core::Tensor* p) {
+    const int n = static_cast<int>(at.size());
+    taps.resize(size_t(9) * n);
+    for (int i = 0; i < n; ++i) {
+      const int y = at[i] / w, x = at[i] % w;
+      for (int t = 0; t < 9; ++t) {
+        const int yy = y + t / 3 - 1, xx = x + t % 3 - 1;
+        const bool inside = yy >= 0 && yy < h && xx >= 0 && xx < w;
+        const int q = yy * w + xx;
+        taps[size_t(t) * n + i] = inside ? (column ? column[q] : q) : -1;
+      }
+    }
+    p->Resize({9 * channels, 1, n});
+    for (int ch = 0; ch < channels; ++ch) {
+      const float* src = plane(ch);
+      for (int t = 0; t < 9; ++t) {
+        float* dst = p->channel_data(ch * 9 + t);
+        const int32_t* tap = taps.data() + size_t(t) * n;
+        for (int i = 0; i < n; ++i) dst[i] = tap[i] >= 0 ? src[tap[i]] : 0.0f;
+      }
+    }
+  };
+  gather(
+      c_small, [&](int ch) { return in.channel_data(ch); }, needed, nullptr, &patches);
+  ConvRelu1x1(patches, patch0_, &hidden);
+  gather(
+      c, [&](int ch) { return hidden.channel_data(ch); }, cells, slot.data(), &patches);
+  ConvRelu1x1(patches, patch1_, &out);
+  for (int ch = 0; ch < c; ++ch) {
+    const float* src = out.channel_data(ch);
+    for (int i = 0; i < k; ++i) rows[size_t(i) * c + ch] = src[i];
+  }
 }
 
 // ---- loading

@@ -19,7 +19,9 @@
 // concurrently. Outputs are caller-owned and resized (no allocation when capacity suffices).
 #pragma once
 
+#include <cstdint>
 #include <memory>
+#include <span>
 #include <string_view>
 
 #include "fadelink/core/channel_compressor.h"
@@ -73,13 +75,27 @@ class NaiveCompressor final : public core::ChannelCompressor {
   void CompressMap(core::ConstTensorView in, core::Tensor* out) const override;
   // Uses a per-thread intermediate C x H x W map.
   void DecompressMap(core::ConstTensorView in, core::Tensor* out) const override;
+  // The decoder's two 3x3 convs see 5 x 5 input cells, so away from the cells the output is the
+  // zero map's, kept from construction; the cells within 2 of one are decoded as
+  // DecompressAtCells decodes (per-thread scratch). Equal to DecompressMap up to the order fp32
+  // sums run in, other GEMMs (within 1e-6 of the map's largest value; the tests measure it).
+  void DecompressSparseMap(core::ConstTensorView in, std::span<const int32_t> cells,
+                           core::Tensor* out) const override;
+  // Per cell, not per window: the hidden layer at the cells' 3 x 3 neighbourhoods, then the
+  // output at the cells, each one GEMM over gathered 3 x 3 patches (per-thread scratch).
+  void DecompressAtCells(core::ConstTensorView in, std::span<const int32_t> cells,
+                         float* rows) const override;
 
  private:
-  NaiveCompressor(core::ConvWeights encoder, core::ConvWeights decoder0, core::ConvWeights decoder1)
-      : encoder_(std::move(encoder)),
-        decoder0_(std::move(decoder0)),
-        decoder1_(std::move(decoder1)) {}
+  NaiveCompressor(core::ConvWeights encoder, core::ConvWeights decoder0,
+                  core::ConvWeights decoder1);
+
   core::ConvWeights encoder_, decoder0_, decoder1_;  // BN folded
+  // decoder0_, decoder1_ as 1x1 convs over 9 C' (9 C) patch channels, for DecompressAtCells.
+  core::ConvWeights patch0_, patch1_;
+  // The decoder's output on a zero C' x 3 x 3 map, C x 3 x 3: row (column) 0 is a map's first
+  // row (column), 1 its interior, 2 its last; zero padding makes the border differ.
+  core::Tensor zero_output_;
 };
 
 // Loads a compressor whose tensors are named `<prefix>encoder...` (see the top of this file);
