@@ -146,6 +146,7 @@ add_executable(fadelink_transport_tests
   transport/qos_test.cc
   transport/dds_qos_test.cc
   transport/idl_conversion_test.cc
+  transport/sequence_guard_test.cc
 )
 target_link_libraries(fadelink_transport_tests PRIVATE fadelink::transport fadelink::idl fadelink::options
   nlohmann_json::nlohmann_json Catch2::Catch2WithMain)

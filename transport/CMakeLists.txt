@@ -15,13 +15,16 @@ fadelink_add_layer(transport STATIC
   src/receive.cc
   src/codec_bridge.cc
   src/security.cc
+  src/sender_identity.cc
+  src/sequence_guard.cc
+  src/receive_filter.cc
   src/dds_entities.cc
   src/testing/raw_publisher.cc
   src/testing/wire_tap.cc
 )
 target_link_libraries(fadelink_transport
   PUBLIC fadelink::core fadelink::codec
-  PRIVATE fadelink::idl nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE fadelink::idl nlohmann_json::nlohmann_json Threads::Threads OpenSSL::Crypto)
 # The QoS profiles are used by path: from the install tree when installed, else from here.
 set(FADELINK_QOS_INSTALL_DIR "${CMAKE_INSTALL_FULL_DATADIR}/fadelink")
 target_compile_definitions(fadelink_transport PRIVATE

@@ -56,3 +56,22 @@ TEST_CASE("IPv4 addresses as the participant config takes them", "[transport]") 
   CHECK(ti::IsIpv4("10.77.0.2"));
   CHECK_FALSE(ti::IsIpv4("not an address"));
 }
+
+TEST_CASE("the participant QoS announces no host, user or process (fastdds.physical_data.*)",
+          "[transport]") {
+  ParticipantConfig c;
+  REQUIRE(ti::LoadQosProfiles(c).ok());
+  // Fast DDS's default QoS carries them (and fills them in at creation): the check can fail.
+  const dds::DomainParticipantQos defaults;
+  const auto physical = [](const dds::DomainParticipantQos& q) {
+    int n = 0;
+    for (const auto& p : q.properties().properties())
+      n += p.name().rfind("fastdds.physical_data.", 0) == 0;
+    return n;
+  };
+  CHECK(physical(defaults) == 3);
+  dds::DomainParticipantQos q;
+  REQUIRE(ti::BuildParticipantQos(c, &q).ok());
+  CHECK(physical(q) == 0);
+  CHECK(q.name().to_string() == "fadelink_agent_0");
+}

@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
@@ -24,6 +25,7 @@
 #include <vector>
 
 #include "fadelink/transport/testing/raw_publisher.h"
+#include "loopback_participant.h"
 #include "peer_payload.h"
 
 extern char** environ;
@@ -537,4 +539,104 @@ TEST_CASE(
   CHECK(s.links.count(20000) == 1);
   CHECK(s.links.count(20002) == 1);
   CHECK(heard_after_advance());  // the real neighbour is still known
+}
+
+// Issue 18's forged-sequence run, in-process: another participant's writer claims sender 1
+// with fresh stamps and sequences from 100,000 up while the genuine sender 1 publishes.
+TEST_CASE("forged far-ahead sequences under a sender's id do not displace its frames",
+          "[transport][dds]") {
+  using namespace fadelink::transport;
+  fadelink::transport_test::DeliveredLog delivered(1);
+  auto make = [&](uint32_t id) {
+    return fadelink::transport_test::LoopbackParticipant(id, TestDomain(11), [&](auto& c) {
+      c.bev_profile = BevProfile::kReliable;  // every sample arrives: the counts are exact
+      if (id == 2) c.on_message = delivered.Callback();
+    });
+  };
+  auto genuine = make(1);
+  auto forger = make(3);  // its raw writes claim sender 1
+  auto rx = make(2);
+  RawPublisher raw(*forger);
+  REQUIRE(rx->WaitForNeighbours(2, 20'000'000'000LL));
+  const std::vector<uint8_t> payload(3000, 0x5a);
+  constexpr uint32_t kFrames = 40, kForged = 240, kFirstForged = 100'000;
+  const Clock& clock = *SystemClock::Instance();
+  uint32_t forged = 0;
+  for (uint32_t f = 0; f < kFrames; ++f) {
+    BevHeader h;
+    h.sequence = f;
+    h.stamp_ns = clock.NowNs();
+    REQUIRE(genuine->Publish(h, payload).ok());
+    // From frame 4 on, six forged samples per frame (240 in all), each with a fresh stamp.
+    for (int k = 0; f >= 4 && k < 6 && forged < kForged; ++k, ++forged) {
+      REQUIRE(raw.Publish(fadelink::transport_test::SpoofedSampleCdr(1, kFirstForged + forged,
+                                                                     clock.NowNs()))
+                  .ok());
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  REQUIRE(forged == kForged);
+  REQUIRE(genuine->Flush(5'000'000'000LL));
+  REQUIRE(forger->Flush(5'000'000'000LL));
+  auto link = [&] { return rx->Stats().links[1]; };
+  for (int i = 0; i < 500 && link().received + link().sequence_jumps < kFrames + kForged; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  REQUIRE(rx->Drain(5'000'000'000LL));
+  const LinkStats l = link();
+  CHECK(l.sequence_jumps == kForged);
+  CHECK(l.received == kFrames);
+  CHECK(l.highest_sequence == kFrames - 1);
+  CHECK(l.lost == 0);
+  std::vector<uint32_t> expected(kFrames);
+  for (uint32_t f = 0; f < kFrames; ++f) expected[f] = f;
+  CHECK(delivered.sequences() == expected);  // every genuine frame, nothing forged
+}
+
+// After kStreamSilenceNs without a sample in step, a far-ahead sequence restarts the stream (a
+// sender that rejoined after a restart); the old sequences still arrive (counted reordered).
+TEST_CASE("a far-ahead sequence restarts a stream silent for kStreamSilenceNs",
+          "[transport][dds]") {
+  using namespace fadelink::transport;
+  ManualClock clock(1'000'000'000'000);
+  auto make = [&](uint32_t id) {
+    return fadelink::transport_test::LoopbackParticipant(id, TestDomain(12), [&](auto& c) {
+      c.clock = &clock;
+      c.bev_profile = BevProfile::kReliable;
+    });
+  };
+  auto tx = make(1);
+  auto rx = make(2);
+  REQUIRE(tx->WaitForNeighbours(1, 20'000'000'000LL));
+  REQUIRE(rx->WaitForNeighbours(1, 20'000'000'000LL));
+  const std::vector<uint8_t> payload(500, 1);
+  auto send = [&](uint32_t seq) {
+    BevHeader h;
+    h.sequence = seq;
+    h.stamp_ns = clock.NowNs();
+    REQUIRE(tx->Publish(h, payload).ok());
+    REQUIRE(tx->Flush(5'000'000'000LL));
+  };
+  auto wait_for = [&](auto done) {
+    for (int i = 0; i < 500 && !done(rx->Stats().links[1]); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    return done(rx->Stats().links[1]);
+  };
+  send(0);
+  REQUIRE(wait_for([](const LinkStats& l) { return l.received == 1; }));
+  send(kMaxSequenceJump);  // the largest step in stream
+  REQUIRE(wait_for([](const LinkStats& l) { return l.received == 2; }));
+  send(2 * kMaxSequenceJump + 1);  // one more: dropped
+  REQUIRE(wait_for([](const LinkStats& l) { return l.sequence_jumps == 1; }));
+  clock.Advance(kStreamSilenceNs);  // not yet silent long enough
+  send(2 * kMaxSequenceJump + 2);
+  REQUIRE(wait_for([](const LinkStats& l) { return l.sequence_jumps == 2; }));
+  clock.Advance(1);
+  send(1000);
+  REQUIRE(wait_for([](const LinkStats& l) { return l.received == 3; }));
+  send(kMaxSequenceJump + 1);
+  REQUIRE(wait_for([](const LinkStats& l) { return l.received == 4; }));
+  const LinkStats l = rx->Stats().links[1];
+  CHECK(l.highest_sequence == 1000);
+  CHECK(l.reordered == 1);
+  CHECK(l.sequence_jumps == 2);
 }

@@ -33,6 +33,7 @@ struct PeerOptions {
   int domain = 0, agents = 2, frames = 20, garbage = 0, spoof_senders = 0;
   double rate = 10, x = 0, y = 0, fixed_bytes = 0, discovery_s = 15, linger_s = 5;
   std::string profile = "sensor";
+  std::string security;  // an agent dir of scripts/make-security.sh; empty: unsecured
   std::vector<std::string> interfaces = {"127.0.0.1"}, peers = {"127.0.0.1"};
   bool shm = false, no_link = false, no_flow = false, no_enforce = false, use_codec = false;
   bool jitter = false;
@@ -63,6 +64,8 @@ void AddOptions(CLI::App& app, PeerOptions& o) {
                "frames start 60 % into a 100 ms window and take 45 / 5 % of a period to encode, "
                "alternately (the demo's processing jitter: two frames of a sender share a stamp "
                "window)");
+  app.add_option("--security", o.security,
+                 "DDS-Security with this agent dir (scripts/make-security.sh OUT/<agent>)");
   app.add_flag("--codec", o.use_codec,
                "send FadeLead codec messages sized by rate control to the share");
 }
@@ -115,6 +118,7 @@ ft::ParticipantConfig MakeConfig(const PeerOptions& o, ft::BevProfile profile, R
   cfg.enforce_share = !o.no_enforce;
   cfg.budget.frame_rate_hz = o.rate;
   cfg.status_rate_hz = 5;
+  if (!o.security.empty()) cfg.security = ft::SecurityConfig::FromAgentDir(o.security);
   // With the codec: PeekHeader as the validator, a full decode as the intact check.
   cfg.validator = [](const ft::BevHeader& h, std::span<const uint8_t> p) {
     return fadelink::transport_test::CheckPeerPayload(h.sender, h.sequence, p, /*full=*/false);

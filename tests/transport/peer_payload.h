@@ -56,12 +56,17 @@ inline Status CheckPeerPayload(uint32_t sender, uint32_t seq, std::span<const ui
 }
 
 // A valid SparseBev sample as CDR (for transport::RawPublisher) claiming `sender`, with a
-// peer payload of 64 B for sequence 0: what a made-up sender would send.
-inline std::vector<uint8_t> SpoofedSampleCdr(uint32_t sender) {
+// peer payload of 64 B for `sequence`, stamped `stamp_ns`: what a made-up sender would send.
+inline std::vector<uint8_t> SpoofedSampleCdr(uint32_t sender, uint32_t sequence = 0,
+                                             int64_t stamp_ns = 0) {
   fadelink::msg::SparseBev m;
   m.sender(sender);
+  m.sequence_number(sequence);
+  m.header().stamp().sec(static_cast<int32_t>(stamp_ns / 1'000'000'000));
+  m.header().stamp().nanosec(static_cast<uint32_t>(stamp_ns % 1'000'000'000));
+  m.sent_ns(stamp_ns);
   std::vector<uint8_t> tagged;
-  MakePeerPayload(sender, 0, 64, &tagged);
+  MakePeerPayload(sender, sequence, 64, &tagged);
   m.payload(tagged);
   fadelink::msg::SparseBevPubSubType type;
   eprosima::fastrtps::rtps::SerializedPayload_t cdr(type.m_typeSize);

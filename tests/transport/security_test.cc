@@ -11,6 +11,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <catch2/catch.hpp>
 #include <chrono>
@@ -38,14 +39,17 @@
 
 #include "SparseBevPubSubTypes.h"
 #include "fadelink/transport/internal/dds_entities.h"
+#include "fadelink/transport/internal/sender_identity.h"
 #include "fadelink/transport/participant.h"  // the topic names the permissions grant
 #include "fadelink/transport/testing/wire_tap.h"
+#include "loopback_participant.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 namespace fdds = eprosima::fastdds::dds;
 using fadelink::StatusCode;
+using fadelink::transport::AgentSubject;
 using fadelink::transport::ApplySecurity;
 using fadelink::transport::SecurityConfig;
 using fadelink::transport::ValidateSecurityConfig;
@@ -308,12 +312,18 @@ class Peer {
     sample.payload(Pattern(sender, seq, payload_bytes));
     return bev_writer_->write(&sample);
   }
-  bool WriteStatus(uint32_t sender, uint32_t seq) {
+  bool WriteStatus(uint32_t sender, uint32_t seq, std::vector<uint32_t> heard = {}) {
     if (status_writer_ == nullptr) return false;
     fadelink::msg::AgentStatus sample;
     sample.sender(sender);
     sample.sequence_number(seq);
+    sample.neighbours_heard(std::move(heard));
     return status_writer_->write(&sample);
+  }
+  // The participant's GUID prefix (PKI-DH derived it from the certificate's subject).
+  std::vector<uint8_t> GuidPrefix() const {
+    const auto& p = entities_.participant()->guid().guidPrefix;
+    return std::vector<uint8_t>(p.value, p.value + sizeof(p.value));
   }
   int BevMatched() const {
     fdds::PublicationMatchedStatus status;
@@ -805,4 +815,121 @@ TEST_CASE("secured fragments are SecurityOverhead::kFragmentReserveBytes smaller
   CHECK(fits.datagrams == kCount);      // the largest secured sample in one datagram
   CHECK(over.datagrams == 2 * kCount);  // one byte more: two fragments
   CHECK(plain.datagrams == kCount);     // unsecured, the same sample still fits
+}
+
+TEST_CASE("a certificate subject gives the GUID bits PKI-DH gives its participant",
+          "[transport][security]") {
+  using fadelink::transport::internal::SubjectGuidBits;
+  const TestPki& pki = RequirePki();
+  Peer vehicle1(pki.Agent("vehicle_1"));
+  Peer vehicle2(pki.Agent("vehicle_2"));
+  REQUIRE(vehicle1.created());
+  REQUIRE(vehicle2.created());
+  const auto bits1 = SubjectGuidBits(AgentSubject("vehicle_1"));
+  const auto bits2 = SubjectGuidBits(AgentSubject("vehicle_2"));
+  REQUIRE(bits1.ok());
+  REQUIRE(bits2.ok());
+  const std::vector<uint8_t> prefix1 = vehicle1.GuidPrefix(), prefix2 = vehicle2.GuidPrefix();
+  CHECK(std::vector<uint8_t>(prefix1.begin(), prefix1.begin() + 6) ==
+        std::vector<uint8_t>(bits1->begin(), bits1->end()));
+  CHECK(std::vector<uint8_t>(prefix2.begin(), prefix2.begin() + 6) ==
+        std::vector<uint8_t>(bits2->begin(), bits2->end()));
+  CHECK(*bits1 != *bits2);
+
+  fadelink::transport::internal::SenderIdentity identity(
+      [](uint32_t id) { return id == 0 ? AgentSubject("vehicle_1") : std::string(); });
+  CHECK(identity.Matches(0, prefix1.data()));
+  CHECK_FALSE(identity.Matches(0, prefix2.data()));
+  CHECK_FALSE(identity.Matches(1, prefix1.data()));  // an id nobody may use
+
+  for (const char* bad : {"", "C=DE/CN=x", "/C=DE//CN=x", "/C=DE/CN", "/C=DE/CN=", "/NOPE=1"}) {
+    INFO(bad);
+    const auto parsed = SubjectGuidBits(bad);
+    REQUIRE_FALSE(parsed.ok());
+    CHECK(parsed.status().code() == StatusCode::kParseError);
+    CHECK(parsed.status().message().find(std::string("'") + bad + "'") != std::string::npos);
+  }
+}
+
+// Secured transport::Participants with the sender-id binding: agent 0 is vehicle_1, agent 1
+// vehicle_2 (the receiver), agent 2 rsu_1, agent 3 vehicle_4 (not in this PKI). rsu_1 claims
+// agent 0's id on the BEV topic and agents 0 and 3 on the status topic, saying it hears 64.
+TEST_CASE("a sender id is accepted only from its own certificate", "[transport][security]") {
+  using namespace fadelink::transport;
+  const TestPki& pki = RequirePki();
+  const bool bound = GENERATE(true, false);  // false: the control, without the binding
+  INFO((bound ? "bound" : "unbound (control)"));
+  const auto subject_of = [](uint32_t id) {
+    static const std::vector<std::string> names = {"vehicle_1", "vehicle_2", "rsu_1", "vehicle_4"};
+    return id < names.size() ? AgentSubject(names[id]) : std::string();
+  };
+  // The raw impostor first: test peers take fixed participant ids, Participants the next free.
+  Peer impostor(pki.Agent("rsu_1"));
+  REQUIRE(impostor.created());
+  REQUIRE(impostor.MakeBevWriter());
+  REQUIRE(impostor.MakeStatusWriter());
+  fadelink::transport_test::DeliveredLog fused(0);  // agent 0's sequences delivered
+  auto make = [&](const std::string& name, uint32_t id) {
+    return fadelink::transport_test::LoopbackParticipant(id, static_cast<int>(TestDomain()),
+                                                         [&](ParticipantConfig& c) {
+      c.bev_profile = BevProfile::kReliable;  // every sample arrives: the counts are exact
+      c.status_rate_hz = 10;
+      c.security = pki.Agent(name);
+      if (bound) c.security.sender_subject = subject_of;
+      if (id == 1) c.on_message = fused.Callback();
+    });
+  };
+  auto genuine = make("vehicle_1", 0);
+  auto receiver = make("vehicle_2", 1);
+  REQUIRE(receiver->WaitForNeighbours(1, 20'000'000'000LL));
+  REQUIRE(WaitFor([&] { return impostor.BevMatched() >= 2; }, std::chrono::seconds(20)));
+  const uint64_t share_before = receiver->ShareOnAirBytes();
+
+  constexpr int kFrames = 20;
+  const std::vector<uint8_t> payload(2000, 0x5a);
+  std::vector<uint32_t> many(64);
+  for (uint32_t i = 0; i < many.size(); ++i) many[i] = 100 + i;
+  for (int f = 0; f < kFrames; ++f) {
+    BevHeader h;
+    h.sequence = static_cast<uint32_t>(f);
+    h.stamp_ns = SystemClock::Instance()->NowNs();
+    REQUIRE(genuine->Publish(h, payload).ok());
+    REQUIRE(impostor.WriteBev(0, 1000 + f, 2000));
+    REQUIRE(impostor.WriteStatus(0, f, many));
+    REQUIRE(impostor.WriteStatus(3, f, many));
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  auto count = [&](auto pred) {
+    const std::vector<uint32_t> seqs = fused.sequences();
+    return std::count_if(seqs.begin(), seqs.end(), pred);
+  };
+  const auto from_genuine = [](uint32_t seq) { return seq < 1000; };
+  const auto from_impostor = [](uint32_t seq) { return seq >= 1000; };
+  REQUIRE(WaitFor([&] { return count(from_genuine) == kFrames; }, std::chrono::seconds(10)));
+  REQUIRE(receiver->Drain(5'000'000'000LL));
+  // Time for the impostor's reliable samples to arrive too.
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const AgentStats st = receiver->Stats();
+  bool heard3 = false;
+  uint32_t heard_by_0 = 0;
+  for (const NeighbourInfo& n : receiver->Neighbours()) {
+    heard3 |= n.agent == 3;
+    if (n.agent == 0) heard_by_0 = n.heard_count;
+  }
+  if (bound) {
+    CHECK(count(from_impostor) == 0);
+    CHECK(st.links.at(0).received == kFrames);
+    CHECK(st.identity_mismatch >= kFrames + 2);  // every BEV sample, at least one status of each
+    CHECK_FALSE(heard3);
+    CHECK(heard_by_0 <= 1);  // the genuine agent hears the receiver only
+    CHECK(receiver->ShareOnAirBytes() == share_before);
+  } else {
+    // What the binding prevents: the impostor's frames are fused as agent 0's, and a made-up
+    // neighbour hearing 64 shrinks the receiver's share.
+    CHECK(count(from_impostor) == kFrames);
+    CHECK(st.identity_mismatch == 0);
+    CHECK(heard3);
+    CHECK(receiver->ShareOnAirBytes() < share_before / 10);
+  }
+  CHECK(count(from_genuine) == kFrames);
 }

@@ -11,6 +11,7 @@
 #include <memory>
 #include <mutex>
 
+#include "fadelink/transport/internal/sequence_guard.h"
 #include "fadelink/transport/qos.h"
 
 namespace fadelink::transport::internal {
@@ -87,13 +88,23 @@ Status LoadQosProfiles(const ParticipantConfig& config) {
   return OkStatus();
 }
 
-Status BuildParticipantQos(const ParticipantConfig& config, dds::DomainParticipantQos* pqos) {
+Status BuildParticipantQos(const ParticipantConfig& config, dds::DomainParticipantQos* pqos,
+                           std::shared_ptr<SequenceGuard> guard) {
   auto* factory = dds::DomainParticipantFactory::get_instance();
   if (factory->get_participant_qos_from_profile("fadelink_participant", *pqos) !=
       ReturnCode_t::RETCODE_OK) {
     return Status(StatusCode::kNotFound, "profile fadelink_participant missing in " + g_xml_path);
   }
   pqos->name("fadelink_agent_" + std::to_string(config.agent_id));
+  // Fast DDS fills these with the host name, user name and process id and announces them in
+  // every participant announcement, secured or not, only when they are present
+  // (DomainParticipantImpl.cpp, PDP.cpp in 2.9): an agent has no reason to tell the channel.
+  auto& properties = pqos->properties().properties();
+  properties.erase(std::remove_if(properties.begin(), properties.end(),
+                                  [](const rtps::Property& p) {
+                                    return p.name().rfind("fastdds.physical_data.", 0) == 0;
+                                  }),
+                   properties.end());
   pqos->transport().use_builtin_transports = false;
   auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
   SetUdp(config.network, pqos, udp.get());
@@ -106,7 +117,11 @@ Status BuildParticipantQos(const ParticipantConfig& config, dds::DomainParticipa
     shm_loc.kind = LOCATOR_KIND_SHM;
     pqos->wire_protocol().default_unicast_locator_list.push_back(shm_loc);
   }
-  pqos->transport().user_transports.push_back(udp);
+  if (guard) {
+    pqos->transport().user_transports.push_back(GuardedTransport(udp, std::move(guard)));
+  } else {
+    pqos->transport().user_transports.push_back(udp);
+  }
   if (config.flow_controller) {
     auto fc = std::make_shared<eprosima::fastdds::rtps::FlowControllerDescriptor>();
     fc->name = kFlowControllerName;

@@ -95,12 +95,14 @@ Participant::Impl::Impl(const ParticipantConfig& c)
   accountant = std::make_unique<BudgetAccountant>(capacity);
   stats.agent = config.agent_id;
   stats.capacity_bytes = capacity;
+  if (config.security.enabled && config.security.sender_subject)
+    identity.emplace(config.security.sender_subject);
 }
 
 Status Participant::Impl::Init() {
   FADELINK_RETURN_IF_ERROR(internal::LoadQosProfiles(config));
   dds::DomainParticipantQos pqos;
-  FADELINK_RETURN_IF_ERROR(internal::BuildParticipantQos(config, &pqos));
+  FADELINK_RETURN_IF_ERROR(internal::BuildParticipantQos(config, &pqos, guard));
   FADELINK_RETURN_IF_ERROR(ApplySecurity(config.security, pqos));
   if (Status st = entities.Create(config.domain_id, pqos,
                                   "FadeLink agent " + std::to_string(config.agent_id));
@@ -335,6 +337,7 @@ AgentStats Participant::Stats() const {
   s.delivery_queue = queued.queued;
   s.delivery_queue_peak = queued.peak;
   s.malformed_rejected += d.deserialize_failures.load(std::memory_order_relaxed);
+  s.rtps_sequence_jumps = d.guard->dropped();
   s.budget_violations = d.accountant->violation_count();
   s.peak_frame_on_air_bytes = d.accountant->PeakFrameBytes();
   s.share_bytes = d.ShareLocked();

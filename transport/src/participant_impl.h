@@ -14,12 +14,15 @@
 #include <fastdds/dds/subscriber/DataReaderListener.hpp>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <span>
 
 #include "fadelink/transport/internal/dds_entities.h"
 #include "fadelink/transport/internal/delivery_queue.h"
 #include "fadelink/transport/internal/neighbour_table.h"
+#include "fadelink/transport/internal/sender_identity.h"
+#include "fadelink/transport/internal/sequence_guard.h"
 #include "fadelink/transport/participant.h"
 #include "idl_conversion.h"
 #include "status_loop.h"
@@ -40,6 +43,8 @@ struct Participant::Impl : public eprosima::fastdds::dds::DataReaderListener,
   eprosima::fastdds::dds::TypeSupport bev_type{new internal::BevType(&deserialize_failures)};
   eprosima::fastdds::dds::TypeSupport status_type{new fadelink::msg::AgentStatusPubSubType()};
 
+  // Every received datagram passes it before RTPS (forged far-ahead sequence numbers).
+  std::shared_ptr<internal::SequenceGuard> guard = std::make_shared<internal::SequenceGuard>();
   internal::DdsEntities entities;
   eprosima::fastdds::dds::Topic* bev_topic = nullptr;
   eprosima::fastdds::dds::Topic* status_topic = nullptr;
@@ -55,6 +60,8 @@ struct Participant::Impl : public eprosima::fastdds::dds::DataReaderListener,
   AgentStats stats;
   Pose pose;
   internal::NeighbourTable neighbours;
+  // With DDS-Security and SecurityConfig::sender_subject: who may send as which id.
+  std::optional<internal::SenderIdentity> identity;
   std::set<eprosima::fastrtps::rtps::GuidPrefix_t> bev_readers_matched, bev_writers_matched;
   uint32_t status_sequence = 0;
   int64_t last_send_end_ns = 0;  // when the flow controller will have sent the last sample
@@ -92,8 +99,12 @@ struct Participant::Impl : public eprosima::fastdds::dds::DataReaderListener,
   // A remote endpoint (re)matched or lost on the BEV topic; our own are not counted.
   void CountMatch(const eprosima::fastrtps::rtps::InstanceHandle_t& handle, int32_t change,
                   std::set<eprosima::fastrtps::rtps::GuidPrefix_t>* matched);
-  void OnBev(fadelink::msg::SparseBev& m);
+  // `writer`: the sample's writer GUID prefix (what the identity check looks at).
+  void OnBev(fadelink::msg::SparseBev& m, const eprosima::fastrtps::rtps::GuidPrefix_t& writer);
   void OnStatus();
+  // False (and counted in identity_mismatch) when `writer` may not send as `sender`; true
+  // without an identity binding. REQUIRES: mu held.
+  bool IdentityOkLocked(uint32_t sender, const eprosima::fastrtps::rtps::GuidPrefix_t& writer);
   // Counts the sender, the budget and the link model's verdict for an accepted sample; false
   // when it is not delivered (sender refused or dropped by the link), else fills `p`.
   // REQUIRES: mu held.

@@ -27,8 +27,9 @@ void Participant::Impl::on_data_available(dds::DataReader* reader) {
     const ReturnCode_t rc = bev_reader->take_next_sample(&rx_sample, &info);
     if (rc != ReturnCode_t::RETCODE_OK) break;
     if (!info.valid_data) continue;
-    if (info.sample_identity.writer_guid().guidPrefix == own_prefix) continue;
-    OnBev(rx_sample.msg);
+    const rtps::GuidPrefix_t& writer = info.sample_identity.writer_guid().guidPrefix;
+    if (writer == own_prefix) continue;
+    OnBev(rx_sample.msg, writer);
   }
 }
 
@@ -44,7 +45,17 @@ bool Participant::Impl::CountTrackedLocked(const internal::NeighbourTable::Track
   return true;
 }
 
-void Participant::Impl::OnBev(fadelink::msg::SparseBev& m) {
+bool Participant::Impl::IdentityOkLocked(uint32_t sender, const rtps::GuidPrefix_t& writer) {
+  if (!identity || identity->Matches(sender, writer.value)) return true;
+  ++stats.identity_mismatch;
+  return false;
+}
+
+void Participant::Impl::OnBev(fadelink::msg::SparseBev& m, const rtps::GuidPrefix_t& writer) {
+  if (identity) {
+    std::lock_guard<std::mutex> lock(mu);
+    if (!IdentityOkLocked(m.sender(), writer)) return;
+  }
   const int64_t now = clock->NowNs();
   BevHeader header;
   Status st = internal::FromIdl(m, &header);
@@ -70,9 +81,21 @@ void Participant::Impl::OnBev(fadelink::msg::SparseBev& m) {
 
 bool Participant::Impl::AdmitLocked(const BevHeader& header, int64_t now, const AirCost& cost,
                                     internal::Pending* p) {
+  // Before the neighbour table sees its pose: a sample that does not fit its sender's stream
+  // changes nothing.
+  if (auto it = stats.links.find(header.sender); it != stats.links.end()) {
+    LinkStats& ls = it->second;
+    if (ls.any && header.sequence > ls.highest_sequence &&
+        header.sequence - ls.highest_sequence > kMaxSequenceJump &&
+        now - ls.last_in_stream_ns <= kStreamSilenceNs) {
+      ++ls.sequence_jumps;
+      return false;
+    }
+  }
   if (!CountTrackedLocked(neighbours.OnSample(header.sender, now, header.pose))) return false;
   LinkStats& ls = stats.links[header.sender];
   ls.sender = header.sender;
+  ls.last_in_stream_ns = now;
   const double distance = GroundDistance(pose, header.pose);
   const bool in_range = neighbours.InRange(distance);
   ++ls.received;
@@ -144,6 +167,7 @@ void Participant::Impl::OnStatus() {
     if (!info.valid_data || info.sample_identity.writer_guid().guidPrefix == own_prefix) continue;
     bool finite = std::isfinite(s.pose().x()) && std::isfinite(s.pose().y());
     std::lock_guard<std::mutex> lock(mu);
+    if (!IdentityOkLocked(s.sender(), info.sample_identity.writer_guid().guidPrefix)) continue;
     if (!finite || s.sender() == config.agent_id) {
       ++stats.malformed_rejected;
       continue;

@@ -95,6 +95,10 @@ SecurityConfig SecurityConfig::FromAgentDir(std::string_view dir) {
   return config;
 }
 
+std::string AgentSubject(std::string_view name) {
+  return "/C=DE/O=FadeLink/CN=" + std::string(name);
+}
+
 Status ValidateSecurityConfig(const SecurityConfig& config) {
   if (!config.enabled) return OkStatus();
   for (const SecurityFile& file : Files(config)) {

@@ -112,6 +112,7 @@ LinkStats AgentStats::Total() const {
     t.link_dropped += l.link_dropped;
     t.lost += l.lost;
     t.reordered += l.reordered;
+    t.sequence_jumps += l.sequence_jumps;
     t.late += l.late;
     t.too_late += l.too_late;
     t.payload_bytes += l.payload_bytes;
@@ -143,6 +144,7 @@ std::string AgentStatsJson(const AgentStats& s) {
                      {"link_dropped", l.link_dropped},
                      {"lost", l.lost},
                      {"reordered", l.reordered},
+                     {"sequence_jumps", l.sequence_jumps},
                      {"late", l.late},
                      {"too_late", l.too_late},
                      {"payload_bytes", l.payload_bytes},
@@ -162,6 +164,8 @@ std::string AgentStatsJson(const AgentStats& s) {
                       {"malformed_rejected", s.malformed_rejected},
                       {"senders_refused", s.senders_refused},
                       {"senders_evicted", s.senders_evicted},
+                      {"identity_mismatch", s.identity_mismatch},
+                      {"rtps_sequence_jumps", s.rtps_sequence_jumps},
                       {"budget_violations", s.budget_violations},
                       {"peak_frame_on_air_bytes", s.peak_frame_on_air_bytes},
                       {"capacity_bytes", s.capacity_bytes},

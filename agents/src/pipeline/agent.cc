@@ -402,12 +402,25 @@ Status AgentPipeline::StartTransport() {
   pc.network.shared_memory = false;
   const AgentState& me = dataset_ ? dataset_state_ : scene_.frame().agents[config_.agent_id];
   if (!config_.security_dir.empty()) {
-    const bool is_rsu = me.kind == AgentKind::kRoadsideUnit;
+    // scripts/make-security.sh's names: agent i is vehicle_<i+1>, the roadside unit rsu_1.
+    std::vector<std::string> names;
+    const auto name_of = [&names](bool rsu) {
+      return rsu ? std::string("rsu_1") : "vehicle_" + std::to_string(names.size() + 1);
+    };
+    if (dataset_) {
+      for (const Opv2vAgent& a : dataset_->scenario().agents()) names.push_back(name_of(a.rsu));
+    } else {
+      for (const AgentState& a : scene_.frame().agents)
+        names.push_back(name_of(a.kind == AgentKind::kRoadsideUnit));
+    }
     pc.security = transport::SecurityConfig::FromAgentDir(
-        config_.security_dir +
-        (is_rsu ? "/rsu_1" : "/vehicle_" + std::to_string(config_.agent_id + 1)));
+        config_.security_dir + "/" + names.at(static_cast<size_t>(config_.agent_id)));
+    // Each sender id only from its own certificate.
+    pc.security.sender_subject = [names](uint32_t id) {
+      return id < names.size() ? transport::AgentSubject(names[id]) : std::string();
+    };
     // The RSU role may publish BEV but not read it: it shares and evaluates alone.
-    pc.subscribe_bev = !is_rsu;
+    pc.subscribe_bev = me.kind != AgentKind::kRoadsideUnit;
   }
   auto participant = transport::Participant::Create(pc);
   if (!participant.ok()) return participant.status().WithContext(where_ + "starting DDS");

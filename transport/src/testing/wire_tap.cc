@@ -1,66 +1,13 @@
 #include "fadelink/transport/testing/wire_tap.h"
 
-#include <fastdds/rtps/transport/ChainingTransport.h>
-#include <fastdds/rtps/transport/ChainingTransportDescriptor.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 
 #include <algorithm>
 #include <utility>
 
+#include "fadelink/transport/internal/receive_filter.h"
+
 namespace fadelink::transport {
-namespace {
-
-namespace frtps = eprosima::fastrtps::rtps;
-namespace rtps = eprosima::fastdds::rtps;
-
-class TappedDescriptor : public rtps::ChainingTransportDescriptor {
- public:
-  TappedDescriptor(std::shared_ptr<rtps::TransportDescriptorInterface> low,
-                   std::shared_ptr<WireTap> tap)
-      : ChainingTransportDescriptor(std::move(low)), tap_(std::move(tap)) {}
-  rtps::TransportInterface* create_transport() const override;
-  const std::shared_ptr<WireTap>& tap() const { return tap_; }
-
- private:
-  std::shared_ptr<WireTap> tap_;
-};
-
-class TappedTransport : public rtps::ChainingTransport {
- public:
-  explicit TappedTransport(const TappedDescriptor& descriptor)
-      : ChainingTransport(descriptor), configuration_(descriptor), tap_(descriptor.tap()) {}
-
-  rtps::TransportDescriptorInterface* get_configuration() override { return &configuration_; }
-
-  bool send(frtps::SenderResource* low_sender_resource, const frtps::octet* send_buffer,
-            uint32_t send_buffer_size, frtps::LocatorsIterator* destination_locators_begin,
-            frtps::LocatorsIterator* destination_locators_end,
-            const std::chrono::steady_clock::time_point& timeout) override {
-    return low_sender_resource->send(send_buffer, send_buffer_size, destination_locators_begin,
-                                     destination_locators_end, timeout);
-  }
-
-  void receive(rtps::TransportReceiverInterface* next_receiver, const frtps::octet* receive_buffer,
-               uint32_t receive_buffer_size, const frtps::Locator_t& local_locator,
-               const frtps::Locator_t& remote_locator) override {
-    if (tap_->OnReceive(receive_buffer, receive_buffer_size,
-                        static_cast<uint16_t>(local_locator.port))) {
-      return;
-    }
-    next_receiver->OnDataReceived(receive_buffer, receive_buffer_size, local_locator,
-                                  remote_locator);
-  }
-
- private:
-  TappedDescriptor configuration_;
-  std::shared_ptr<WireTap> tap_;
-};
-
-rtps::TransportInterface* TappedDescriptor::create_transport() const {
-  return new TappedTransport(*this);
-}
-
-}  // namespace
 
 void WireTap::HoldNext(uint32_t min_bytes) {
   std::lock_guard lock(mu_);
@@ -128,17 +75,18 @@ bool WireTap::OnReceive(const uint8_t* data, uint32_t size, uint16_t local_port)
   }
 }
 
-std::shared_ptr<rtps::TransportDescriptorInterface> MakeTappedUdpTransport(
+std::shared_ptr<eprosima::fastdds::rtps::TransportDescriptorInterface> MakeTappedUdpTransport(
     std::shared_ptr<WireTap> tap, const std::string& whitelist, uint32_t max_initial_peers_range,
     uint32_t socket_buffer_bytes) {
-  auto udp = std::make_shared<rtps::UDPv4TransportDescriptor>();
+  auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
   udp->sendBufferSize = socket_buffer_bytes;
   udp->receiveBufferSize = socket_buffer_bytes;
   if (!whitelist.empty()) udp->interfaceWhiteList.push_back(whitelist);
   udp->maxInitialPeersRange = max_initial_peers_range;
-  auto tapped = std::make_shared<TappedDescriptor>(udp, std::move(tap));
-  tapped->maxInitialPeersRange = max_initial_peers_range;
-  return tapped;
+  return internal::FilteredTransport(
+      udp, [tap = std::move(tap)](const uint8_t* data, uint32_t size, uint16_t local_port) {
+        return !tap->OnReceive(data, size, local_port);
+      });
 }
 
 }  // namespace fadelink::transport

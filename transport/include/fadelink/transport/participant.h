@@ -39,6 +39,13 @@ inline constexpr uint32_t kMaxNeighboursHeard = 64;
 // replaces the one silent longest if that one is silent beyond the neighbour timeout
 // (AgentStats::senders_evicted); otherwise its samples are refused (senders_refused).
 inline constexpr size_t kMaxTrackedSenders = kMaxNeighboursHeard;
+// A BEV sample whose sequence is more than this many frames ahead of its sender's highest is
+// dropped (LinkStats::sequence_jumps) while that sender's stream is alive, i.e. a sample in
+// step with it arrived within kStreamSilenceNs: without security anyone can claim a sender id,
+// and a forged far-ahead sequence must not move the sender's state (statistics, pose, budget
+// frames) away from its genuine frames. After that silence the next sample restarts the stream.
+inline constexpr uint32_t kMaxSequenceJump = 64;
+inline constexpr int64_t kStreamSilenceNs = 1'000'000'000;
 
 // World pose of the sender: metres, radians.
 struct Pose {

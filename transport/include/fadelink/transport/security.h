@@ -10,6 +10,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <string_view>
 
@@ -32,11 +33,20 @@ struct SecurityConfig {
   std::string private_key;     // this agent's unencrypted PEM private key
   std::string governance;      // S/MIME-signed governance document (governance.p7s)
   std::string permissions;     // S/MIME-signed permissions of this agent (permissions.p7s)
+  // Which certificate may send as which sender id: the subject sender `id` must hold, in
+  // OpenSSL's one-line form (AgentSubject), or empty for an id nobody may use. Set, a receiver
+  // drops every BEV and status sample whose writer's authenticated identity is not its sender's
+  // (AgentStats::identity_mismatch); unset, any authenticated agent may claim any id.
+  std::function<std::string(uint32_t id)> sender_subject;
 
   // An enabled config naming the six files of an agent directory made by
   // scripts/make-security.sh (OUT/<agent>/). Does not touch the file system.
   static SecurityConfig FromAgentDir(std::string_view dir);
 };
+
+// The subject scripts/make-security.sh gives agent `name`'s certificate:
+// "/C=DE/O=FadeLink/CN=<name>".
+std::string AgentSubject(std::string_view name);
 
 // Checks an enabled config before Fast DDS sees it, because Fast DDS only logs why a secure
 // participant could not be created. Returns kInvalidArgument for an empty path, kNotFound

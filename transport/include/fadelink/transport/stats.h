@@ -71,11 +71,15 @@ struct LinkStats {
   uint64_t link_dropped = 0;      // dropped by the link model (range or fading)
   uint64_t lost = 0;              // sequence gaps at DDS level (never arrived)
   uint64_t reordered = 0;         // arrived with a sequence below the highest seen
+  // Dropped unaccounted: more than kMaxSequenceJump ahead of the sender's stream while that
+  // stream is alive (participant.h), e.g. forged by another writer claiming this sender.
+  uint64_t sequence_jumps = 0;
   uint64_t late = 0, too_late = 0;  // exclusive (ClassifyLatency), of the e2e latency
   uint64_t payload_bytes = 0;     // codec bytes delivered
   uint64_t on_air_bytes = 0;      // on-air bytes of everything received from this sender
   int64_t first_stamp_ns = 0, last_stamp_ns = 0;
   uint32_t highest_sequence = 0;
+  int64_t last_in_stream_ns = 0;  // receiver's clock at the last sample that fit the stream
   bool any = false;
   LatencyRecorder latency;        // stamp (encode start) -> receive callback done (decode done)
   LatencyRecorder transport_latency;  // sent -> DDS delivery (publish to take)
@@ -103,6 +107,12 @@ struct AgentStats {
   uint64_t malformed_rejected = 0; // undeserialisable samples + validation failures
   uint64_t senders_refused = 0;    // samples refused: kMaxTrackedSenders known, none silent
   uint64_t senders_evicted = 0;    // silent senders dropped from the table for a new one
+  // DDS-Security with SecurityConfig::sender_subject: BEV and status samples dropped because
+  // their writer's certificate is not the one their sender id must hold.
+  uint64_t identity_mismatch = 0;
+  // Datagrams dropped before RTPS: a writer's sequence number far ahead of its live stream
+  // (internal/sequence_guard.h; what a forged RTPS header with a real writer's GUID does).
+  uint64_t rtps_sequence_jumps = 0;
   uint64_t budget_violations = 0;  // frames over capacity at this receiver
   uint64_t peak_frame_on_air_bytes = 0;
   uint64_t capacity_bytes = 0;     // per frame

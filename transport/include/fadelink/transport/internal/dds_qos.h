@@ -8,6 +8,7 @@
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
+#include <memory>
 #include <string>
 
 #include "fadelink/core/status.h"
@@ -15,6 +16,8 @@
 #include "fadelink/transport/stats.h"
 
 namespace fadelink::transport::internal {
+
+class SequenceGuard;
 
 // Flow controller descriptors keep a const char* name: it must outlive the participant.
 inline constexpr char kFlowControllerName[] = "fadelink_flow";
@@ -31,9 +34,12 @@ double FlowBytesPerPeriod(const ParticipantConfig& config);
 [[nodiscard]] Status LoadQosProfiles(const ParticipantConfig& config);
 
 // The participant QoS: the XML profile fadelink_participant plus the config's transports and
-// (config.flow_controller) the flow controller. REQUIRES: LoadQosProfiles succeeded.
+// (config.flow_controller) the flow controller; with `guard`, received UDP datagrams pass it
+// first (sequence_guard.h). No fastdds.physical_data.* properties. REQUIRES: LoadQosProfiles
+// succeeded.
 [[nodiscard]] Status BuildParticipantQos(const ParticipantConfig& config,
-                                         eprosima::fastdds::dds::DomainParticipantQos* qos);
+                                         eprosima::fastdds::dds::DomainParticipantQos* qos,
+                                         std::shared_ptr<SequenceGuard> guard = nullptr);
 
 // The BEV writer's publish mode: ASYNCHRONOUS behind the flow controller when
 // config.flow_controller, else unchanged (synchronous, from the profile).
