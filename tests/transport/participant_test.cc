@@ -567,8 +567,8 @@ TEST_CASE("forged far-ahead sequences under a sender's id do not displace its fr
     h.sequence = f;
     h.stamp_ns = clock.NowNs();
     REQUIRE(genuine->Publish(h, payload).ok());
-    // From frame 4 on, six forged samples per frame (240 in all), each with a fresh stamp.
-    for (int k = 0; f >= 4 && k < 6 && forged < kForged; ++k, ++forged) {
+    // From frame 4 on, seven forged samples per frame (240 in all), each with a fresh stamp.
+    for (int k = 0; f >= 4 && k < 7 && forged < kForged; ++k, ++forged) {
       REQUIRE(raw.Publish(fadelink::transport_test::SpoofedSampleCdr(1, kFirstForged + forged,
                                                                      clock.NowNs()))
                   .ok());

@@ -19,6 +19,7 @@
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 #include <fastrtps/utils/IPLocator.h>
+#include <fastrtps/xmlparser/XMLProfileManager.h>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -189,6 +190,11 @@ TEST_CASE("a replayed datagram with a far-ahead sequence number does not silence
       if (id == 2) c.on_message = delivered.Callback();
     });
   };
+  // Off, or the factory hands samples between this process's participants past their sockets
+  // (and past the guard); agents are separate processes.
+  eprosima::fastrtps::LibrarySettingsAttributes library;
+  library.intraprocess_delivery = eprosima::fastrtps::INTRAPROCESS_OFF;
+  eprosima::fastrtps::xmlparser::XMLProfileManager::library_settings(library);
   auto tap = std::make_shared<WireTap>();
   Sniffer sniffer(domain, tap);
   REQUIRE(sniffer.ok());
