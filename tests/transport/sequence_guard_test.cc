@@ -3,6 +3,8 @@
 #include "fadelink/transport/internal/sequence_guard.h"
 
 #include <arpa/inet.h>
+#include <fastrtps/utils/IPLocator.h>
+#include <fastrtps/xmlparser/XMLProfileManager.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -18,8 +20,6 @@
 #include <fastdds/dds/subscriber/DataReaderListener.hpp>
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
-#include <fastrtps/utils/IPLocator.h>
-#include <fastrtps/xmlparser/XMLProfileManager.h>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -72,11 +72,11 @@ bool Admit(SequenceGuard& g, const std::vector<uint8_t>& d, int64_t now) {
 TEST_CASE("the guard drops a far-ahead sequence number of a live writer only", "[transport]") {
   SequenceGuard g;
   constexpr int64_t kT0 = 1'000'000'000;
-  CHECK(Admit(g, Datagram(kPrefixA, 5), kT0));                              // first: adopted
-  CHECK(Admit(g, Datagram(kPrefixA, 5 + SequenceGuard::kMaxJump), kT0));    // the largest step
-  CHECK_FALSE(Admit(g, Datagram(kPrefixA, 100'000), kT0 + 1));             // forged jump
-  CHECK_FALSE(Admit(g, Datagram(kPrefixA, uint64_t{1} << 40), kT0 + 2));   // high word too
-  CHECK(Admit(g, Datagram(kPrefixA, 3), kT0 + 3));                          // old: RTPS decides
+  CHECK(Admit(g, Datagram(kPrefixA, 5), kT0));                            // first: adopted
+  CHECK(Admit(g, Datagram(kPrefixA, 5 + SequenceGuard::kMaxJump), kT0));  // the largest step
+  CHECK_FALSE(Admit(g, Datagram(kPrefixA, 100'000), kT0 + 1));            // forged jump
+  CHECK_FALSE(Admit(g, Datagram(kPrefixA, uint64_t{1} << 40), kT0 + 2));  // high word too
+  CHECK(Admit(g, Datagram(kPrefixA, 3), kT0 + 3));                        // old: RTPS decides
   CHECK(Admit(g, Datagram(kPrefixB, 100'000), kT0 + 4));  // another participant's own stream
   // An INFO_SRC switches the writer to A's: judged as A's stream.
   CHECK_FALSE(Admit(g, Datagram(kPrefixB, 100'001, kPrefixA), kT0 + 5));
@@ -122,7 +122,8 @@ class Sniffer : public fdds::DataReaderListener {
   void on_data_available(fdds::DataReader* reader) override {
     fadelink::msg::SparseBev s;
     fdds::SampleInfo info;
-    while (reader->take_next_sample(&s, &info) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) {
+    while (reader->take_next_sample(&s, &info) ==
+           eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data || s.sender() != 1) continue;
       std::lock_guard lock(mu_);
       sequences_.push_back(s.sequence_number());

@@ -16,8 +16,9 @@ constexpr size_t kHeaderBytes = 20;
 constexpr uint8_t kInfoSrc = 0x0c, kData = 0x15, kDataFrag = 0x16;
 
 uint32_t Read32(const uint8_t* p, bool little) {
-  return little ? uint32_t{p[0]} | uint32_t{p[1]} << 8 | uint32_t{p[2]} << 16 | uint32_t{p[3]} << 24
-                : uint32_t{p[3]} | uint32_t{p[2]} << 8 | uint32_t{p[1]} << 16 | uint32_t{p[0]} << 24;
+  return little
+             ? uint32_t{p[0]} | uint32_t{p[1]} << 8 | uint32_t{p[2]} << 16 | uint32_t{p[3]} << 24
+             : uint32_t{p[3]} | uint32_t{p[2]} << 8 | uint32_t{p[1]} << 16 | uint32_t{p[0]} << 24;
 }
 
 }  // namespace
@@ -53,15 +54,15 @@ bool SequenceGuard::Admit(const uint8_t* data, size_t size, int64_t now_ns) {
                                                          : data[pos + 3] | data[pos + 2] << 8);
     const uint8_t* body = data + pos + 4;
     // 0 means "to the end of the message" for the submessages that may be last.
-    const size_t body_size = length == 0 ? size - pos - 4 : std::min<size_t>(length, size - pos - 4);
+    const size_t body_size =
+        length == 0 ? size - pos - 4 : std::min<size_t>(length, size - pos - 4);
     if (id == kInfoSrc && body_size >= 20) {
       std::memcpy(writer.data(), body + 8, 12);
     } else if ((id == kData || id == kDataFrag) && body_size >= 20) {
       // extraFlags(2) octetsToInlineQos(2) readerId(4) writerId(4) writerSN(high 4, low 4)
       Guid guid = writer;
       std::memcpy(guid.data() + 12, body + 8, 4);
-      const uint64_t sn =
-          uint64_t{Read32(body + 12, little)} << 32 | Read32(body + 16, little);
+      const uint64_t sn = uint64_t{Read32(body + 12, little)} << 32 | Read32(body + 16, little);
       if (!FitsLocked(guid, sn, now_ns)) {
         ++dropped_;
         return false;
@@ -81,13 +82,13 @@ uint64_t SequenceGuard::dropped() const {
 std::shared_ptr<eprosima::fastdds::rtps::TransportDescriptorInterface> GuardedTransport(
     std::shared_ptr<eprosima::fastdds::rtps::TransportDescriptorInterface> udp,
     std::shared_ptr<SequenceGuard> guard) {
-  return FilteredTransport(std::move(udp), [guard = std::move(guard)](const uint8_t* data,
-                                                                      uint32_t size, uint16_t) {
-    const int64_t now = std::chrono::duration_cast<std::chrono::nanoseconds>(
-                            std::chrono::steady_clock::now().time_since_epoch())
-                            .count();
-    return guard->Admit(data, size, now);
-  });
+  return FilteredTransport(
+      std::move(udp), [guard = std::move(guard)](const uint8_t* data, uint32_t size, uint16_t) {
+        const int64_t now = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                std::chrono::steady_clock::now().time_since_epoch())
+                                .count();
+        return guard->Admit(data, size, now);
+      });
 }
 
 }  // namespace fadelink::transport::internal
