@@ -7,9 +7,9 @@
 #include <memory>
 #include <string>
 
+#include "cli_options.h"
 #include "fadelink/agents/launcher/agent_flags.h"
 #include "fadelink/agents/launcher/inject.h"
-#include "cli_options.h"
 
 namespace fadelink::cli {
 
@@ -81,20 +81,20 @@ void AddDemoCommand(CLI::App& app, std::function<Status(const DemoConfig&)> run)
   demo->get_option("--domain")->description("DDS domain id (0: the demo picks 1 + its pid % 200)");
   AddOption(demo, "--kill-agent", demo_cfg->kill_agent, "Fault injection: SIGKILL this agent ...");
   AddOption(demo, "--kill-at-frame", demo_cfg->kill_at_frame,
-                   "... when the run reaches this frame");
+            "... when the run reaches this frame");
   AddOption(demo, "--restart-agent", demo_cfg->restart_agent,
-                   "Fault injection: SIGKILL this agent and start it again ...");
+            "Fault injection: SIGKILL this agent and start it again ...");
   AddOption(demo, "--restart-at-frame", demo_cfg->restart_at_frame,
-                   "... when the run reaches this frame");
+            "... when the run reaches this frame");
   AddOption(demo, "--restart-margin", demo_cfg->restart_margin_s,
-                   "Seconds from the relaunch to the frame it rejoins at")
+            "Seconds from the relaunch to the frame it rejoins at")
       ->capture_default_str();
   AddOption(demo, "--clock-offset-agent", demo_cfg->clock_offset_agent,
-                   "Fault injection: this agent's clock is off ...");
+            "Fault injection: this agent's clock is off ...");
   AddOption(demo, "--clock-offset-ms", demo_cfg->clock_offset_ms,
-                   "... by this much (ms, + ahead, - behind)");
-  AddOption(demo, 
-      "--inject-mbps", demo_cfg->inject_mbps,
+            "... by this much (ms, + ahead, - behind)");
+  AddOption(
+      demo, "--inject-mbps", demo_cfg->inject_mbps,
       "Fault injection: a `fadelink inject` process sends garbage BEV samples at this on-air rate");
   AddOption(demo, "--inject-bytes", demo_cfg->inject_bytes, "Bytes per garbage sample")
       ->capture_default_str();
@@ -134,14 +134,13 @@ void AddInjectCommand(CLI::App& app) {
   AddOption(inject, "--bytes", inject_cfg->message_bytes, "Bytes per sample")
       ->capture_default_str();
   AddOption(inject, "--mode", *inject_mode,
-                   "mixed, cdr (not a SparseBev) or payload (garbage codec bytes)")
+            "mixed, cdr (not a SparseBev) or payload (garbage codec bytes)")
       ->capture_default_str();
   AddOption(inject, "--seconds", inject_cfg->seconds, "Duration")->capture_default_str();
   AddOption(inject, "--start-ns", inject_cfg->start_ns, "CLOCK_REALTIME to start at (0: now)");
   AddOption(inject, "--sender", inject_cfg->sender_id, "Sender id it claims")
       ->capture_default_str();
-  AddOption(inject, "--seed", inject_cfg->seed, "Seed of the garbage bytes")
-      ->capture_default_str();
+  AddOption(inject, "--seed", inject_cfg->seed, "Seed of the garbage bytes")->capture_default_str();
   inject->callback([inject_cfg, inject_mode, inject_mbps] {
     auto mode = InjectModeFromName(*inject_mode);
     if (!mode.ok()) throw CLI::ValidationError("--mode", mode.status().message());

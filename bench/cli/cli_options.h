@@ -33,8 +33,8 @@ struct Element<std::vector<T, A>> {
   using type = T;
 };
 template <typename T>
-inline constexpr bool kIsNumber =
-    std::is_arithmetic_v<typename Element<T>::type> && !std::is_same_v<typename Element<T>::type, bool>;
+inline constexpr bool kIsNumber = std::is_arithmetic_v<typename Element<T>::type> &&
+                                  !std::is_same_v<typename Element<T>::type, bool>;
 
 template <typename T>
 std::string Text(T v) {
@@ -60,14 +60,16 @@ std::string CheckNumber(const std::string& text, T lo, T hi) {
     Wide v = 0;
     const auto r = std::from_chars(b, e, v, 10);
     ok = !text.empty() && r.ec == std::errc() && r.ptr == e;
-    if (r.ec == std::errc::result_out_of_range && r.ptr == e) ok = true;  // in_range stays false
+    if (r.ec == std::errc::result_out_of_range && r.ptr == e)
+      ok = true;  // in_range stays false
     else
       in_range = ok && v >= static_cast<Wide>(lo) && v <= static_cast<Wide>(hi);
   } else {
     double v = 0;
     const auto r = std::from_chars(b, e, v, std::chars_format::general);
     ok = !text.empty() && r.ec == std::errc() && r.ptr == e && std::isfinite(v);
-    if (r.ec == std::errc::result_out_of_range && r.ptr == e) ok = true;  // beyond double
+    if (r.ec == std::errc::result_out_of_range && r.ptr == e)
+      ok = true;  // beyond double
     else
       in_range = ok && v >= static_cast<double>(lo) && v <= static_cast<double>(hi);
   }
@@ -77,14 +79,15 @@ std::string CheckNumber(const std::string& text, T lo, T hi) {
 }
 
 // add_option with, for numbers, the check above over [lo, hi] (default: all that the type holds;
-// for a list, each element). Returns the option for chaining (->required(), ->capture_default_str()).
+// for a list, each element). Returns the option for chaining (->required(),
+// ->capture_default_str()).
 template <typename T>
-CLI::Option* AddOption(
-    CLI::App* app, const std::string& name, T& value, const std::string& help = "",
-    typename internal::Element<T>::type lo =
-        std::numeric_limits<typename internal::Element<T>::type>::lowest(),
-    typename internal::Element<T>::type hi =
-        std::numeric_limits<typename internal::Element<T>::type>::max()) {
+CLI::Option* AddOption(CLI::App* app, const std::string& name, T& value,
+                       const std::string& help = "",
+                       typename internal::Element<T>::type lo =
+                           std::numeric_limits<typename internal::Element<T>::type>::lowest(),
+                       typename internal::Element<T>::type hi =
+                           std::numeric_limits<typename internal::Element<T>::type>::max()) {
   CLI::Option* option = app->add_option(name, value, help);
   if constexpr (internal::kIsNumber<T>) {
     using E = typename internal::Element<T>::type;
@@ -92,9 +95,9 @@ CLI::Option* AddOption(
     // The help shows a narrower range; the type's own needs no words.
     const std::string range =
         full ? "" : "in [" + internal::Text(lo) + ", " + internal::Text(hi) + "]";
-    option->check(CLI::Validator(
-        [lo, hi](const std::string& text) { return CheckNumber<E>(text, lo, hi); }, range,
-        "number range"));
+    option->check(
+        CLI::Validator([lo, hi](const std::string& text) { return CheckNumber<E>(text, lo, hi); },
+                       range, "number range"));
   }
   return option;
 }

@@ -6,9 +6,9 @@
 #include <string>
 #include <vector>
 
+#include "cli_options.h"
 #include "fadelink/agents/tools/codec_files.h"
 #include "fadelink/codec/codec.h"
-#include "cli_options.h"
 
 namespace fadelink::cli {
 namespace {
@@ -105,14 +105,15 @@ void AddCodecCommands(CLI::App& app) {
   AddOption(enc, "--confidence", e.confidence, "1 x H x W confidence map");
   AddOption(enc, "--density", e.density, "1 x H x W points per cell");
   AddOption(enc, "--receiver-confidence", e.receiver_confidence,
-                  "Receiver's confidence (where2comm request)");
+            "Receiver's confidence (where2comm request)");
   AddOption(enc, "--receiver-density", e.receiver_density, "Receiver's density (cosdh demand)");
   AddOption(enc, "--confidence-head", e.confidence_head,
-                  "Confidence generator weights when no map is given");
+            "Confidence generator weights when no map is given");
   AddOption(enc, "--policy", e.policy,
-                  "none, dense, topk, threshold, where2comm, cosdh, fadelead, cbp")
+            "none, dense, topk, threshold, where2comm, cosdh, fadelead, cbp")
       ->capture_default_str();
-  AddOption(enc, "--ratio", e.ratio, "Cap on the fraction of cells sent", 0.0f, 1.0f)->capture_default_str();
+  AddOption(enc, "--ratio", e.ratio, "Cap on the fraction of cells sent", 0.0f, 1.0f)
+      ->capture_default_str();
   AddOption(enc, "--threshold", e.threshold, "Threshold mode: score > t");
   AddOption(enc, "--quant", e.quant, "fp32, fp16, bf16, int8")->capture_default_str();
   AddOption(enc, "--zstd", e.zstd, "zstd level, 0 = off", 0, 22)->capture_default_str();

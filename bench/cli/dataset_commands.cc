@@ -7,10 +7,10 @@
 #include <string>
 #include <vector>
 
+#include "cli_options.h"
 #include "fadelink/agents/dataset/opv2v.h"
 #include "fadelink/agents/dataset/training_export.h"
 #include "fadelink/core/bev_grid.h"
-#include "cli_options.h"
 
 namespace fadelink::cli {
 namespace {
@@ -136,9 +136,9 @@ void AddDatasetCommands(CLI::App& app) {
       "training/, or the OPV2V format (--format opv2v)");
   AddOption(cmd, "--out", o.out_dir, "Output folder")->required();
   AddOption(cmd, "--format", args->format,
-                  "training (the learned model's format) or opv2v (OpenCDA's layout: "
-                  "{train,validate,test}/<scenario>/<cav>/<frame>.pcd + .yaml, agents/include/"
-                  "fadelink/agents/dataset/opv2v.h)")
+            "training (the learned model's format) or opv2v (OpenCDA's layout: "
+            "{train,validate,test}/<scenario>/<cav>/<frame>.pcd + .yaml, agents/include/"
+            "fadelink/agents/dataset/opv2v.h)")
       ->capture_default_str();
   AddOption(cmd, "--train-seeds", args->train, "Scene seeds of the training split (e.g. 1-16,30)")
       ->capture_default_str();
@@ -162,7 +162,7 @@ void AddDatasetCommands(CLI::App& app) {
                 "Reported poses with noise (the pairwise transforms)");
   AddOption(cmd, "--grid", args->grid, "BEV grid: opv2v, v2xr or dair")->capture_default_str();
   AddOption(cmd, "--gt-min-points", o.gt_min_points,
-                  "LiDAR hits of any agent that make a vehicle a target")
+            "LiDAR hits of any agent that make a vehicle a target")
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));
   cmd->add_flag("--overwrite", o.overwrite, "Replace an export already in --out");

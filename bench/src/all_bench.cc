@@ -23,8 +23,8 @@
 #include <vector>
 
 #include "bench_suites.h"
-#include "timing.h"
 #include "cli_options.h"
+#include "timing.h"
 
 namespace fadelink::bench {
 namespace {
@@ -355,7 +355,7 @@ void AddAllSuite(CLI::App& bench) {
   cmd->add_flag("--quick", opt->quick,
                 "Quick mode: each suite's --quick, the whole run within --budget seconds");
   cli::AddOption(cmd, "--out", opt->out,
-                  "Results folder (default results/bench/<UTC time>, plus results/bench/latest)");
+                 "Results folder (default results/bench/<UTC time>, plus results/bench/latest)");
   cli::AddOption(cmd, "--only", opt->only, "Run only these suites")->delimiter(',');
   cli::AddOption(cmd, "--skip", opt->skip, "Leave out these suites")->delimiter(',');
   cli::AddOption(cmd, "--budget", opt->budget_s, "Quick mode: seconds for the whole run")

@@ -16,16 +16,16 @@
 #include <vector>
 
 #include "bench_suites.h"
+#include "cli_options.h"
 #include "fadelink/agents/perception/bev_encoder.h"
 #include "fadelink/agents/sim/ground_truth.h"
 #include "fadelink/agents/sim/lidar.h"
 #include "fadelink/agents/sim/scene.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/model/compressor.h"
 #include "fadelink/core/pose.h"
+#include "fadelink/model/compressor.h"
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/participant.h"
-#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -94,7 +94,7 @@ std::unique_ptr<model::LinearCompressor> MakeCompressor(int c, int c_out, uint64
   for (int64_t i = 0; i < enc.size(); ++i) enc.data()[i] = rng.Uniform() * scale;
   for (int64_t i = 0; i < dec.size(); ++i) dec.data()[i] = rng.Uniform() * scale;
   auto made = model::LinearCompressor::FromWeights(std::move(enc), Eigen::VectorXf::Zero(c_out),
-                                                  std::move(dec), Eigen::VectorXf::Zero(c));
+                                                   std::move(dec), Eigen::VectorXf::Zero(c));
   FADELINK_CHECK(made.ok(), made.status().ToString());
   return std::move(made).value();
 }

@@ -7,7 +7,8 @@
 namespace fadelink::bench {
 
 void AddCoreSuite(CLI::App& bench);
-// `bench security`: DDS-Security bytes per message and latency, plain vs secured (security_bench.cc).
+// `bench security`: DDS-Security bytes per message and latency, plain vs secured
+// (security_bench.cc).
 void AddSecuritySuite(CLI::App& bench);
 // `bench codec`: sizes and timings of every policy, ratio and quantisation (codec_bench.cc).
 void AddCodecSuite(CLI::App& bench);
@@ -18,7 +19,8 @@ void AddTransportSuite(CLI::App& bench);
 void AddModelSuite(CLI::App& bench);
 // `bench bandwidth`: bytes per frame per method and the paper's relation (bandwidth_bench.cc).
 void AddBandwidthSuite(CLI::App& bench);
-// `bench detection`: AP and bytes per frame per method through agent processes (detection_bench.cc).
+// `bench detection`: AP and bytes per frame per method through agent processes
+// (detection_bench.cc).
 void AddDetectionSuite(CLI::App& bench);
 // `bench all`: every registered suite as a child process, then report.md (all_bench.cc).
 void AddAllSuite(CLI::App& bench);

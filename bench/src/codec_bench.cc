@@ -15,11 +15,11 @@
 #include <vector>
 
 #include "bench_suites.h"
+#include "cli_options.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
 #include "fadelink/model/compressor.h"
 #include "timing.h"
-#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -63,7 +63,8 @@ Scene MakeScene(int c, int h, int w, uint64_t seed) {
   s.receiver_density = core::Tensor(1, h, w);
   auto blobs = [&](core::Tensor* plane, int count, float peak) {
     for (int b = 0; b < count; ++b) {
-      const float cx = rng.Uniform() * w, cy = rng.Uniform() * h, sigma = 1.0f + 2.0f * rng.Uniform();
+      const float cx = rng.Uniform() * w, cy = rng.Uniform() * h,
+                  sigma = 1.0f + 2.0f * rng.Uniform();
       for (int y = 0; y < h; ++y)
         for (int x = 0; x < w; ++x) {
           const float d2 = (x - cx) * (x - cx) + (y - cy) * (y - cy);
@@ -98,7 +99,7 @@ std::unique_ptr<model::LinearCompressor> RandomCompressor(int c, int cp) {
   for (int64_t i = 0; i < ew.size(); ++i) ew.data()[i] = (rng.Uniform() - 0.5f) * 2 * scale;
   for (int64_t i = 0; i < dw.size(); ++i) dw.data()[i] = (rng.Uniform() - 0.5f) * 2 * scale;
   auto lc = model::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(cp), dw,
-                                                Eigen::VectorXf::Zero(c));
+                                                 Eigen::VectorXf::Zero(c));
   return lc.ok() ? std::move(lc).value() : nullptr;
 }
 
@@ -198,23 +199,25 @@ void PrintFigure(bool json, const nlohmann::json& j) {
 
 int RunCodecBench(const CodecBenchOptions& opt) {
   std::vector<Suite> suites;
-  if (opt.shape == "all" || opt.shape == "opv2v") suites.push_back({"opv2v", core::BevGrid::Opv2v()});
-  if (opt.shape == "all" || opt.shape == "dair") suites.push_back({"dair", core::BevGrid::DairV2x()});
+  if (opt.shape == "all" || opt.shape == "opv2v")
+    suites.push_back({"opv2v", core::BevGrid::Opv2v()});
+  if (opt.shape == "all" || opt.shape == "dair")
+    suites.push_back({"dair", core::BevGrid::DairV2x()});
   std::vector<codec::Policy> policies;
   for (codec::Policy p : {codec::Policy::kNone, codec::Policy::kDense, codec::Policy::kTopK,
                           codec::Policy::kThreshold, codec::Policy::kWhere2comm,
                           codec::Policy::kCosdh, codec::Policy::kFadeLead, codec::Policy::kCbp})
     if (opt.policy == "all" || opt.policy == codec::PolicyName(p)) policies.push_back(p);
   std::vector<codec::Quant> quants;
-  for (codec::Quant q : {codec::Quant::kFp32, codec::Quant::kFp16, codec::Quant::kBf16,
-                         codec::Quant::kInt8})
+  for (codec::Quant q :
+       {codec::Quant::kFp32, codec::Quant::kFp16, codec::Quant::kBf16, codec::Quant::kInt8})
     if (opt.quant == "all" || opt.quant == codec::QuantName(q)) quants.push_back(q);
   const int c = 256;
   auto compressor = RandomCompressor(c, 16);
   if (!opt.json)
     std::printf("%-6s %-10s %5s %-5s %3s %9s %6s %9s %9s %9s %9s %10s %6s\n", "suite", "policy",
-                "ratio", "quant", "C'", "bytes", "k", "enc_us", "dense_us", "zero_us",
-                "sparse_us", "max_err", "index");
+                "ratio", "quant", "C'", "bytes", "k", "enc_us", "dense_us", "zero_us", "sparse_us",
+                "max_err", "index");
   for (const Suite& suite : suites) {
     const Scene scene = MakeScene(c, suite.grid.height(), suite.grid.width(), 7);
     // The reference the dense decode is held to: zero-filling the C x H x W output.
@@ -250,10 +253,13 @@ int RunCodecBench(const CodecBenchOptions& opt) {
 
 void AddCodecSuite(CLI::App& bench) {
   auto opt = std::make_shared<CodecBenchOptions>();
-  CLI::App* cmd = bench.add_subcommand("codec", "Codec sizes and timings: every policy, ratio, quantisation");
+  CLI::App* cmd =
+      bench.add_subcommand("codec", "Codec sizes and timings: every policy, ratio, quantisation");
   cmd->add_flag("--json", opt->json, "One JSON object per line");
-  cli::AddOption(cmd, "--iters", opt->iters, "Repetitions per figure (median)")->capture_default_str();
-  cli::AddOption(cmd, "--cbp-iters", opt->cbp_iters, "Repetitions for cbp encodes")->capture_default_str();
+  cli::AddOption(cmd, "--iters", opt->iters, "Repetitions per figure (median)")
+      ->capture_default_str();
+  cli::AddOption(cmd, "--cbp-iters", opt->cbp_iters, "Repetitions for cbp encodes")
+      ->capture_default_str();
   cli::AddOption(cmd, "--shape", opt->shape, "opv2v, dair or all")->capture_default_str();
   cli::AddOption(cmd, "--policy", opt->policy, "One policy or all")->capture_default_str();
   cli::AddOption(cmd, "--quant", opt->quant, "One quantisation or all")->capture_default_str();

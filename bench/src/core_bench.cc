@@ -31,11 +31,11 @@
 #include <vector>
 
 #include "bench_suites.h"
+#include "cli_options.h"
 #include "fadelink/core/half.h"
 #include "fadelink/core/ops.h"
 #include "fadelink/core/tensor.h"
 #include "timing.h"
-#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -94,13 +94,14 @@ class Reporter {
       std::printf("%s\n", record.dump().c_str());
     } else {
       std::string line = "  " + record.value("bench", "") + " " + record.value("what", "");
-      std::printf("%-56s %9.3f %-7s (median of %d: %.1f us/call, min %.1f, max %.1f, cpu %.1f)%s\n",
-                  line.c_str(), record.value("value", 0.0), record.value("unit", "").c_str(),
-                  record.value("repeats", 0), record.value("median_us", 0.0), record.value("min_us", 0.0),
-                  record.value("max_us", 0.0), record.value("cpu_median_us", 0.0),
-                  record.contains("meets_target")
-                      ? (record["meets_target"].get<bool>() ? "  [target met]" : "  [TARGET MISSED]")
-                      : "");
+      std::printf(
+          "%-56s %9.3f %-7s (median of %d: %.1f us/call, min %.1f, max %.1f, cpu %.1f)%s\n",
+          line.c_str(), record.value("value", 0.0), record.value("unit", "").c_str(),
+          record.value("repeats", 0), record.value("median_us", 0.0), record.value("min_us", 0.0),
+          record.value("max_us", 0.0), record.value("cpu_median_us", 0.0),
+          record.contains("meets_target")
+              ? (record["meets_target"].get<bool>() ? "  [target met]" : "  [TARGET MISSED]")
+              : "");
     }
     std::fflush(stdout);
   }
@@ -114,8 +115,10 @@ class Reporter {
 
 // `record` with the timing fields added.
 json WithTiming(json record, const Timing& t, int repeats) {
-  record.update(json{{"median_us", t.median_s * 1e6}, {"min_us", t.min_s * 1e6},
-                     {"max_us", t.max_s * 1e6}, {"cpu_median_us", t.cpu_median_s * 1e6},
+  record.update(json{{"median_us", t.median_s * 1e6},
+                     {"min_us", t.min_s * 1e6},
+                     {"max_us", t.max_s * 1e6},
+                     {"cpu_median_us", t.cpu_median_s * 1e6},
                      {"repeats", repeats}});
   return record;
 }
@@ -133,7 +136,8 @@ volatile float g_sink = 0;  // keeps results observable
 
 void BenchConversions(const CoreBenchOptions& opt, double repeat_s, Reporter* out) {
   out->Heading("fp16 / bf16 row conversion (GB/s of float data; half path " +
-               std::string(core::HalfRowPath()) + ", bf16 path " + std::string(core::Bf16RowPath()) + ")");
+               std::string(core::HalfRowPath()) + ", bf16 path " +
+               std::string(core::Bf16RowPath()) + ")");
   struct Size {
     const char* name;
     size_t n;
@@ -163,14 +167,18 @@ void BenchConversions(const CoreBenchOptions& opt, double repeat_s, Reporter* ou
       std::memcpy(copy.data(), in.data(), size.n * sizeof(float));
       g_sink = g_sink + copy[size.n / 2];
     });
-    out->Figure(WithTiming(json{{"bench", "memcpy"}, {"what", std::string("float buffer ") + size.name},
-                     {"size", size.name}, {"bytes", float_bytes},
-                     {"value", float_bytes / memcpy_t.median_s / 1e9}, {"unit", "GB/s"}}, memcpy_t, opt.repeats));
+    out->Figure(WithTiming(json{{"bench", "memcpy"},
+                                {"what", std::string("float buffer ") + size.name},
+                                {"size", size.name},
+                                {"bytes", float_bytes},
+                                {"value", float_bytes / memcpy_t.median_s / 1e9},
+                                {"unit", "GB/s"}},
+                           memcpy_t, opt.repeats));
     for (const Path& p : paths) {
       const bool is_vector = std::string(p.path) != "portable";
       for (const bool to_narrow : {true, false}) {
-        const std::string direction = std::string(to_narrow ? "float_to_" : "") + p.format +
-                                      (to_narrow ? "" : "_to_float");
+        const std::string direction =
+            std::string(to_narrow ? "float_to_" : "") + p.format + (to_narrow ? "" : "_to_float");
         p.narrow(in.data(), narrow.data(), size.n);
         const Timing t = TimePerCall(opt.repeats, repeat_s, [&] {
           if (to_narrow) {
@@ -182,9 +190,14 @@ void BenchConversions(const CoreBenchOptions& opt, double repeat_s, Reporter* ou
           }
         });
         const double gbps = float_bytes / t.median_s / 1e9;
-        json r = {{"bench", p.format}, {"what", direction + " " + p.path + " " + size.name},
-                  {"direction", direction}, {"path", p.path}, {"size", size.name},
-                  {"elements", size.n}, {"value", gbps}, {"unit", "GB/s"},
+        json r = {{"bench", p.format},
+                  {"what", direction + " " + p.path + " " + size.name},
+                  {"direction", direction},
+                  {"path", p.path},
+                  {"size", size.name},
+                  {"elements", size.n},
+                  {"value", gbps},
+                  {"unit", "GB/s"},
                   {"memcpy_gb_per_s", float_bytes / memcpy_t.median_s / 1e9}};
         // The target applies to the vector fp16 path on a full feature map.
         if (is_vector && std::string(p.format) == "fp16" && size.n == size_t{kC} * kH * kW) {
@@ -199,9 +212,9 @@ void BenchConversions(const CoreBenchOptions& opt, double repeat_s, Reporter* ou
 
 void BenchConv1x1(const CoreBenchOptions& opt, double repeat_s, Reporter* out) {
   out->Heading("conv1x1 256 -> 16 over 48 x 176 cells vs Eigen GEMM (GFLOP/s, Eigen " +
-               std::to_string(EIGEN_WORLD_VERSION) + "." + std::to_string(EIGEN_MAJOR_VERSION) + "." +
-               std::to_string(EIGEN_MINOR_VERSION) + ", " + std::to_string(Eigen::nbThreads()) +
-               " thread)");
+               std::to_string(EIGEN_WORLD_VERSION) + "." + std::to_string(EIGEN_MAJOR_VERSION) +
+               "." + std::to_string(EIGEN_MINOR_VERSION) + ", " +
+               std::to_string(Eigen::nbThreads()) + " thread)");
   const std::vector<float> values = RandomFloats(size_t{kC} * kH * kW, 11);
   core::Tensor in(kC, kH, kW);
   std::copy(values.begin(), values.end(), in.data());
@@ -236,21 +249,32 @@ void BenchConv1x1(const CoreBenchOptions& opt, double repeat_s, Reporter* out) {
   const double conv_rate = conv_flops / conv_t.median_s / 1e9;
   const double gemm_rate = conv_flops / gemm_t.median_s / 1e9;
   const double square_rate = square_flops / square_t.median_s / 1e9;
-  out->Figure(WithTiming(json{{"bench", "eigen_gemm"}, {"what", "square " + std::to_string(n) + "^3"}, {"n", n},
-                   {"value", square_rate}, {"unit", "GFLOP/s"}}, square_t, opt.repeats));
-  out->Figure(WithTiming(json{{"bench", "eigen_gemm"}, {"what", "same shape [16x256]x[256x8448]"},
-                   {"value", gemm_rate}, {"unit", "GFLOP/s"}}, gemm_t, opt.repeats));
+  out->Figure(WithTiming(json{{"bench", "eigen_gemm"},
+                              {"what", "square " + std::to_string(n) + "^3"},
+                              {"n", n},
+                              {"value", square_rate},
+                              {"unit", "GFLOP/s"}},
+                         square_t, opt.repeats));
+  out->Figure(WithTiming(json{{"bench", "eigen_gemm"},
+                              {"what", "same shape [16x256]x[256x8448]"},
+                              {"value", gemm_rate},
+                              {"unit", "GFLOP/s"}},
+                         gemm_t, opt.repeats));
   // Within 2x of the Eigen GEMM rate: judged against the better of the two Eigen figures.
   const double reference = std::max(gemm_rate, square_rate);
-  out->Figure(WithTiming(json{{"bench", "conv1x1"}, {"what", "256->16 48x176 core::Conv1x1"},
-                   {"value", conv_rate}, {"unit", "GFLOP/s"},
-                   {"ratio_to_square_gemm", square_rate / conv_rate},
-                   {"ratio_to_same_shape_gemm", gemm_rate / conv_rate},
-                   {"target", "eigen_rate / conv_rate <= 2"},
-                   {"meets_target", reference / conv_rate <= kConvTargetRatio}}, conv_t, opt.repeats));
+  out->Figure(WithTiming(json{{"bench", "conv1x1"},
+                              {"what", "256->16 48x176 core::Conv1x1"},
+                              {"value", conv_rate},
+                              {"unit", "GFLOP/s"},
+                              {"ratio_to_square_gemm", square_rate / conv_rate},
+                              {"ratio_to_same_shape_gemm", gemm_rate / conv_rate},
+                              {"target", "eigen_rate / conv_rate <= 2"},
+                              {"meets_target", reference / conv_rate <= kConvTargetRatio}},
+                         conv_t, opt.repeats));
   if (!opt.json)
-    std::printf("    conv1x1 is %.2fx slower than the square GEMM rate, %.2fx than the same-shape GEMM\n",
-                square_rate / conv_rate, gemm_rate / conv_rate);
+    std::printf(
+        "    conv1x1 is %.2fx slower than the square GEMM rate, %.2fx than the same-shape GEMM\n",
+        square_rate / conv_rate, gemm_rate / conv_rate);
 }
 
 void BenchWarp(const CoreBenchOptions& opt, double repeat_s, Reporter* out) {
@@ -268,17 +292,34 @@ void BenchWarp(const CoreBenchOptions& opt, double repeat_s, Reporter* out) {
                         {"translation only (25.0 m, 4.0 m)", 0.0f, 25.0f, 4.0f}};
   for (const Case& c : cases) {
     const float yaw = c.yaw_deg * std::numbers::pi_v<float> / 180.0f;
-    const std::array<float, 16> t = {std::cos(yaw), -std::sin(yaw), 0, c.tx,
-                                     std::sin(yaw), std::cos(yaw),  0, c.ty,
-                                     0,             0,              1, 0,
-                                     0,             0,              0, 1};
+    const std::array<float, 16> t = {std::cos(yaw),
+                                     -std::sin(yaw),
+                                     0,
+                                     c.tx,
+                                     std::sin(yaw),
+                                     std::cos(yaw),
+                                     0,
+                                     c.ty,
+                                     0,
+                                     0,
+                                     1,
+                                     0,
+                                     0,
+                                     0,
+                                     0,
+                                     1};
     const Timing warp_t = TimePerCall(opt.repeats, repeat_s, [&] {
       core::WarpAffine(in, std::span<const float, 16>(t), cell, &warped);
       g_sink = g_sink + warped.data()[4567];
     });
     const double ms = warp_t.median_s * 1e3;
-    out->Figure(WithTiming(json{{"bench", "warp"}, {"what", c.what}, {"value", ms}, {"unit", "ms"},
-                     {"target", kWarpTargetMs}, {"meets_target", ms <= kWarpTargetMs}}, warp_t, opt.repeats));
+    out->Figure(WithTiming(json{{"bench", "warp"},
+                                {"what", c.what},
+                                {"value", ms},
+                                {"unit", "ms"},
+                                {"target", kWarpTargetMs},
+                                {"meets_target", ms <= kWarpTargetMs}},
+                           warp_t, opt.repeats));
   }
 }
 
@@ -301,9 +342,13 @@ void RunCoreBench(const CoreBenchOptions& opt) {
   BenchConversions(run, repeat_s, &out);
   BenchConv1x1(run, repeat_s, &out);
   BenchWarp(run, repeat_s, &out);
-  const json machine = {{"suite", "core"}, {"bench", "machine"}, {"loadavg_before", load_before},
-                        {"loadavg_after", LoadAverage()}, {"cores", std::thread::hardware_concurrency()},
-                        {"half_path", core::HalfRowPath()}, {"bf16_path", core::Bf16RowPath()}};
+  const json machine = {{"suite", "core"},
+                        {"bench", "machine"},
+                        {"loadavg_before", load_before},
+                        {"loadavg_after", LoadAverage()},
+                        {"cores", std::thread::hardware_concurrency()},
+                        {"half_path", core::HalfRowPath()},
+                        {"bf16_path", core::Bf16RowPath()}};
   if (opt.json)
     std::printf("%s\n", machine.dump().c_str());
   else

@@ -30,13 +30,13 @@
 #include <vector>
 
 #include "bench_suites.h"
+#include "cli_options.h"
 #include "fadelink/agents/launcher/agent_flags.h"
 #include "fadelink/agents/launcher/demo.h"
 #include "fadelink/agents/perception/bev_encoder.h"
 #include "fadelink/agents/pipeline/sharing.h"
 #include "fadelink/agents/sim/lidar.h"
 #include "fadelink/agents/sim/scene.h"
-#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -56,8 +56,8 @@ struct DetectionOptions {
   // timeliness; the demo's 80 ms shows what a real-time agent gets.
   double deadline_ms = 300;
   std::string ap_sort = "global";  // model::ParseApSort; recorded in every record
-  std::string models;  // --models: the learned rows' folder (models/)
-  bool hand_made = true;  // --no-hand-made: the learned rows only
+  std::string models;              // --models: the learned rows' folder (models/)
+  bool hand_made = true;           // --no-hand-made: the learned rows only
 };
 
 // The built-in (untrained) perception's label in the records' "model" field.
@@ -126,9 +126,9 @@ struct Method {
   std::string name;
   agents::ShareMode share;
   codec::Policy policy;
-  float ratio;  // 0 for the methods that send no BEV cells
+  float ratio;             // 0 for the methods that send no BEV cells
   std::string model = {};  // a trained model folder (models/<variant>); empty: hand-made
-  bool uncut = false;  // no link model and a 10 Gbit/s channel: the byte budget never binds
+  bool uncut = false;      // no link model and a 10 Gbit/s channel: the byte budget never binds
 };
 
 std::string ModelLabel(const Method& m) {
@@ -252,11 +252,12 @@ std::vector<Method> Methods(const DetectionOptions& o) {
   if (o.models.empty()) return methods;
   std::vector<Method> learned;
   const auto model = [&](const char* variant) { return o.models + "/" + variant; };
-  learned.push_back({"Late fusion (boxes)", ShareMode::kLate, Policy::kNone, 0.0f, model("single")});
+  learned.push_back(
+      {"Late fusion (boxes)", ShareMode::kLate, Policy::kNone, 0.0f, model("single")});
   learned.push_back(
       {"Dense intermediate", ShareMode::kIntermediate, Policy::kDense, 1.0f, model("fadelead")});
-  learned.push_back({"Dense, uncut (no link model)", ShareMode::kIntermediate, Policy::kDense,
-                     1.0f, model("fadelead"), true});
+  learned.push_back({"Dense, uncut (no link model)", ShareMode::kIntermediate, Policy::kDense, 1.0f,
+                     model("fadelead"), true});
   for (float r : o.ratios) {
     // The policy follows the model's variant (agent.h); it is set here for the records.
     learned.push_back(
@@ -394,7 +395,8 @@ void EmitNoFusion(const DetectionOptions& o, const std::string& model,
 // The test split's seeds the models were evaluated on (config.json "scenes": {"test": [...]},
 // written by training/train.py), from the first variant folder that has them.
 StatusOr<std::vector<uint64_t>> ModelTestSeeds(const std::string& models) {
-  for (const char* v : {"fadelead", "single", "where2comm", "cosdh", "no_cbp", "no_fca", "no_faf"}) {
+  for (const char* v :
+       {"fadelead", "single", "where2comm", "cosdh", "no_cbp", "no_fca", "no_faf"}) {
     std::ifstream in(models + "/" + v + "/config.json");
     if (!in) continue;
     const Json j = Json::parse(in, nullptr, false);
@@ -448,13 +450,14 @@ void AddDetectionSuite(CLI::App& bench) {
   cmd->add_flag("--json", o->json, "One JSON object per line");
   cmd->add_flag("--quick", o->quick, "One seed, ratio 1 % only, at most 30 frames");
   cli::AddOption(cmd, "--seeds", o->seeds, "Scene seeds")->capture_default_str();
-  cli::AddOption(cmd, "--ratios", o->ratios, "Ratios for the sparse methods")->capture_default_str();
+  cli::AddOption(cmd, "--ratios", o->ratios, "Ratios for the sparse methods")
+      ->capture_default_str();
   cli::AddOption(cmd, "--frames", o->frames, "Frames per run")->capture_default_str();
   cli::AddOption(cmd, "--connected", o->connected, "Connected vehicles (plus one RSU)")
       ->capture_default_str();
   cli::AddOption(cmd, "--output", o->output, "Where the runs' reports go")->capture_default_str();
   cli::AddOption(cmd, "--deadline-ms", o->deadline_ms,
-                  "Frame deadline of the agents (the demo's is 80 ms)")
+                 "Frame deadline of the agents (the demo's is 80 ms)")
       ->capture_default_str()
       ->check(CLI::Range(1.0, 10000.0));
   const agents::FlagSpec ap_sort = agents::ApSortFlag();
@@ -464,13 +467,13 @@ void AddDetectionSuite(CLI::App& bench) {
         auto s = model::ParseApSort(v);
         return s.ok() ? std::string() : s.status().message();
       });
-  cli::AddOption(cmd, 
-      "--compressor", o->compressor,
+  cli::AddOption(
+      cmd, "--compressor", o->compressor,
       "Channel compressor for the hand-made intermediate rows (bev16, none, FILE; default: the "
       "demo's)");
   cli::AddOption(cmd, "--models", o->models,
-                  "The trained models' folder (models/): adds the learned rows, on the models' "
-                  "test seeds unless --seeds is given")
+                 "The trained models' folder (models/): adds the learned rows, on the models' "
+                 "test seeds unless --seeds is given")
       ->check(CLI::ExistingDirectory);
   cmd->add_flag("!--no-hand-made", o->hand_made, "Only the learned rows (with --models)");
   cmd->callback([o, cmd] {

@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "bench_suites.h"
+#include "cli_options.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/half.h"
 #include "fadelink/core/ops.h"
@@ -34,7 +35,6 @@
 #include "fadelink/model/fusion.h"
 #include "fadelink/model/learned_model.h"
 #include "timing.h"
-#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -752,17 +752,18 @@ void AddModelSuite(CLI::App& bench) {
   cmd->add_flag("--json", options->json, "One JSON object per line");
   cli::AddOption(cmd, "--frames", options->frames, "Timed frames per case")
       ->check(CLI::Range(1, 10000));
-  cli::AddOption(cmd, "--neighbours", options->neighbours, "Collaborators")->check(CLI::Range(1, 16));
+  cli::AddOption(cmd, "--neighbours", options->neighbours, "Collaborators")
+      ->check(CLI::Range(1, 16));
   cli::AddOption(cmd, "--ratio", options->ratio, "Shared fraction of the cells per agent")
       ->check(CLI::Range(0.0001, 1.0));
   cli::AddOption(cmd, "--selection", options->selection, "objects, uniform or both")
       ->check(CLI::IsMember({"objects", "uniform", "both"}));
   cli::AddOption(cmd, "--python", options->python, "Interpreter with torch for the peer");
   cli::AddOption(cmd, "--peer", options->peer,
-                  "Path of model_peer.py (default: found as bench all does)");
+                 "Path of model_peer.py (default: found as bench all does)");
   cli::AddOption(cmd, "--learned", options->learned,
-                  "Trained model folder (model.safetensors + config.json); default "
-                  "models/fadelead, else the test model tests/testdata/model/learned");
+                 "Trained model folder (model.safetensors + config.json); default "
+                 "models/fadelead, else the test model tests/testdata/model/learned");
   cmd->add_flag("--learned-only", options->learned_only,
                 "Only the learned backbone and one-agent frame");
   cmd->add_flag("--quick", options->quick,

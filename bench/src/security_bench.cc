@@ -44,12 +44,12 @@
 
 #include "SparseBevPubSubTypes.h"
 #include "bench_suites.h"
+#include "cli_options.h"
 #include "fadelink/transport/budget.h"
 #include "fadelink/transport/participant.h"
 #include "fadelink/transport/security.h"
 #include "fadelink/transport/testing/wire_tap.h"
 #include "timing.h"
-#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -412,8 +412,8 @@ void AddSecuritySuite(CLI::App& bench) {
   cli::AddOption(cmd, "--count", opt->count, "Messages per size (big sizes send fewer)")
       ->check(CLI::Range(10, 100000));
   cli::AddOption(cmd, "--identities", opt->identities,
-                  "Directory made by scripts/make-security.sh (vehicle_1, vehicle_2); "
-                  "default: a temporary one");
+                 "Directory made by scripts/make-security.sh (vehicle_1, vehicle_2); "
+                 "default: a temporary one");
   cli::AddOption(cmd, "--make-security", opt->script, "Path of scripts/make-security.sh");
   cmd->callback([opt] {
     const int rc = RunSuite(*opt);

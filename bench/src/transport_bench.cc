@@ -18,13 +18,13 @@
 
 #include "bare_dds_endpoint.h"
 #include "bench_suites.h"
+#include "cli_options.h"
 #include "fadelink/agents/launcher/child_process.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/core/bev_grid.h"
 #include "fadelink/core/tensor.h"
 #include "fadelink/transport/codec_bridge.h"
 #include "fadelink/transport/participant.h"
-#include "cli_options.h"
 
 namespace fadelink::bench {
 namespace {
@@ -643,7 +643,7 @@ void AddTransportSuite(CLI::App& bench) {
   cmd->add_flag("--json", args->json, "one JSON object per line");
   cmd->add_flag("--quick", args->quick, "fewer messages (smoke run)");
   cli::AddOption(cmd, "--only", args->only,
-                  "one part: capacity, latency-fadelead, latency-dense, budget")
+                 "one part: capacity, latency-fadelead, latency-dense, budget")
       ->check(CLI::IsMember({"capacity", "latency-fadelead", "latency-dense", "budget"}));
   cmd->add_flag("--samples", args->samples, "raw latency samples (ms) in the latency records");
   // Internal: the receiver child process.
@@ -654,7 +654,7 @@ void AddTransportSuite(CLI::App& bench) {
   cmd->add_flag("--flow", args->flow)->group("");
   cmd->add_flag("--control", args->control)->group("");
   cli::AddOption(cmd, "--rate", args->rate,
-                  "latency runs: messages per second (default 2 dense, 20 FadeLead)");
+                 "latency runs: messages per second (default 2 dense, 20 FadeLead)");
   cmd->callback([args] { Run(*args); });
 }
 

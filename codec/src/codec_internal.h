@@ -39,7 +39,8 @@ size_t IndexBytes(IndexCoding coding, std::span<const int32_t> cells, int64_t nu
 // The smallest applicable coding (ties go to the lower enumerator) and its size.
 IndexCoding ChooseIndexCoding(std::span<const int32_t> cells, int64_t num_cells, size_t* bytes);
 // Writes exactly IndexBytes(coding, ...) bytes.
-void WriteIndex(IndexCoding coding, std::span<const int32_t> cells, int64_t num_cells, uint8_t* out);
+void WriteIndex(IndexCoding coding, std::span<const int32_t> cells, int64_t num_cells,
+                uint8_t* out);
 // Decodes and validates k cells into *cells (resized to k).
 Status ReadIndex(IndexCoding coding, std::span<const uint8_t> in, int64_t k, int64_t num_cells,
                  std::vector<int32_t>* cells);

@@ -98,12 +98,12 @@ size_t DecodeBudget(int height, int width, int channels) {
 
 struct Decoder::Impl {
   DecoderOptions options;
-  std::vector<uint8_t> body;             // zstd output
-  std::vector<int32_t> cells;            // dense decode
-  std::vector<float> coded;              // [rows, C'], rows = k rounded up to kChunkRows
-  std::vector<float> expanded;           // [k, C]
-  core::RowMatrixXf chunk;               // fixed-size decompressor output (see encoder.cc)
-  core::Tensor coded_map;                // non-pointwise decompressors
+  std::vector<uint8_t> body;    // zstd output
+  std::vector<int32_t> cells;   // dense decode
+  std::vector<float> coded;     // [rows, C'], rows = k rounded up to kChunkRows
+  std::vector<float> expanded;  // [k, C]
+  core::RowMatrixXf chunk;      // fixed-size decompressor output (see encoder.cc)
+  core::Tensor coded_map;       // non-pointwise decompressors
   ZSTD_DCtx* zstd = nullptr;
 
   ~Impl() { ZSTD_freeDCtx(zstd); }

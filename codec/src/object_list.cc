@@ -26,8 +26,8 @@ Status CheckBox(const core::Box3d& b, size_t i) {
   const float fields[] = {b.x, b.y, b.z, b.l, b.w, b.h, b.yaw, b.score};
   for (float v : fields)
     if (!std::isfinite(v))
-      return Status(StatusCode::kInvalidArgument, std::string(kFormat) + ": " + BoxName(i) +
-                                                      " has a non-finite field");
+      return Status(StatusCode::kInvalidArgument,
+                    std::string(kFormat) + ": " + BoxName(i) + " has a non-finite field");
   if (b.score < 0.0f || b.score > 1.0f)
     return Status(StatusCode::kInvalidArgument, std::string(kFormat) + ": " + BoxName(i) +
                                                     " score " + std::to_string(b.score) +
@@ -37,8 +37,8 @@ Status CheckBox(const core::Box3d& b, size_t i) {
                   std::string(kFormat) + ": " + BoxName(i) + " has a size <= 0");
   for (float v : {b.x, b.y, b.z})
     if (std::round(std::fabs(v) * 100.0f) > 32767.0f)
-      return Status(StatusCode::kOutOfRange, std::string(kFormat) + ": " + BoxName(i) +
-                                                 " centre beyond +-327.67 m");
+      return Status(StatusCode::kOutOfRange,
+                    std::string(kFormat) + ": " + BoxName(i) + " centre beyond +-327.67 m");
   for (float v : {b.l, b.w, b.h})
     if (std::round(v * 100.0f) > 65535.0f)
       return Status(StatusCode::kOutOfRange,
@@ -50,12 +50,18 @@ Status CheckBox(const core::Box3d& b, size_t i) {
 
 std::string_view ObjectClassName(ObjectClass c) {
   switch (c) {
-    case ObjectClass::kUnknown: return "unknown";
-    case ObjectClass::kCar: return "car";
-    case ObjectClass::kVan: return "van";
-    case ObjectClass::kTruck: return "truck";
-    case ObjectClass::kPedestrian: return "pedestrian";
-    case ObjectClass::kCyclist: return "cyclist";
+    case ObjectClass::kUnknown:
+      return "unknown";
+    case ObjectClass::kCar:
+      return "car";
+    case ObjectClass::kVan:
+      return "van";
+    case ObjectClass::kTruck:
+      return "truck";
+    case ObjectClass::kPedestrian:
+      return "pedestrian";
+    case ObjectClass::kCyclist:
+      return "cyclist";
   }
   return "unknown";
 }
@@ -75,10 +81,11 @@ Status EncodeObjectList(std::span<const core::Box3d> boxes, std::span<const Obje
                       " below the " + std::to_string(kObjectListFixedBytes) + "-byte empty list");
   for (size_t i = 0; i < boxes.size(); ++i) {
     FADELINK_RETURN_IF_ERROR(CheckBox(boxes[i], i));
-    if (!classes.empty() && static_cast<uint8_t>(classes[i]) > static_cast<uint8_t>(ObjectClass::kCyclist))
-      return Status(StatusCode::kInvalidArgument,
-                    std::string(kFormat) + ": " + BoxName(i) + " has an unknown class " +
-                        std::to_string(static_cast<int>(classes[i])));
+    if (!classes.empty() &&
+        static_cast<uint8_t>(classes[i]) > static_cast<uint8_t>(ObjectClass::kCyclist))
+      return Status(StatusCode::kInvalidArgument, std::string(kFormat) + ": " + BoxName(i) +
+                                                      " has an unknown class " +
+                                                      std::to_string(static_cast<int>(classes[i])));
   }
   std::vector<size_t> order;
   order.reserve(boxes.size());
@@ -119,17 +126,17 @@ Status EncodeObjectList(std::span<const core::Box3d> boxes, std::span<const Obje
 }
 
 StatusOr<SenderMeta> PeekObjectList(std::span<const uint8_t> bytes, size_t* objects) {
-  FADELINK_ASSIGN_OR_RETURN(internal::SenderBlock b,
-                            internal::ReadSenderBlock(bytes, kObjectListMagic, kObjectListFixedBytes, kFormat));
+  FADELINK_ASSIGN_OR_RETURN(
+      internal::SenderBlock b,
+      internal::ReadSenderBlock(bytes, kObjectListMagic, kObjectListFixedBytes, kFormat));
   if (b.flags != 0)
-    return Status(StatusCode::kCorrupt, std::string(kFormat) + " byte 5: unknown flag bits " +
-                                            std::to_string(b.flags));
+    return Status(StatusCode::kCorrupt,
+                  std::string(kFormat) + " byte 5: unknown flag bits " + std::to_string(b.flags));
   const size_t total = kObjectListFixedBytes + kObjectBytes * size_t{b.field};
   if (bytes.size() < total)
-    return Status(StatusCode::kTruncated, std::string(kFormat) + " has " +
-                                              std::to_string(bytes.size()) + " bytes, " +
-                                              std::to_string(b.field) + " objects need " +
-                                              std::to_string(total));
+    return Status(StatusCode::kTruncated,
+                  std::string(kFormat) + " has " + std::to_string(bytes.size()) + " bytes, " +
+                      std::to_string(b.field) + " objects need " + std::to_string(total));
   if (bytes.size() > total)
     return Status(StatusCode::kCorrupt, std::string(kFormat) + " has " +
                                             std::to_string(bytes.size() - total) +
@@ -154,14 +161,14 @@ Status DecodeObjectList(std::span<const uint8_t> bytes, ObjectListMessage* out) 
     b.z = Get<int16_t>(p + 4) * 0.01f;
     const uint16_t l = Get<uint16_t>(p + 6), w = Get<uint16_t>(p + 8), h = Get<uint16_t>(p + 10);
     if (l == 0 || w == 0 || h == 0)
-      return Status(StatusCode::kCorrupt, std::string(kFormat) + ": object " + std::to_string(j) +
-                                              " has a size of 0");
+      return Status(StatusCode::kCorrupt,
+                    std::string(kFormat) + ": object " + std::to_string(j) + " has a size of 0");
     b.l = l * 0.01f, b.w = w * 0.01f, b.h = h * 0.01f;
     const int16_t yaw = Get<int16_t>(p + 12);
     if (yaw < -kYawLimit || yaw > kYawLimit)
       return Status(StatusCode::kOutOfRange, std::string(kFormat) + ": object " +
-                                                 std::to_string(j) + " yaw " +
-                                                 std::to_string(yaw) + " beyond +-31416 (pi)");
+                                                 std::to_string(j) + " yaw " + std::to_string(yaw) +
+                                                 " beyond +-31416 (pi)");
     b.yaw = yaw * 1e-4f;
     b.score = p[14] / 255.0f;
     if (j > 0 && p[14] > p[14 - static_cast<ptrdiff_t>(kObjectBytes)])

@@ -13,8 +13,8 @@ namespace fadelink::codec::internal {
 // Checks that the maps present agree on H x W, are finite where the policy reads them, and that
 // the policy has what it needs. `confidence` is set to the map to use (the input's, or the one
 // computed by options.confidence_fn into `scratch`).
-Status ValidateInput(const EncoderOptions& options, const EncodeInput& input,
-                     core::Tensor* scratch, core::ConstTensorView* confidence);
+Status ValidateInput(const EncoderOptions& options, const EncodeInput& input, core::Tensor* scratch,
+                     core::ConstTensorView* confidence);
 
 // Ranks cells best first. Top-k mode (no threshold) keeps floor(ratio * H * W) cells; threshold
 // mode keeps cells with score > threshold, at most that many. Ties go to the lower cell index.
@@ -31,8 +31,8 @@ class Selector {
                       core::ConstTensorView confidence, Selection* out);
 
   core::Tensor confidence_;  // from confidence_fn
-  core::Tensor smoothed_;  // where2comm / cosdh
-  core::Tensor refined_;   // fadelead / cbp: core::RefineConfidence
+  core::Tensor smoothed_;    // where2comm / cosdh
+  core::Tensor refined_;     // fadelead / cbp: core::RefineConfidence
   std::vector<float> score_;
   std::vector<uint8_t> eligible_;
   std::vector<uint64_t> keys_;

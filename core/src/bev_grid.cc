@@ -32,9 +32,9 @@ Status BevGrid::Validate() const {
   for (float extent : {x_max - x_min, y_max - y_min}) {
     const float cells = extent / cell_size();
     if (std::fabs(cells - std::round(cells)) > 1e-3f)
-      return Status(StatusCode::kInvalidArgument,
-                    "grid extent " + std::to_string(extent) + " m is not a whole number of " +
-                        std::to_string(cell_size()) + " m cells");
+      return Status(StatusCode::kInvalidArgument, "grid extent " + std::to_string(extent) +
+                                                      " m is not a whole number of " +
+                                                      std::to_string(cell_size()) + " m cells");
   }
   if (width() > 65535 || height() > 65535)
     return Status(StatusCode::kOutOfRange, "grid larger than 65535 cells along an axis");
@@ -45,8 +45,12 @@ BevGrid BevGrid::Opv2v() { return BevGrid{}; }
 BevGrid BevGrid::V2xR() { return BevGrid{}; }
 BevGrid BevGrid::DairV2x() {
   BevGrid g;
-  g.x_min = -100.8f; g.y_min = -40.0f; g.z_min = -3.5f;
-  g.x_max = 100.8f;  g.y_max = 40.0f;  g.z_max = 1.5f;
+  g.x_min = -100.8f;
+  g.y_min = -40.0f;
+  g.z_min = -3.5f;
+  g.x_max = 100.8f;
+  g.y_max = 40.0f;
+  g.z_max = 1.5f;
   g.voxel_size = 0.4f;
   g.downsample = 4;
   return g;

@@ -67,7 +67,8 @@ float HalfToFloat(uint16_t bits) {
 
 uint16_t FloatToBf16(float value) {
   const uint32_t f = std::bit_cast<uint32_t>(value);
-  if ((f & 0x7fffffffu) > 0x7f800000u) return static_cast<uint16_t>((f >> 16) | 0x40u);  // quiet NaN
+  if ((f & 0x7fffffffu) > 0x7f800000u)
+    return static_cast<uint16_t>((f >> 16) | 0x40u);  // quiet NaN
   const uint32_t rounded = f + 0x7fffu + ((f >> 16) & 1u);
   return static_cast<uint16_t>(rounded >> 16);
 }
@@ -94,13 +95,15 @@ void FloatToHalfRow(const float* in, uint16_t* out, size_t n) {
   size_t i = 0;
 #if defined(__AVX512F__)
   for (; i + 16 <= n; i += 16) {
-    const __m256i h = _mm512_cvtps_ph(_mm512_loadu_ps(in + i), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m256i h =
+        _mm512_cvtps_ph(_mm512_loadu_ps(in + i), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + i), h);
   }
 #endif
 #if defined(__F16C__)
   for (; i + 8 <= n; i += 8) {
-    const __m128i h = _mm256_cvtps_ph(_mm256_loadu_ps(in + i), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m128i h =
+        _mm256_cvtps_ph(_mm256_loadu_ps(in + i), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
     _mm_storeu_si128(reinterpret_cast<__m128i*>(out + i), h);
   }
 #endif
@@ -111,11 +114,13 @@ void HalfToFloatRow(const uint16_t* in, float* out, size_t n) {
   size_t i = 0;
 #if defined(__AVX512F__)
   for (; i + 16 <= n; i += 16)
-    _mm512_storeu_ps(out + i, _mm512_cvtph_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(in + i))));
+    _mm512_storeu_ps(out + i,
+                     _mm512_cvtph_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(in + i))));
 #endif
 #if defined(__F16C__)
   for (; i + 8 <= n; i += 8)
-    _mm256_storeu_ps(out + i, _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(in + i))));
+    _mm256_storeu_ps(out + i,
+                     _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(in + i))));
 #endif
   HalfToFloatRowPortable(in + i, out + i, n - i);
 }
@@ -135,7 +140,8 @@ void FloatToBf16Row(const float* in, uint16_t* out, size_t n) {
       const __m512i lsb = _mm512_and_si512(_mm512_srli_epi32(f, 16), one);
       const __m512i rounded = _mm512_add_epi32(f, _mm512_add_epi32(bias, lsb));
       const __m512i r = _mm512_mask_mov_epi32(rounded, nan, _mm512_or_si512(f, quiet));
-      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + i), _mm512_cvtepi32_epi16(_mm512_srli_epi32(r, 16)));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + i),
+                          _mm512_cvtepi32_epi16(_mm512_srli_epi32(r, 16)));
     }
   }
 #endif
@@ -149,7 +155,8 @@ void FloatToBf16Row(const float* in, uint16_t* out, size_t n) {
       const __m256i nan = _mm256_cmpgt_epi32(_mm256_and_si256(f, abs_mask), inf);
       const __m256i lsb = _mm256_and_si256(_mm256_srli_epi32(f, 16), one);
       const __m256i rounded = _mm256_add_epi32(f, _mm256_add_epi32(bias, lsb));
-      const __m256i r = _mm256_srli_epi32(_mm256_blendv_epi8(rounded, _mm256_or_si256(f, quiet), nan), 16);
+      const __m256i r =
+          _mm256_srli_epi32(_mm256_blendv_epi8(rounded, _mm256_or_si256(f, quiet), nan), 16);
       // packus works per 128-bit lane: gather the two lanes' low halves.
       const __m256i packed = _mm256_permute4x64_epi64(_mm256_packus_epi32(r, r), 0x08);
       _mm_storeu_si128(reinterpret_cast<__m128i*>(out + i), _mm256_castsi256_si128(packed));
@@ -163,13 +170,15 @@ void Bf16ToFloatRow(const uint16_t* in, float* out, size_t n) {
   size_t i = 0;
 #if defined(__AVX512F__)
   for (; i + 16 <= n; i += 16) {
-    const __m512i w = _mm512_cvtepu16_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(in + i)));
+    const __m512i w =
+        _mm512_cvtepu16_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(in + i)));
     _mm512_storeu_si512(out + i, _mm512_slli_epi32(w, 16));
   }
 #endif
 #if defined(__AVX2__)
   for (; i + 8 <= n; i += 8) {
-    const __m256i w = _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(in + i)));
+    const __m256i w =
+        _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(in + i)));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + i), _mm256_slli_epi32(w, 16));
   }
 #endif

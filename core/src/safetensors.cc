@@ -5,9 +5,8 @@
 #include <climits>
 #include <cstring>
 #include <limits>
-#include <set>
-
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "fadelink/core/file_io.h"
 #include "fadelink/core/half.h"
@@ -69,9 +68,11 @@ Status ParseEntry(const std::string& name, const Json& entry, std::span<const ui
     int64_t d = 0;
     bool overflow = false;
     if (!JsonInt(dim, &d, &overflow))
-      return TensorError(StatusCode::kParseError, name, "shape entry " + dim.dump() + " is not an integer");
+      return TensorError(StatusCode::kParseError, name,
+                         "shape entry " + dim.dump() + " is not an integer");
     if (overflow)
-      return TensorError(StatusCode::kOutOfRange, name, "shape entry " + dim.dump() + " exceeds int64");
+      return TensorError(StatusCode::kOutOfRange, name,
+                         "shape entry " + dim.dump() + " exceeds int64");
     if (d < 0)
       return TensorError(StatusCode::kCorrupt, name, "negative dimension " + std::to_string(d));
     info->shape.push_back(d);
@@ -90,7 +91,8 @@ Status ParseEntry(const std::string& name, const Json& entry, std::span<const ui
     const Json& o = (*offsets_it)[i];
     bool overflow = false;
     if (!JsonInt(o, &offsets[i], &overflow))
-      return TensorError(StatusCode::kParseError, name, "data offset " + o.dump() + " is not an integer");
+      return TensorError(StatusCode::kParseError, name,
+                         "data offset " + o.dump() + " is not an integer");
     if (overflow || offsets[i] < 0 || static_cast<uint64_t>(offsets[i]) > data.size())
       return TensorError(StatusCode::kOutOfRange, name,
                          "data offset " + o.dump() + " is outside the data section of " +
@@ -98,8 +100,9 @@ Status ParseEntry(const std::string& name, const Json& entry, std::span<const ui
   }
   const int64_t begin = offsets[0], end = offsets[1];
   if (begin > end)
-    return TensorError(StatusCode::kCorrupt, name,
-                       "data_offsets begin " + std::to_string(begin) + " > end " + std::to_string(end));
+    return TensorError(
+        StatusCode::kCorrupt, name,
+        "data_offsets begin " + std::to_string(begin) + " > end " + std::to_string(end));
   if (end - begin != nbytes)
     return TensorError(StatusCode::kCorrupt, name,
                        "holds " + std::to_string(end - begin) + " bytes but " +
@@ -116,9 +119,8 @@ Status ParseMetadata(const Json& j, std::map<std::string, std::string>* metadata
                   std::string("__metadata__ is a JSON ") + j.type_name() + ", not an object");
   for (const auto& [key, value] : j.items()) {
     if (!value.is_string())
-      return Status(StatusCode::kParseError,
-                    "__metadata__ value of '" + key + "' is a JSON " + value.type_name() +
-                        ", not a string");
+      return Status(StatusCode::kParseError, "__metadata__ value of '" + key + "' is a JSON " +
+                                                 value.type_name() + ", not a string");
     (*metadata)[key] = value.get<std::string>();
   }
   return OkStatus();
@@ -138,9 +140,11 @@ void Widen16(std::span<const uint8_t> bytes, float* out,
 }
 
 Status CheckFloat(const TensorInfo& t) {
-  if (t.dtype == DType::kF32 || t.dtype == DType::kF16 || t.dtype == DType::kBF16) return OkStatus();
-  return TensorError(StatusCode::kUnsupported, t.name,
-                     "dtype " + std::string(DTypeName(t.dtype)) + " is not a float type (F32, F16, BF16)");
+  if (t.dtype == DType::kF32 || t.dtype == DType::kF16 || t.dtype == DType::kBF16)
+    return OkStatus();
+  return TensorError(
+      StatusCode::kUnsupported, t.name,
+      "dtype " + std::string(DTypeName(t.dtype)) + " is not a float type (F32, F16, BF16)");
 }
 
 // REQUIRES: CheckFloat(t) is OK and `out` holds t.elements() floats.
@@ -156,24 +160,40 @@ void CopyAsFloat(const TensorInfo& t, float* out) {
 
 std::string_view DTypeName(DType dtype) {
   switch (dtype) {
-    case DType::kF32: return "F32";
-    case DType::kF16: return "F16";
-    case DType::kBF16: return "BF16";
-    case DType::kI8: return "I8";
-    case DType::kU8: return "U8";
-    case DType::kI32: return "I32";
-    case DType::kI64: return "I64";
-    case DType::kBool: return "BOOL";
+    case DType::kF32:
+      return "F32";
+    case DType::kF16:
+      return "F16";
+    case DType::kBF16:
+      return "BF16";
+    case DType::kI8:
+      return "I8";
+    case DType::kU8:
+      return "U8";
+    case DType::kI32:
+      return "I32";
+    case DType::kI64:
+      return "I64";
+    case DType::kBool:
+      return "BOOL";
   }
   return "?";
 }
 
 size_t DTypeSize(DType dtype) {
   switch (dtype) {
-    case DType::kF32: case DType::kI32: return 4;
-    case DType::kF16: case DType::kBF16: return 2;
-    case DType::kI8: case DType::kU8: case DType::kBool: return 1;
-    case DType::kI64: return 8;
+    case DType::kF32:
+    case DType::kI32:
+      return 4;
+    case DType::kF16:
+    case DType::kBF16:
+      return 2;
+    case DType::kI8:
+    case DType::kU8:
+    case DType::kBool:
+      return 1;
+    case DType::kI64:
+      return 8;
   }
   return 0;
 }
@@ -182,7 +202,8 @@ StatusOr<DType> DTypeFromName(std::string_view name) {
   for (DType d : kAllDTypes)
     if (DTypeName(d) == name) return d;
   return Status(StatusCode::kUnsupported,
-                "unknown dtype '" + std::string(name) + "' (expected F32, F16, BF16, I8, U8, I32, I64 or BOOL)");
+                "unknown dtype '" + std::string(name) +
+                    "' (expected F32, F16, BF16, I8, U8, I32, I64 or BOOL)");
 }
 
 int64_t TensorInfo::elements() const {
@@ -270,8 +291,9 @@ Status SafetensorsFile::Parse(std::span<const uint8_t> bytes) {
 }
 
 const TensorInfo* SafetensorsFile::Find(std::string_view name) const {
-  const auto it = std::lower_bound(tensors_.begin(), tensors_.end(), name,
-                                   [](const TensorInfo& t, std::string_view n) { return t.name < n; });
+  const auto it =
+      std::lower_bound(tensors_.begin(), tensors_.end(), name,
+                       [](const TensorInfo& t, std::string_view n) { return t.name < n; });
   return it != tensors_.end() && it->name == name ? &*it : nullptr;
 }
 
@@ -305,7 +327,8 @@ StatusOr<Tensor> SafetensorsFile::ReadTensor(std::string_view name) const {
       return TensorError(StatusCode::kOutOfRange, name,
                          "dimension " + std::to_string(d) + " exceeds INT_MAX");
   Tensor tensor;
-  tensor.Resize(Shape3{static_cast<int>(dims[0]), static_cast<int>(dims[1]), static_cast<int>(dims[2])});
+  tensor.Resize(
+      Shape3{static_cast<int>(dims[0]), static_cast<int>(dims[1]), static_cast<int>(dims[2])});
   CopyAsFloat(*t, tensor.data());
   return tensor;
 }
@@ -336,22 +359,25 @@ Status SafetensorsWriter::Add(std::string name, DType dtype, std::vector<int64_t
     return TensorError(StatusCode::kOutOfRange, name, "shape product overflows");
   if (static_cast<uint64_t>(nbytes) != bytes.size())
     return TensorError(StatusCode::kInvalidArgument, name,
-                       std::to_string(bytes.size()) + " bytes given, " + std::string(DTypeName(dtype)) +
-                           " " + internal::ShapeString(shape) + " needs " + std::to_string(nbytes));
-  entries_.emplace(std::move(name),
-                   Entry{dtype, std::move(shape), std::vector<uint8_t>(bytes.begin(), bytes.end())});
+                       std::to_string(bytes.size()) + " bytes given, " +
+                           std::string(DTypeName(dtype)) + " " + internal::ShapeString(shape) +
+                           " needs " + std::to_string(nbytes));
+  entries_.emplace(std::move(name), Entry{dtype, std::move(shape),
+                                          std::vector<uint8_t>(bytes.begin(), bytes.end())});
   return OkStatus();
 }
 
 Status SafetensorsWriter::AddFloat(std::string name, std::vector<int64_t> shape,
                                    std::span<const float> values, DType dtype) {
   const auto* raw = reinterpret_cast<const uint8_t*>(values.data());
-  if (dtype == DType::kF32) return Add(std::move(name), dtype, std::move(shape), {raw, values.size_bytes()});
+  if (dtype == DType::kF32)
+    return Add(std::move(name), dtype, std::move(shape), {raw, values.size_bytes()});
   if (dtype != DType::kF16 && dtype != DType::kBF16)
     return TensorError(StatusCode::kInvalidArgument, name,
                        "AddFloat stores F32, F16 or BF16, not " + std::string(DTypeName(dtype)));
   std::vector<uint16_t> narrow(values.size());
-  (dtype == DType::kF16 ? FloatToHalfRow : FloatToBf16Row)(values.data(), narrow.data(), values.size());
+  (dtype == DType::kF16 ? FloatToHalfRow : FloatToBf16Row)(values.data(), narrow.data(),
+                                                           values.size());
   return Add(std::move(name), dtype, std::move(shape),
              {reinterpret_cast<const uint8_t*>(narrow.data()), narrow.size() * 2});
 }

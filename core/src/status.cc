@@ -7,24 +7,42 @@ namespace fadelink {
 
 std::string_view StatusCodeName(StatusCode code) {
   switch (code) {
-    case StatusCode::kOk: return "ok";
-    case StatusCode::kInvalidArgument: return "invalid_argument";
-    case StatusCode::kNotFound: return "not_found";
-    case StatusCode::kIoError: return "io_error";
-    case StatusCode::kParseError: return "parse_error";
-    case StatusCode::kTruncated: return "truncated";
-    case StatusCode::kBadMagic: return "bad_magic";
-    case StatusCode::kUnsupportedVersion: return "unsupported_version";
-    case StatusCode::kChecksumMismatch: return "checksum_mismatch";
-    case StatusCode::kOutOfRange: return "out_of_range";
-    case StatusCode::kCorrupt: return "corrupt";
-    case StatusCode::kUnsupported: return "unsupported";
-    case StatusCode::kShapeMismatch: return "shape_mismatch";
-    case StatusCode::kFailedPrecondition: return "failed_precondition";
-    case StatusCode::kResourceExhausted: return "resource_exhausted";
-    case StatusCode::kTimeout: return "timeout";
-    case StatusCode::kUnavailable: return "unavailable";
-    case StatusCode::kInternal: return "internal";
+    case StatusCode::kOk:
+      return "ok";
+    case StatusCode::kInvalidArgument:
+      return "invalid_argument";
+    case StatusCode::kNotFound:
+      return "not_found";
+    case StatusCode::kIoError:
+      return "io_error";
+    case StatusCode::kParseError:
+      return "parse_error";
+    case StatusCode::kTruncated:
+      return "truncated";
+    case StatusCode::kBadMagic:
+      return "bad_magic";
+    case StatusCode::kUnsupportedVersion:
+      return "unsupported_version";
+    case StatusCode::kChecksumMismatch:
+      return "checksum_mismatch";
+    case StatusCode::kOutOfRange:
+      return "out_of_range";
+    case StatusCode::kCorrupt:
+      return "corrupt";
+    case StatusCode::kUnsupported:
+      return "unsupported";
+    case StatusCode::kShapeMismatch:
+      return "shape_mismatch";
+    case StatusCode::kFailedPrecondition:
+      return "failed_precondition";
+    case StatusCode::kResourceExhausted:
+      return "resource_exhausted";
+    case StatusCode::kTimeout:
+      return "timeout";
+    case StatusCode::kUnavailable:
+      return "unavailable";
+    case StatusCode::kInternal:
+      return "internal";
   }
   return "unknown";
 }

@@ -32,7 +32,8 @@ TEST_CASE("every index coding round-trips and the smallest one is chosen", "[cod
   CHECK(ChooseIndexCoding(all, 64, &bytes) == IndexCoding::kAll);
   CHECK(bytes == 0);
   // Sparse: delta varint (1 byte per small gap) beats u16 and the bitmask.
-  CHECK(ChooseIndexCoding(std::vector<int32_t>{10, 20, 30}, 1000, &bytes) == IndexCoding::kDeltaVarint);
+  CHECK(ChooseIndexCoding(std::vector<int32_t>{10, 20, 30}, 1000, &bytes) ==
+        IndexCoding::kDeltaVarint);
   CHECK(bytes == 3);
   // Dense half: the bitmask (125 bytes) beats 500 varints.
   std::vector<int32_t> half;
@@ -40,7 +41,8 @@ TEST_CASE("every index coding round-trips and the smallest one is chosen", "[cod
   CHECK(ChooseIndexCoding(half, 1000, &bytes) == IndexCoding::kBitmask);
   CHECK(bytes == 125);
   // Gaps needing 3-byte varints: u16 (2 bytes) wins.
-  CHECK(ChooseIndexCoding(std::vector<int32_t>{20000, 40000, 60000}, 65536, &bytes) == IndexCoding::kRawU16);
+  CHECK(ChooseIndexCoding(std::vector<int32_t>{20000, 40000, 60000}, 65536, &bytes) ==
+        IndexCoding::kRawU16);
   CHECK(bytes == 6);
   // Beyond 65536 cells u16 does not apply; 5-byte varints lose to u32.
   CHECK(IndexBytes(IndexCoding::kRawU16, std::vector<int32_t>{1}, 65537) == SIZE_MAX);
@@ -69,7 +71,8 @@ TEST_CASE("malformed index sections are rejected with specific codes", "[codec]"
   CHECK(code(IndexCoding::kDeltaVarint, {50, 50}, 2, 100) == StatusCode::kOutOfRange);
   CHECK(code(IndexCoding::kDeltaVarint, {0x85}, 1, 1000) == StatusCode::kCorrupt);
   CHECK(code(IndexCoding::kDeltaVarint, {1, 2}, 1, 100) == StatusCode::kCorrupt);
-  CHECK(code(IndexCoding::kDeltaVarint, {0xff, 0xff, 0xff, 0xff, 0x7f}, 1, 100) == StatusCode::kCorrupt);
+  CHECK(code(IndexCoding::kDeltaVarint, {0xff, 0xff, 0xff, 0xff, 0x7f}, 1, 100) ==
+        StatusCode::kCorrupt);
   CHECK(code(IndexCoding::kDeltaVarint, {0x81, 0x00}, 1, 100) == StatusCode::kCorrupt);
   CHECK(code(IndexCoding::kDeltaVarint, {0xff, 0xff, 0xff, 0xff, 0x0f}, 1, int64_t{1} << 33) ==
         StatusCode::kOk);

@@ -73,7 +73,7 @@ TEST_CASE("FadeLead at 1% on the OPV2V grid with C' = 16 fp16 fits the 3,100-byt
   for (int64_t i = 0; i < ew.size(); ++i) ew.data()[i] = 0.1f * (rng.Uniform() - 0.5f);
   for (int64_t i = 0; i < dw.size(); ++i) dw.data()[i] = 0.1f * (rng.Uniform() - 0.5f);
   auto lc = model::LinearCompressor::FromWeights(ew, Eigen::VectorXf::Zero(16), dw,
-                                                Eigen::VectorXf::Zero(c));
+                                                 Eigen::VectorXf::Zero(c));
   REQUIRE(lc.ok());
   EncoderOptions o;
   o.policy = Policy::kFadeLead;

@@ -22,13 +22,15 @@ inline int64_t AllocationCount() { return g_allocations.load(); }
 inline int64_t AllocatedBytes() { return g_allocated_bytes.load(); }
 
 #if defined(__SANITIZE_ADDRESS__)
-extern "C" int __sanitizer_install_malloc_and_free_hooks(
-    void (*malloc_hook)(const volatile void*, size_t), void (*free_hook)(const volatile void*));
+extern "C" int __sanitizer_install_malloc_and_free_hooks(void (*malloc_hook)(const volatile void*,
+                                                                             size_t),
+                                                         void (*free_hook)(const volatile void*));
 namespace {
 void CountBytesHook(const volatile void*, size_t n) {
   g_allocated_bytes.fetch_add(static_cast<int64_t>(n), std::memory_order_relaxed);
 }
-[[maybe_unused]] const int g_bytes_hook = __sanitizer_install_malloc_and_free_hooks(&CountBytesHook, nullptr);
+[[maybe_unused]] const int g_bytes_hook =
+    __sanitizer_install_malloc_and_free_hooks(&CountBytesHook, nullptr);
 }  // namespace
 #define FADELINK_COUNT_BYTES(n) static_cast<void>(n)
 #else

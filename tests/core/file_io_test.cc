@@ -23,8 +23,8 @@ namespace fs = std::filesystem;
 using Catch::Matchers::Contains;
 
 fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() /
-                       ("fadelink_file_io_" + name + "_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("fadelink_file_io_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   return dir;
@@ -96,8 +96,7 @@ TEST_CASE("a write that fails half-way leaves no file, partial or whole", "[core
     CHECK(s.code() == StatusCode::kIoError);
     CHECK_THAT(s.message(), Contains("big.bin") && Contains("File too large"));
     // The same through the writers built on it: .npy (whole and streamed) and safetensors.
-    CHECK(WriteNpy((dir / "a.npy").string(), {512, 512},
-                   reinterpret_cast<const float*>(big.data()))
+    CHECK(WriteNpy((dir / "a.npy").string(), {512, 512}, reinterpret_cast<const float*>(big.data()))
               .code() == StatusCode::kIoError);
     auto stream = NpyStreamWriter::Create((dir / "s.npy").string(), NpyDtype::kUint8, {1 << 20});
     REQUIRE(stream.ok());
@@ -106,10 +105,10 @@ TEST_CASE("a write that fails half-way leaves no file, partial or whole", "[core
     CHECK(finished.code() == StatusCode::kIoError);
     stream->reset();
     SafetensorsWriter st;
-    REQUIRE(st.AddFloat("x", {512, 512},
-                        std::span<const float>(reinterpret_cast<const float*>(big.data()),
-                                               512 * 512))
-                .ok());
+    REQUIRE(
+        st.AddFloat("x", {512, 512},
+                    std::span<const float>(reinterpret_cast<const float*>(big.data()), 512 * 512))
+            .ok());
     CHECK(st.Write((dir / "w.safetensors").string()).code() == StatusCode::kIoError);
   }
   CHECK(Listing(dir).empty());

@@ -27,7 +27,8 @@ uint16_t RefFloatToHalf(float x) {
   const double ulp = std::ldexp(1.0, e - 10);
   const double r = std::nearbyint(a / ulp) * ulp;
   if (r >= 65536.0) return static_cast<uint16_t>(sign | 0x7c00u);
-  if (r < std::ldexp(1.0, -14)) return static_cast<uint16_t>(sign | static_cast<uint32_t>(r / std::ldexp(1.0, -24)));
+  if (r < std::ldexp(1.0, -14))
+    return static_cast<uint16_t>(sign | static_cast<uint32_t>(r / std::ldexp(1.0, -24)));
   const int re = std::ilogb(r);
   const uint32_t mant = static_cast<uint32_t>((r / std::ldexp(1.0, re) - 1.0) * 1024.0);
   return static_cast<uint16_t>(sign | (static_cast<uint32_t>(re + 15) << 10) | mant);
@@ -62,10 +63,11 @@ std::vector<uint16_t> AllHalves() {
 // and their float neighbours on either side.
 std::vector<float> StressFloats() {
   std::vector<float> out;
-  for (uint64_t b = 0; b < (uint64_t{1} << 32); b += 4099) out.push_back(FromBits(static_cast<uint32_t>(b)));
+  for (uint64_t b = 0; b < (uint64_t{1} << 32); b += 4099)
+    out.push_back(FromBits(static_cast<uint32_t>(b)));
   for (uint32_t h = 0; h < 0x7bff; ++h) {
-    const float mid = static_cast<float>((RefHalfValue(static_cast<uint16_t>(h)) +
-                                          RefHalfValue(static_cast<uint16_t>(h + 1))) / 2);
+    const float mid = static_cast<float>(
+        (RefHalfValue(static_cast<uint16_t>(h)) + RefHalfValue(static_cast<uint16_t>(h + 1))) / 2);
     for (int d = -1; d <= 1; ++d) {
       out.push_back(FromBits(Bits(mid) + d));
       out.push_back(-FromBits(Bits(mid) + d));
@@ -78,9 +80,23 @@ std::vector<float> StressFloats() {
       out.push_back(FromBits(b | 0x80000000u));
     }
   }
-  const float edges[] = {0.0f, -0.0f, INFINITY, -INFINITY, NAN, -NAN, 65504.0f, 65519.0f,
-                         65520.0f, 65536.0f, FLT_MAX, -FLT_MAX, FLT_MIN, FLT_TRUE_MIN,
-                         std::ldexp(1.0f, -24), std::ldexp(1.0f, -25), std::ldexp(1.0f, -14)};
+  const float edges[] = {0.0f,
+                         -0.0f,
+                         INFINITY,
+                         -INFINITY,
+                         NAN,
+                         -NAN,
+                         65504.0f,
+                         65519.0f,
+                         65520.0f,
+                         65536.0f,
+                         FLT_MAX,
+                         -FLT_MAX,
+                         FLT_MIN,
+                         FLT_TRUE_MIN,
+                         std::ldexp(1.0f, -24),
+                         std::ldexp(1.0f, -25),
+                         std::ldexp(1.0f, -14)};
   out.insert(out.end(), std::begin(edges), std::end(edges));
   for (uint32_t nan : {0x7f800001u, 0x7fbfffffu, 0x7fc00000u, 0x7fffffffu, 0x7f802000u, 0x7fa00000u,
                        0xff800001u, 0xffc00001u, 0xffffe000u})
@@ -97,7 +113,8 @@ TEST_CASE("half -> float is exact for all 65536 halves; float -> half inverts it
     if (is_nan) {
       REQUIRE(std::isnan(f));
       CHECK(std::signbit(f) == ((h & 0x8000) != 0));
-      CHECK(Bits(f) == ((uint32_t{h & 0x8000u} << 16) | 0x7fc00000u | (uint32_t{h & 0x3ffu} << 13)));
+      CHECK(Bits(f) ==
+            ((uint32_t{h & 0x8000u} << 16) | 0x7fc00000u | (uint32_t{h & 0x3ffu} << 13)));
       CHECK(FloatToHalf(f) == (h | 0x0200));  // quiet, payload and sign kept
     } else {
       REQUIRE(static_cast<double>(f) == RefHalfValue(h));
@@ -118,24 +135,36 @@ TEST_CASE("float -> half matches a double-precision reference", "[core][half]") 
 
 TEST_CASE("float -> half edge cases", "[core][half]") {
   const std::pair<float, uint16_t> cases[] = {
-      {0.0f, 0x0000}, {-0.0f, 0x8000}, {INFINITY, 0x7c00}, {-INFINITY, 0xfc00},
-      {1.0f, 0x3c00}, {-2.0f, 0xc000}, {1.0f / 3.0f, 0x3555},
-      {65504.0f, 0x7bff}, {65519.0f, 0x7bff}, {FromBits(0x477fefffu), 0x7bff},  // just below 65520
-      {65520.0f, 0x7c00}, {-65520.0f, 0xfc00}, {65536.0f, 0x7c00}, {FLT_MAX, 0x7c00},
-      {std::ldexp(1.0f, -24), 0x0001},                              // smallest subnormal
-      {std::ldexp(1.0f, -25), 0x0000},                              // half of it: tie to even 0
+      {0.0f, 0x0000},
+      {-0.0f, 0x8000},
+      {INFINITY, 0x7c00},
+      {-INFINITY, 0xfc00},
+      {1.0f, 0x3c00},
+      {-2.0f, 0xc000},
+      {1.0f / 3.0f, 0x3555},
+      {65504.0f, 0x7bff},
+      {65519.0f, 0x7bff},
+      {FromBits(0x477fefffu), 0x7bff},  // just below 65520
+      {65520.0f, 0x7c00},
+      {-65520.0f, 0xfc00},
+      {65536.0f, 0x7c00},
+      {FLT_MAX, 0x7c00},
+      {std::ldexp(1.0f, -24), 0x0001},  // smallest subnormal
+      {std::ldexp(1.0f, -25), 0x0000},  // half of it: tie to even 0
       {-std::ldexp(1.0f, -25), 0x8000},
-      {std::nextafter(std::ldexp(1.0f, -25), 1.0f), 0x0001},        // just above the tie
-      {1.5f * std::ldexp(1.0f, -24), 0x0002},                       // tie 1|2 -> 2
-      {2.5f * std::ldexp(1.0f, -24), 0x0002},                       // tie 2|3 -> 2
-      {1023.0f * std::ldexp(1.0f, -24), 0x03ff},                    // largest subnormal
-      {1023.5f * std::ldexp(1.0f, -24), 0x0400},                    // tie -> smallest normal
+      {std::nextafter(std::ldexp(1.0f, -25), 1.0f), 0x0001},  // just above the tie
+      {1.5f * std::ldexp(1.0f, -24), 0x0002},                 // tie 1|2 -> 2
+      {2.5f * std::ldexp(1.0f, -24), 0x0002},                 // tie 2|3 -> 2
+      {1023.0f * std::ldexp(1.0f, -24), 0x03ff},              // largest subnormal
+      {1023.5f * std::ldexp(1.0f, -24), 0x0400},              // tie -> smallest normal
       {std::ldexp(1.0f, -14), 0x0400},
-      {1.0f + std::ldexp(1.0f, -11), 0x3c00},                       // tie -> even 1.0
-      {1.0f + 3 * std::ldexp(1.0f, -11), 0x3c02},                   // tie -> even 1 + 2^-9
-      {2047.5f, 0x6800},                                            // tie at 2^11 -> carry
-      {FLT_TRUE_MIN, 0x0000}, {-FLT_TRUE_MIN, 0x8000},
-      {FromBits(0x7fc00000u), 0x7e00}, {FromBits(0xffc00000u), 0xfe00},
+      {1.0f + std::ldexp(1.0f, -11), 0x3c00},      // tie -> even 1.0
+      {1.0f + 3 * std::ldexp(1.0f, -11), 0x3c02},  // tie -> even 1 + 2^-9
+      {2047.5f, 0x6800},                           // tie at 2^11 -> carry
+      {FLT_TRUE_MIN, 0x0000},
+      {-FLT_TRUE_MIN, 0x8000},
+      {FromBits(0x7fc00000u), 0x7e00},
+      {FromBits(0xffc00000u), 0xfe00},
       {FromBits(0x7f800001u), 0x7e00},  // signalling, payload below the kept bits: still NaN
       {FromBits(0x7fa00000u), 0x7f00},  // signalling: quieted, top payload bits kept
       {FromBits(0x7f802000u), 0x7e01},
@@ -236,14 +265,11 @@ TEST_CASE("bf16 edge cases: ties, overflow, subnormals, NaN", "[core][half]") {
       {0x7f7f7fffu, 0x7f7f},  // largest value that stays finite
       {0x7f7f8000u, 0x7f80},  // tie at the top rounds to even = Inf
       {0x7f7fffffu, 0x7f80},  // FLT_MAX overflows to Inf
-      {0xff7fffffu, 0xff80},
-      {0x7f800000u, 0x7f80},  {0xff800000u, 0xff80},
+      {0xff7fffffu, 0xff80}, {0x7f800000u, 0x7f80}, {0xff800000u, 0xff80},
       {0x00000001u, 0x0000},  // float subnormals round like any other value (no flush)
       {0x00008000u, 0x0000},  // tie -> even 0
-      {0x00018000u, 0x0002},
-      {0x00010000u, 0x0001},  // smallest bf16 subnormal
-      {0x80000000u, 0x8000},
-      {0x7fc00000u, 0x7fc0},  {0xffc00000u, 0xffc0},
+      {0x00018000u, 0x0002}, {0x00010000u, 0x0001},  // smallest bf16 subnormal
+      {0x80000000u, 0x8000}, {0x7fc00000u, 0x7fc0}, {0xffc00000u, 0xffc0},
       {0x7f800001u, 0x7fc0},  // signalling NaN with low payload: quiet NaN, not Inf
       {0xff810000u, 0xffc1},  // signalling: quieted, payload and sign kept
       {0x7fffffffu, 0x7fff},  // no rounding carry into the sign

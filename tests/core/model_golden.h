@@ -74,7 +74,8 @@ inline double MaxRelativeError(ConstTensorView a, ConstTensorView b) {
 inline std::vector<uint8_t> PerturbedCopy(const std::string& leaf, const std::string& name,
                                           int64_t index, float factor) {
   std::ifstream in(GoldenPath(leaf), std::ios::binary);
-  std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)),
+                             std::istreambuf_iterator<char>());
   auto view = SafetensorsFile::FromBuffer(bytes);
   REQUIRE(view.ok());
   const TensorInfo* info = (*view)->Find(name);

@@ -28,10 +28,11 @@ std::vector<uint8_t> FromHex(std::string_view hex) {
 // `data_size` bytes of data.
 std::vector<uint8_t> NpyBytes(const std::string& dict, size_t data_size, int major = 1,
                               int minor = 0) {
-  std::vector<uint8_t> out = {0x93, 'N', 'U', 'M', 'P', 'Y', static_cast<uint8_t>(major),
-                              static_cast<uint8_t>(minor)};
+  std::vector<uint8_t> out = {
+      0x93, 'N', 'U', 'M', 'P', 'Y', static_cast<uint8_t>(major), static_cast<uint8_t>(minor)};
   const int length_bytes = major == 1 ? 2 : 4;
-  for (int i = 0; i < length_bytes; ++i) out.push_back(static_cast<uint8_t>(dict.size() >> (8 * i)));
+  for (int i = 0; i < length_bytes; ++i)
+    out.push_back(static_cast<uint8_t>(dict.size() >> (8 * i)));
   out.resize(out.size() + dict.size() + data_size);
   std::copy(dict.begin(), dict.end(), out.begin() + 8 + length_bytes);
   return out;
@@ -108,8 +109,15 @@ TEST_CASE("npy writes the same bytes as numpy", "[core][npy]") {
 }
 
 TEST_CASE("npy header sizes stay 64-byte aligned for every rank", "[core][npy]") {
-  for (const std::vector<int64_t>& shape : std::vector<std::vector<int64_t>>{
-           {}, {0}, {7}, {1, 1}, {2, 3, 4}, {1, 2, 3, 4}, {123456789012, 0}, {1, 1, 1, 1, 1, 1, 1, 1}}) {
+  for (const std::vector<int64_t>& shape :
+       std::vector<std::vector<int64_t>>{{},
+                                         {0},
+                                         {7},
+                                         {1, 1},
+                                         {2, 3, 4},
+                                         {1, 2, 3, 4},
+                                         {123456789012, 0},
+                                         {1, 1, 1, 1, 1, 1, 1, 1}}) {
     int64_t n = 1;
     for (int64_t d : shape) n *= d;
     const std::vector<float> values(static_cast<size_t>(n), 0.25f);
@@ -165,14 +173,17 @@ TEST_CASE("npy round trip through files, f4 and f2", "[core][npy]") {
   CHECK(WriteNpy("/nonexistent-dir/x.npy", t).code() == StatusCode::kIoError);
 }
 
-TEST_CASE("npy reads a version 2.0 header with odd padding and f2 at an odd address", "[core][npy]") {
+TEST_CASE("npy reads a version 2.0 header with odd padding and f2 at an odd address",
+          "[core][npy]") {
   // Header of odd length: the f2 data starts at an odd offset.
   const std::string dict = "{'shape': (2,), 'fortran_order': False, 'descr': '<f2'} \n";
   REQUIRE((12 + dict.size()) % 2 == 1);
   auto bytes = NpyBytes(dict, 4, 2);
   const size_t data = 12 + dict.size();
-  bytes[data] = 0x00; bytes[data + 1] = 0x3c;      // 1.0
-  bytes[data + 2] = 0x00; bytes[data + 3] = 0x7c;  // +Inf
+  bytes[data] = 0x00;
+  bytes[data + 1] = 0x3c;  // 1.0
+  bytes[data + 2] = 0x00;
+  bytes[data + 3] = 0x7c;  // +Inf
   auto a = ParseNpy(bytes.data(), bytes.size());
   REQUIRE(a.ok());
   CHECK(a->values[0] == 1.0f);
@@ -181,7 +192,8 @@ TEST_CASE("npy reads a version 2.0 header with odd padding and f2 at an odd addr
 
 TEST_CASE("npy rejects malformed files with their codes", "[core][npy]") {
   const std::string good = "{'descr': '<f4', 'fortran_order': False, 'shape': (2,), }\n";
-  const auto with = [](const std::string& descr, const std::string& order, const std::string& shape) {
+  const auto with = [](const std::string& descr, const std::string& order,
+                       const std::string& shape) {
     return "{'descr': " + descr + ", 'fortran_order': " + order + ", 'shape': " + shape + ", }\n";
   };
   REQUIRE(ParseCode(NpyBytes(good, 8)) == StatusCode::kOk);
@@ -205,17 +217,22 @@ TEST_CASE("npy rejects malformed files with their codes", "[core][npy]") {
       {"no header length", {0x93, 'N', 'U', 'M', 'P', 'Y', 2, 0, 9}, StatusCode::kTruncated},
       {"header past the end", short_header, StatusCode::kTruncated},
       {"dict not a dict", NpyBytes("['descr']\n", 0), StatusCode::kParseError},
-      {"unterminated dict", NpyBytes("{'descr': '<f4', 'fortran_order': False\n", 0), StatusCode::kParseError},
-      {"missing shape", NpyBytes("{'descr': '<f4', 'fortran_order': False}\n", 0), StatusCode::kParseError},
-      {"unknown key", NpyBytes("{'descr': '<f4', 'fortran_order': False, 'shape': (), 'x': 1}\n", 4),
+      {"unterminated dict", NpyBytes("{'descr': '<f4', 'fortran_order': False\n", 0),
        StatusCode::kParseError},
-      {"repeated key", NpyBytes("{'descr': '<f4', 'descr': '<f4', 'fortran_order': False, 'shape': ()}\n", 4),
+      {"missing shape", NpyBytes("{'descr': '<f4', 'fortran_order': False}\n", 0),
+       StatusCode::kParseError},
+      {"unknown key",
+       NpyBytes("{'descr': '<f4', 'fortran_order': False, 'shape': (), 'x': 1}\n", 4),
+       StatusCode::kParseError},
+      {"repeated key",
+       NpyBytes("{'descr': '<f4', 'descr': '<f4', 'fortran_order': False, 'shape': ()}\n", 4),
        StatusCode::kParseError},
       {"shape not a tuple", NpyBytes(with("'<f4'", "False", "[2]"), 8), StatusCode::kParseError},
       {"negative dim", NpyBytes(with("'<f4'", "False", "(-2,)"), 8), StatusCode::kParseError},
       {"dim beyond int64", NpyBytes(with("'<f4'", "False", "(99999999999999999999,)"), 8),
        StatusCode::kParseError},
-      {"fortran_order not a bool", NpyBytes(with("'<f4'", "0", "(2,)"), 8), StatusCode::kParseError},
+      {"fortran_order not a bool", NpyBytes(with("'<f4'", "0", "(2,)"), 8),
+       StatusCode::kParseError},
       {"descr not a string", NpyBytes(with("4", "False", "(2,)"), 8), StatusCode::kParseError},
       {"text after the dict", NpyBytes(good + "x", 8), StatusCode::kParseError},
       {"fortran_order True", NpyBytes(with("'<f4'", "True", "(2,)"), 8), StatusCode::kUnsupported},
@@ -339,7 +356,8 @@ TEST_CASE("npy stream writer leaves no file behind unless every byte arrived", "
     CHECK((*w)->Append(std::span<const float>(one)).code() == StatusCode::kFailedPrecondition);
   }
   CHECK(std::filesystem::exists(path));
-  CHECK(NpyStreamWriter::Create(path, NpyDtype::kUint8, {-1}).status().code() == StatusCode::kInvalidArgument);
+  CHECK(NpyStreamWriter::Create(path, NpyDtype::kUint8, {-1}).status().code() ==
+        StatusCode::kInvalidArgument);
   const auto missing = NpyStreamWriter::Create("/nonexistent-dir/x.npy", NpyDtype::kUint8, {1});
   CHECK(missing.status().code() == StatusCode::kIoError);
   CHECK_THAT(missing.status().message(), Contains("/nonexistent-dir/x.npy.partial"));

@@ -2,12 +2,11 @@
 // tests/python/make_golden_ops.py (affine_grid + grid_sample as OpenCOOD/HEAL call them;
 // Where2Comm's smoothing conv).
 #include <array>
+#include <catch2/catch.hpp>
 #include <memory>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <catch2/catch.hpp>
 
 #include "fadelink/core/ops.h"
 #include "fadelink/core/safetensors.h"
@@ -126,7 +125,8 @@ TEST_CASE("GaussianSmooth matches Where2Comm's smoothing conv", "[core][ops][par
 namespace fadelink::core {
 namespace {
 
-TEST_CASE("ConvTranspose matches PyTorch conv_transpose2d (kernel = stride)", "[core][ops][parity]") {
+TEST_CASE("ConvTranspose matches PyTorch conv_transpose2d (kernel = stride)",
+          "[core][ops][parity]") {
   const auto file = OpenGolden("convtranspose.safetensors");
   const int cases = CaseCount(*file);
   REQUIRE(cases >= 4);

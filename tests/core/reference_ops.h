@@ -4,11 +4,10 @@
 
 #include <algorithm>
 #include <array>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <numbers>
 #include <random>
-
-#include <catch2/catch.hpp>
 
 #include "fadelink/core/ops.h"
 
@@ -89,8 +88,9 @@ inline void ReferenceBatchNorm(const BatchNormParams& bn, bool relu, Tensor* t) 
   for (int o = 0; o < t->channels(); ++o) {
     for (int64_t i = 0; i < t->shape().cells(); ++i) {
       float& v = t->channel_data(o)[i];
-      const double y = (double{v} - bn.mean[o]) / std::sqrt(double{bn.var[o]} + bn.eps) * bn.gamma[o] +
-                       bn.beta[o];
+      const double y =
+          (double{v} - bn.mean[o]) / std::sqrt(double{bn.var[o]} + bn.eps) * bn.gamma[o] +
+          bn.beta[o];
       v = static_cast<float>(relu ? std::max(0.0, y) : y);
     }
   }

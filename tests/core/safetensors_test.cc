@@ -62,9 +62,8 @@ TEST_CASE("safetensors dtype names and sizes", "[core][safetensors]") {
 
 TEST_CASE("safetensors round trip of all eight dtypes through a file", "[core][safetensors]") {
   const std::pair<DType, std::vector<int64_t>> specs[] = {
-      {DType::kF32, {3, 5}},   {DType::kF16, {7}},     {DType::kBF16, {2, 3, 3}},
-      {DType::kI8, {5}},       {DType::kU8, {1, 3}},   {DType::kI32, {3}},
-      {DType::kI64, {2, 2}},   {DType::kBool, {9}}};
+      {DType::kF32, {3, 5}}, {DType::kF16, {7}}, {DType::kBF16, {2, 3, 3}}, {DType::kI8, {5}},
+      {DType::kU8, {1, 3}},  {DType::kI32, {3}}, {DType::kI64, {2, 2}},     {DType::kBool, {9}}};
   SafetensorsWriter writer;
   std::vector<std::vector<uint8_t>> payloads;
   uint32_t seed = 1;
@@ -88,8 +87,8 @@ TEST_CASE("safetensors round trip of all eight dtypes through a file", "[core][s
   const SafetensorsFile& file = **opened;
 
   CHECK(file.tensors().size() == 9);
-  CHECK(file.metadata() == std::map<std::string, std::string>{{"format", "pt"},
-                                                               {"note", "fadelink \"test\""}});
+  CHECK(file.metadata() ==
+        std::map<std::string, std::string>{{"format", "pt"}, {"note", "fadelink \"test\""}});
   for (size_t i = 0; i < std::size(specs); ++i) {
     const auto& [dtype, shape] = specs[i];
     const TensorInfo* t = file.Find("t_" + std::string(DTypeName(dtype)));
@@ -121,10 +120,9 @@ TEST_CASE("safetensors layout matches the format's own writer", "[core][safetens
   std::memcpy(&n, bytes.data(), 8);
   CHECK((8 + n) % 8 == 0);
   const std::string header(bytes.begin() + 8, bytes.begin() + 8 + static_cast<long>(n));
-  const std::string json =
-      R"({"a_u8":{"data_offsets":[12,14],"dtype":"U8","shape":[2]},)"
-      R"("b_i64":{"data_offsets":[0,8],"dtype":"I64","shape":[1]},)"
-      R"("c_f32":{"data_offsets":[8,12],"dtype":"F32","shape":[1]}})";
+  const std::string json = R"({"a_u8":{"data_offsets":[12,14],"dtype":"U8","shape":[2]},)"
+                           R"("b_i64":{"data_offsets":[0,8],"dtype":"I64","shape":[1]},)"
+                           R"("c_f32":{"data_offsets":[8,12],"dtype":"F32","shape":[1]}})";
   REQUIRE(n >= json.size());
   CHECK(n - json.size() < 8);
   CHECK(header == json + std::string(n - json.size(), ' '));
@@ -140,8 +138,8 @@ TEST_CASE("safetensors float reads convert F16 and BF16 and check shapes", "[cor
   REQUIRE(writer.AddFloat("f16", {1, 2, 3}, values, DType::kF16).ok());
   REQUIRE(writer.AddFloat("bf16", {6}, values, DType::kBF16).ok());
   const std::vector<int32_t> ints = {1, 2};
-  REQUIRE(writer.Add("i32", DType::kI32, {2},
-                     {reinterpret_cast<const uint8_t*>(ints.data()), 8}).ok());
+  REQUIRE(
+      writer.Add("i32", DType::kI32, {2}, {reinterpret_cast<const uint8_t*>(ints.data()), 8}).ok());
   CHECK(writer.AddFloat("bad", {6}, values, DType::kI8).code() == StatusCode::kInvalidArgument);
   const std::vector<uint8_t> bytes = writer.Serialize();
   auto file = SafetensorsFile::FromBuffer(bytes);
@@ -205,9 +203,8 @@ TEST_CASE("safetensors ReadTensor ranks", "[core][safetensors]") {
 
 TEST_CASE("safetensors reads F16 data at an odd address", "[core][safetensors]") {
   // One U8 before the F16 tensor puts it at an odd offset (the Python writer never does this).
-  const std::string header =
-      R"({"a":{"dtype":"U8","shape":[1],"data_offsets":[0,1]},)"
-      R"("h":{"dtype":"F16","shape":[2],"data_offsets":[1,5]}})";
+  const std::string header = R"({"a":{"dtype":"U8","shape":[1],"data_offsets":[0,1]},)"
+                             R"("h":{"dtype":"F16","shape":[2],"data_offsets":[1,5]}})";
   std::vector<uint8_t> bytes = RawFile(header + std::string((8 - header.size() % 8) % 8, ' '), 0);
   bytes.push_back(7);
   for (uint16_t h : {uint16_t{0x3c00}, uint16_t{0xc000}}) {  // 1.0, -2.0
@@ -222,11 +219,10 @@ TEST_CASE("safetensors reads F16 data at an odd address", "[core][safetensors]")
 }
 
 TEST_CASE("safetensors accepts gaps and empty tensors sharing an offset", "[core][safetensors]") {
-  const std::string header =
-      R"({"a":{"dtype":"F32","shape":[1],"data_offsets":[0,4]},)"
-      R"("b":{"dtype":"F32","shape":[1],"data_offsets":[8,12]},)"
-      R"("e1":{"dtype":"F32","shape":[0],"data_offsets":[4,4]},)"
-      R"("e2":{"dtype":"I64","shape":[3,0],"data_offsets":[4,4]}})";
+  const std::string header = R"({"a":{"dtype":"F32","shape":[1],"data_offsets":[0,4]},)"
+                             R"("b":{"dtype":"F32","shape":[1],"data_offsets":[8,12]},)"
+                             R"("e1":{"dtype":"F32","shape":[0],"data_offsets":[4,4]},)"
+                             R"("e2":{"dtype":"I64","shape":[3,0],"data_offsets":[4,4]}})";
   const auto bytes = RawFile(header, 12);
   auto file = SafetensorsFile::FromBuffer(bytes);
   REQUIRE(file.ok());
@@ -247,8 +243,10 @@ TEST_CASE("safetensors rejects every malformed header with its code", "[core][sa
   const std::vector<Malformed> cases = {
       {"empty file", {}, StatusCode::kTruncated, "0 bytes"},
       {"short length field", {5, 0, 0}, StatusCode::kTruncated, "3 bytes"},
-      {"header length past the file", RawFile("{}", 0, 3), StatusCode::kTruncated, "header length 3"},
-      {"huge header length", RawFile("{}", 16, UINT64_MAX - 1), StatusCode::kTruncated, "header length"},
+      {"header length past the file", RawFile("{}", 0, 3), StatusCode::kTruncated,
+       "header length 3"},
+      {"huge header length", RawFile("{}", 16, UINT64_MAX - 1), StatusCode::kTruncated,
+       "header length"},
       {"bad JSON", RawFile(R"({"w":{"dtype":)", 0), StatusCode::kParseError, "not valid JSON"},
       {"empty header", RawFile("", 4), StatusCode::kParseError, "not valid JSON"},
       {"trailing garbage", RawFile("{} x", 0), StatusCode::kParseError, "not valid JSON"},
@@ -257,38 +255,51 @@ TEST_CASE("safetensors rejects every malformed header with its code", "[core][sa
       {"entry not an object", RawFile(entry("w", "[1]"), 0), StatusCode::kParseError, "'w'"},
       {"missing dtype", RawFile(entry("w", R"({"shape":[1],"data_offsets":[0,4]})"), 4),
        StatusCode::kParseError, "'w': missing string field 'dtype'"},
-      {"dtype not a string", RawFile(entry("w", R"({"dtype":4,"shape":[1],"data_offsets":[0,4]})"), 4),
+      {"dtype not a string",
+       RawFile(entry("w", R"({"dtype":4,"shape":[1],"data_offsets":[0,4]})"), 4),
        StatusCode::kParseError, "'w'"},
       {"missing shape", RawFile(entry("w", R"({"dtype":"F32","data_offsets":[0,4]})"), 4),
        StatusCode::kParseError, "'w': missing array field 'shape'"},
-      {"shape not an array", RawFile(entry("w", R"({"dtype":"F32","shape":4,"data_offsets":[0,4]})"), 4),
+      {"shape not an array",
+       RawFile(entry("w", R"({"dtype":"F32","shape":4,"data_offsets":[0,4]})"), 4),
        StatusCode::kParseError, "'w'"},
-      {"fractional dim", RawFile(entry("w", R"({"dtype":"F32","shape":[2.5],"data_offsets":[0,4]})"), 4),
+      {"fractional dim",
+       RawFile(entry("w", R"({"dtype":"F32","shape":[2.5],"data_offsets":[0,4]})"), 4),
        StatusCode::kParseError, "'w'"},
       {"missing data_offsets", RawFile(entry("w", R"({"dtype":"F32","shape":[1]})"), 4),
        StatusCode::kParseError, "'w': missing field 'data_offsets'"},
-      {"one data offset", RawFile(entry("w", R"({"dtype":"F32","shape":[1],"data_offsets":[0]})"), 4),
+      {"one data offset",
+       RawFile(entry("w", R"({"dtype":"F32","shape":[1],"data_offsets":[0]})"), 4),
        StatusCode::kParseError, "'w'"},
-      {"string data offset", RawFile(entry("w", R"({"dtype":"F32","shape":[1],"data_offsets":[0,"4"]})"), 4),
+      {"string data offset",
+       RawFile(entry("w", R"({"dtype":"F32","shape":[1],"data_offsets":[0,"4"]})"), 4),
        StatusCode::kParseError, "'w'"},
-      {"unknown dtype", RawFile(entry("w", R"({"dtype":"F64","shape":[1],"data_offsets":[0,8]})"), 8),
+      {"unknown dtype",
+       RawFile(entry("w", R"({"dtype":"F64","shape":[1],"data_offsets":[0,8]})"), 8),
        StatusCode::kUnsupported, "'w': unknown dtype 'F64'"},
-      {"negative dim", RawFile(entry("w", R"({"dtype":"F32","shape":[-1],"data_offsets":[0,4]})"), 4),
+      {"negative dim",
+       RawFile(entry("w", R"({"dtype":"F32","shape":[-1],"data_offsets":[0,4]})"), 4),
        StatusCode::kCorrupt, "'w': negative dimension -1"},
       {"shape product overflow",
-       RawFile(entry("w", R"({"dtype":"U8","shape":[4294967296,4294967296],"data_offsets":[0,4]})"), 4),
+       RawFile(entry("w", R"({"dtype":"U8","shape":[4294967296,4294967296],"data_offsets":[0,4]})"),
+               4),
        StatusCode::kOutOfRange, "'w'"},
       {"byte count overflow",
-       RawFile(entry("w", R"({"dtype":"I64","shape":[2305843009213693952],"data_offsets":[0,4]})"), 4),
+       RawFile(entry("w", R"({"dtype":"I64","shape":[2305843009213693952],"data_offsets":[0,4]})"),
+               4),
        StatusCode::kOutOfRange, "'w'"},
       {"dim beyond int64",
-       RawFile(entry("w", R"({"dtype":"U8","shape":[18446744073709551615],"data_offsets":[0,4]})"), 4),
+       RawFile(entry("w", R"({"dtype":"U8","shape":[18446744073709551615],"data_offsets":[0,4]})"),
+               4),
        StatusCode::kOutOfRange, "'w'"},
-      {"end past the data", RawFile(entry("w", R"({"dtype":"F32","shape":[2],"data_offsets":[0,8]})"), 4),
+      {"end past the data",
+       RawFile(entry("w", R"({"dtype":"F32","shape":[2],"data_offsets":[0,8]})"), 4),
        StatusCode::kOutOfRange, "'w': data offset 8 is outside the data section of 4 bytes"},
-      {"begin past the data", RawFile(entry("w", R"({"dtype":"F32","shape":[0],"data_offsets":[9,9]})"), 4),
+      {"begin past the data",
+       RawFile(entry("w", R"({"dtype":"F32","shape":[0],"data_offsets":[9,9]})"), 4),
        StatusCode::kOutOfRange, "'w'"},
-      {"negative offset", RawFile(entry("w", R"({"dtype":"F32","shape":[1],"data_offsets":[-4,0]})"), 4),
+      {"negative offset",
+       RawFile(entry("w", R"({"dtype":"F32","shape":[1],"data_offsets":[-4,0]})"), 4),
        StatusCode::kOutOfRange, "'w'"},
       {"begin > end", RawFile(entry("w", R"({"dtype":"F32","shape":[1],"data_offsets":[8,4]})"), 8),
        StatusCode::kCorrupt, "'w': data_offsets begin 8 > end 4"},
@@ -297,15 +308,18 @@ TEST_CASE("safetensors rejects every malformed header with its code", "[core][sa
        StatusCode::kCorrupt, "'w': holds 8 bytes but F32 [3] needs 12"},
       {"overlapping ranges",
        RawFile(R"({"a":{"dtype":"F32","shape":[4],"data_offsets":[0,16]},)"
-               R"("b":{"dtype":"F32","shape":[4],"data_offsets":[12,28]}})", 28),
+               R"("b":{"dtype":"F32","shape":[4],"data_offsets":[12,28]}})",
+               28),
        StatusCode::kCorrupt, "'b': byte range overlaps tensor 'a'"},
       {"one range inside another",
        RawFile(R"({"a":{"dtype":"U8","shape":[2],"data_offsets":[4,6]},)"
-               R"("b":{"dtype":"U8","shape":[8],"data_offsets":[0,8]}})", 8),
+               R"("b":{"dtype":"U8","shape":[8],"data_offsets":[0,8]}})",
+               8),
        StatusCode::kCorrupt, "overlaps"},
       {"duplicate name",
        RawFile(R"({"w":{"dtype":"U8","shape":[1],"data_offsets":[0,1]},)"
-               R"("w":{"dtype":"U8","shape":[1],"data_offsets":[1,2]}})", 2),
+               R"("w":{"dtype":"U8","shape":[1],"data_offsets":[1,2]}})",
+               2),
        StatusCode::kCorrupt, "'w': name appears twice"},
       {"metadata not an object", RawFile(R"({"__metadata__":[1]})", 0), StatusCode::kParseError,
        "__metadata__"},

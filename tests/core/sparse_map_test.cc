@@ -1,12 +1,11 @@
 #include "fadelink/core/sparse_map.h"
 
 #include <array>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <numbers>
 #include <random>
 #include <vector>
-
-#include <catch2/catch.hpp>
 
 #include "reference_ops.h"
 #include "sparse_testing.h"
@@ -17,8 +16,8 @@ namespace {
 using testing::CompareSparseWarp;
 using testing::RandomCells;
 using testing::RandomTensor;
-using testing::Transform;
 using testing::SparseFromDense;
+using testing::Transform;
 
 TEST_CASE("ValidateSparseMap rejects bad cells and mask sizes", "[core][sparse]") {
   const std::vector<float> values(3 * 2, 1.0f);
@@ -38,8 +37,7 @@ TEST_CASE("ValidateSparseMap rejects bad cells and mask sizes", "[core][sparse]"
   CHECK(ValidateSparseMap(view).code() == StatusCode::kInvalidArgument);
 }
 
-TEST_CASE("SparseMap scatters to the dense map and mask and reuses its storage",
-          "[core][sparse]") {
+TEST_CASE("SparseMap scatters to the dense map and mask and reuses its storage", "[core][sparse]") {
   std::mt19937 rng(3);
   const Tensor dense = RandomTensor({5, 4, 6}, rng);
   const std::vector<int32_t> cells = {1, 7, 23};
@@ -90,8 +88,8 @@ TEST_CASE("WarpAffineSparse equals WarpAffine of the scattered map on random tra
       // Translations up to 1.5 maps: part of the neighbour's map falls off the ego map.
       const double tx = 1.5 * unit(rng) * s.w * cell, ty = 1.5 * unit(rng) * s.h * cell;
       const std::array<float, 16> t = Transform(angle, tx, ty);
-      const SparseMap map = SparseFromDense(dense, cells, trial % 2 ? std::span<const float>(mask)
-                                                                    : std::span<const float>());
+      const SparseMap map = SparseFromDense(
+          dense, cells, trial % 2 ? std::span<const float>(mask) : std::span<const float>());
       const testing::SparseWarpCheck check = CompareSparseWarp(map, t, cell);
       CAPTURE(s.c, s.h, s.w, s.k, trial, angle, tx, ty);
       CHECK(check.increasing);

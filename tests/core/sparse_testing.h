@@ -3,12 +3,11 @@
 #pragma once
 
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <random>
 #include <span>
 #include <vector>
-
-#include <catch2/catch.hpp>
 
 #include "fadelink/core/ops.h"
 #include "fadelink/core/sparse_map.h"
@@ -68,9 +67,9 @@ inline double RelativeError(const float* a, const float* b, int64_t n) {
 }
 
 struct SparseWarpCheck {
-  int64_t touched = 0;       // cells listed by WarpAffineSparse
-  double value_error = 0.0;  // relative, vs WarpAffine of the scattered map
-  double mask_error = 0.0;   // relative, vs WarpAffine of the mask plane
+  int64_t touched = 0;          // cells listed by WarpAffineSparse
+  double value_error = 0.0;     // relative, vs WarpAffine of the scattered map
+  double mask_error = 0.0;      // relative, vs WarpAffine of the mask plane
   int64_t nonzero_outside = 0;  // dense values or mask != 0 at cells the sparse warp left out
   bool increasing = true;
 };

@@ -57,14 +57,32 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size == 0) return 0;
   const std::string text(reinterpret_cast<const char*>(data) + 1, size - 1);
   switch (data[0] % 8) {
-    case 0: Check<size_t>(text, 0, std::numeric_limits<size_t>::max()); break;
-    case 1: Check<uint32_t>(text, 0, std::numeric_limits<uint32_t>::max()); break;
-    case 2: Check<int>(text, std::numeric_limits<int>::lowest(), std::numeric_limits<int>::max()); break;
-    case 3: Check<int64_t>(text, std::numeric_limits<int64_t>::lowest(), std::numeric_limits<int64_t>::max()); break;
-    case 4: Check<int>(text, 0, 22); break;
-    case 5: Check<float>(text, std::numeric_limits<float>::lowest(), std::numeric_limits<float>::max()); break;
-    case 6: Check<float>(text, 0.0f, 1.0f); break;
-    case 7: Check<double>(text, std::numeric_limits<double>::lowest(), std::numeric_limits<double>::max()); break;
+    case 0:
+      Check<size_t>(text, 0, std::numeric_limits<size_t>::max());
+      break;
+    case 1:
+      Check<uint32_t>(text, 0, std::numeric_limits<uint32_t>::max());
+      break;
+    case 2:
+      Check<int>(text, std::numeric_limits<int>::lowest(), std::numeric_limits<int>::max());
+      break;
+    case 3:
+      Check<int64_t>(text, std::numeric_limits<int64_t>::lowest(),
+                     std::numeric_limits<int64_t>::max());
+      break;
+    case 4:
+      Check<int>(text, 0, 22);
+      break;
+    case 5:
+      Check<float>(text, std::numeric_limits<float>::lowest(), std::numeric_limits<float>::max());
+      break;
+    case 6:
+      Check<float>(text, 0.0f, 1.0f);
+      break;
+    case 7:
+      Check<double>(text, std::numeric_limits<double>::lowest(),
+                    std::numeric_limits<double>::max());
+      break;
   }
   return 0;
 }

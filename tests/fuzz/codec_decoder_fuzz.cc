@@ -31,8 +31,9 @@ constexpr int64_t kUncharged = 1 << 20;
 std::atomic<int64_t> g_bytes{0};
 
 #if FADELINK_FUZZ_ASAN
-extern "C" int __sanitizer_install_malloc_and_free_hooks(
-    void (*malloc_hook)(const volatile void*, size_t), void (*free_hook)(const volatile void*));
+extern "C" int __sanitizer_install_malloc_and_free_hooks(void (*malloc_hook)(const volatile void*,
+                                                                             size_t),
+                                                         void (*free_hook)(const volatile void*));
 void CountBytes(const volatile void*, size_t n) {
   g_bytes.fetch_add(static_cast<int64_t>(n), std::memory_order_relaxed);
 }

@@ -1,9 +1,10 @@
 #include "fadelink/transport/budget.h"
-#include "fadelink/transport/participant.h"
-#include "fadelink/transport/security.h"
 
 #include <catch2/catch.hpp>
 #include <map>
+
+#include "fadelink/transport/participant.h"
+#include "fadelink/transport/security.h"
 
 using namespace fadelink::transport;
 
@@ -74,10 +75,10 @@ TEST_CASE("codec budget is the largest payload whose sample fits the share", "[t
 TEST_CASE("budget accountant reports every frame over capacity once", "[transport]") {
   BudgetAccountant acc(1000);
   CHECK_FALSE(acc.Add(0, 600));
-  CHECK_FALSE(acc.Add(0, 400));    // exactly at capacity: fine
-  CHECK(acc.Add(0, 1));            // over
-  CHECK_FALSE(acc.Add(0, 500));    // same frame: reported already
-  CHECK_FALSE(acc.Add(1, 1000));   // next frame
+  CHECK_FALSE(acc.Add(0, 400));   // exactly at capacity: fine
+  CHECK(acc.Add(0, 1));           // over
+  CHECK_FALSE(acc.Add(0, 500));   // same frame: reported already
+  CHECK_FALSE(acc.Add(1, 1000));  // next frame
   CHECK(acc.Add(2, 1001));
   const auto v = acc.Violations();
   REQUIRE(v.size() == 2);
@@ -97,7 +98,8 @@ TEST_CASE("budget accountant counts per sender frame, not per stamp window", "[t
   std::map<int64_t, uint64_t> per_window;  // what a stamp-window count would have seen
   for (uint32_t f = 0; f < 20; ++f) {
     for (int sender = 0; sender < 5; ++sender) {
-      const int64_t stamp = f * period + period * 6 / 10 + (f % 2 == 0 ? 45 : 5) * 1'000'000 + sender;
+      const int64_t stamp =
+          f * period + period * 6 / 10 + (f % 2 == 0 ? 45 : 5) * 1'000'000 + sender;
       per_window[stamp / period] += share;
       CHECK_FALSE(acc.Add(f, share));
     }
@@ -111,7 +113,8 @@ TEST_CASE("budget accountant counts per sender frame, not per stamp window", "[t
   // One sender over its share in frame 7 puts that frame, and only that one, over capacity.
   BudgetAccountant over(capacity);
   for (uint32_t f = 0; f < 20; ++f) {
-    for (int sender = 0; sender < 5; ++sender) over.Add(f, sender == 2 && f == 7 ? share + 5'000 : share);
+    for (int sender = 0; sender < 5; ++sender)
+      over.Add(f, sender == 2 && f == 7 ? share + 5'000 : share);
   }
   const auto v = over.Violations();
   REQUIRE(v.size() == 1);

@@ -7,7 +7,7 @@
 using namespace fadelink::transport;
 
 TEST_CASE("frame airtime follows preamble + signal + whole OFDM symbols", "[transport]") {
-  LinkParams p;  // 28 Mbit/s: 224 data bits = 28 B per 8 us symbol
+  LinkParams p;              // 28 Mbit/s: 224 data bits = 28 B per 8 us symbol
   p.channel_access = false;  // the PHY's part; channel access is checked below
   REQUIRE(p.BitsPerSymbol() == 224);
   // 1398 + 36 = 1434 B = 11472 bits -> 52 symbols (51.2 rounded up).
@@ -76,7 +76,8 @@ TEST_CASE("datagrams split into radio frames of at most 1398 B", "[transport]") 
   c = CostOfDatagrams(p, two);
   CHECK(c.frames == 2 + 3);  // 1398 + 1, then 1398 + 1398 + 204
   CHECK(c.wire_bytes == 4399);
-  CHECK(c.airtime_ns == 3 * FrameAirtimeNs(p, 1398) + FrameAirtimeNs(p, 1) + FrameAirtimeNs(p, 204));
+  CHECK(c.airtime_ns ==
+        3 * FrameAirtimeNs(p, 1398) + FrameAirtimeNs(p, 1) + FrameAirtimeNs(p, 204));
   // On-air bytes are the airtime at R, rounded up.
   CHECK(c.on_air_bytes == static_cast<uint64_t>(std::ceil(c.airtime_ns * 28e6 / 8e9 - 1e-6)));
 }
@@ -85,8 +86,10 @@ TEST_CASE("incomplete gamma matches closed forms", "[transport]") {
   // Q(1, x) = exp(-x); Q(0.5, x) = erfc(sqrt(x)); Q(2, x) = (1 + x) exp(-x).
   for (double x : {0.0, 0.01, 0.3, 1.0, 2.5, 7.0, 20.0}) {
     CHECK(RegularizedUpperGamma(1.0, x) == Approx(std::exp(-x)).epsilon(1e-10).margin(1e-14));
-    CHECK(RegularizedUpperGamma(0.5, x) == Approx(std::erfc(std::sqrt(x))).epsilon(1e-10).margin(1e-14));
-    CHECK(RegularizedUpperGamma(2.0, x) == Approx((1 + x) * std::exp(-x)).epsilon(1e-10).margin(1e-14));
+    CHECK(RegularizedUpperGamma(0.5, x) ==
+          Approx(std::erfc(std::sqrt(x))).epsilon(1e-10).margin(1e-14));
+    CHECK(RegularizedUpperGamma(2.0, x) ==
+          Approx((1 + x) * std::exp(-x)).epsilon(1e-10).margin(1e-14));
   }
 }
 
@@ -146,7 +149,8 @@ TEST_CASE("fading loss is deterministic per seed and matches its probability", "
     q.seed = seed;
     LinkModel link(q, &clock);
     std::vector<bool> out;
-    for (uint32_t s = 0; s < 4000; ++s) out.push_back(link.Receive(3, 1, s, s * 100'000'000LL, 65.0, cost).delivered);
+    for (uint32_t s = 0; s < 4000; ++s)
+      out.push_back(link.Receive(3, 1, s, s * 100'000'000LL, 65.0, cost).delivered);
     return out;
   };
   const std::vector<bool> a = run(42), b = run(42), c = run(43);

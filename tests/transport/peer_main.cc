@@ -77,10 +77,12 @@ class Receiver {
   explicit Receiver(bool use_codec) : use_codec_(use_codec) {}
 
   void OnMessage(const ft::ReceivedBev& r) {
-    const bool ok = use_codec_ ? decoder_.DecodeSparse(r.payload, &sparse_, fadelink::codec::Channels::kCoded).ok()
-                               : fadelink::transport_test::CheckPeerPayload(
-                                     r.header.sender, r.header.sequence, r.payload, /*full=*/true)
-                                     .ok();
+    const bool ok =
+        use_codec_
+            ? decoder_.DecodeSparse(r.payload, &sparse_, fadelink::codec::Channels::kCoded).ok()
+            : fadelink::transport_test::CheckPeerPayload(r.header.sender, r.header.sequence,
+                                                         r.payload, /*full=*/true)
+                  .ok();
     std::lock_guard<std::mutex> lock(mu_);
     if (ok)
       ++intact_[r.header.sender];

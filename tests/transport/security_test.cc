@@ -870,14 +870,14 @@ TEST_CASE("a sender id is accepted only from its own certificate", "[transport][
   REQUIRE(impostor.MakeStatusWriter());
   fadelink::transport_test::DeliveredLog fused(0);  // agent 0's sequences delivered
   auto make = [&](const std::string& name, uint32_t id) {
-    return fadelink::transport_test::LoopbackParticipant(id, static_cast<int>(TestDomain()),
-                                                         [&](ParticipantConfig& c) {
-      c.bev_profile = BevProfile::kReliable;  // every sample arrives: the counts are exact
-      c.status_rate_hz = 10;
-      c.security = pki.Agent(name);
-      if (bound) c.security.sender_subject = subject_of;
-      if (id == 1) c.on_message = fused.Callback();
-    });
+    return fadelink::transport_test::LoopbackParticipant(
+        id, static_cast<int>(TestDomain()), [&](ParticipantConfig& c) {
+          c.bev_profile = BevProfile::kReliable;  // every sample arrives: the counts are exact
+          c.status_rate_hz = 10;
+          c.security = pki.Agent(name);
+          if (bound) c.security.sender_subject = subject_of;
+          if (id == 1) c.on_message = fused.Callback();
+        });
   };
   auto genuine = make("vehicle_1", 0);
   auto receiver = make("vehicle_2", 1);

@@ -22,8 +22,10 @@ TEST_CASE("percentiles are nearest-rank", "[transport]") {
   CHECK(exact.max_ms == 40);
 }
 
-TEST_CASE("latency recorder: fixed memory, percentiles within 0.5 % of nearest rank, exact count/mean/min/max",
-          "[transport]") {
+TEST_CASE(
+    "latency recorder: fixed memory, percentiles within 0.5 % of nearest rank, exact "
+    "count/mean/min/max",
+    "[transport]") {
   LatencyRecorder r;
   std::vector<int64_t> all;
   r.Add(5'000'000'000);  // one early outlier stays in the whole-run figures
@@ -56,7 +58,8 @@ TEST_CASE("latency recorder: fixed memory, percentiles within 0.5 % of nearest r
   skewed.Add(-2'000'000);
   skewed.Add(-1'000'000);
   skewed.Add(-1'500'000);
-  CHECK(skewed.Summary().p50_ms == Approx(-1.0));  // the underflow bucket's 0, clamped into [min, max]
+  CHECK(skewed.Summary().p50_ms ==
+        Approx(-1.0));  // the underflow bucket's 0, clamped into [min, max]
   CHECK(skewed.Summary().mean_ms == Approx(-1.5));
   CHECK(skewed.Quantile(1.0) == -1'000'000);
 
@@ -92,9 +95,9 @@ TEST_CASE("latency recorder: fixed memory, percentiles within 0.5 % of nearest r
 }
 
 TEST_CASE("late and too-late thresholds follow ros2-performance", "[transport]") {
-  CHECK(LateThresholdNs(10) == 5'000'000);       // min(20 ms, 5 ms)
-  CHECK(TooLateThresholdNs(10) == 50'000'000);   // min(100 ms, 50 ms)
-  CHECK(LateThresholdNs(100) == 2'000'000);      // 20 % of 10 ms
+  CHECK(LateThresholdNs(10) == 5'000'000);      // min(20 ms, 5 ms)
+  CHECK(TooLateThresholdNs(10) == 50'000'000);  // min(100 ms, 50 ms)
+  CHECK(LateThresholdNs(100) == 2'000'000);     // 20 % of 10 ms
   CHECK(TooLateThresholdNs(100) == 10'000'000);
   // Exclusive categories, as ros2-performance counts them.
   CHECK(ClassifyLatency(5'000'000, 10) == Lateness::kOnTime);

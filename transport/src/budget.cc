@@ -57,7 +57,8 @@ uint64_t CodecBudgetForShare(const LinkParams& link, const WireModel& wire,
                              uint64_t fixed_sample_bytes, uint64_t share_on_air_bytes,
                              uint64_t max_payload_bytes) {
   auto fits = [&](uint64_t payload) {
-    return SampleAirCost(link, wire, fixed_sample_bytes + payload).on_air_bytes <= share_on_air_bytes;
+    return SampleAirCost(link, wire, fixed_sample_bytes + payload).on_air_bytes <=
+           share_on_air_bytes;
   };
   if (!fits(0)) return 0;
   // The on-air cost is monotone in the payload size: binary search the largest that fits.

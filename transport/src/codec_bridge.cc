@@ -43,17 +43,21 @@ Validator CodecValidator(bool full, size_t max_decode_bytes) {
     if (!peek.ok()) return peek.status().WithContext("SparseBev payload");
     const codec::MessageHeader& h = *peek;
     if (h.meta.sender != dds.sender || h.meta.sequence != dds.sequence) {
-      return Status(StatusCode::kCorrupt, "SparseBev: codec sender/sequence " + std::to_string(h.meta.sender) + "/" +
-                                              std::to_string(h.meta.sequence) + " disagree with the DDS header " +
-                                              std::to_string(dds.sender) + "/" + std::to_string(dds.sequence));
+      return Status(StatusCode::kCorrupt,
+                    "SparseBev: codec sender/sequence " + std::to_string(h.meta.sender) + "/" +
+                        std::to_string(h.meta.sequence) + " disagree with the DDS header " +
+                        std::to_string(dds.sender) + "/" + std::to_string(dds.sequence));
     }
-    if (h.channels != dds.codec.channels || h.compressed_channels != dds.codec.compressed_channels ||
-        h.k != static_cast<int64_t>(dds.codec.k) || static_cast<uint8_t>(h.quant) != dds.codec.dtype) {
+    if (h.channels != dds.codec.channels ||
+        h.compressed_channels != dds.codec.compressed_channels ||
+        h.k != static_cast<int64_t>(dds.codec.k) ||
+        static_cast<uint8_t>(h.quant) != dds.codec.dtype) {
       return Status(StatusCode::kCorrupt, "SparseBev: codec fields disagree with the DDS header");
     }
     if (h.total_bytes() != payload.size()) {
-      return Status(StatusCode::kCorrupt, "SparseBev: codec message of " + std::to_string(h.total_bytes()) +
-                                              " B in a payload of " + std::to_string(payload.size()) + " B");
+      return Status(StatusCode::kCorrupt,
+                    "SparseBev: codec message of " + std::to_string(h.total_bytes()) +
+                        " B in a payload of " + std::to_string(payload.size()) + " B");
     }
     if (full) return decoder->DecodeSparse(payload, sparse.get(), codec::Channels::kCoded);
     return OkStatus();

@@ -6,16 +6,18 @@ namespace fadelink::transport::internal {
 
 using eprosima::fastrtps::types::ReturnCode_t;
 
-Status DdsEntities::Create(int domain, const fdds::DomainParticipantQos& qos, const std::string& what) {
+Status DdsEntities::Create(int domain, const fdds::DomainParticipantQos& qos,
+                           const std::string& what) {
   participant_ = fdds::DomainParticipantFactory::get_instance()->create_participant(domain, qos);
   if (participant_ == nullptr) {
-    return Status(StatusCode::kUnavailable,
-                  "Fast DDS could not create a participant for " + what + " on domain " + std::to_string(domain));
+    return Status(StatusCode::kUnavailable, "Fast DDS could not create a participant for " + what +
+                                                " on domain " + std::to_string(domain));
   }
   publisher_ = participant_->create_publisher(fdds::PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(fdds::SUBSCRIBER_QOS_DEFAULT);
   if (publisher_ == nullptr || subscriber_ == nullptr) {
-    return Status(StatusCode::kUnavailable, "Fast DDS could not create a publisher/subscriber for " + what);
+    return Status(StatusCode::kUnavailable,
+                  "Fast DDS could not create a publisher/subscriber for " + what);
   }
   return OkStatus();
 }
@@ -30,7 +32,8 @@ fdds::Topic* DdsEntities::MakeTopic(fdds::TypeSupport& type, const std::string& 
 }
 
 fdds::DataWriter* DdsEntities::MakeWriter(fdds::Topic* topic, const fdds::DataWriterQos& qos,
-                                          fdds::DataWriterListener* listener, const fdds::StatusMask& mask) {
+                                          fdds::DataWriterListener* listener,
+                                          const fdds::StatusMask& mask) {
   if (publisher_ == nullptr || topic == nullptr) return nullptr;
   fdds::DataWriter* w = publisher_->create_datawriter(topic, qos, listener, mask);
   if (w != nullptr) writers_.push_back(w);
@@ -38,7 +41,8 @@ fdds::DataWriter* DdsEntities::MakeWriter(fdds::Topic* topic, const fdds::DataWr
 }
 
 fdds::DataReader* DdsEntities::MakeReader(fdds::Topic* topic, const fdds::DataReaderQos& qos,
-                                          fdds::DataReaderListener* listener, const fdds::StatusMask& mask) {
+                                          fdds::DataReaderListener* listener,
+                                          const fdds::StatusMask& mask) {
   if (subscriber_ == nullptr || topic == nullptr) return nullptr;
   fdds::DataReader* r = subscriber_->create_datareader(topic, qos, listener, mask);
   if (r != nullptr) readers_.push_back(r);
@@ -47,11 +51,13 @@ fdds::DataReader* DdsEntities::MakeReader(fdds::Topic* topic, const fdds::DataRe
 
 Status DdsEntities::ProfileQos(const std::string& profile, fdds::DataWriterQos* writer,
                                fdds::DataReaderQos* reader) const {
-  const std::string wprof = "fadelink_" + profile + "_writer", rprof = "fadelink_" + profile + "_reader";
+  const std::string wprof = "fadelink_" + profile + "_writer",
+                    rprof = "fadelink_" + profile + "_reader";
   if (publisher_ == nullptr || subscriber_ == nullptr ||
       publisher_->get_datawriter_qos_from_profile(wprof, *writer) != ReturnCode_t::RETCODE_OK ||
       subscriber_->get_datareader_qos_from_profile(rprof, *reader) != ReturnCode_t::RETCODE_OK) {
-    return Status(StatusCode::kNotFound, "QoS profiles " + wprof + " / " + rprof + " are not loaded");
+    return Status(StatusCode::kNotFound,
+                  "QoS profiles " + wprof + " / " + rprof + " are not loaded");
   }
   return OkStatus();
 }

@@ -15,20 +15,28 @@ constexpr AccessCategory kAccessCategories[] = {AccessCategory::kBackground,
 
 EdcaParams OcbEdca(AccessCategory ac) {
   switch (ac) {
-    case AccessCategory::kBackground: return {9, 15};
-    case AccessCategory::kBestEffort: return {6, 15};
-    case AccessCategory::kVideo: return {3, 7};
-    case AccessCategory::kVoice: return {2, 3};
+    case AccessCategory::kBackground:
+      return {9, 15};
+    case AccessCategory::kBestEffort:
+      return {6, 15};
+    case AccessCategory::kVideo:
+      return {3, 7};
+    case AccessCategory::kVoice:
+      return {2, 3};
   }
   return {};
 }
 
 std::string_view AccessCategoryName(AccessCategory ac) {
   switch (ac) {
-    case AccessCategory::kBackground: return "bk";
-    case AccessCategory::kBestEffort: return "be";
-    case AccessCategory::kVideo: return "vi";
-    case AccessCategory::kVoice: return "vo";
+    case AccessCategory::kBackground:
+      return "bk";
+    case AccessCategory::kBestEffort:
+      return "be";
+    case AccessCategory::kVideo:
+      return "vi";
+    case AccessCategory::kVoice:
+      return "vo";
   }
   return "unknown";
 }
@@ -77,7 +85,8 @@ AirCost CostOfDatagrams(const LinkParams& params, std::span<const uint32_t> data
     const uint32_t full = bytes / max_payload;
     const uint32_t rest = bytes % max_payload;
     cost.frames += full + (rest > 0 ? 1 : 0);
-    cost.airtime_ns += int64_t{full} * full_frame_ns + (rest > 0 ? FrameAirtimeNs(params, rest) : 0);
+    cost.airtime_ns +=
+        int64_t{full} * full_frame_ns + (rest > 0 ? FrameAirtimeNs(params, rest) : 0);
   }
   // Airtime as bytes at R, rounded up so budgets compare conservatively.
   const double bytes = static_cast<double>(cost.airtime_ns) * params.rate_bps / 8e9;
@@ -137,9 +146,11 @@ uint64_t Mix64(uint64_t key) {
 
 double UniformFromKey(uint64_t key) { return static_cast<double>(Mix64(key) >> 11) * 0x1.0p-53; }
 
-LinkModel::LinkModel(const LinkParams& params, const Clock* clock) : params_(params), clock_(clock) {
+LinkModel::LinkModel(const LinkParams& params, const Clock* clock)
+    : params_(params), clock_(clock) {
   FADELINK_CHECK(clock != nullptr, "LinkModel needs a clock");
-  FADELINK_CHECK(params.rate_bps > 0 && params.max_frame_payload > 0, "link rate and frame size > 0");
+  FADELINK_CHECK(params.rate_bps > 0 && params.max_frame_payload > 0,
+                 "link rate and frame size > 0");
 }
 
 size_t LinkModel::Occupy(int64_t sent_ns, int64_t airtime_ns) {

@@ -1,19 +1,18 @@
 #include "fadelink/transport/security.h"
 
 #include <array>
+#include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
 #include <filesystem>
 #include <fstream>
 #include <string>
 #include <utility>
-
-#include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
 
 namespace fadelink::transport {
 namespace {
 
 // One file of the config, what it must look like, and its Fast DDS property.
 struct SecurityFile {
-  std::string_view what;      // for messages: "identity certificate"
+  std::string_view what;  // for messages: "identity certificate"
   const std::string* path;
   std::string_view marker;    // text its first 4 KiB must contain
   std::string_view property;  // full Fast DDS property name
@@ -56,9 +55,9 @@ Status CheckFile(const SecurityFile& file) {
   }
   head.resize(static_cast<size_t>(in.gcount()));
   if (head.find(file.marker) == std::string::npos) {
-    return Status(StatusCode::kParseError,
-                  std::string(file.what) + " file '" + path + "' has no '" +
-                      std::string(file.marker) + "' in its first 4 KiB (wrong file?)");
+    return Status(StatusCode::kParseError, std::string(file.what) + " file '" + path +
+                                               "' has no '" + std::string(file.marker) +
+                                               "' in its first 4 KiB (wrong file?)");
   }
   return OkStatus();
 }

@@ -10,14 +10,15 @@ LatencyRecorder::LatencyRecorder() : counts_(kBuckets, 0) {}
 
 size_t LatencyRecorder::BucketOf(int64_t latency_ns) {
   if (latency_ns < kLowestNs) return 0;
-  const double b = std::floor(std::log(static_cast<double>(latency_ns) / kLowestNs) / std::log(kBucketRatio));
+  const double b =
+      std::floor(std::log(static_cast<double>(latency_ns) / kLowestNs) / std::log(kBucketRatio));
   return std::min(static_cast<size_t>(b) + 1, kBuckets - 1);
 }
 
 int64_t LatencyRecorder::BucketValue(size_t bucket) const {
   // Bucket b >= 1 holds [1 us * r^(b-1), 1 us * r^b): report its geometric midpoint.
-  const double mid = bucket == 0 ? 0.0
-                                 : kLowestNs * std::pow(kBucketRatio, static_cast<double>(bucket) - 0.5);
+  const double mid =
+      bucket == 0 ? 0.0 : kLowestNs * std::pow(kBucketRatio, static_cast<double>(bucket) - 0.5);
   return std::clamp(static_cast<int64_t>(std::llround(mid)), min_ns_, max_ns_);
 }
 
@@ -35,7 +36,8 @@ void LatencyRecorder::Merge(const LatencyRecorder& other) {
   min_ns_ = count_ == 0 ? other.min_ns_ : std::min(min_ns_, other.min_ns_);
   max_ns_ = count_ == 0 ? other.max_ns_ : std::max(max_ns_, other.max_ns_);
   for (size_t b = 0; b < kBuckets; ++b) {
-    counts_[b] = static_cast<uint32_t>(std::min<uint64_t>(uint64_t{counts_[b]} + other.counts_[b], UINT32_MAX));
+    counts_[b] = static_cast<uint32_t>(
+        std::min<uint64_t>(uint64_t{counts_[b]} + other.counts_[b], UINT32_MAX));
   }
   count_ += other.count_;
   sum_ns_ += other.sum_ns_;
@@ -43,7 +45,8 @@ void LatencyRecorder::Merge(const LatencyRecorder& other) {
 
 int64_t LatencyRecorder::Quantile(double q) const {
   if (count_ == 0) return 0;
-  const double rank = std::clamp(std::ceil(q * static_cast<double>(count_)), 1.0, static_cast<double>(count_));
+  const double rank =
+      std::clamp(std::ceil(q * static_cast<double>(count_)), 1.0, static_cast<double>(count_));
   if (rank <= 1.0) return min_ns_;  // the extremes are kept exactly
   if (rank >= static_cast<double>(count_)) return max_ns_;
   uint64_t seen = 0;
@@ -57,7 +60,8 @@ int64_t LatencyRecorder::Quantile(double q) const {
 int64_t Percentile(std::vector<int64_t>& values, double q) {
   if (values.empty()) return 0;
   const double rank = std::ceil(q * static_cast<double>(values.size()));
-  const size_t idx = static_cast<size_t>(std::clamp(rank, 1.0, static_cast<double>(values.size()))) - 1;
+  const size_t idx =
+      static_cast<size_t>(std::clamp(rank, 1.0, static_cast<double>(values.size()))) - 1;
   std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(idx), values.end());
   return values[idx];
 }
@@ -126,12 +130,14 @@ LinkStats AgentStats::Total() const {
 
 namespace {
 nlohmann::json LatencyJson(const LatencySummary& s) {
-  return {{"count", s.count}, {"p50_ms", s.p50_ms}, {"p95_ms", s.p95_ms},
+  return {{"count", s.count},   {"p50_ms", s.p50_ms}, {"p95_ms", s.p95_ms},
           {"p99_ms", s.p99_ms}, {"max_ms", s.max_ms}, {"mean_ms", s.mean_ms}};
 }
 nlohmann::json HistoryJson(const TopicHistoryStats& h) {
-  return {{"reader_unread", h.reader_unread}, {"reader_unread_peak", h.reader_unread_peak},
-          {"reader_limit", h.reader_limit}, {"writer_limit", h.writer_limit},
+  return {{"reader_unread", h.reader_unread},
+          {"reader_unread_peak", h.reader_unread_peak},
+          {"reader_limit", h.reader_limit},
+          {"writer_limit", h.writer_limit},
           {"writer_acknowledged", h.writer_acknowledged}};
 }
 }  // namespace
@@ -174,10 +180,11 @@ std::string AgentStatsJson(const AgentStats& s) {
                       {"share_bytes", s.share_bytes},
                       {"share_mbps", s.share_mbps},
                       {"sent_on_air_mbps", s.sent_on_air_mbps},
-                      {"history", {{"bev", HistoryJson(s.bev_history)},
-                                   {"status", HistoryJson(s.status_history)},
-                                   {"delivery_queue", s.delivery_queue},
-                                   {"delivery_queue_peak", s.delivery_queue_peak}}},
+                      {"history",
+                       {{"bev", HistoryJson(s.bev_history)},
+                        {"status", HistoryJson(s.status_history)},
+                        {"delivery_queue", s.delivery_queue},
+                        {"delivery_queue_peak", s.delivery_queue_peak}}},
                       {"links", links}};
   return j.dump();
 }

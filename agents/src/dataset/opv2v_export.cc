@@ -203,10 +203,9 @@ StatusOr<TrainingExportSummary> ExportOpv2v(const TrainingExportOptions& options
   for (const auto& s : scenes) {
     const fs::path protocol = root / s.split / internal::SceneFolder(s.seed) / "data_protocol.yaml";
     if (fs::exists(protocol, ec) && !options.overwrite)
-      return Status(
-          StatusCode::kFailedPrecondition,
-          std::string("'") + protocol.string() +
-              "' exists: an export is there already (overwrite it?)");
+      return Status(StatusCode::kFailedPrecondition,
+                    std::string("'") + protocol.string() +
+                        "' exists: an export is there already (overwrite it?)");
   }
   const auto start = std::chrono::steady_clock::now();
   Opv2vExporter exporter(options);

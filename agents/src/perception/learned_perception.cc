@@ -7,7 +7,7 @@
 namespace fadelink::agents {
 
 StatusOr<std::unique_ptr<LearnedPerception>> LearnedPerception::Load(const std::string& dir,
-                                                                      const core::BevGrid& grid) {
+                                                                     const core::BevGrid& grid) {
   FADELINK_ASSIGN_OR_RETURN(std::unique_ptr<model::LearnedModel> learned,
                             model::LearnedModel::Load(dir, grid));
   if (learned->config().in_channels != bev::kGeometric)

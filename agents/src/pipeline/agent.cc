@@ -300,8 +300,9 @@ StatusOr<std::unique_ptr<AgentPipeline>> AgentPipeline::Create(const AgentConfig
     if (!config.weights_path.empty() || !config.features_dir.empty() ||
         !config.compressor_path.empty())
       return Status(StatusCode::kInvalidArgument,
-                    where + "--model brings its own modules: no --weights, --features or "
-                            "--compressor with it");
+                    where +
+                        "--model brings its own modules: no --weights, --features or "
+                        "--compressor with it");
     auto loaded = LearnedPerception::Load(config.model_dir, config.bev.grid);
     if (!loaded.ok()) return loaded.status().WithContext(where + "--model");
     learned = std::move(loaded).value();
@@ -649,9 +650,9 @@ void AgentPipeline::Evaluate() {
 // (with a learned model, whose features are no picture: its confidence); the cells each
 // neighbour sent over the ego's BEV, with a legend of senders; detections against truth.
 Status AgentPipeline::WriteFrameImage() {
-  static constexpr std::array<uint8_t, 3> kColours[6] = {
-      {{255, 80, 80}}, {{80, 200, 255}}, {{255, 180, 40}},
-      {{200, 80, 255}}, {{80, 255, 120}}, {{255, 255, 255}}};
+  static constexpr std::array<uint8_t, 3> kColours[6] = {{{255, 80, 80}},  {{80, 200, 255}},
+                                                         {{255, 180, 40}}, {{200, 80, 255}},
+                                                         {{80, 255, 120}}, {{255, 255, 255}}};
   static constexpr uint8_t kGreen[3] = {0, 255, 0}, kRed[3] = {255, 40, 40};
   const core::Tensor& ego = learned_ ? f_.geometry : f_.bev.features;
   const bool rsu = ego_->kind == AgentKind::kRoadsideUnit;
@@ -702,8 +703,7 @@ Status AgentPipeline::WriteFrameImage() {
 Status AgentPipeline::Report(std::FILE* status_out) {
   const bool image = std::find(config_.image_frames.begin(), config_.image_frames.end(),
                                f_.index) != config_.image_frames.end();
-  if (image && !config_.output_dir.empty() && !source_)
-    FADELINK_RETURN_IF_ERROR(WriteFrameImage());
+  if (image && !config_.output_dir.empty() && !source_) FADELINK_RETURN_IF_ERROR(WriteFrameImage());
   if (!status_out) return OkStatus();
   const transport::AgentStats st = participant_->Stats();
   const transport::LinkStats total = st.Total();
@@ -739,33 +739,33 @@ Status AgentPipeline::Report(std::FILE* status_out) {
 Status AgentPipeline::WriteSummary(std::FILE* status_out) {
   const transport::AgentStats st = participant_->Stats();
   const StaleCounts stale = inbox_.stale();
-  Json summary = {{"type", "summary"},
-                  {"agent", config_.agent_id},
-                  {"kind", ego_ && ego_->kind == AgentKind::kRoadsideUnit ? "rsu" : "vehicle"},
-                  {"frames", frames_done_},
-                  {"frames_requested", config_.frames},
-                  {"frames_behind_real_time", frames_behind_},
-                  {"policy", std::string(codec::PolicyName(config_.policy))},
-                  {"ratio", config_.ratio},
-                  {"quant", std::string(codec::QuantName(config_.quant))},
-                  {"fusion", learned_ ? model::FusionKindName(learned_->config().fusion)
-                                      : (models_.faf ? "faf" : "max")},
-                  {"detector", learned_ || models_.head ? "learned"
-                                                        : (source_ ? "none" : "heuristic")},
-                  {"features", source_ ? config_.features_dir : "built-in LiDAR + BevEncoder"},
-                  {"dataset", config_.dataset},
-                  {"frames_unread", frames_unread_},
-                  {"ap_fused", ApJson(ap_fused_)},
-                  {"ap_alone", ApJson(ap_alone_)},
-                  {"bytes_per_frame", frames_done_ ? bytes_sent_ / frames_done_ : 0.0},
-                  {"clock_offset_ms", config_.clock_offset_ns / 1e6},
-                  {"stale_dropped", stale.total()},
-                  {"stale", StaleJson(stale)},
-                  {"decode_rejected", decode_rejects_.load()},
-                  {"publish_failures", publish_failures_},
-                  {"encode_failures", encode_failures_},
-                  {"timings", t_.ToJson()},
-                  {"transport", Json::parse(transport::AgentStatsJson(st))}};
+  Json summary = {
+      {"type", "summary"},
+      {"agent", config_.agent_id},
+      {"kind", ego_ && ego_->kind == AgentKind::kRoadsideUnit ? "rsu" : "vehicle"},
+      {"frames", frames_done_},
+      {"frames_requested", config_.frames},
+      {"frames_behind_real_time", frames_behind_},
+      {"policy", std::string(codec::PolicyName(config_.policy))},
+      {"ratio", config_.ratio},
+      {"quant", std::string(codec::QuantName(config_.quant))},
+      {"fusion",
+       learned_ ? model::FusionKindName(learned_->config().fusion) : (models_.faf ? "faf" : "max")},
+      {"detector", learned_ || models_.head ? "learned" : (source_ ? "none" : "heuristic")},
+      {"features", source_ ? config_.features_dir : "built-in LiDAR + BevEncoder"},
+      {"dataset", config_.dataset},
+      {"frames_unread", frames_unread_},
+      {"ap_fused", ApJson(ap_fused_)},
+      {"ap_alone", ApJson(ap_alone_)},
+      {"bytes_per_frame", frames_done_ ? bytes_sent_ / frames_done_ : 0.0},
+      {"clock_offset_ms", config_.clock_offset_ns / 1e6},
+      {"stale_dropped", stale.total()},
+      {"stale", StaleJson(stale)},
+      {"decode_rejected", decode_rejects_.load()},
+      {"publish_failures", publish_failures_},
+      {"encode_failures", encode_failures_},
+      {"timings", t_.ToJson()},
+      {"transport", Json::parse(transport::AgentStatsJson(st))}};
   Json neighbours = Json::object();
   for (const auto& [sender, last] : last_frame_from_)
     neighbours[std::to_string(sender)] = {{"last_frame", last},
@@ -785,9 +785,8 @@ Status AgentPipeline::WriteSummary(std::FILE* status_out) {
   if (!config_.output_dir.empty()) {
     const std::string path =
         config_.output_dir + "/agent_" + std::to_string(config_.agent_id) + ".json";
-    FADELINK_RETURN_IF_ERROR(
-        core::WriteFileAtomic(path, summary.dump(2) + "\n")
-            .WithContext("agent " + std::to_string(config_.agent_id)));
+    FADELINK_RETURN_IF_ERROR(core::WriteFileAtomic(path, summary.dump(2) + "\n")
+                                 .WithContext("agent " + std::to_string(config_.agent_id)));
   }
   return OkStatus();
 }

@@ -61,7 +61,8 @@ class FeatureSharer : public Sharer {
       decoder_.emplace(dec_options);
     }
     // Sparse all the way: the sent cells are decoded, warped and fused without a dense plane.
-    if (!decoder_->DecodeSparse(in.payload, &decoded_, codec::Channels::kExpanded).ok()) return false;
+    if (!decoder_->DecodeSparse(in.payload, &decoded_, codec::Channels::kExpanded).ok())
+      return false;
     if (decoded_.map().shape() != f.bev.features.shape()) return false;
     const Eigen::Matrix4d neighbour_pose = core::PoseFromRowMajor(decoded_.header.meta.pose.data());
     core::SparseMapView map = decoded_.map();
@@ -118,7 +119,7 @@ class FeatureSharer : public Sharer {
   std::unique_ptr<codec::Encoder> encoder_;
   std::optional<codec::Decoder> decoder_;
   core::Shape3 decoder_shape_;  // the map shape decoder_'s budget is for
-  core::Tensor demand_;  // CoSDH's predicted receiver demand
+  core::Tensor demand_;         // CoSDH's predicted receiver demand
   codec::SparseMessage decoded_;
   SparseNeighbourWarp warper_;
   std::vector<float> narrowed_;                 // a message's rows cut to channels 0..63

@@ -19,12 +19,12 @@
 #include "fadelink/agents/sim/lidar.h"
 #include "fadelink/codec/codec.h"
 #include "fadelink/codec/payload.h"
+#include "fadelink/core/sparse_map.h"
+#include "fadelink/core/tensor.h"
 #include "fadelink/model/compressor.h"
 #include "fadelink/model/detection.h"
 #include "fadelink/model/fusion.h"
 #include "fadelink/model/learned_model.h"
-#include "fadelink/core/sparse_map.h"
-#include "fadelink/core/tensor.h"
 #include "fadelink/transport/participant.h"
 
 namespace fadelink::agents {
@@ -60,11 +60,11 @@ struct SharerContext {
   const AgentConfig* config = nullptr;
   core::BevGrid grid;
   const core::ChannelCompressor* compressor = nullptr;  // null: all C channels coded
-  model::Faf* faf = nullptr;                             // null: max fusion
+  model::Faf* faf = nullptr;                            // null: max fusion
   // A trained model (--model): its fusion and detector, no sub-cell re-gridding in the warp,
   // and early fusion runs its backbone on the merged cloud's BEV.
   model::LearnedModel* learned = nullptr;
-  BevEncoder* encoder = nullptr;                        // early fusion re-encodes the merged cloud
+  BevEncoder* encoder = nullptr;  // early fusion re-encodes the merged cloud
   MapDetector detector;
   // The heuristic detector and the images read channels 0..63 only (bev_encoder.h), so without
   // learned fusion or head the fused map keeps just those.

@@ -8,11 +8,11 @@
 #include <memory>
 #include <optional>
 
-#include "fadelink/model/compressor.h"
-#include "fadelink/model/confidence.h"
 #include "fadelink/core/file_io.h"
 #include "fadelink/core/npy.h"
 #include "fadelink/core/safetensors.h"
+#include "fadelink/model/compressor.h"
+#include "fadelink/model/confidence.h"
 
 namespace fadelink::agents {
 namespace {
@@ -135,8 +135,8 @@ StatusOr<EncodeFileResult> EncodeFeatureFile(const EncodeFileOptions& a) {
   meta.sender = a.sender;
   meta.sequence = a.frame;
   meta.stamp_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
-                          std::chrono::system_clock::now().time_since_epoch())
-                          .count();
+                      std::chrono::system_clock::now().time_since_epoch())
+                      .count();
   auto grid = GridFor(a.grid, features.height(), features.width());
   if (!grid.ok()) return grid.status().WithContext("--grid");
   meta.grid = *grid;
@@ -173,7 +173,8 @@ StatusOr<DecodeFileResult> DecodeMessageFile(const DecodeFileOptions& a) {
   dopt.max_decode_bytes = a.max_decode_bytes;
   codec::Decoder decoder(dopt);
   // With the compressor at hand the message's C' channels are expanded back to C.
-  const codec::Channels channels = comp != nullptr ? codec::Channels::kExpanded : codec::Channels::kCoded;
+  const codec::Channels channels =
+      comp != nullptr ? codec::Channels::kExpanded : codec::Channels::kCoded;
   DecodeFileResult r;
   r.bytes = bytes->size();
   r.sparse = a.sparse;
@@ -201,14 +202,14 @@ StatusOr<DecodeFileResult> DecodeMessageFile(const DecodeFileOptions& a) {
     return std::span<const float>(t.data(), static_cast<size_t>(t.size()));
   };
   NpyOutputs outputs;
-  FADELINK_RETURN_IF_ERROR(outputs.Add(a.output, {r.channels, r.height, r.width}, plane(d.features)));
+  FADELINK_RETURN_IF_ERROR(
+      outputs.Add(a.output, {r.channels, r.height, r.width}, plane(d.features)));
   FADELINK_RETURN_IF_ERROR(outputs.Add(a.mask, {1, r.height, r.width}, plane(d.mask)));
   FADELINK_RETURN_IF_ERROR(outputs.Write());
   return r;
 }
 
-StatusOr<InspectFileResult> InspectMessageFile(const std::string& input,
-                                               size_t max_decode_bytes) {
+StatusOr<InspectFileResult> InspectMessageFile(const std::string& input, size_t max_decode_bytes) {
   auto bytes = core::ReadFileBytes(input);
   if (!bytes.ok()) return bytes.status().WithContext("reading " + input);
   auto header = codec::Decoder::PeekHeader(*bytes);

@@ -89,7 +89,8 @@ Status AttentionFusion(core::ConstTensorView ego, std::span<const core::ConstTen
     ArrayMap score(weights.data() + j * hw, hw);
     score.setZero();
     for (int ch = 0; ch < c; ++ch) {
-      score += ConstArrayMap(ego.channel_data(ch), hw) * ConstArrayMap(agent(j).channel_data(ch), hw);
+      score +=
+          ConstArrayMap(ego.channel_data(ch), hw) * ConstArrayMap(agent(j).channel_data(ch), hw);
     }
     score *= scale;
   }

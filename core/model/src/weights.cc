@@ -73,15 +73,14 @@ StatusOr<core::ConvWeights> LoadConv(const core::SafetensorsFile& file, std::str
 }
 
 StatusOr<core::ConvWeights> LoadConvTranspose(const core::SafetensorsFile& file,
-                                              std::string_view name, int kernel,
-                                              int out_channels, int in_channels) {
+                                              std::string_view name, int kernel, int out_channels,
+                                              int in_channels) {
   const std::string weight = std::string(name) + ".weight";
   const int64_t want[] = {in_channels, out_channels, kernel, kernel};
   FADELINK_ASSIGN_OR_RETURN(std::vector<int64_t> shape, CheckedShape(file, weight, want));
   if (shape[2] != shape[3]) {
     return Status(StatusCode::kShapeMismatch, "tensor '" + weight + "' has shape " +
-                                                  ShapeText(shape) +
-                                                  ", expected a square kernel");
+                                                  ShapeText(shape) + ", expected a square kernel");
   }
   std::vector<float> values;
   FADELINK_RETURN_IF_ERROR(file.ReadFloat(weight, shape, &values));
@@ -92,11 +91,13 @@ StatusOr<core::ConvWeights> LoadConvTranspose(const core::SafetensorsFile& file,
   // [in, out, ky, kx] -> [out, (in, ky, kx)].
   for (int64_t i = 0; i < c_in; ++i) {
     for (int64_t o = 0; o < c_out; ++o) {
-      for (int64_t t = 0; t < taps; ++t) conv.weight(o, i * taps + t) = values[(i * c_out + o) * taps + t];
+      for (int64_t t = 0; t < taps; ++t)
+        conv.weight(o, i * taps + t) = values[(i * c_out + o) * taps + t];
     }
   }
   const std::string bias = std::string(name) + ".bias";
-  if (file.Find(bias) != nullptr) FADELINK_RETURN_IF_ERROR(ReadVector(file, bias, c_out, &conv.bias));
+  if (file.Find(bias) != nullptr)
+    FADELINK_RETURN_IF_ERROR(ReadVector(file, bias, c_out, &conv.bias));
   return conv;
 }
 

@@ -6,11 +6,11 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "launcher/demo_testing.h"
 #include "fadelink/agents/perception/bev_encoder.h"
 #include "fadelink/agents/sim/ground_truth.h"
 #include "fadelink/core/half.h"
 #include "fadelink/core/npy.h"
+#include "launcher/demo_testing.h"
 #include "sim/random.h"
 
 namespace fadelink::agents {
@@ -53,8 +53,8 @@ TEST_CASE("training export holds what the agents compute, frame by frame", "[age
   REQUIRE(manifest["scenes"].size() == 2);
   CHECK(manifest["scenes"][1]["dir"] == "test/seed0004");
   CHECK(manifest["scenes"][0]["files"]["bev.npy"].get<std::string>().size() == 64);  // SHA-256 hex
-  CHECK(summary->boxes ==
-        manifest["scenes"][0]["boxes"].get<int64_t>() + manifest["scenes"][1]["boxes"].get<int64_t>());
+  CHECK(summary->boxes == manifest["scenes"][0]["boxes"].get<int64_t>() +
+                              manifest["scenes"][1]["boxes"].get<int64_t>());
 
   // Re-run scene 3 as an agent would and compare frame 2 (scene frame 10) of agent 1.
   const std::string scene_dir = dir + "/train/seed0003";

@@ -5,8 +5,8 @@
 
 #include "fadelink/agents/perception/bev_encoder.h"
 #include "fadelink/agents/sim/ground_truth.h"
-#include "fadelink/model/evaluation.h"
 #include "fadelink/core/pose.h"
+#include "fadelink/model/evaluation.h"
 
 namespace fadelink::agents {
 namespace {

@@ -9,9 +9,9 @@
 #include "fadelink/agents/perception/detector.h"
 #include "fadelink/agents/sim/ground_truth.h"
 #include "fadelink/codec/codec.h"
-#include "fadelink/model/fusion.h"
 #include "fadelink/core/pose.h"
 #include "fadelink/core/sparse_map.h"
+#include "fadelink/model/fusion.h"
 
 namespace fadelink::agents {
 namespace {

@@ -39,7 +39,8 @@ TEST_CASE("the BEV context is computed only where something reads it", "[agents]
 
 TEST_CASE("a model folder that does not load is refused with what is wrong", "[agents][agent]") {
   namespace fs = std::filesystem;
-  const fs::path dir = fs::temp_directory_path() / ("fadelink_bad_model_" + std::to_string(getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("fadelink_bad_model_" + std::to_string(getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   AgentConfig c;

@@ -45,8 +45,8 @@ std::string Slurp(const fs::path& p) {
 
 // Runs fadelink with `args` through sh (`prefix` goes before it, e.g. a ulimit).
 Run Fadelink(const std::vector<std::string>& args, const std::string& prefix = "") {
-  static const fs::path dir = fs::temp_directory_path() /
-                              ("fadelink_cli_io_" + std::to_string(::getpid()));
+  static const fs::path dir =
+      fs::temp_directory_path() / ("fadelink_cli_io_" + std::to_string(::getpid()));
   fs::create_directories(dir);
   std::string cmd = prefix + "exec " + Quote(FADELINK_CLI);
   for (const std::string& a : args) cmd += " " + Quote(a);
@@ -140,8 +140,7 @@ TEST_CASE("every numeric option refuses bad numbers with one line naming it and 
 TEST_CASE("named ranges: the message gives the option's own bounds", "[cli]") {
   const Run budget = Fadelink({"encode", "x.npy", "--budget", "-5"});
   CheckOneLineFailure(budget);
-  CHECK(budget.err ==
-        "fadelink: --budget: '-5' is not an integer in [0, 18446744073709551615]\n");
+  CHECK(budget.err == "fadelink: --budget: '-5' is not an integer in [0, 18446744073709551615]\n");
   const Run ratio = Fadelink({"encode", "x.npy", "--ratio", "1.5"});
   CHECK(ratio.err == "fadelink: --ratio: '1.5' is not a number in [0, 1]\n");
   const Run zstd = Fadelink({"encode", "x.npy", "--zstd", "23"});
@@ -155,7 +154,8 @@ TEST_CASE("named ranges: the message gives the option's own bounds", "[cli]") {
 }
 
 TEST_CASE("directories, missing and unreadable files give one line, never an abort", "[cli]") {
-  const fs::path dir = fs::temp_directory_path() / ("fadelink_cli_files_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("fadelink_cli_files_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string fifo = (dir / "fifo").string();
@@ -197,7 +197,8 @@ std::vector<std::string> Listing(const fs::path& dir) {
 TEST_CASE("a failing command leaves no output file; a small message cannot cost gigabytes",
           "[cli]") {
   using fadelink::codec::testing::AmplifiedMessage;
-  const fs::path dir = fs::temp_directory_path() / ("fadelink_cli_out_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("fadelink_cli_out_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir / "in");
   fs::create_directories(dir / "out");
@@ -211,8 +212,8 @@ TEST_CASE("a failing command leaves no output file; a small message cannot cost 
               .exit_code == 0);
 
   // The mask's folder is missing: neither file is written.
-  Run r = Fadelink({"decode", message, "-o", (out / "ok.npy").string(), "--mask",
-                    "/missing/m.npy"});
+  Run r =
+      Fadelink({"decode", message, "-o", (out / "ok.npy").string(), "--mask", "/missing/m.npy"});
   CheckOneLineFailure(r);
   CHECK_THAT(r.err, Contains("/missing/m.npy"));
   CHECK(Listing(out).empty());
@@ -224,19 +225,19 @@ TEST_CASE("a failing command leaves no output file; a small message cannot cost 
   CHECK_THAT(r.err, Contains("ok.npy") && Contains("File too large"));
   r = Fadelink({"decode", message, "--sparse", "-o", (out / "cells.npy").string()}, limit);
   CheckOneLineFailure(r);
-  r = Fadelink({"encode", features, "-o", (out / "m.flnk").string(), "--policy", "dense",
-                "--ratio", "1", "--quant", "fp32"},
+  r = Fadelink({"encode", features, "-o", (out / "m.flnk").string(), "--policy", "dense", "--ratio",
+                "1", "--quant", "fp32"},
                limit);
   CheckOneLineFailure(r);
   CHECK_THAT(r.err, Contains("m.flnk"));
-  r = Fadelink({"fit", features, features, "--channels", "4", "-o",
-                (out / "pca.safetensors").string()},
-               "trap '' XFSZ; ulimit -f 0; ");
+  r = Fadelink(
+      {"fit", features, features, "--channels", "4", "-o", (out / "pca.safetensors").string()},
+      "trap '' XFSZ; ulimit -f 0; ");
   CheckOneLineFailure(r);
   CHECK(Listing(out).empty());
   // Without the limit the same decode writes both files, whole.
-  r = Fadelink({"decode", message, "-o", (out / "ok.npy").string(), "--mask",
-                (out / "mask.npy").string()});
+  r = Fadelink(
+      {"decode", message, "-o", (out / "ok.npy").string(), "--mask", (out / "mask.npy").string()});
   CHECK(r.exit_code == 0);
   CHECK(Listing(out) == std::vector<std::string>{"mask.npy", "ok.npy"});
   auto decoded = fadelink::core::ReadNpyTensor((out / "ok.npy").string());

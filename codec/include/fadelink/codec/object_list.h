@@ -41,7 +41,12 @@ inline constexpr size_t kObjectBytes = 16;
 inline constexpr size_t kMaxObjects = 65535;
 
 enum class ObjectClass : uint8_t {
-  kUnknown = 0, kCar = 1, kVan = 2, kTruck = 3, kPedestrian = 4, kCyclist = 5,
+  kUnknown = 0,
+  kCar = 1,
+  kVan = 2,
+  kTruck = 3,
+  kPedestrian = 4,
+  kCyclist = 5,
 };
 std::string_view ObjectClassName(ObjectClass c);  // "unknown", "car", ...
 
@@ -60,8 +65,8 @@ struct ObjectListStats {
 
 struct ObjectListMessage {
   SenderMeta meta;
-  std::vector<core::Box3d> boxes;     // decoded values (quantised), highest score first
-  std::vector<ObjectClass> classes;   // one per box
+  std::vector<core::Box3d> boxes;    // decoded values (quantised), highest score first
+  std::vector<ObjectClass> classes;  // one per box
 };
 
 // Encodes the boxes (sensor frame; `classes` empty or one per box) into *out, highest score

@@ -50,8 +50,8 @@ struct PointCloudOptions {
 };
 
 struct PointCloudStats {
-  size_t scan_points = 0;   // input points
-  size_t unsendable = 0;    // beyond the i16 cm range, dropped
+  size_t scan_points = 0;  // input points
+  size_t unsendable = 0;   // beyond the i16 cm range, dropped
   size_t sent = 0;
   size_t bytes = 0;
   bool zstd = false;
@@ -79,8 +79,9 @@ class PointCloudEncoder {
   // (size not a multiple of 3, a non-finite coordinate naming the point, zstd level outside
   // 0..22, a NaN priority_z, pose not finite or last row not 0 0 0 1), kOutOfRange (more than
   // 2^32 - 1 points), kResourceExhausted (byte_budget below the 92-byte empty cloud).
-  Status Encode(std::span<const float> xyz, const SenderMeta& meta, const PointCloudOptions& options,
-                std::vector<uint8_t>* out, PointCloudStats* stats = nullptr);
+  Status Encode(std::span<const float> xyz, const SenderMeta& meta,
+                const PointCloudOptions& options, std::vector<uint8_t>* out,
+                PointCloudStats* stats = nullptr);
 
  private:
   struct Impl;

@@ -11,9 +11,9 @@ inline std::string_view CheckMessage() { return {}; }
 inline std::string_view CheckMessage(std::string_view message) { return message; }
 }  // namespace fadelink::internal
 
-#define FADELINK_CHECK(cond, ...)                                                    \
-  do {                                                                               \
-    if (!(cond)) [[unlikely]]                                                        \
-      ::fadelink::internal::CheckFailed(__FILE__, __LINE__, #cond, \
-          ::fadelink::internal::CheckMessage(__VA_ARGS__)); \
+#define FADELINK_CHECK(cond, ...)                                                         \
+  do {                                                                                    \
+    if (!(cond)) [[unlikely]]                                                             \
+      ::fadelink::internal::CheckFailed(__FILE__, __LINE__, #cond,                        \
+                                        ::fadelink::internal::CheckMessage(__VA_ARGS__)); \
   } while (0)

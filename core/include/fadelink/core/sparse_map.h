@@ -70,9 +70,7 @@ class SparseMap {
   const float* row(int64_t i) const { return values_.data() + i * channels_; }
   float* mutable_row(int64_t i) { return values_.data() + i * channels_; }
 
-  SparseMapView view() const {
-    return {channels_, height_, width_, cells_, values_.data(), mask_};
-  }
+  SparseMapView view() const { return {channels_, height_, width_, cells_, values_.data(), mask_}; }
   operator SparseMapView() const { return view(); }  // NOLINT
 
  private:

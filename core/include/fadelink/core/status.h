@@ -99,17 +99,17 @@ class [[nodiscard]] StatusOr {
 }  // namespace fadelink
 
 // Returns early from the enclosing function when `expr` is not OK.
-#define FADELINK_RETURN_IF_ERROR(expr)             \
-  do {                                             \
-    ::fadelink::Status fadelink_status_ = (expr);  \
+#define FADELINK_RETURN_IF_ERROR(expr)                   \
+  do {                                                   \
+    ::fadelink::Status fadelink_status_ = (expr);        \
     if (!fadelink_status_.ok()) return fadelink_status_; \
   } while (0)
 
 #define FADELINK_CONCAT_INNER_(a, b) a##b
 #define FADELINK_CONCAT_(a, b) FADELINK_CONCAT_INNER_(a, b)
 // FADELINK_ASSIGN_OR_RETURN(auto x, MakeX()); assigns the value or returns the error.
-#define FADELINK_ASSIGN_OR_RETURN(lhs, expr)                                 \
-  auto FADELINK_CONCAT_(fadelink_or_, __LINE__) = (expr);                  \
-  if (!FADELINK_CONCAT_(fadelink_or_, __LINE__).ok())                      \
-    return FADELINK_CONCAT_(fadelink_or_, __LINE__).status();              \
+#define FADELINK_ASSIGN_OR_RETURN(lhs, expr)                  \
+  auto FADELINK_CONCAT_(fadelink_or_, __LINE__) = (expr);     \
+  if (!FADELINK_CONCAT_(fadelink_or_, __LINE__).ok())         \
+    return FADELINK_CONCAT_(fadelink_or_, __LINE__).status(); \
   lhs = std::move(FADELINK_CONCAT_(fadelink_or_, __LINE__)).value()

@@ -4,11 +4,10 @@
 // H x W planes (confidence, density) are tensors with C = 1.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "fadelink/core/check.h"
 
@@ -78,7 +77,10 @@ class Tensor {
  public:
   Tensor() = default;
   // Zero-filled.
-  explicit Tensor(Shape3 shape) { Resize(shape); SetZero(); }
+  explicit Tensor(Shape3 shape) {
+    Resize(shape);
+    SetZero();
+  }
   Tensor(int c, int h, int w) : Tensor(Shape3{c, h, w}) {}
 
   // Changes the shape, keeping capacity (no allocation when it shrinks or stays). Contents are
@@ -101,7 +103,9 @@ class Tensor {
   float* channel_data(int c) { return data() + int64_t{c} * shape_.cells(); }
   const float* channel_data(int c) const { return data() + int64_t{c} * shape_.cells(); }
   float& at(int c, int y, int x) { return storage_[(int64_t{c} * shape_.h + y) * shape_.w + x]; }
-  float at(int c, int y, int x) const { return storage_[(int64_t{c} * shape_.h + y) * shape_.w + x]; }
+  float at(int c, int y, int x) const {
+    return storage_[(int64_t{c} * shape_.h + y) * shape_.w + x];
+  }
 
   MatrixMap matrix() { return MatrixMap(data(), shape_.c, shape_.cells()); }
   ConstMatrixMap matrix() const { return ConstMatrixMap(data(), shape_.c, shape_.cells()); }

@@ -29,14 +29,14 @@ namespace fadelink::transport {
 // Fragments hold max_message_bytes - 176 bytes; max_message_bytes is the UDP transport's 65,500
 // or, behind a flow controller, its max_bytes_per_period.
 struct WireModel {
-  uint32_t ip_udp_bytes = 28;      // IPv4 20 + UDP 8
-  uint32_t rtps_header_bytes = 20; // "RTPS", version, vendor, GUID prefix
-  uint32_t info_dst_bytes = 16;    // INFO_DST (Fast DDS addresses each unicast reader)
-  uint32_t info_ts_bytes = 12;     // INFO_TS
-  uint32_t data_bytes = 24;        // DATA submessage header (no inline QoS)
-  uint32_t data_frag_bytes = 36;   // DATA_FRAG submessage header
-  uint32_t statistics_bytes = 60;  // vendor submessage 0x80 (FASTDDS_STATISTICS build)
-  uint32_t security_bytes = 0;     // DDS-Security per datagram (SecurityOverhead) when enabled
+  uint32_t ip_udp_bytes = 28;       // IPv4 20 + UDP 8
+  uint32_t rtps_header_bytes = 20;  // "RTPS", version, vendor, GUID prefix
+  uint32_t info_dst_bytes = 16;     // INFO_DST (Fast DDS addresses each unicast reader)
+  uint32_t info_ts_bytes = 12;      // INFO_TS
+  uint32_t data_bytes = 24;         // DATA submessage header (no inline QoS)
+  uint32_t data_frag_bytes = 36;    // DATA_FRAG submessage header
+  uint32_t statistics_bytes = 60;   // vendor submessage 0x80 (FASTDDS_STATISTICS build)
+  uint32_t security_bytes = 0;      // DDS-Security per datagram (SecurityOverhead) when enabled
   uint32_t max_message_bytes = 65500;
   uint32_t fragment_reserve_bytes = 176;
 
@@ -92,8 +92,8 @@ uint64_t CodecBudgetForShare(const LinkParams& link, const WireModel& wire,
 class BudgetAccountant {
  public:
   struct Violation {
-    int64_t frame = 0;           // the senders' frame sequence number
-    uint64_t on_air_bytes = 0;   // the frame's total when it first went over
+    int64_t frame = 0;          // the senders' frame sequence number
+    uint64_t on_air_bytes = 0;  // the frame's total when it first went over
     uint64_t capacity_bytes = 0;
   };
 

@@ -22,8 +22,7 @@ BevHeader HeaderFromCodec(const codec::MessageHeader& h);
 // grid size, channels and k must equal the DDS header's. `full` also runs a full sparse decode
 // (checksum included) — costlier, for tests — allocating at most `max_decode_bytes` for it
 // (codec::DecodeBudget of the maps the receiver expects).
-Validator CodecValidator(bool full = false,
-                         size_t max_decode_bytes = codec::kDefaultDecodeBudget);
+Validator CodecValidator(bool full = false, size_t max_decode_bytes = codec::kDefaultDecodeBudget);
 
 // Sets options->byte_budget to what the participant's current share allows.
 void ApplyShare(const Participant& participant, codec::EncoderOptions* options);

@@ -28,8 +28,8 @@
 
 #include <cstdint>
 #include <deque>
-#include <string_view>
 #include <span>
+#include <string_view>
 
 #include "fadelink/core/status.h"
 #include "fadelink/transport/clock.h"
@@ -52,14 +52,14 @@ std::string_view AccessCategoryName(AccessCategory ac);
 StatusOr<AccessCategory> AccessCategoryFromName(std::string_view name);
 
 struct LinkParams {
-  double rate_bps = 28e6;            // R: channel data rate (the mission's DSRC budget)
-  double range_m = 70.0;             // delta: communication range
-  uint32_t max_frame_payload = 1398; // GeoNetworking payload limit per radio frame
+  double rate_bps = 28e6;              // R: channel data rate (the mission's DSRC budget)
+  double range_m = 70.0;               // delta: communication range
+  uint32_t max_frame_payload = 1398;   // GeoNetworking payload limit per radio frame
   uint32_t frame_overhead_bytes = 36;  // 2 B service field + 34 B MAC header, per frame
   int64_t preamble_ns = 32'000;
   int64_t signal_ns = 8'000;
-  int64_t symbol_ns = 8'000;         // OFDM symbol of a 10 MHz channel
-  int64_t processing_ns = 100'000;   // receiver stack processing per message
+  int64_t symbol_ns = 8'000;        // OFDM symbol of a 10 MHz channel
+  int64_t processing_ns = 100'000;  // receiver stack processing per message
   // Channel access (EDCA) per radio frame; false: the PHY-only cost.
   bool channel_access = true;
   AccessCategory access_category = AccessCategory::kBestEffort;
@@ -109,8 +109,8 @@ double UniformFromKey(uint64_t key);
 
 struct LinkVerdict {
   bool in_range = false;
-  bool delivered = false;     // false: dropped by range or fading
-  int64_t arrival_ns = 0;     // when the radio would hand the message up (sent + queue + air + proc)
+  bool delivered = false;  // false: dropped by range or fading
+  int64_t arrival_ns = 0;  // when the radio would hand the message up (sent + queue + air + proc)
   int64_t queueing_ns = 0;
   AirCost cost;
   double success_probability = 0.0;  // fading and collisions together

@@ -66,23 +66,23 @@ Lateness ClassifyLatency(int64_t latency_ns, double frame_rate_hz);
 
 struct LinkStats {
   uint32_t sender = 0;
-  uint64_t received = 0;          // delivered by DDS and valid
-  uint64_t delivered = 0;         // passed the link model to the application
-  uint64_t link_dropped = 0;      // dropped by the link model (range, fading or a collision)
-  uint64_t link_collided = 0;     // of those, lost to a collision (channel access)
-  uint64_t lost = 0;              // sequence gaps at DDS level (never arrived)
-  uint64_t reordered = 0;         // arrived with a sequence below the highest seen
+  uint64_t received = 0;       // delivered by DDS and valid
+  uint64_t delivered = 0;      // passed the link model to the application
+  uint64_t link_dropped = 0;   // dropped by the link model (range, fading or a collision)
+  uint64_t link_collided = 0;  // of those, lost to a collision (channel access)
+  uint64_t lost = 0;           // sequence gaps at DDS level (never arrived)
+  uint64_t reordered = 0;      // arrived with a sequence below the highest seen
   // Dropped unaccounted: more than kMaxSequenceJump ahead of the sender's stream while that
   // stream is alive (participant.h), e.g. forged by another writer claiming this sender.
   uint64_t sequence_jumps = 0;
   uint64_t late = 0, too_late = 0;  // exclusive (ClassifyLatency), of the e2e latency
-  uint64_t payload_bytes = 0;     // codec bytes delivered
-  uint64_t on_air_bytes = 0;      // on-air bytes of everything received from this sender
+  uint64_t payload_bytes = 0;       // codec bytes delivered
+  uint64_t on_air_bytes = 0;        // on-air bytes of everything received from this sender
   int64_t first_stamp_ns = 0, last_stamp_ns = 0;
   uint32_t highest_sequence = 0;
   int64_t last_in_stream_ns = 0;  // receiver's clock at the last sample that fit the stream
   bool any = false;
-  LatencyRecorder latency;        // stamp (encode start) -> receive callback done (decode done)
+  LatencyRecorder latency;            // stamp (encode start) -> receive callback done (decode done)
   LatencyRecorder transport_latency;  // sent -> DDS delivery (publish to take)
 };
 
@@ -102,12 +102,12 @@ struct TopicHistoryStats {
 struct AgentStats {
   uint32_t agent = 0;
   uint64_t sent = 0, sent_payload_bytes = 0, sent_on_air_bytes = 0, sent_wire_bytes = 0;
-  uint64_t publish_failures = 0;   // write() refused or timed out
-  uint64_t over_share_refused = 0; // Publish refused because the message exceeded the share
+  uint64_t publish_failures = 0;    // write() refused or timed out
+  uint64_t over_share_refused = 0;  // Publish refused because the message exceeded the share
   uint64_t status_sent = 0, status_received = 0;
-  uint64_t malformed_rejected = 0; // undeserialisable samples + validation failures
-  uint64_t senders_refused = 0;    // samples refused: kMaxTrackedSenders known, none silent
-  uint64_t senders_evicted = 0;    // silent senders dropped from the table for a new one
+  uint64_t malformed_rejected = 0;  // undeserialisable samples + validation failures
+  uint64_t senders_refused = 0;     // samples refused: kMaxTrackedSenders known, none silent
+  uint64_t senders_evicted = 0;     // silent senders dropped from the table for a new one
   // DDS-Security with SecurityConfig::sender_subject: BEV and status samples dropped because
   // their writer's certificate is not the one their sender id must hold.
   uint64_t identity_mismatch = 0;
@@ -116,10 +116,10 @@ struct AgentStats {
   uint64_t rtps_sequence_jumps = 0;
   uint64_t budget_violations = 0;  // frames over capacity at this receiver
   uint64_t peak_frame_on_air_bytes = 0;
-  uint64_t capacity_bytes = 0;     // per frame
-  uint64_t share_bytes = 0;        // current per-frame share
-  double share_mbps = 0;           // share * frame rate * 8
-  double sent_on_air_mbps = 0;     // over the sending interval
+  uint64_t capacity_bytes = 0;  // per frame
+  uint64_t share_bytes = 0;     // current per-frame share
+  double share_mbps = 0;        // share * frame rate * 8
+  double sent_on_air_mbps = 0;  // over the sending interval
   int64_t first_sent_ns = 0, last_sent_ns = 0;
   std::map<uint32_t, LinkStats> links;
   TopicHistoryStats bev_history, status_history;

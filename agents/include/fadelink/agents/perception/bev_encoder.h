@@ -43,9 +43,9 @@
 
 #include "fadelink/agents/sim/lidar.h"
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/model/confidence.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
+#include "fadelink/model/confidence.h"
 
 namespace fadelink::agents {
 

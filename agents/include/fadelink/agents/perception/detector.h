@@ -30,9 +30,9 @@
 #include <vector>
 
 #include "fadelink/core/bev_grid.h"
-#include "fadelink/model/detection.h"
 #include "fadelink/core/status.h"
 #include "fadelink/core/tensor.h"
+#include "fadelink/model/detection.h"
 
 namespace fadelink::agents {
 

@@ -41,8 +41,7 @@ void DrawBoxes(const core::BevGrid& grid, std::span<const core::Box3d> boxes, co
 // Text in a 5 x 7 bitmap font (upper case, digits, common punctuation; lower case drawn as
 // upper case) with `scale` pixels per font pixel, top-left corner at (x, y), clipped to the
 // image. Returns the x just after the text.
-int DrawText(int x, int y, std::string_view text, const uint8_t rgb[3], int scale,
-             RgbImage* image);
+int DrawText(int x, int y, std::string_view text, const uint8_t rgb[3], int scale, RgbImage* image);
 // Puts a strip with `title` (white on dark grey) above the image.
 void AddTitle(std::string_view title, RgbImage* image);
 // A white bar `metres` long at the bottom-left corner of a render of `grid`, labelled.

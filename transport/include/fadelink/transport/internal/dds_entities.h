@@ -5,9 +5,6 @@
 // DDS needs (listeners detached first, then every contained entity, then the participant).
 #pragma once
 
-#include <string>
-#include <vector>
-
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
@@ -16,6 +13,8 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
+#include <string>
+#include <vector>
 
 #include "fadelink/core/status.h"
 
@@ -34,7 +33,8 @@ class DdsEntities {
 
   // Creates the participant on `domain` with `qos`, and its publisher and subscriber.
   // kUnavailable naming `what` (e.g. "FadeLink agent 3") when Fast DDS refuses.
-  [[nodiscard]] Status Create(int domain, const fdds::DomainParticipantQos& qos, const std::string& what);
+  [[nodiscard]] Status Create(int domain, const fdds::DomainParticipantQos& qos,
+                              const std::string& what);
   // Registers `type` (once per participant) and creates the topic; null when Fast DDS refuses.
   fdds::Topic* MakeTopic(fdds::TypeSupport& type, const std::string& name);
   // Null when Fast DDS refuses (e.g. permissions).
