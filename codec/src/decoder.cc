@@ -15,17 +15,14 @@ constexpr int64_t kChunkRows = 64;
 // Every buffer one decode fills, in bytes, from the header alone: the decoder charges the sum to
 // its budget before it allocates anything (DecoderOptions::max_decode_bytes).
 struct DecodeCost {
-  uint64_t body = 0;          // zstd output: index + payload sections
-  uint64_t cells = 0;         // k int32 (dense decode: the decoder's; sparse: the output's)
-  uint64_t coded = 0;         // [k rounded up to kChunkRows, C'] floats
-  uint64_t expanded = 0;      // pointwise expansion: [k, C] floats
-  uint64_t chunk = 0;         // pointwise expansion: [kChunkRows, C] floats
-  uint64_t coded_map = 0;     // 3x3 expansion: C' x H x W
-  uint64_t expanded_map = 0;  // 3x3 expansion of a sparse decode: C x H x W
-  uint64_t output = 0;        // sparse: [k, channels] values; dense: the map and its mask
-  uint64_t total() const {
-    return body + cells + coded + expanded + chunk + coded_map + expanded_map + output;
-  }
+  uint64_t body = 0;       // zstd output: index + payload sections
+  uint64_t cells = 0;      // k int32 (dense decode: the decoder's; sparse: the output's)
+  uint64_t coded = 0;      // [k rounded up to kChunkRows, C'] floats
+  uint64_t expanded = 0;   // pointwise expansion: [k, C] floats
+  uint64_t chunk = 0;      // pointwise expansion: [kChunkRows, C] floats
+  uint64_t coded_map = 0;  // 3x3 expansion: C' x H x W
+  uint64_t output = 0;     // sparse: [k, channels] values; dense: the map and its mask
+  uint64_t total() const { return body + cells + coded + expanded + chunk + coded_map + output; }
 };
 
 enum class Api : uint8_t { kSparse, kDense };
@@ -53,8 +50,7 @@ DecodeCost CostOf(const MessageHeader& h, Api api, Expansion e) {
     c.chunk = kChunkRows * out_channels * kFloat;
   }
   if (e == Expansion::kMap) {
-    c.coded_map = cp * hw * kFloat;
-    if (api == Api::kSparse) c.expanded_map = out_channels * hw * kFloat;
+    c.coded_map = cp * hw * kFloat;  // a sparse decode expands at the cells, into the output
   }
   c.output = api == Api::kSparse ? k * out_channels * kFloat : (out_channels + 1) * hw * kFloat;
   return c;
@@ -139,8 +135,7 @@ Status Decoder::Impl::Charge(const MessageHeader& h, const DecodeCost& cost) {
                         surplus(coded.capacity() * sizeof(float), cost.coded) +
                         surplus(expanded.capacity() * sizeof(float), cost.expanded) +
                         surplus(chunk.size() * sizeof(float), cost.chunk) +
-                        surplus(coded_map.capacity() * sizeof(float), cost.coded_map) +
-                        surplus(expanded_map.capacity() * sizeof(float), cost.expanded_map);
+                        surplus(coded_map.capacity() * sizeof(float), cost.coded_map);
   if (total + kept > options.max_decode_bytes) {
     std::vector<uint8_t>().swap(body);
     std::vector<int32_t>().swap(cells);
@@ -148,7 +143,6 @@ Status Decoder::Impl::Charge(const MessageHeader& h, const DecodeCost& cost) {
     std::vector<float>().swap(expanded);
     chunk = core::RowMatrixXf();
     coded_map = core::Tensor();
-    expanded_map = core::Tensor();
   }
   return OkStatus();
 }
