@@ -360,11 +360,17 @@ TEST_CASE("OpenCOOD NaiveCompressor (3x3, not pointwise): whole-map paths", "[co
   REQUIRE(dec.DecodeDense(bytes, &dense, Channels::kExpanded).ok());
   REQUIRE(dense.features.shape() == expect.shape());
   for (int64_t i = 0; i < expect.size(); ++i) CHECK(dense.features.data()[i] == expect.data()[i]);
+  // The sparse decode expands at the sent cells only (DecompressAtCells): the same sums in
+  // another GEMM blocking, so equal within float rounding of the map's scale.
   SparseMessage full;
   REQUIRE(dec.DecodeSparse(bytes, &full, Channels::kExpanded).ok());
+  float scale = 0.0f;
+  for (int64_t i = 0; i < expect.size(); ++i) scale = std::max(scale, std::fabs(expect.data()[i]));
+  REQUIRE(scale > 0.0f);
   for (size_t i = 0; i < 12; ++i)
     for (int ch = 0; ch < c; ++ch)
-      CHECK(full.values[i * c + ch] == expect.data()[ch * h * w + full.cells[i]]);
+      CHECK(std::fabs(full.values[i * c + ch] - expect.data()[ch * h * w + full.cells[i]]) <=
+            1e-6f * scale);
 }
 
 }  // namespace

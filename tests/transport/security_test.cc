@@ -886,7 +886,8 @@ TEST_CASE("a sender id is accepted only from its own certificate", "[transport][
   const uint64_t share_before = receiver->ShareOnAirBytes();
 
   constexpr int kFrames = 20;
-  const std::vector<uint8_t> payload(2000, 0x5a);
+  // One radio frame: a sample that still fits the share a 64-neighbour status leaves (control).
+  const std::vector<uint8_t> payload(1000, 0x5a);
   std::vector<uint32_t> many(64);
   for (uint32_t i = 0; i < many.size(); ++i) many[i] = 100 + i;
   for (int f = 0; f < kFrames; ++f) {
@@ -894,7 +895,7 @@ TEST_CASE("a sender id is accepted only from its own certificate", "[transport][
     h.sequence = static_cast<uint32_t>(f);
     h.stamp_ns = SystemClock::Instance()->NowNs();
     REQUIRE(genuine->Publish(h, payload).ok());
-    REQUIRE(impostor.WriteBev(0, 1000 + f, 2000));
+    REQUIRE(impostor.WriteBev(0, 1000 + f, 1000));
     REQUIRE(impostor.WriteStatus(0, f, many));
     REQUIRE(impostor.WriteStatus(3, f, many));
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
