@@ -165,7 +165,9 @@ void CheckRun(const std::vector<json>& results, int agents, int frames, bool exp
       CHECK(U(l, "received") == static_cast<uint64_t>(frames));
       CHECK(U(l, "delivered") + U(l, "link_dropped") == static_cast<uint64_t>(frames));
       if (expect_no_link_loss) CHECK(U(l, "link_dropped") == 0);
-      CHECK(r["intact"][std::to_string(sender)].get<uint64_t>() == U(l, "delivered"));
+      // A sender whose every message the link model dropped (collisions on a busy channel) has
+      // no intact entry.
+      CHECK(r["intact"].value(std::to_string(sender), uint64_t{0}) == U(l, "delivered"));
     }
   }
 }
