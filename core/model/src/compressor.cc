@@ -10,6 +10,27 @@
 namespace fadelink::model {
 namespace {
 
+// The cells of an h x w map within `radius` (in x and in y) of a listed cell, each once, in the
+// order first reached: *near. (*slot)[q] is q's index in *near, -1 for the cells not in it.
+void CellsNear(std::span<const int32_t> cells, int h, int w, int radius, std::vector<int32_t>* slot,
+               std::vector<int32_t>* near) {
+  slot->assign(size_t(h) * w, -1);
+  near->clear();
+  for (const int32_t cell : cells) {
+    FADELINK_CHECK(cell >= 0 && cell < int64_t{h} * w, "NaiveCompressor: cell outside the map");
+    const int y = cell / w, x = cell % w;
+    for (int yy = std::max(0, y - radius); yy <= std::min(h - 1, y + radius); ++yy) {
+      for (int xx = std::max(0, x - radius); xx <= std::min(w - 1, x + radius); ++xx) {
+        int32_t& s = (*slot)[size_t(yy) * w + xx];
+        if (s < 0) {
+          s = static_cast<int32_t>(near->size());
+          near->push_back(yy * w + xx);
+        }
+      }
+    }
+  }
+}
+
 constexpr float kNaiveBatchNormEps = 1e-3f;  // naive_compress.py: BatchNorm2d(..., eps=1e-3)
 
 Status ShapeError(std::string_view what, int64_t got, int64_t want) {
@@ -158,22 +179,9 @@ void NaiveCompressor::DecompressSparseMap(core::ConstTensorView in, std::span<co
     }
   }
   // The cells within 2 of a listed one (the decoder's reach), decoded as DecompressAtCells does.
-  thread_local std::vector<uint8_t> near;
-  thread_local std::vector<int32_t> targets;
+  thread_local std::vector<int32_t> slot, targets;
   thread_local std::vector<float> rows;
-  near.assign(size_t(h) * w, 0);
-  targets.clear();
-  for (const int32_t cell : cells) {
-    FADELINK_CHECK(cell >= 0 && cell < int64_t{h} * w, "NaiveCompressor: cell outside the map");
-    const int y = cell / w, x = cell % w;
-    for (int yy = std::max(0, y - 2); yy <= std::min(h - 1, y + 2); ++yy) {
-      for (int xx = std::max(0, x - 2); xx <= std::min(w - 1, x + 2); ++xx) {
-        uint8_t& seen = near[size_t(yy) * w + xx];
-        if (!seen) targets.push_back(yy * w + xx);
-        seen = 1;
-      }
-    }
-  }
+  CellsNear(cells, h, w, 2, &slot, &targets);
   rows.resize(targets.size() * channels);
   DecompressAtCells(in, targets, rows.data());
   for (int c = 0; c < channels; ++c) {
@@ -190,21 +198,7 @@ void NaiveCompressor::DecompressAtCells(core::ConstTensorView in, std::span<cons
   // The hidden layer is needed at the cells' 3 x 3 neighbourhoods: slot[q] is q's column.
   thread_local std::vector<int32_t> slot, needed;
   thread_local core::Tensor patches, hidden, out;
-  slot.assign(size_t(h) * w, -1);
-  needed.clear();
-  for (const int32_t cell : cells) {
-    FADELINK_CHECK(cell >= 0 && cell < int64_t{h} * w, "NaiveCompressor: cell outside the map");
-    const int y = cell / w, x = cell % w;
-    for (int yy = std::max(0, y - 1); yy <= std::min(h - 1, y + 1); ++yy) {
-      for (int xx = std::max(0, x - 1); xx <= std::min(w - 1, x + 1); ++xx) {
-        int32_t& s = slot[size_t(yy) * w + xx];
-        if (s < 0) {
-          s = static_cast<int32_t>(needed.size());
-          needed.push_back(yy * w + xx);
-        }
-      }
-    }
-  }
+  CellsNear(cells, h, w, 1, &slot, &needed);
   // 3 x 3 patches as channels (c, ky, kx), the weights' column order; zero outside the map.
   // taps[t n + i]: the column of `plane` that tap t of cell at[i] reads, -1 outside the map.
   thread_local std::vector<int32_t> taps;
